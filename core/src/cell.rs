@@ -1,0 +1,352 @@
+//! A robot cell: robots (fixed or on a mobile base), free objects and static obstacles,
+//! assembled into one [`Model`] under a `world` link, with one configuration space and one
+//! collision checker.
+//!
+//! Names inside the cell are prefixed with their owner: `ur5/wrist_3_link`,
+//! `box/root_joint`. A robot's coordinates are contiguous in the cell configuration; a
+//! free object's are `x y z qx qy qz qw`.
+
+use crate::collision::{AllowedCollisions, CollisionChecker, CollisionData, Geometry, ShapeSpec};
+use crate::model::urdf::{self, UrdfOptions, UrdfRobot};
+use crate::model::{space, ConfigSpace, JointKind, JointSpec, Model, ModelBuilder};
+use crate::srdf::Srdf;
+use crate::{Error, Result};
+use nalgebra::{DVector, Isometry3};
+use std::path::{Path, PathBuf};
+
+/// The name of the cell's root link.
+pub const WORLD: &str = "world";
+
+/// How a robot is attached to the world.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Base {
+    /// Bolted at a pose.
+    Fixed(Isometry3<f64>),
+    /// On a mobile base moving in the world's xy plane (`x, y, θ` coordinates come first),
+    /// starting from a pose.
+    Planar(Isometry3<f64>),
+}
+
+#[derive(Debug, Clone)]
+struct RobotEntry {
+    name: String,
+    urdf: UrdfRobot,
+    base: Base,
+    srdf: Option<Srdf>,
+    source: PathBuf,
+}
+
+#[derive(Debug, Clone)]
+struct BodyEntry {
+    name: String,
+    shapes: Vec<(ShapeSpec, Isometry3<f64>)>,
+    pose: Isometry3<f64>,
+}
+
+/// Collects the parts of a cell; [`CellBuilder::build`] checks and assembles them.
+#[derive(Debug, Clone, Default)]
+pub struct CellBuilder {
+    name: String,
+    robots: Vec<RobotEntry>,
+    objects: Vec<BodyEntry>,
+    obstacles: Vec<BodyEntry>,
+    allowed: Vec<(String, String)>,
+    bounds: Vec<(String, f64, f64)>,
+}
+
+/// A robot inside a cell.
+#[derive(Debug, Clone)]
+pub struct RobotInfo {
+    /// The robot's name (its prefix in the cell).
+    pub name: String,
+    /// The URDF it came from.
+    pub source: PathBuf,
+    /// Its configuration coordinates in the cell's `q`, in order.
+    pub q_indices: Vec<usize>,
+    /// Names of those coordinates, without the robot prefix.
+    pub q_names: Vec<String>,
+    /// Its velocity coordinates (Jacobian columns) in the cell, in order.
+    pub v_indices: Vec<usize>,
+    /// Its link names, without prefix.
+    pub links: Vec<String>,
+    /// Whether it has a mobile base.
+    pub mobile: bool,
+}
+
+/// A free object inside a cell.
+#[derive(Debug, Clone)]
+pub struct ObjectInfo {
+    /// The object's name (also its link's name).
+    pub name: String,
+    /// Index of its first coordinate (`x`) in the cell's `q`.
+    pub q_index: usize,
+    /// Its link.
+    pub link: usize,
+}
+
+/// An assembled cell.
+#[derive(Debug, Clone)]
+pub struct Cell {
+    /// The cell's name.
+    pub name: String,
+    /// Kinematic tree of everything in the cell.
+    pub model: Model,
+    /// Bounds and metric of the cell's configurations.
+    pub space: ConfigSpace,
+    /// Which pairs are checked, and how.
+    pub checker: CollisionChecker,
+    /// Robots, in the order they were added.
+    pub robots: Vec<RobotInfo>,
+    /// Free objects, in the order they were added.
+    pub objects: Vec<ObjectInfo>,
+    /// Obstacle names.
+    pub obstacles: Vec<String>,
+    /// The configuration the parts were declared in: robots at zero (clamped into their
+    /// limits), mobile bases and objects at their declared poses.
+    pub default_q: DVector<f64>,
+}
+
+fn check_name(kind: &str, name: &str) -> Result<()> {
+    if name.is_empty() || name.contains('/') || name == WORLD {
+        return Err(Error::Invalid(format!("{kind} name `{name}`: use a non-empty name without `/`, other than `{WORLD}`")));
+    }
+    Ok(())
+}
+
+impl CellBuilder {
+    /// An empty cell.
+    pub fn new(name: impl Into<String>) -> Self {
+        CellBuilder { name: name.into(), ..Default::default() }
+    }
+
+    /// The cell's name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn taken(&self, name: &str) -> bool {
+        self.robots.iter().any(|r| r.name == name)
+            || self.objects.iter().any(|o| o.name == name)
+            || self.obstacles.iter().any(|o| o.name == name)
+    }
+
+    fn fresh(&self, kind: &str, name: &str) -> Result<()> {
+        check_name(kind, name)?;
+        if self.taken(name) {
+            return Err(Error::Invalid(format!("the cell already has something called `{name}`")));
+        }
+        Ok(())
+    }
+
+    /// Add the robot described by the URDF at `path`, called `name` in the cell. An SRDF
+    /// next to it (same stem, `.srdf`) is read for its `<disable_collisions>`.
+    pub fn robot(&mut self, name: &str, path: &Path, base: Base, options: &UrdfOptions) -> Result<&mut Self> {
+        self.fresh("robot", name)?;
+        let urdf = urdf::parse_file(path, options)?;
+        let srdf_path = path.with_extension("srdf");
+        let srdf = if srdf_path.is_file() { Some(Srdf::from_file(&srdf_path)?) } else { None };
+        self.robots.push(RobotEntry { name: name.into(), urdf, base, srdf, source: path.to_path_buf() });
+        Ok(self)
+    }
+
+    /// Read extra `<disable_collisions>` for robot `robot` from an SRDF file.
+    pub fn robot_srdf(&mut self, robot: &str, path: &Path) -> Result<&mut Self> {
+        let srdf = Srdf::from_file(path)?;
+        let known: Vec<String> = self.robots.iter().map(|r| r.name.clone()).collect();
+        let r = self
+            .robots
+            .iter_mut()
+            .find(|r| r.name == robot)
+            .ok_or_else(|| Error::unknown("robot", robot, known.iter().map(String::as_str)))?;
+        match &mut r.srdf {
+            Some(s) => s.disabled.extend(srdf.disabled),
+            None => r.srdf = Some(srdf),
+        }
+        Ok(self)
+    }
+
+    /// Add a free object made of `shapes` (each at a pose in the object's frame), starting at `pose`.
+    pub fn object(&mut self, name: &str, shapes: Vec<(ShapeSpec, Isometry3<f64>)>, pose: Isometry3<f64>) -> Result<&mut Self> {
+        self.fresh("object", name)?;
+        self.objects.push(BodyEntry { name: name.into(), shapes, pose });
+        Ok(self)
+    }
+
+    /// Add a static obstacle made of `shapes`, placed at `pose`.
+    pub fn obstacle(&mut self, name: &str, shapes: Vec<(ShapeSpec, Isometry3<f64>)>, pose: Isometry3<f64>) -> Result<&mut Self> {
+        self.fresh("obstacle", name)?;
+        self.obstacles.push(BodyEntry { name: name.into(), shapes, pose });
+        Ok(self)
+    }
+
+    /// Let two links (full cell names, e.g. `ur5/gripper_base_link` and `box`) touch.
+    pub fn allow_collision(&mut self, a: &str, b: &str) -> &mut Self {
+        self.allowed.push((a.into(), b.into()));
+        self
+    }
+
+    /// Bound a configuration coordinate by its cell name (e.g. `box/root_joint/x`).
+    pub fn bounds(&mut self, coordinate: &str, lower: f64, upper: f64) -> &mut Self {
+        self.bounds.push((coordinate.into(), lower, upper));
+        self
+    }
+
+    /// Check the parts and assemble the cell.
+    pub fn build(&self) -> Result<Cell> {
+        let mut b = ModelBuilder::new(self.name.clone());
+        b.link(WORLD);
+        let geometry = |owner: &str, shapes: &[(ShapeSpec, Isometry3<f64>)]| -> Result<Vec<Geometry>> {
+            shapes
+                .iter()
+                .enumerate()
+                .map(|(k, (spec, at))| Geometry::new(format!("{owner}/{k}"), *at, spec.clone()))
+                .collect()
+        };
+        for r in &self.robots {
+            let prefix = format!("{}/", r.name);
+            r.urdf.add_to(&mut b, &prefix);
+            let root = r.urdf.root().ok_or_else(|| Error::Model {
+                model: r.name.clone(),
+                message: "its URDF has no root link".into(),
+            })?;
+            let root = format!("{prefix}{root}");
+            b.joint(match r.base {
+                Base::Fixed(at) => JointSpec::fixed(format!("{prefix}base_placement"), WORLD, root, at),
+                Base::Planar(at) => JointSpec::new(format!("{prefix}base_joint"), JointKind::Planar, WORLD, root, at),
+            });
+        }
+        for o in &self.objects {
+            b.link(o.name.clone());
+            for g in geometry(&o.name, &o.shapes)? {
+                b.geometry(o.name.clone(), g);
+            }
+            b.joint(JointSpec::new(
+                format!("{}/root_joint", o.name),
+                JointKind::Floating,
+                WORLD,
+                o.name.clone(),
+                Isometry3::identity(),
+            ));
+        }
+        for o in &self.obstacles {
+            b.link(o.name.clone());
+            for g in geometry(&o.name, &o.shapes)? {
+                b.geometry(o.name.clone(), g);
+            }
+            b.joint(JointSpec::fixed(format!("{}/placement", o.name), WORLD, o.name.clone(), o.pose));
+        }
+        let model = b.build()?;
+
+        let mut allowed = AllowedCollisions::new();
+        for r in &self.robots {
+            if let Some(s) = &r.srdf {
+                s.allow_into(&mut allowed, &format!("{}/", r.name));
+            }
+        }
+        for (a, c) in &self.allowed {
+            model.link_id(a)?;
+            model.link_id(c)?;
+            allowed.allow(a, c);
+        }
+        let checker = CollisionChecker::new(&model, &allowed);
+        let mut space = ConfigSpace::new(&model);
+        for (name, lo, hi) in &self.bounds {
+            space.set_bounds(name, *lo, *hi)?;
+        }
+
+        // Planar bases start at their declared pose: it is the planar joint's origin.
+        let mut default_q = model.neutral();
+        let robots = self
+            .robots
+            .iter()
+            .map(|r| {
+                let prefix = format!("{}/", r.name);
+                let mut q_indices = Vec::new();
+                let mut q_names = Vec::new();
+                for (i, n) in model.q_names().iter().enumerate() {
+                    if let Some(local) = n.strip_prefix(&prefix) {
+                        q_indices.push(i);
+                        q_names.push(local.to_string());
+                    }
+                }
+                let v_indices = model
+                    .actuated_joints()
+                    .filter(|(_, j)| j.name.starts_with(&prefix))
+                    .flat_map(|(_, j)| j.v_index..j.v_index + j.nv())
+                    .collect();
+                RobotInfo {
+                    v_indices,
+                    name: r.name.clone(),
+                    source: r.source.clone(),
+                    q_indices,
+                    q_names,
+                    links: r.urdf.links.iter().map(|(n, _)| n.clone()).collect(),
+                    mobile: matches!(r.base, Base::Planar(_)),
+                }
+            })
+            .collect();
+        let mut objects = Vec::new();
+        for o in &self.objects {
+            let j = model.joint_id(&format!("{}/root_joint", o.name))?;
+            let qi = model.joints()[j].q_index;
+            space::set_pose_in(&mut default_q, qi, &o.pose);
+            objects.push(ObjectInfo { name: o.name.clone(), q_index: qi, link: model.link_id(&o.name)? });
+        }
+        Ok(Cell {
+            name: self.name.clone(),
+            space,
+            checker,
+            robots,
+            objects,
+            obstacles: self.obstacles.iter().map(|o| o.name.clone()).collect(),
+            default_q,
+            model,
+        })
+    }
+}
+
+impl Cell {
+    /// The robot called `name`.
+    pub fn robot(&self, name: &str) -> Result<&RobotInfo> {
+        self.robots
+            .iter()
+            .find(|r| r.name == name)
+            .ok_or_else(|| Error::unknown("robot", name, self.robots.iter().map(|r| r.name.as_str())))
+    }
+    /// The object called `name`.
+    pub fn object(&self, name: &str) -> Result<&ObjectInfo> {
+        self.objects
+            .iter()
+            .find(|o| o.name == name)
+            .ok_or_else(|| Error::unknown("object", name, self.objects.iter().map(|o| o.name.as_str())))
+    }
+    /// Write a robot's own coordinates (in the order of [`RobotInfo::q_names`]) into `q`.
+    pub fn set_robot_q(&self, q: &mut DVector<f64>, robot: &str, values: &[f64]) -> Result<()> {
+        let r = self.robot(robot)?;
+        if values.len() != r.q_indices.len() {
+            return Err(Error::Dimension { what: format!("configuration of robot `{robot}` ({})", r.q_names.join(", ")), expected: r.q_indices.len(), got: values.len() });
+        }
+        for (&i, &v) in r.q_indices.iter().zip(values) {
+            q[i] = v;
+        }
+        Ok(())
+    }
+    /// A robot's own coordinates read from a cell configuration.
+    pub fn robot_q(&self, q: &DVector<f64>, robot: &str) -> Result<Vec<f64>> {
+        Ok(self.robot(robot)?.q_indices.iter().map(|&i| q[i]).collect())
+    }
+    /// Write an object's pose into `q`.
+    pub fn set_object_pose(&self, q: &mut DVector<f64>, object: &str, pose: &Isometry3<f64>) -> Result<()> {
+        let o = self.object(object)?;
+        space::set_pose_in(q, o.q_index, pose);
+        Ok(())
+    }
+    /// An object's pose read from a cell configuration.
+    pub fn object_pose(&self, q: &DVector<f64>, object: &str) -> Result<Isometry3<f64>> {
+        Ok(space::pose_in(q, self.object(object)?.q_index))
+    }
+    /// Buffers for queries on this cell.
+    pub fn data(&self) -> CollisionData {
+        CollisionData::new(&self.model)
+    }
+}

@@ -1,0 +1,120 @@
+//! Validation of the straight path between two configurations, without tunnelling.
+//!
+//! Conservative advancement: at each checked point every pair's distance `d` is known,
+//! and no point of either geometry moves faster than `B` per unit of path parameter
+//! (levers × joint rates, see [`CollisionChecker::new`]). The pair cannot touch before
+//! `s + d / (B_a + B_b)`, so stepping by the smallest such amount over all pairs misses
+//! nothing. A pair closer than the checker's tolerance counts as a collision.
+
+use super::check::{CollisionChecker, CollisionData};
+use crate::model::{ConfigSpace, JointKind, Model};
+use nalgebra::{DVector, Quaternion, UnitQuaternion};
+
+/// The outcome of validating a path.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PathValidation {
+    /// No checked pair comes closer than the tolerance anywhere on the path.
+    Free {
+        /// Configurations checked.
+        steps: usize,
+    },
+    /// The path is blocked.
+    Collision {
+        /// Path parameter in [0, 1] of the first configuration found in collision.
+        s: f64,
+        /// The pair in collision there.
+        pair: (usize, usize),
+        /// Configurations checked.
+        steps: usize,
+    },
+}
+
+impl PathValidation {
+    /// Whether the path is free.
+    pub fn is_free(&self) -> bool {
+        matches!(self, PathValidation::Free { .. })
+    }
+}
+
+/// Straight-path validation for a model.
+pub trait PathCheck {
+    /// Validate the interpolated path from `a` to `b` (see the module docs).
+    fn validate_path(
+        &self,
+        model: &Model,
+        space: &ConfigSpace,
+        data: &mut CollisionData,
+        a: &DVector<f64>,
+        b: &DVector<f64>,
+    ) -> PathValidation;
+}
+
+fn quat(q: &DVector<f64>, i: usize) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_quaternion(Quaternion::new(q[i + 3], q[i], q[i + 1], q[i + 2]))
+}
+
+/// Per joint, the (linear, angular) speed of its motion per unit of path parameter.
+fn joint_rates(model: &Model, a: &DVector<f64>, b: &DVector<f64>, rates: &mut [(f64, f64)]) {
+    for (ji, j) in model.joints().iter().enumerate() {
+        let m = j.mimic.map_or(1.0, |m| m.multiplier.abs());
+        let i = j.q_index;
+        rates[ji] = match j.kind {
+            JointKind::Fixed => (0.0, 0.0),
+            JointKind::Revolute | JointKind::Continuous => (0.0, m * (b[i] - a[i]).abs()),
+            JointKind::Prismatic => (m * (b[i] - a[i]).abs(), 0.0),
+            JointKind::Planar => (((b[i] - a[i]).powi(2) + (b[i + 1] - a[i + 1]).powi(2)).sqrt(), (b[i + 2] - a[i + 2]).abs()),
+            JointKind::Floating => {
+                let dt = ((b[i] - a[i]).powi(2) + (b[i + 1] - a[i + 1]).powi(2) + (b[i + 2] - a[i + 2]).powi(2)).sqrt();
+                (dt, quat(a, i + 3).angle_to(&quat(b, i + 3)))
+            }
+        };
+    }
+}
+
+impl PathCheck for CollisionChecker {
+    fn validate_path(
+        &self,
+        model: &Model,
+        space: &ConfigSpace,
+        data: &mut CollisionData,
+        a: &DVector<f64>,
+        b: &DVector<f64>,
+    ) -> PathValidation {
+        let mut rates = std::mem::take(&mut data.rates);
+        joint_rates(model, a, b, &mut rates);
+        let speed = |g: usize| -> f64 { self.levers[g].iter().map(|&(j, lever)| rates[j].0 + lever * rates[j].1).sum() };
+        let speeds: Vec<f64> = (0..model.geometries.len()).map(speed).collect();
+        let mut s = 0.0;
+        let mut steps = 0;
+        let result = loop {
+            let q = space.interpolate(a, b, s);
+            self.update(model, data, &q);
+            steps += 1;
+            let mut ds = f64::INFINITY;
+            let mut hit = None;
+            for &(ga, gb) in self.pairs() {
+                let v = speeds[ga] + speeds[gb];
+                // Far pairs need no exact distance: the sphere gap already allows the
+                // whole remaining path.
+                let cutoff = v * (1.0 - s) + self.tolerance;
+                let d = CollisionChecker::pair_distance(model, data, ga, gb, cutoff);
+                if d < self.tolerance {
+                    hit = Some((ga, gb));
+                    break;
+                }
+                if v > 0.0 {
+                    ds = ds.min((d - self.tolerance * 0.5) / v);
+                }
+            }
+            if let Some(pair) = hit {
+                break PathValidation::Collision { s, pair, steps };
+            }
+            if s >= 1.0 {
+                break PathValidation::Free { steps };
+            }
+            s = (s + ds).min(1.0);
+        };
+        data.rates = rates;
+        result
+    }
+}

@@ -1,0 +1,110 @@
+//! The engine's one error type. Every variant says where the problem is (file and
+//! element, name, index) and, where it helps, what to do.
+
+use std::path::PathBuf;
+
+/// A result with the engine's [`Error`].
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// Everything that can go wrong in the engine, as values a person can act on.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A file could not be read.
+    #[error("{}: cannot read file: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The operating system's reason.
+        source: std::io::Error,
+    },
+    /// A robot description (URDF, SRDF, mesh) is malformed.
+    #[error("{}:{line}: {message}", path.display())]
+    Description {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line of the offending element (0 when unknown).
+        line: u32,
+        /// What is wrong, naming the element.
+        message: String,
+    },
+    /// A xacro file was given where a URDF is expected.
+    #[error("{}: this is a xacro file; run xacro first (`xacro {} > robot.urdf`) and load the URDF it prints", path.display(), path.display())]
+    Xacro {
+        /// The file.
+        path: PathBuf,
+    },
+    /// A kinematic tree is inconsistent (cycles, two roots, unknown parent, ...).
+    #[error("model `{model}`: {message}")]
+    Model {
+        /// The model's name.
+        model: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A name (link, joint, robot, object, ...) that does not exist.
+    #[error("unknown {kind} `{name}`{}", hint(.candidates))]
+    Unknown {
+        /// What kind of thing was looked up.
+        kind: &'static str,
+        /// The name asked for.
+        name: String,
+        /// The closest existing names, best first.
+        candidates: Vec<String>,
+    },
+    /// A vector has the wrong length.
+    #[error("{what}: expected {expected} values, got {got}")]
+    Dimension {
+        /// What vector.
+        what: String,
+        /// The length it must have.
+        expected: usize,
+        /// The length it has.
+        got: usize,
+    },
+    /// A parameter is out of its domain (a negative size, a NaN, an unbounded sample...).
+    #[error("{0}")]
+    Invalid(String),
+    /// A file outside the folders a script may read.
+    #[error("{}: access denied: scripts may read files only under {}", path.display(), allowed)]
+    AccessDenied {
+        /// The file asked for.
+        path: PathBuf,
+        /// The allowed folders, listed.
+        allowed: String,
+    },
+}
+
+fn hint(candidates: &[String]) -> String {
+    if candidates.is_empty() {
+        String::new()
+    } else {
+        format!("; did you mean {}?", candidates.iter().map(|c| format!("`{c}`")).collect::<Vec<_>>().join(" or "))
+    }
+}
+
+impl Error {
+    /// An [`Error::Unknown`] for `name`, with the up to three closest of `known` as hints.
+    pub fn unknown<'a>(kind: &'static str, name: &str, known: impl IntoIterator<Item = &'a str>) -> Self {
+        let mut scored: Vec<(usize, &str)> = known.into_iter().map(|k| (edit_distance(name, k), k)).collect();
+        scored.sort();
+        let limit = (name.len() / 2).max(2);
+        let candidates = scored.into_iter().filter(|(d, _)| *d <= limit).take(3).map(|(_, k)| k.to_string()).collect();
+        Error::Unknown { kind, name: name.to_string(), candidates }
+    }
+}
+
+/// Levenshtein distance, for "did you mean" hints.
+pub fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut prev = row[0];
+        row[0] = i + 1;
+        for (j, cb) in b.iter().enumerate() {
+            let cur = row[j + 1];
+            row[j + 1] = (prev + usize::from(ca != *cb)).min(row[j] + 1).min(cur + 1);
+            prev = cur;
+        }
+    }
+    row[b.len()]
+}

@@ -1,0 +1,53 @@
+//! The Rhai bindings: thin wrappers that convert values and call the engine.
+
+mod cell;
+mod values;
+
+pub use cell::{CellRef, ObjectRef, RobotRef};
+pub use values::{Config, Matrix, Pose, Shape};
+
+use crate::docs::{FnDoc, Registry};
+use crate::sandbox::FileAccess;
+use rhai::{Dynamic, Engine, EvalAltResult, Position};
+use std::cell::RefCell;
+use std::rc::Rc;
+
+/// A failed call, as Rhai wants it; Rhai fills in the script position of the call.
+pub type Fallible<T> = Result<T, Box<EvalAltResult>>;
+
+/// Turn any error into a script error at the call site.
+pub fn script_error(e: impl std::fmt::Display) -> Box<EvalAltResult> {
+    EvalAltResult::ErrorRuntime(e.to_string().into(), Position::NONE).into()
+}
+
+/// A number given as an integer or a float.
+pub fn number(d: &Dynamic, what: &str) -> Fallible<f64> {
+    if let Some(f) = d.clone().try_cast::<f64>() {
+        Ok(f)
+    } else if let Some(i) = d.clone().try_cast::<i64>() {
+        Ok(i as f64)
+    } else {
+        Err(script_error(format!("{what}: expected a number, got {}", d.type_name())))
+    }
+}
+
+/// An array of numbers.
+pub fn numbers(a: &rhai::Array, what: &str) -> Fallible<Vec<f64>> {
+    a.iter().enumerate().map(|(i, d)| number(d, &format!("{what}[{i}]"))).collect()
+}
+
+/// State shared by all bindings of one session.
+#[derive(Debug, Default)]
+pub struct Shared {
+    /// Where scripts may read files.
+    pub files: FileAccess,
+}
+
+/// Register every type and function of the DSL into `engine`, returning their docs.
+pub fn register(engine: &mut Engine, shared: Rc<RefCell<Shared>>) -> Vec<FnDoc> {
+    let mut docs = Vec::new();
+    let mut reg = Registry::new(engine, &mut docs);
+    values::register(&mut reg);
+    cell::register(&mut reg, shared);
+    docs
+}

@@ -1,0 +1,22 @@
+//! # strata-dsl
+//!
+//! The Rhai DSL of Strata and the `strata` command-line tool. The bindings in [`api`]
+//! are thin: they convert script values and call `strata-core`, where all logic lives.
+//!
+//! ```
+//! let mut s = strata_dsl::Session::new(strata_dsl::SessionOptions { capture_output: true, ..Default::default() });
+//! s.eval("<doc>", "print(at(1, 2, 3).x)").unwrap();
+//! assert_eq!(s.take_output(), vec!["1.0"]);
+//! ```
+
+pub mod api;
+pub mod check;
+pub mod diag;
+pub mod docs;
+pub mod inspect;
+pub mod repl;
+pub mod sandbox;
+pub mod session;
+
+pub use diag::Diagnostic;
+pub use session::{Session, SessionOptions};

@@ -1,0 +1,190 @@
+//! The `strata` command-line tool.
+
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use strata_dsl::sandbox::Limits;
+use strata_dsl::{check, inspect, repl, Session, SessionOptions};
+
+#[derive(Parser)]
+#[command(name = "strata", version, about = "Specify, plan and run robot manipulation tasks from Rhai scripts")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a task script.
+    Run {
+        /// The script.
+        script: PathBuf,
+        /// More folders the script may read (repeatable).
+        #[arg(long = "path", value_name = "DIR")]
+        paths: Vec<PathBuf>,
+        /// Operation budget before a runaway script is stopped.
+        #[arg(long, default_value_t = Limits::default().max_operations)]
+        max_operations: u64,
+    },
+    /// Parse and validate scripts without running them; report every problem.
+    Check {
+        /// The scripts.
+        #[arg(required = true)]
+        scripts: Vec<PathBuf>,
+        /// More folders the scripts may read (repeatable).
+        #[arg(long = "path", value_name = "DIR")]
+        paths: Vec<PathBuf>,
+    },
+    /// Interactive session: line editing, history, completion, `:help NAME`, `:load FILE`.
+    Repl {
+        /// History file (default `$STRATA_HISTORY` or `~/.strata_history`).
+        #[arg(long)]
+        history: Option<PathBuf>,
+        /// More folders scripts may read (repeatable).
+        #[arg(long = "path", value_name = "DIR")]
+        paths: Vec<PathBuf>,
+    },
+    /// Print a URDF's kinematic tree, link poses at a configuration, and a frame's Jacobian.
+    Inspect {
+        /// The URDF file.
+        urdf: PathBuf,
+        /// Configuration, comma separated (e.g. `--q=-0.5,1.2`).
+        #[arg(long, allow_hyphen_values = true, value_name = "V1,V2,...")]
+        q: Option<String>,
+        /// Link whose 6×n Jacobian to print (needs --q).
+        #[arg(long, value_name = "NAME")]
+        frame: Option<String>,
+        /// Print one JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+        /// A package folder for `package://` URIs, as NAME=DIR (repeatable).
+        #[arg(long = "package", value_name = "NAME=DIR")]
+        packages: Vec<String>,
+    },
+    /// Print the DSL reference (Markdown) generated from the registered functions.
+    Doc,
+}
+
+fn script_dir(p: &std::path::Path) -> PathBuf {
+    p.parent().map(PathBuf::from).unwrap_or_default()
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Run { script, paths, max_operations } => {
+            let limits = Limits { max_operations, ..Limits::default() };
+            let mut s = Session::new(SessionOptions { script_dir: script_dir(&script), paths, limits: Some(limits), capture_output: false });
+            match s.run_file(&script) {
+                Ok(_) => ExitCode::SUCCESS,
+                Err(d) => {
+                    let source = std::fs::read_to_string(&script).unwrap_or_default();
+                    eprintln!("{}", d.render(&source));
+                    ExitCode::FAILURE
+                }
+            }
+        }
+        Command::Check { scripts, paths } => {
+            let mut failed = false;
+            for script in scripts {
+                let s = Session::new(SessionOptions { script_dir: script_dir(&script), paths: paths.clone(), ..Default::default() });
+                let name = script.display().to_string();
+                match std::fs::read_to_string(&script) {
+                    Ok(source) => {
+                        let found = check::check(&s, &name, &source);
+                        if found.is_empty() {
+                            println!("{name}: ok");
+                        } else {
+                            failed = true;
+                            eprintln!("{}", check::render_all(&found, &source));
+                            eprintln!("{name}: {} problem(s)", found.len());
+                        }
+                    }
+                    Err(e) => {
+                        failed = true;
+                        eprintln!("{name}: cannot read: {e}");
+                    }
+                }
+            }
+            if failed {
+                ExitCode::FAILURE
+            } else {
+                ExitCode::SUCCESS
+            }
+        }
+        Command::Repl { history, paths } => {
+            let s = Session::new(SessionOptions { script_dir: std::env::current_dir().unwrap_or_default(), paths, ..Default::default() });
+            let r = repl::Repl::new(s);
+            if std::io::IsTerminal::is_terminal(&std::io::stdin()) {
+                let history = history.unwrap_or_else(repl::terminal::default_history);
+                if let Err(e) = repl::terminal::run(r, &history) {
+                    eprintln!("repl: {e}");
+                    return ExitCode::FAILURE;
+                }
+                ExitCode::SUCCESS
+            } else {
+                piped(r)
+            }
+        }
+        Command::Inspect { urdf, q, frame, json, packages } => {
+            let run = || -> strata_core::Result<inspect::Inspection> {
+                let q = q.as_deref().map(inspect::parse_q).transpose()?;
+                let packages = packages
+                    .iter()
+                    .map(|p| {
+                        p.split_once('=')
+                            .map(|(n, d)| (n.to_string(), PathBuf::from(d)))
+                            .ok_or_else(|| strata_core::Error::Invalid(format!("--package `{p}`: write NAME=DIR")))
+                    })
+                    .collect::<strata_core::Result<Vec<_>>>()?;
+                inspect::inspect(&urdf, q.as_deref(), frame.as_deref(), &packages)
+            };
+            match run() {
+                Ok(i) => {
+                    for w in &i.warnings {
+                        eprintln!("warning: {w}");
+                    }
+                    if json {
+                        println!("{}", serde_json::to_string_pretty(&i.json).unwrap_or_default());
+                    } else {
+                        print!("{}", i.text);
+                    }
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
+        Command::Doc => {
+            let s = Session::new(SessionOptions::default());
+            print!("{}", strata_dsl::docs::reference_markdown(&s.docs));
+            ExitCode::SUCCESS
+        }
+    }
+}
+
+/// The REPL on piped input: the same session, no line editing. Exits non-zero when any
+/// input failed, so scripts of REPL input can be tested.
+fn piped(mut r: repl::Repl) -> ExitCode {
+    use std::io::BufRead;
+    let mut failed = false;
+    for line in std::io::stdin().lock().lines() {
+        let Ok(line) = line else { break };
+        match r.feed(&line) {
+            repl::Reply::Nothing => {}
+            repl::Reply::Out(s) => println!("{s}"),
+            repl::Reply::Err(s) => {
+                failed = true;
+                eprintln!("{s}");
+            }
+            repl::Reply::Quit => break,
+        }
+    }
+    if failed {
+        ExitCode::FAILURE
+    } else {
+        ExitCode::SUCCESS
+    }
+}

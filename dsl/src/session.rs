@@ -1,0 +1,130 @@
+//! A scripting session: a sandboxed engine with the DSL registered, a scope that
+//! persists between evaluations (for the REPL), and captured or printed output.
+
+use crate::api::{self, Shared};
+use crate::diag::{self, Diagnostic};
+use crate::docs::FnDoc;
+use crate::sandbox::{FileAccess, Limits};
+use rhai::{Dynamic, Engine, EvalAltResult, Module, ModuleResolver, Position, Scope, AST};
+use std::cell::RefCell;
+use std::path::{Path, PathBuf};
+use std::rc::Rc;
+
+/// How to set a session up.
+#[derive(Debug, Clone, Default)]
+pub struct SessionOptions {
+    /// The folder of the script (its files are readable; relative names start there).
+    pub script_dir: PathBuf,
+    /// More folders scripts may read.
+    pub paths: Vec<PathBuf>,
+    /// Limits; default when `None`.
+    pub limits: Option<Limits>,
+    /// Keep printed lines in memory instead of writing them to stdout.
+    pub capture_output: bool,
+}
+
+/// Imports read `.rhai` modules only from the folders scripts may read.
+struct SandboxedModules(Rc<RefCell<Shared>>);
+
+impl ModuleResolver for SandboxedModules {
+    fn resolve(&self, engine: &Engine, _source: Option<&str>, path: &str, pos: Position) -> Result<rhai::Shared<Module>, Box<EvalAltResult>> {
+        let name = if path.ends_with(".rhai") { path.to_string() } else { format!("{path}.rhai") };
+        let file = self.0.borrow().files.resolve(&name).map_err(|e| EvalAltResult::ErrorModuleNotFound(format!("{path}: {e}"), pos))?;
+        let ast = engine.compile_file(file).map_err(|e| EvalAltResult::ErrorInModule(path.into(), e, pos))?;
+        let m = Module::eval_ast_as_new(Scope::new(), &ast, engine).map_err(|e| EvalAltResult::ErrorInModule(path.into(), e, pos))?;
+        Ok(m.into())
+    }
+}
+
+/// A sandboxed engine with the DSL, and the state of one user's session.
+pub struct Session {
+    /// The Rhai engine.
+    pub engine: Engine,
+    /// Variables that persist between evaluations.
+    pub scope: Scope<'static>,
+    functions: AST,
+    shared: Rc<RefCell<Shared>>,
+    /// Docs of every registered function.
+    pub docs: Rc<Vec<FnDoc>>,
+    /// The limits in force.
+    pub limits: Limits,
+    output: Rc<RefCell<Option<Vec<String>>>>,
+}
+
+/// The constants every script sees.
+pub const CONSTANTS: &[(&str, f64)] = &[("PI", std::f64::consts::PI), ("TAU", std::f64::consts::TAU)];
+
+impl Session {
+    /// A new session.
+    pub fn new(options: SessionOptions) -> Self {
+        let shared = Rc::new(RefCell::new(Shared { files: FileAccess::for_script(&options.script_dir, &options.paths) }));
+        let mut engine = Engine::new();
+        let limits = options.limits.unwrap_or_default();
+        limits.apply(&mut engine);
+        engine.set_strict_variables(true);
+        engine.set_module_resolver(SandboxedModules(shared.clone()));
+        let output: Rc<RefCell<Option<Vec<String>>>> = Rc::new(RefCell::new(options.capture_output.then(Vec::new)));
+        let (o1, o2) = (output.clone(), output.clone());
+        engine.on_print(move |s| match o1.borrow_mut().as_mut() {
+            Some(buf) => buf.push(s.to_string()),
+            None => println!("{s}"),
+        });
+        engine.on_debug(move |s, _, pos| match o2.borrow_mut().as_mut() {
+            Some(buf) => buf.push(format!("[{pos}] {s}")),
+            None => eprintln!("[{pos}] {s}"),
+        });
+        let docs = Rc::new(api::register(&mut engine, shared.clone()));
+        let mut scope = Scope::new();
+        for (name, v) in CONSTANTS {
+            scope.push_constant(*name, *v);
+        }
+        Session { engine, scope, functions: AST::empty(), shared, docs, limits, output }
+    }
+
+    /// Allow reading under `dir` too (the REPL's `:load` of a file elsewhere).
+    pub fn allow_dir(&mut self, dir: &Path) {
+        self.shared.borrow_mut().files.add_root(dir);
+    }
+
+    /// The file access policy in force.
+    pub fn files(&self) -> FileAccess {
+        self.shared.borrow().files.clone()
+    }
+
+    /// Compile `source` (named `file` in messages) against the session's variables.
+    pub fn compile(&self, file: &str, source: &str) -> Result<AST, Diagnostic> {
+        self.engine.compile_with_scope(&self.scope, source).map_err(|e| diag::from_parse(file, &e))
+    }
+
+    /// Compile and run `source`; variables and functions it defines persist.
+    pub fn eval(&mut self, file: &str, source: &str) -> Result<Dynamic, Diagnostic> {
+        let ast = self.compile(file, source)?;
+        let full = self.functions.merge(&ast);
+        let result = self.engine.eval_ast_with_scope::<Dynamic>(&mut self.scope, &full).map_err(|e| diag::from_eval(file, &e, &self.limits));
+        self.functions = self.functions.merge(&ast.clone_functions_only());
+        result
+    }
+
+    /// Read and run a script file.
+    pub fn run_file(&mut self, path: &Path) -> Result<Dynamic, Diagnostic> {
+        let name = path.display().to_string();
+        let source = std::fs::read_to_string(path).map_err(|e| Diagnostic {
+            file: name.clone(),
+            line: 0,
+            column: 0,
+            message: format!("cannot read the script: {e}"),
+            help: None,
+        })?;
+        self.eval(&name, &source)
+    }
+
+    /// Lines printed so far (when capturing), emptied.
+    pub fn take_output(&self) -> Vec<String> {
+        self.output.borrow_mut().as_mut().map(std::mem::take).unwrap_or_default()
+    }
+
+    /// Docs of the functions called `name` (user name: `x` finds the property too).
+    pub fn help(&self, name: &str) -> Vec<&FnDoc> {
+        self.docs.iter().filter(|d| d.user_name() == name || d.name == name).collect()
+    }
+}
