@@ -4,7 +4,7 @@
   This is a FIXED-BASE description rooted at base_footprint; the engine adds the planar base joint.
   Arm kinematics (arm_1..arm_7 joint origins, axes, position limits, velocity limits, wrist efforts)
   follow PAL Robotics' published tiago_description (as mirrored in MuJoCo Menagerie pal_tiago), with
-  the body quaternions there written as URDF rpy. The base (cylinder r=0.27, h=0.3), the torso origin
+  the body quaternions there written as URDF rpy (arm_1..4 efforts 43/43/26/26 N.m are approximate). The base (cylinder r=0.27, h=0.3), the torso origin
   (-0.062, 0, 0.8) from base_link, the parallel gripper, gripper_grasping_frame, drill_tip/tool_link,
   all collision primitives and all inertia tensors (uniform-density primitives scaled to plausible
   masses) were written by the Strata project. There is no head and no wheels (not needed for

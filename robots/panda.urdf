@@ -3,7 +3,7 @@
   Franka Emika Panda (arm + Franka Hand) for the Strata manipulation engine.
   Kinematic parameters (joint origins, axes, position/velocity/effort limits) are the published values
   of franka_description (panda_arm.urdf.xacro / hand.xacro, Franka "robot and interface
-  specifications"). Link masses follow franka_description's inertial data.
+  specifications"). Link masses approximate franka_description's inertial data.
   Collision primitives (cylinders/spheres/boxes approximating Franka's coarse capsule model) and the
   inertia tensors (uniform-density primitives scaled to the link mass) were written by the Strata
   project; there are no meshes.

@@ -264,13 +264,12 @@
     </collision>
   </link>
 
-  <!-- q = 0: closed (1 mm gap), q = 0.04: each finger 4 cm out -->
-  <joint name="gripper_finger_left_joint" type="prismatic">
+  <!-- Fingers are fixed, open for a 5 cm box (inner faces at x = ±0.0305): the arm has
+       exactly the six joints of HPP's ur5_gripper, so configurations match its benchmark. -->
+  <joint name="gripper_finger_left_joint" type="fixed">
     <parent link="gripper_base_link"/>
     <child link="gripper_finger_left"/>
-    <origin xyz="0 0 0" rpy="0 0 0"/>
-    <axis xyz="1 0 0"/>
-    <limit lower="0" upper="0.04" effort="20" velocity="0.1"/>
+    <origin xyz="0.03 0 0" rpy="0 0 0"/>
   </joint>
 
   <!-- finger 0.01 (closing axis x) x 0.02 (approach y) x 0.05; tip at wrist_3 y = 0.1373 -->
@@ -291,13 +290,10 @@
     </collision>
   </link>
 
-  <joint name="gripper_finger_right_joint" type="prismatic">
+  <joint name="gripper_finger_right_joint" type="fixed">
     <parent link="gripper_base_link"/>
     <child link="gripper_finger_right"/>
-    <origin xyz="0 0 0" rpy="0 0 0"/>
-    <axis xyz="-1 0 0"/>
-    <limit lower="0" upper="0.04" effort="20" velocity="0.1"/>
-    <mimic joint="gripper_finger_left_joint" multiplier="1" offset="0"/>
+    <origin xyz="-0.03 0 0" rpy="0 0 0"/>
   </joint>
 
   <link name="gripper_finger_right">

@@ -108,7 +108,9 @@ pub struct Cell {
 
 fn check_name(kind: &str, name: &str) -> Result<()> {
     if name.is_empty() || name.contains('/') || name == WORLD {
-        return Err(Error::Invalid(format!("{kind} name `{name}`: use a non-empty name without `/`, other than `{WORLD}`")));
+        return Err(Error::Invalid(format!(
+            "{kind} name `{name}`: use a non-empty name without `/`, other than `{WORLD}`"
+        )));
     }
     Ok(())
 }
@@ -116,7 +118,10 @@ fn check_name(kind: &str, name: &str) -> Result<()> {
 impl CellBuilder {
     /// An empty cell.
     pub fn new(name: impl Into<String>) -> Self {
-        CellBuilder { name: name.into(), ..Default::default() }
+        CellBuilder {
+            name: name.into(),
+            ..Default::default()
+        }
     }
 
     /// The cell's name.
@@ -133,19 +138,37 @@ impl CellBuilder {
     fn fresh(&self, kind: &str, name: &str) -> Result<()> {
         check_name(kind, name)?;
         if self.taken(name) {
-            return Err(Error::Invalid(format!("the cell already has something called `{name}`")));
+            return Err(Error::Invalid(format!(
+                "the cell already has something called `{name}`"
+            )));
         }
         Ok(())
     }
 
     /// Add the robot described by the URDF at `path`, called `name` in the cell. An SRDF
     /// next to it (same stem, `.srdf`) is read for its `<disable_collisions>`.
-    pub fn robot(&mut self, name: &str, path: &Path, base: Base, options: &UrdfOptions) -> Result<&mut Self> {
+    pub fn robot(
+        &mut self,
+        name: &str,
+        path: &Path,
+        base: Base,
+        options: &UrdfOptions,
+    ) -> Result<&mut Self> {
         self.fresh("robot", name)?;
         let urdf = urdf::parse_file(path, options)?;
         let srdf_path = path.with_extension("srdf");
-        let srdf = if srdf_path.is_file() { Some(Srdf::from_file(&srdf_path)?) } else { None };
-        self.robots.push(RobotEntry { name: name.into(), urdf, base, srdf, source: path.to_path_buf() });
+        let srdf = if srdf_path.is_file() {
+            Some(Srdf::from_file(&srdf_path)?)
+        } else {
+            None
+        };
+        self.robots.push(RobotEntry {
+            name: name.into(),
+            urdf,
+            base,
+            srdf,
+            source: path.to_path_buf(),
+        });
         Ok(self)
     }
 
@@ -166,16 +189,34 @@ impl CellBuilder {
     }
 
     /// Add a free object made of `shapes` (each at a pose in the object's frame), starting at `pose`.
-    pub fn object(&mut self, name: &str, shapes: Vec<(ShapeSpec, Isometry3<f64>)>, pose: Isometry3<f64>) -> Result<&mut Self> {
+    pub fn object(
+        &mut self,
+        name: &str,
+        shapes: Vec<(ShapeSpec, Isometry3<f64>)>,
+        pose: Isometry3<f64>,
+    ) -> Result<&mut Self> {
         self.fresh("object", name)?;
-        self.objects.push(BodyEntry { name: name.into(), shapes, pose });
+        self.objects.push(BodyEntry {
+            name: name.into(),
+            shapes,
+            pose,
+        });
         Ok(self)
     }
 
     /// Add a static obstacle made of `shapes`, placed at `pose`.
-    pub fn obstacle(&mut self, name: &str, shapes: Vec<(ShapeSpec, Isometry3<f64>)>, pose: Isometry3<f64>) -> Result<&mut Self> {
+    pub fn obstacle(
+        &mut self,
+        name: &str,
+        shapes: Vec<(ShapeSpec, Isometry3<f64>)>,
+        pose: Isometry3<f64>,
+    ) -> Result<&mut Self> {
         self.fresh("obstacle", name)?;
-        self.obstacles.push(BodyEntry { name: name.into(), shapes, pose });
+        self.obstacles.push(BodyEntry {
+            name: name.into(),
+            shapes,
+            pose,
+        });
         Ok(self)
     }
 
@@ -195,13 +236,14 @@ impl CellBuilder {
     pub fn build(&self) -> Result<Cell> {
         let mut b = ModelBuilder::new(self.name.clone());
         b.link(WORLD);
-        let geometry = |owner: &str, shapes: &[(ShapeSpec, Isometry3<f64>)]| -> Result<Vec<Geometry>> {
-            shapes
-                .iter()
-                .enumerate()
-                .map(|(k, (spec, at))| Geometry::new(format!("{owner}/{k}"), *at, spec.clone()))
-                .collect()
-        };
+        let geometry =
+            |owner: &str, shapes: &[(ShapeSpec, Isometry3<f64>)]| -> Result<Vec<Geometry>> {
+                shapes
+                    .iter()
+                    .enumerate()
+                    .map(|(k, (spec, at))| Geometry::new(format!("{owner}/{k}"), *at, spec.clone()))
+                    .collect()
+            };
         for r in &self.robots {
             let prefix = format!("{}/", r.name);
             r.urdf.add_to(&mut b, &prefix);
@@ -211,8 +253,16 @@ impl CellBuilder {
             })?;
             let root = format!("{prefix}{root}");
             b.joint(match r.base {
-                Base::Fixed(at) => JointSpec::fixed(format!("{prefix}base_placement"), WORLD, root, at),
-                Base::Planar(at) => JointSpec::new(format!("{prefix}base_joint"), JointKind::Planar, WORLD, root, at),
+                Base::Fixed(at) => {
+                    JointSpec::fixed(format!("{prefix}base_placement"), WORLD, root, at)
+                }
+                Base::Planar(at) => JointSpec::new(
+                    format!("{prefix}base_joint"),
+                    JointKind::Planar,
+                    WORLD,
+                    root,
+                    at,
+                ),
             });
         }
         for o in &self.objects {
@@ -233,7 +283,12 @@ impl CellBuilder {
             for g in geometry(&o.name, &o.shapes)? {
                 b.geometry(o.name.clone(), g);
             }
-            b.joint(JointSpec::fixed(format!("{}/placement", o.name), WORLD, o.name.clone(), o.pose));
+            b.joint(JointSpec::fixed(
+                format!("{}/placement", o.name),
+                WORLD,
+                o.name.clone(),
+                o.pose,
+            ));
         }
         let model = b.build()?;
 
@@ -290,7 +345,11 @@ impl CellBuilder {
             let j = model.joint_id(&format!("{}/root_joint", o.name))?;
             let qi = model.joints()[j].q_index;
             space::set_pose_in(&mut default_q, qi, &o.pose);
-            objects.push(ObjectInfo { name: o.name.clone(), q_index: qi, link: model.link_id(&o.name)? });
+            objects.push(ObjectInfo {
+                name: o.name.clone(),
+                q_index: qi,
+                link: model.link_id(&o.name)?,
+            });
         }
         Ok(Cell {
             name: self.name.clone(),
@@ -308,23 +367,28 @@ impl CellBuilder {
 impl Cell {
     /// The robot called `name`.
     pub fn robot(&self, name: &str) -> Result<&RobotInfo> {
-        self.robots
-            .iter()
-            .find(|r| r.name == name)
-            .ok_or_else(|| Error::unknown("robot", name, self.robots.iter().map(|r| r.name.as_str())))
+        self.robots.iter().find(|r| r.name == name).ok_or_else(|| {
+            Error::unknown("robot", name, self.robots.iter().map(|r| r.name.as_str()))
+        })
     }
     /// The object called `name`.
     pub fn object(&self, name: &str) -> Result<&ObjectInfo> {
-        self.objects
-            .iter()
-            .find(|o| o.name == name)
-            .ok_or_else(|| Error::unknown("object", name, self.objects.iter().map(|o| o.name.as_str())))
+        self.objects.iter().find(|o| o.name == name).ok_or_else(|| {
+            Error::unknown("object", name, self.objects.iter().map(|o| o.name.as_str()))
+        })
     }
     /// Write a robot's own coordinates (in the order of [`RobotInfo::q_names`]) into `q`.
     pub fn set_robot_q(&self, q: &mut DVector<f64>, robot: &str, values: &[f64]) -> Result<()> {
         let r = self.robot(robot)?;
         if values.len() != r.q_indices.len() {
-            return Err(Error::Dimension { what: format!("configuration of robot `{robot}` ({})", r.q_names.join(", ")), expected: r.q_indices.len(), got: values.len() });
+            return Err(Error::Dimension {
+                what: format!(
+                    "configuration of robot `{robot}` ({})",
+                    r.q_names.join(", ")
+                ),
+                expected: r.q_indices.len(),
+                got: values.len(),
+            });
         }
         for (&i, &v) in r.q_indices.iter().zip(values) {
             q[i] = v;
@@ -336,7 +400,12 @@ impl Cell {
         Ok(self.robot(robot)?.q_indices.iter().map(|&i| q[i]).collect())
     }
     /// Write an object's pose into `q`.
-    pub fn set_object_pose(&self, q: &mut DVector<f64>, object: &str, pose: &Isometry3<f64>) -> Result<()> {
+    pub fn set_object_pose(
+        &self,
+        q: &mut DVector<f64>,
+        object: &str,
+        pose: &Isometry3<f64>,
+    ) -> Result<()> {
         let o = self.object(object)?;
         space::set_pose_in(q, o.q_index, pose);
         Ok(())

@@ -78,18 +78,41 @@ fn hint(candidates: &[String]) -> String {
     if candidates.is_empty() {
         String::new()
     } else {
-        format!("; did you mean {}?", candidates.iter().map(|c| format!("`{c}`")).collect::<Vec<_>>().join(" or "))
+        format!(
+            "; did you mean {}?",
+            candidates
+                .iter()
+                .map(|c| format!("`{c}`"))
+                .collect::<Vec<_>>()
+                .join(" or ")
+        )
     }
 }
 
 impl Error {
     /// An [`Error::Unknown`] for `name`, with the up to three closest of `known` as hints.
-    pub fn unknown<'a>(kind: &'static str, name: &str, known: impl IntoIterator<Item = &'a str>) -> Self {
-        let mut scored: Vec<(usize, &str)> = known.into_iter().map(|k| (edit_distance(name, k), k)).collect();
+    pub fn unknown<'a>(
+        kind: &'static str,
+        name: &str,
+        known: impl IntoIterator<Item = &'a str>,
+    ) -> Self {
+        let mut scored: Vec<(usize, &str)> = known
+            .into_iter()
+            .map(|k| (edit_distance(name, k), k))
+            .collect();
         scored.sort();
         let limit = (name.len() / 2).max(2);
-        let candidates = scored.into_iter().filter(|(d, _)| *d <= limit).take(3).map(|(_, k)| k.to_string()).collect();
-        Error::Unknown { kind, name: name.to_string(), candidates }
+        let candidates = scored
+            .into_iter()
+            .filter(|(d, _)| *d <= limit)
+            .take(3)
+            .map(|(_, k)| k.to_string())
+            .collect();
+        Error::Unknown {
+            kind,
+            name: name.to_string(),
+            candidates,
+        }
     }
 }
 

@@ -6,9 +6,10 @@
 
 use nalgebra::{Isometry3, Matrix3, Quaternion, Translation3, UnitQuaternion, Vector3, Vector6};
 
-/// Below this angle the closed-form coefficients lose digits; the series are exact to
-/// rounding there.
-const SMALL_ANGLE: f64 = 1e-6;
+/// Below this angle the closed-form coefficients lose digits to cancellation (D's closed
+/// form already loses eight near 1e-4 rad); the series, taken to θ⁴, are exact to
+/// rounding there (the next terms are below 1e-17).
+const SMALL_ANGLE: f64 = 1e-2;
 
 /// The skew-symmetric matrix of `w`, so that `hat(w) * x == w.cross(&x)`.
 pub fn hat(w: &Vector3<f64>) -> Matrix3<f64> {
@@ -24,7 +25,12 @@ pub fn vee(m: &Matrix3<f64>) -> Vector3<f64> {
 fn rodrigues_coefficients(theta: f64) -> (f64, f64, f64) {
     if theta < SMALL_ANGLE {
         let t2 = theta * theta;
-        (1.0 - t2 / 6.0, 0.5 - t2 / 24.0, 1.0 / 6.0 - t2 / 120.0)
+        let t4 = t2 * t2;
+        (
+            1.0 - t2 / 6.0 + t4 / 120.0,
+            0.5 - t2 / 24.0 + t4 / 720.0,
+            1.0 / 6.0 - t2 / 120.0 + t4 / 5040.0,
+        )
     } else {
         let (s, c) = theta.sin_cos();
         let t2 = theta * theta;
@@ -43,9 +49,13 @@ pub fn exp_so3(w: &Vector3<f64>) -> UnitQuaternion<f64> {
 /// the identity and near a half-turn.
 pub fn log_so3(r: &UnitQuaternion<f64>) -> Vector3<f64> {
     let q = r.quaternion();
-    let (w, v) = if q.w < 0.0 { (-q.w, -q.imag()) } else { (q.w, q.imag()) };
+    let (w, v) = if q.w < 0.0 {
+        (-q.w, -q.imag())
+    } else {
+        (q.w, q.imag())
+    };
     let s = v.norm();
-    if s < SMALL_ANGLE {
+    if s < 1e-6 {
         // θ = 2 atan2(s, w) ≈ 2 s / w (1 − s²/(3w²)); the factor θ/s follows.
         let w2 = w * w;
         return v * (2.0 / w) * (1.0 - s * s / (3.0 * w2));
@@ -65,7 +75,8 @@ pub fn so3_left_jacobian(w: &Vector3<f64>) -> Matrix3<f64> {
 pub fn so3_left_jacobian_inverse(w: &Vector3<f64>) -> Matrix3<f64> {
     let theta = w.norm();
     let d = if theta < SMALL_ANGLE {
-        1.0 / 12.0 + theta * theta / 720.0
+        let t2 = theta * theta;
+        1.0 / 12.0 + t2 / 720.0 + t2 * t2 / 30240.0
     } else {
         let (s, c) = theta.sin_cos();
         (1.0 - theta * s / (2.0 * (1.0 - c))) / (theta * theta)
@@ -100,7 +111,10 @@ pub fn pose_error(t1: &Isometry3<f64>, t2: &Isometry3<f64>) -> Vector6<f64> {
 
 /// The quaternion error `q_err = q_E* ⊗ q_Ed` of a current orientation `q_e` and a
 /// desired one `q_d`, with `η_err ≥ 0` so a controller turns the short way round.
-pub fn quaternion_error(q_e: &UnitQuaternion<f64>, q_d: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
+pub fn quaternion_error(
+    q_e: &UnitQuaternion<f64>,
+    q_d: &UnitQuaternion<f64>,
+) -> UnitQuaternion<f64> {
     let e = q_e.inverse() * q_d;
     if e.w < 0.0 {
         UnitQuaternion::new_unchecked(-e.into_inner())
@@ -111,12 +125,19 @@ pub fn quaternion_error(q_e: &UnitQuaternion<f64>, q_d: &UnitQuaternion<f64>) ->
 
 /// The vector part of the quaternion error expressed in the world frame:
 /// `ᵂε = η_E ε_d − η_d ε_E − ε_d × ε_E` (algorithms.md §1.3), sign following `η_err ≥ 0`.
-pub fn quaternion_error_world(q_e: &UnitQuaternion<f64>, q_d: &UnitQuaternion<f64>) -> Vector3<f64> {
+pub fn quaternion_error_world(
+    q_e: &UnitQuaternion<f64>,
+    q_d: &UnitQuaternion<f64>,
+) -> Vector3<f64> {
     let (a, b): (&Quaternion<f64>, &Quaternion<f64>) = (q_e.quaternion(), q_d.quaternion());
     let (eta_e, eps_e) = (a.w, a.imag());
     let (eta_d, eps_d) = (b.w, b.imag());
     let eps = eps_d * eta_e - eps_e * eta_d - eps_d.cross(&eps_e);
-    let sign = if (q_e.inverse() * q_d).w < 0.0 { -1.0 } else { 1.0 };
+    let sign = if (q_e.inverse() * q_d).w < 0.0 {
+        -1.0
+    } else {
+        1.0
+    };
     eps * sign
 }
 
@@ -169,7 +190,12 @@ mod tests {
         let xi = v6([1.0, 2.0, 3.0, 0.0, 0.0, PI / 2.0]);
         let m = exp_se3(&xi);
         let t = m.translation.vector;
-        assert!((t - Vector3::new(-0.636619772368, 1.909859317103, 3.0)).abs().max() < 1e-11);
+        assert!(
+            (t - Vector3::new(-0.636619772368, 1.909859317103, 3.0))
+                .abs()
+                .max()
+                < 1e-11
+        );
         assert!((log_se3(&m) - xi).abs().max() < 1e-12);
     }
 
@@ -197,7 +223,10 @@ mod tests {
         ));
         let w = log_so3(&UnitQuaternion::from_rotation_matrix(&r));
         let expect = Vector3::new(2.221441469079, 2.221441469079, 0.0);
-        assert!((w - expect).abs().max() < 1e-11 || (w + expect).abs().max() < 1e-11, "{w}");
+        assert!(
+            (w - expect).abs().max() < 1e-11 || (w + expect).abs().max() < 1e-11,
+            "{w}"
+        );
     }
 
     #[test]
@@ -215,16 +244,50 @@ mod tests {
         let qd = exp_so3(&Vector3::new(0.3, -0.1, 0.5));
         let c = |q: &UnitQuaternion<f64>| [q.w, q.i, q.j, q.k];
         let close = |a: [f64; 4], b: [f64; 4]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-11);
-        assert!(close(c(&qe), [0.982550982155, 0.049708843325, 0.099417686650, 0.149126529975]));
-        assert!(close(c(&qd), [0.956568081422, 0.147822050399, -0.049274016800, 0.246370083998]));
+        assert!(close(
+            c(&qe),
+            [
+                0.982550982155,
+                0.049708843325,
+                0.099417686650,
+                0.149126529975
+            ]
+        ));
+        assert!(close(
+            c(&qd),
+            [
+                0.956568081422,
+                0.147822050399,
+                -0.049274016800,
+                0.246370083998
+            ]
+        ));
         let qerr = quaternion_error(&qe, &qd);
-        assert!(close(c(&qerr), [0.979066577997, 0.065851200960, -0.153311436903, 0.116566970006]));
+        assert!(close(
+            c(&qerr),
+            [
+                0.979066577997,
+                0.065851200960,
+                -0.153311436903,
+                0.116566970006
+            ]
+        ));
         let ew = quaternion_error_world(&qe, &qd);
-        assert!((ew - Vector3::new(0.129534414868, -0.133716601855, 0.082276008671)).abs().max() < 1e-11);
+        assert!(
+            (ew - Vector3::new(0.129534414868, -0.133716601855, 0.082276008671))
+                .abs()
+                .max()
+                < 1e-11
+        );
         // The world-frame closed form is R_E times the hand-frame vector part.
         assert!((qe * qerr.imag() - ew).abs().max() < 1e-14);
         let l = log_so3(&(qe.inverse() * qd));
-        assert!((l - Vector3::new(0.132629160667, -0.308780506666, 0.234774448574)).abs().max() < 1e-11);
+        assert!(
+            (l - Vector3::new(0.132629160667, -0.308780506666, 0.234774448574))
+                .abs()
+                .max()
+                < 1e-11
+        );
     }
 
     /// T1.7: with body twist λ·log(T⁻¹T*), the error decays exactly as e^{−λt}.
@@ -249,7 +312,11 @@ mod tests {
         }
         let e1 = pose_error(&t, &target);
         for i in 0..6 {
-            assert!((e1[i] / e0[i] - 0.135335283237).abs() < 1e-9, "component {i}: {}", e1[i] / e0[i]);
+            assert!(
+                (e1[i] / e0[i] - 0.135335283237).abs() < 1e-9,
+                "component {i}: {}",
+                e1[i] / e0[i]
+            );
         }
     }
 
@@ -257,14 +324,23 @@ mod tests {
     fn property_exp_log_round_trip() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         for k in 0..2000 {
-            let axis = Vector3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)).normalize();
+            let axis = Vector3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            )
+            .normalize();
             // A third of the samples sit within 1e-9 of a half-turn, where logs are fragile.
             let theta = match k % 3 {
                 0 => PI - rng.random_range(0.0..1e-9),
                 1 => rng.random_range(0.0..1e-7),
                 _ => rng.random_range(0.0..PI),
             };
-            let v = Vector3::new(rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0));
+            let v = Vector3::new(
+                rng.random_range(-2.0..2.0),
+                rng.random_range(-2.0..2.0),
+                rng.random_range(-2.0..2.0),
+            );
             let mut xi = Vector6::zeros();
             xi.fixed_rows_mut::<3>(0).copy_from(&v);
             xi.fixed_rows_mut::<3>(3).copy_from(&(axis * theta));

@@ -14,7 +14,10 @@ pub struct Srdf {
 impl Srdf {
     /// Read an SRDF file.
     pub fn from_file(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|source| Error::Io { path: path.to_path_buf(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
         Self::parse(&text, path)
     }
 
@@ -26,15 +29,25 @@ impl Srdf {
             message: format!("malformed XML: {e}"),
         })?;
         let mut out = Srdf::default();
-        for n in doc.root_element().children().filter(|n| n.has_tag_name("disable_collisions")) {
+        for n in doc
+            .root_element()
+            .children()
+            .filter(|n| n.has_tag_name("disable_collisions"))
+        {
             let get = |a: &str| {
-                n.attribute(a).map(str::to_string).ok_or_else(|| Error::Description {
-                    path: path.to_path_buf(),
-                    line: doc.text_pos_at(n.range().start).row,
-                    message: format!("<disable_collisions> needs the attribute `{a}`"),
-                })
+                n.attribute(a)
+                    .map(str::to_string)
+                    .ok_or_else(|| Error::Description {
+                        path: path.to_path_buf(),
+                        line: doc.text_pos_at(n.range().start).row,
+                        message: format!("<disable_collisions> needs the attribute `{a}`"),
+                    })
             };
-            out.disabled.push((get("link1")?, get("link2")?, n.attribute("reason").unwrap_or("").to_string()));
+            out.disabled.push((
+                get("link1")?,
+                get("link2")?,
+                n.attribute("reason").unwrap_or("").to_string(),
+            ));
         }
         Ok(out)
     }

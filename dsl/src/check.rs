@@ -9,7 +9,18 @@ use std::collections::{HashMap, HashSet};
 
 /// Keywords Rhai parses as function calls without registering them.
 const BUILTINS: &[&str] = &[
-    "print", "debug", "type_of", "eval", "Fn", "call", "curry", "is_def_fn", "is_def_var", "is_shared", "this", "is_def_const",
+    "print",
+    "debug",
+    "type_of",
+    "eval",
+    "Fn",
+    "call",
+    "curry",
+    "is_def_fn",
+    "is_def_var",
+    "is_shared",
+    "this",
+    "is_def_const",
 ];
 
 /// Names and arities of every function the engine knows, with the standard library.
@@ -93,13 +104,22 @@ pub fn check(session: &Session, file: &str, source: &str) -> Vec<Diagnostic> {
         Err(d) => return vec![d],
     };
     let known = known_functions(session);
-    let script_fns: HashMap<String, HashSet<usize>> = ast.iter_functions().fold(HashMap::new(), |mut m, f| {
-        m.entry(f.name.to_string()).or_default().insert(f.params.len());
-        m
-    });
+    let script_fns: HashMap<String, HashSet<usize>> =
+        ast.iter_functions().fold(HashMap::new(), |mut m, f| {
+            m.entry(f.name.to_string())
+                .or_default()
+                .insert(f.params.len());
+            m
+        });
     let mut found = Vec::new();
     let mut report = |pos: Position, message: String, help: Option<String>| {
-        found.push(Diagnostic { file: file.to_string(), line: pos.line().unwrap_or(0), column: pos.position().unwrap_or(0), message, help });
+        found.push(Diagnostic {
+            file: file.to_string(),
+            line: pos.line().unwrap_or(0),
+            column: pos.position().unwrap_or(0),
+            message,
+            help,
+        });
     };
     let mut visit = |name: &str, args: &[&Expr], pos: Position, method: bool| {
         if BUILTINS.contains(&name) || name.starts_with(|c: char| !c.is_alphabetic() && c != '_') {
@@ -110,27 +130,63 @@ pub fn check(session: &Session, file: &str, source: &str) -> Vec<Diagnostic> {
         let scripted = script_fns.get(name);
         if registered.is_none() && scripted.is_none() {
             let candidates = known.keys().chain(script_fns.keys()).map(String::as_str);
-            let e = strata_core::Error::unknown(if method { "method" } else { "function" }, name, candidates);
-            report(pos, e.to_string(), Some("see the DSL reference, or `:help NAME` in `strata repl`".into()));
+            let e = strata_core::Error::unknown(
+                if method { "method" } else { "function" },
+                name,
+                candidates,
+            );
+            report(
+                pos,
+                e.to_string(),
+                Some("see the DSL reference, or `:help NAME` in `strata repl`".into()),
+            );
             return;
         }
-        let arities: HashSet<usize> = registered.into_iter().chain(scripted).flatten().copied().collect();
+        let arities: HashSet<usize> = registered
+            .into_iter()
+            .chain(scripted)
+            .flatten()
+            .copied()
+            .collect();
         // Script functions called as methods receive the object as `this`, not as an argument.
-        let fits = arities.contains(&arity) || (method && scripted.is_some_and(|s| s.contains(&(arity - 1))));
+        let fits = arities.contains(&arity)
+            || (method && scripted.is_some_and(|s| s.contains(&(arity - 1))));
         if !fits {
-            let mut a: Vec<usize> = arities.into_iter().map(|n| if method { n.saturating_sub(1) } else { n }).collect();
+            let mut a: Vec<usize> = arities
+                .into_iter()
+                .map(|n| if method { n.saturating_sub(1) } else { n })
+                .collect();
             a.sort_unstable();
             let shown = if method { arity - 1 } else { arity };
-            report(pos, format!("`{name}` takes {} argument(s), not {shown}", a.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(" or ")), None);
+            report(
+                pos,
+                format!(
+                    "`{name}` takes {} argument(s), not {shown}",
+                    a.iter()
+                        .map(|n| n.to_string())
+                        .collect::<Vec<_>>()
+                        .join(" or ")
+                ),
+                None,
+            );
             return;
         }
         // Literal arguments against the documented parameter types of every overload.
-        let overloads: Vec<_> = session.docs.iter().filter(|d| d.name == name && d.arity == Some(arity)).collect();
+        let overloads: Vec<_> = session
+            .docs
+            .iter()
+            .filter(|d| d.name == name && d.arity == Some(arity))
+            .collect();
         if overloads.is_empty() || scripted.is_some() {
             return;
         }
         let lits: Vec<Option<Literal>> = args.iter().map(|e| literal(e)).collect();
-        let ok = overloads.iter().any(|d| d.params.iter().zip(&lits).all(|(ty, lit)| lit.is_none_or(|l| accepts(ty, l))));
+        let ok = overloads.iter().any(|d| {
+            d.params
+                .iter()
+                .zip(&lits)
+                .all(|(ty, lit)| lit.is_none_or(|l| accepts(ty, l)))
+        });
         if !ok {
             let d = overloads[0];
             let (i, ty, l) = d
@@ -138,16 +194,27 @@ pub fn check(session: &Session, file: &str, source: &str) -> Vec<Diagnostic> {
                 .iter()
                 .zip(&lits)
                 .enumerate()
-                .find_map(|(i, (ty, lit))| lit.filter(|l| !accepts(ty, *l)).map(|l| (i, ty.clone(), l)))
+                .find_map(|(i, (ty, lit))| {
+                    lit.filter(|l| !accepts(ty, *l)).map(|l| (i, ty.clone(), l))
+                })
                 .unwrap_or((0, String::new(), Literal::Unit));
             let idx = if method { i } else { i + 1 };
-            let which = if method && i == 0 { "the receiver".to_string() } else { format!("argument {idx}") };
-            report(pos, format!("{which} of `{name}` must be {ty}, but is {}", describe(l)), Some(format!("the signature is `{}`", d.signature)));
+            let which = if method && i == 0 {
+                "the receiver".to_string()
+            } else {
+                format!("argument {idx}")
+            };
+            report(
+                pos,
+                format!("{which} of `{name}` must be {ty}, but is {}", describe(l)),
+                Some(format!("the signature is `{}`", d.signature)),
+            );
         }
     };
     ast.walk(&mut |path: &[ASTNode]| {
         match path.last() {
-            Some(ASTNode::Expr(Expr::FnCall(f, pos))) | Some(ASTNode::Stmt(Stmt::FnCall(f, pos))) => {
+            Some(ASTNode::Expr(Expr::FnCall(f, pos)))
+            | Some(ASTNode::Stmt(Stmt::FnCall(f, pos))) => {
                 if f.op_token.is_none() && f.namespace.is_empty() {
                     let args: Vec<&Expr> = f.args.iter().collect();
                     visit(&f.name, &args, *pos, false);
@@ -170,6 +237,9 @@ pub fn check(session: &Session, file: &str, source: &str) -> Vec<Diagnostic> {
 
 /// Render every diagnostic of a check for the terminal.
 pub fn render_all(diags: &[Diagnostic], source: &str) -> String {
-    diags.iter().map(|d| d.render(source)).collect::<Vec<_>>().join("\n")
+    diags
+        .iter()
+        .map(|d| d.render(source))
+        .collect::<Vec<_>>()
+        .join("\n")
 }
-

@@ -21,11 +21,18 @@ pub struct Diagnostic {
 impl Diagnostic {
     /// Render as `file:line:col: error: message`, the source line with a caret, and help.
     pub fn render(&self, source: &str) -> String {
-        let mut out = format!("{}:{}:{}: error: {}", self.file, self.line, self.column, self.message);
+        let mut out = format!(
+            "{}:{}:{}: error: {}",
+            self.file, self.line, self.column, self.message
+        );
         if self.line > 0 {
             if let Some(text) = source.lines().nth(self.line - 1) {
                 let pad = self.column.saturating_sub(1);
-                out.push_str(&format!("\n{:>5} | {text}\n      | {}^", self.line, " ".repeat(pad)));
+                out.push_str(&format!(
+                    "\n{:>5} | {text}\n      | {}^",
+                    self.line,
+                    " ".repeat(pad)
+                ));
             }
         }
         if let Some(h) = &self.help {
@@ -37,7 +44,11 @@ impl Diagnostic {
 
 impl std::fmt::Display for Diagnostic {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}:{}:{}: error: {}", self.file, self.line, self.column, self.message)
+        write!(
+            f,
+            "{}:{}:{}: error: {}",
+            self.file, self.line, self.column, self.message
+        )
     }
 }
 
@@ -57,12 +68,22 @@ fn bare(message: &str) -> String {
 pub fn from_parse(file: &str, e: &ParseError) -> Diagnostic {
     let (line, column) = at(e.position());
     let help = match e.err_type() {
-        ParseErrorType::UnknownOperator(_) => Some("check the operator; Rhai has no `**`-style extras beyond its manual".into()),
+        ParseErrorType::UnknownOperator(_) => {
+            Some("check the operator; Rhai has no `**`-style extras beyond its manual".into())
+        }
         ParseErrorType::MissingToken(t, _) => Some(format!("add the missing `{t}`")),
-        ParseErrorType::VariableUndefined(v) => Some(format!("declare `{v}` with `let {v} = ...;` before using it")),
+        ParseErrorType::VariableUndefined(v) => Some(format!(
+            "declare `{v}` with `let {v} = ...;` before using it"
+        )),
         _ => None,
     };
-    Diagnostic { file: file.to_string(), line, column, message: bare(&e.err_type().to_string()), help }
+    Diagnostic {
+        file: file.to_string(),
+        line,
+        column,
+        message: bare(&e.err_type().to_string()),
+        help,
+    }
 }
 
 /// A diagnostic for a runtime error; nested errors from script functions are unwound to
@@ -71,11 +92,18 @@ pub fn from_eval(file: &str, e: &EvalAltResult, limits: &crate::sandbox::Limits)
     let mut inner = e;
     let mut chain = Vec::new();
     while let EvalAltResult::ErrorInFunctionCall(name, _, err, pos) = inner {
-        chain.push(format!("in function `{name}` called at line {}", pos.line().unwrap_or(0)));
+        chain.push(format!(
+            "in function `{name}` called at line {}",
+            pos.line().unwrap_or(0)
+        ));
         inner = err;
     }
     let (line, column) = at(inner.position());
-    let (line, column) = if line == 0 { at(e.position()) } else { (line, column) };
+    let (line, column) = if line == 0 {
+        at(e.position())
+    } else {
+        (line, column)
+    };
     let help = match inner {
         EvalAltResult::ErrorTooManyOperations(_) => Some(format!(
             "the script ran more than {} operations and was stopped: look for a loop that never ends, or raise the limit with --max-operations",
@@ -98,5 +126,11 @@ pub fn from_eval(file: &str, e: &EvalAltResult, limits: &crate::sandbox::Limits)
     if !chain.is_empty() {
         message = format!("{message} ({})", chain.join(", "));
     }
-    Diagnostic { file: file.to_string(), line, column, message, help }
+    Diagnostic {
+        file: file.to_string(),
+        line,
+        column,
+        message,
+        help,
+    }
 }

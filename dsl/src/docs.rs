@@ -38,10 +38,21 @@ impl FnDoc {
                 if let Some(r) = receiver {
                     params.push(receiver_type(r));
                 }
-                params.extend(inner.split(',').map(str::trim).filter(|p| !p.is_empty()).map(|p| {
-                    p.split_once(':').map_or(p, |(_, t)| t).trim().to_string()
-                }));
-                FnDoc { name: name.to_string(), signature, doc, section, arity: Some(params.len()), params }
+                params.extend(
+                    inner
+                        .split(',')
+                        .map(str::trim)
+                        .filter(|p| !p.is_empty())
+                        .map(|p| p.split_once(':').map_or(p, |(_, t)| t).trim().to_string()),
+                );
+                FnDoc {
+                    name: name.to_string(),
+                    signature,
+                    doc,
+                    section,
+                    arity: Some(params.len()),
+                    params,
+                }
             }
             None => {
                 let (recv, prop) = head.split_once('.').unwrap_or(("", head));
@@ -83,7 +94,11 @@ pub struct Registry<'a> {
 impl<'a> Registry<'a> {
     /// Start registering into `engine`, recording into `docs`.
     pub fn new(engine: &'a mut Engine, docs: &'a mut Vec<FnDoc>) -> Self {
-        Registry { engine, docs, section: "" }
+        Registry {
+            engine,
+            docs,
+            section: "",
+        }
     }
     /// The reference section the next entries belong to.
     pub fn section(&mut self, section: &'static str) -> &mut Self {
@@ -114,9 +129,15 @@ pub fn reference_markdown(docs: &[FnDoc]) -> String {
     for d in docs {
         if d.section != section {
             section = d.section;
-            out.push_str(&format!("\n## {section}\n\n| signature | what it does |\n|---|---|\n"));
+            out.push_str(&format!(
+                "\n## {section}\n\n| signature | what it does |\n|---|---|\n"
+            ));
         }
-        out.push_str(&format!("| `{}` | {} |\n", d.signature.replace('|', "\\|"), d.doc));
+        out.push_str(&format!(
+            "| `{}` | {} |\n",
+            d.signature.replace('|', "\\|"),
+            d.doc
+        ));
     }
     out
 }

@@ -35,16 +35,35 @@ pub fn parse_q(text: &str) -> Result<Vec<f64>> {
         .map(str::trim)
         .filter(|s| !s.is_empty())
         .enumerate()
-        .map(|(i, s)| s.parse::<f64>().map_err(|_| Error::Invalid(format!("--q value {} (`{s}`) is not a number", i + 1))))
+        .map(|(i, s)| {
+            s.parse::<f64>()
+                .map_err(|_| Error::Invalid(format!("--q value {} (`{s}`) is not a number", i + 1)))
+        })
         .collect()
 }
 
 /// Inspect the URDF at `path`.
-pub fn inspect(path: &Path, q: Option<&[f64]>, frame: Option<&str>, packages: &[(String, PathBuf)]) -> Result<Inspection> {
-    let options = UrdfOptions { packages: packages.to_vec(), ..Default::default() };
+pub fn inspect(
+    path: &Path,
+    q: Option<&[f64]>,
+    frame: Option<&str>,
+    packages: &[(String, PathBuf)],
+) -> Result<Inspection> {
+    let options = UrdfOptions {
+        packages: packages.to_vec(),
+        ..Default::default()
+    };
     let model = Model::from_urdf_with(path, &options)?;
     let mut text = String::new();
-    let _ = writeln!(text, "robot `{}`: {} links, {} joints, nq = {}, nv = {}", model.name, model.links().len(), model.joints().len(), model.nq(), model.nv());
+    let _ = writeln!(
+        text,
+        "robot `{}`: {} links, {} joints, nq = {}, nv = {}",
+        model.name,
+        model.links().len(),
+        model.joints().len(),
+        model.nq(),
+        model.nv()
+    );
     let joints: Vec<Value> = model
         .joints()
         .iter()
@@ -64,7 +83,12 @@ pub fn inspect(path: &Path, q: Option<&[f64]>, frame: Option<&str>, packages: &[
     fn tree(model: &Model, link: usize, depth: usize, out: &mut String) {
         let _ = writeln!(out, "{}{}", "  ".repeat(depth), model.links()[link].name);
         for j in model.joints().iter().filter(|j| j.parent == link) {
-            let mut desc = format!("{}└ {} ({})", "  ".repeat(depth + 1), j.name, j.kind.as_str());
+            let mut desc = format!(
+                "{}└ {} ({})",
+                "  ".repeat(depth + 1),
+                j.name,
+                j.kind.as_str()
+            );
             if j.kind != JointKind::Fixed {
                 let _ = write!(desc, " axis [{}, {}, {}]", j.axis.x, j.axis.y, j.axis.z);
             }
@@ -78,7 +102,13 @@ pub fn inspect(path: &Path, q: Option<&[f64]>, frame: Option<&str>, packages: &[
                 let _ = write!(desc, " effort {}", j.limit.effort);
             }
             if let Some(m) = j.mimic {
-                let _ = write!(desc, " mimic {} × {} + {}", model.joints()[m.joint].name, m.multiplier, m.offset);
+                let _ = write!(
+                    desc,
+                    " mimic {} × {} + {}",
+                    model.joints()[m.joint].name,
+                    m.multiplier,
+                    m.offset
+                );
             }
             let _ = writeln!(out, "{desc}");
             tree(model, j.child, depth + 2, out);
@@ -98,23 +128,45 @@ pub fn inspect(path: &Path, q: Option<&[f64]>, frame: Option<&str>, packages: &[
             let r = p.rotation.to_rotation_matrix();
             let t = p.translation.vector;
             let rows: Vec<[f64; 3]> = (0..3).map(|a| [r[(a, 0)], r[(a, 1)], r[(a, 2)]]).collect();
-            frames.insert(l.name.clone(), json!({"translation": [t.x, t.y, t.z], "rotation": rows}));
+            frames.insert(
+                l.name.clone(),
+                json!({"translation": [t.x, t.y, t.z], "rotation": rows}),
+            );
             let (ro, pi, ya) = p.rotation.euler_angles();
-            let _ = writeln!(text, "  {:<28} xyz [{:>9.5}, {:>9.5}, {:>9.5}]  rpy [{:>8.5}, {:>8.5}, {:>8.5}]", l.name, t.x, t.y, t.z, ro, pi, ya);
+            let _ = writeln!(
+                text,
+                "  {:<28} xyz [{:>9.5}, {:>9.5}, {:>9.5}]  rpy [{:>8.5}, {:>8.5}, {:>8.5}]",
+                l.name, t.x, t.y, t.z, ro, pi, ya
+            );
         }
         out["frames"] = Value::Object(frames);
         if let Some(name) = frame {
             let link = model.link_id(name)?;
             frame_jacobian(&model, &mut data, link, Frame::LocalWorldAligned);
-            let rows: Vec<Vec<f64>> = (0..6).map(|r| data.jacobian.row(r).iter().map(|x| x + 0.0).collect()).collect();
+            let rows: Vec<Vec<f64>> = (0..6)
+                .map(|r| data.jacobian.row(r).iter().map(|x| x + 0.0).collect())
+                .collect();
             let _ = writeln!(text, "\nJacobian of `{name}` (rows vx vy vz wx wy wz, world axes at the frame origin; columns {:?}):", model.q_names());
             for row in &rows {
-                let _ = writeln!(text, "  [{}]", row.iter().map(|x| format!("{x:>9.5}")).collect::<Vec<_>>().join(" "));
+                let _ = writeln!(
+                    text,
+                    "  [{}]",
+                    row.iter()
+                        .map(|x| format!("{x:>9.5}"))
+                        .collect::<Vec<_>>()
+                        .join(" ")
+                );
             }
             out["jacobian"] = json!({"frame": name, "rows": rows});
         }
     } else if frame.is_some() {
-        return Err(Error::Invalid("--frame needs --q: a Jacobian is taken at a configuration".into()));
+        return Err(Error::Invalid(
+            "--frame needs --q: a Jacobian is taken at a configuration".into(),
+        ));
     }
-    Ok(Inspection { text, json: out, warnings: model.warnings.clone() })
+    Ok(Inspection {
+        text,
+        json: out,
+        warnings: model.warnings.clone(),
+    })
 }

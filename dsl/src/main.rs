@@ -7,7 +7,11 @@ use strata_dsl::sandbox::Limits;
 use strata_dsl::{check, inspect, repl, Session, SessionOptions};
 
 #[derive(Parser)]
-#[command(name = "strata", version, about = "Specify, plan and run robot manipulation tasks from Rhai scripts")]
+#[command(
+    name = "strata",
+    version,
+    about = "Specify, plan and run robot manipulation tasks from Rhai scripts"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -72,9 +76,21 @@ fn script_dir(p: &std::path::Path) -> PathBuf {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
-        Command::Run { script, paths, max_operations } => {
-            let limits = Limits { max_operations, ..Limits::default() };
-            let mut s = Session::new(SessionOptions { script_dir: script_dir(&script), paths, limits: Some(limits), capture_output: false });
+        Command::Run {
+            script,
+            paths,
+            max_operations,
+        } => {
+            let limits = Limits {
+                max_operations,
+                ..Limits::default()
+            };
+            let mut s = Session::new(SessionOptions {
+                script_dir: script_dir(&script),
+                paths,
+                limits: Some(limits),
+                capture_output: false,
+            });
             match s.run_file(&script) {
                 Ok(_) => ExitCode::SUCCESS,
                 Err(d) => {
@@ -87,7 +103,11 @@ fn main() -> ExitCode {
         Command::Check { scripts, paths } => {
             let mut failed = false;
             for script in scripts {
-                let s = Session::new(SessionOptions { script_dir: script_dir(&script), paths: paths.clone(), ..Default::default() });
+                let s = Session::new(SessionOptions {
+                    script_dir: script_dir(&script),
+                    paths: paths.clone(),
+                    ..Default::default()
+                });
                 let name = script.display().to_string();
                 match std::fs::read_to_string(&script) {
                     Ok(source) => {
@@ -113,7 +133,11 @@ fn main() -> ExitCode {
             }
         }
         Command::Repl { history, paths } => {
-            let s = Session::new(SessionOptions { script_dir: std::env::current_dir().unwrap_or_default(), paths, ..Default::default() });
+            let s = Session::new(SessionOptions {
+                script_dir: std::env::current_dir().unwrap_or_default(),
+                paths,
+                ..Default::default()
+            });
             let r = repl::Repl::new(s);
             if std::io::IsTerminal::is_terminal(&std::io::stdin()) {
                 let history = history.unwrap_or_else(repl::terminal::default_history);
@@ -126,7 +150,13 @@ fn main() -> ExitCode {
                 piped(r)
             }
         }
-        Command::Inspect { urdf, q, frame, json, packages } => {
+        Command::Inspect {
+            urdf,
+            q,
+            frame,
+            json,
+            packages,
+        } => {
             let run = || -> strata_core::Result<inspect::Inspection> {
                 let q = q.as_deref().map(inspect::parse_q).transpose()?;
                 let packages = packages
@@ -134,7 +164,11 @@ fn main() -> ExitCode {
                     .map(|p| {
                         p.split_once('=')
                             .map(|(n, d)| (n.to_string(), PathBuf::from(d)))
-                            .ok_or_else(|| strata_core::Error::Invalid(format!("--package `{p}`: write NAME=DIR")))
+                            .ok_or_else(|| {
+                                strata_core::Error::Invalid(format!(
+                                    "--package `{p}`: write NAME=DIR"
+                                ))
+                            })
                     })
                     .collect::<strata_core::Result<Vec<_>>>()?;
                 inspect::inspect(&urdf, q.as_deref(), frame.as_deref(), &packages)
@@ -145,7 +179,10 @@ fn main() -> ExitCode {
                         eprintln!("warning: {w}");
                     }
                     if json {
-                        println!("{}", serde_json::to_string_pretty(&i.json).unwrap_or_default());
+                        println!(
+                            "{}",
+                            serde_json::to_string_pretty(&i.json).unwrap_or_default()
+                        );
                     } else {
                         print!("{}", i.text);
                     }

@@ -80,7 +80,10 @@ pub fn show(v: &Dynamic) -> String {
 impl Repl {
     /// A REPL over `session`.
     pub fn new(session: Session) -> Self {
-        Repl { session, buffer: String::new() }
+        Repl {
+            session,
+            buffer: String::new(),
+        }
     }
 
     /// Whether a multi-line input is being gathered.
@@ -90,12 +93,20 @@ impl Repl {
 
     /// Names to complete `prefix` with: functions, methods, properties, variables, commands.
     pub fn completions(&self, prefix: &str) -> Vec<String> {
-        let mut names: Vec<String> = self.session.docs.iter().map(|d| d.user_name().to_string()).collect();
+        let mut names: Vec<String> = self
+            .session
+            .docs
+            .iter()
+            .map(|d| d.user_name().to_string())
+            .collect();
         names.extend(self.session.scope.iter().map(|(n, _, _)| n.to_string()));
         names.extend([":help", ":load", ":vars", ":quit"].map(String::from));
         names.sort();
         names.dedup();
-        names.into_iter().filter(|n| n.starts_with(prefix)).collect()
+        names
+            .into_iter()
+            .filter(|n| n.starts_with(prefix))
+            .collect()
     }
 
     fn help(&self, name: &str) -> Reply {
@@ -103,14 +114,26 @@ impl Repl {
             let mut names: Vec<&str> = self.session.docs.iter().map(|d| d.user_name()).collect();
             names.sort();
             names.dedup();
-            return Reply::Out(format!("Functions (`:help NAME` for one):\n{}", names.join(" ")));
+            return Reply::Out(format!(
+                "Functions (`:help NAME` for one):\n{}",
+                names.join(" ")
+            ));
         }
         let docs = self.session.help(name);
         if docs.is_empty() {
-            let e = strata_core::Error::unknown("function", name, self.session.docs.iter().map(|d| d.user_name()));
+            let e = strata_core::Error::unknown(
+                "function",
+                name,
+                self.session.docs.iter().map(|d| d.user_name()),
+            );
             return Reply::Err(e.to_string());
         }
-        Reply::Out(docs.iter().map(|d| format!("{}\n    {}", d.signature, d.doc)).collect::<Vec<_>>().join("\n"))
+        Reply::Out(
+            docs.iter()
+                .map(|d| format!("{}\n    {}", d.signature, d.doc))
+                .collect::<Vec<_>>()
+                .join("\n"),
+        )
     }
 
     fn load(&mut self, file: &str) -> Reply {
@@ -154,15 +177,24 @@ impl Repl {
     pub fn feed(&mut self, line: &str) -> Reply {
         let trimmed = line.trim();
         if self.buffer.is_empty() && trimmed.starts_with(':') {
-            let (cmd, arg) = trimmed.split_once(char::is_whitespace).unwrap_or((trimmed, ""));
+            let (cmd, arg) = trimmed
+                .split_once(char::is_whitespace)
+                .unwrap_or((trimmed, ""));
             return match cmd {
                 ":help" | ":h" => self.help(arg.trim()),
                 ":load" | ":l" => self.load(arg.trim()),
                 ":vars" => Reply::Out(
-                    self.session.scope.iter().map(|(n, _, v)| format!("{n} = {}", show(&v))).collect::<Vec<_>>().join("\n"),
+                    self.session
+                        .scope
+                        .iter()
+                        .map(|(n, _, v)| format!("{n} = {}", show(&v)))
+                        .collect::<Vec<_>>()
+                        .join("\n"),
                 ),
                 ":quit" | ":q" | ":exit" => Reply::Quit,
-                other => Reply::Err(format!("unknown command `{other}`: use :help, :load FILE, :vars or :quit")),
+                other => Reply::Err(format!(
+                    "unknown command `{other}`: use :help, :load FILE, :vars or :quit"
+                )),
             };
         }
         self.buffer.push_str(line);
@@ -181,7 +213,7 @@ impl Repl {
 
 /// The terminal front end: line editing, history, completion.
 pub mod terminal {
-    use super::{Reply, Repl};
+    use super::{Repl, Reply};
     use rustyline::completion::{Completer, Pair};
     use rustyline::error::ReadlineError;
     use rustyline::{Context, Helper, Highlighter, Hinter, Validator};
@@ -194,11 +226,26 @@ pub mod terminal {
 
     impl Completer for Complete {
         type Candidate = Pair;
-        fn complete(&self, line: &str, pos: usize, _: &Context<'_>) -> rustyline::Result<(usize, Vec<Pair>)> {
-            let start = line[..pos].rfind(|c: char| !(c.is_alphanumeric() || c == '_' || c == ':')).map_or(0, |i| i + 1);
+        fn complete(
+            &self,
+            line: &str,
+            pos: usize,
+            _: &Context<'_>,
+        ) -> rustyline::Result<(usize, Vec<Pair>)> {
+            let start = line[..pos]
+                .rfind(|c: char| !(c.is_alphanumeric() || c == '_' || c == ':'))
+                .map_or(0, |i| i + 1);
             let prefix = &line[start..pos];
-            let found =
-                self.0.borrow().iter().filter(|n| n.starts_with(prefix)).map(|n| Pair { display: n.clone(), replacement: n.clone() }).collect();
+            let found = self
+                .0
+                .borrow()
+                .iter()
+                .filter(|n| n.starts_with(prefix))
+                .map(|n| Pair {
+                    display: n.clone(),
+                    replacement: n.clone(),
+                })
+                .collect();
             Ok((start, found))
         }
     }
@@ -207,18 +254,28 @@ pub mod terminal {
     pub fn default_history() -> PathBuf {
         std::env::var_os("STRATA_HISTORY")
             .map(PathBuf::from)
-            .unwrap_or_else(|| std::env::var_os("HOME").map(PathBuf::from).unwrap_or_default().join(".strata_history"))
+            .unwrap_or_else(|| {
+                std::env::var_os("HOME")
+                    .map(PathBuf::from)
+                    .unwrap_or_default()
+                    .join(".strata_history")
+            })
     }
 
     /// Run the interactive loop until `:quit` or end of input.
     pub fn run(mut repl: Repl, history: &std::path::Path) -> rustyline::Result<()> {
         let names = Rc::new(RefCell::new(repl.completions("")));
-        let mut ed: rustyline::Editor<Complete, rustyline::history::DefaultHistory> = rustyline::Editor::new()?;
+        let mut ed: rustyline::Editor<Complete, rustyline::history::DefaultHistory> =
+            rustyline::Editor::new()?;
         ed.set_helper(Some(Complete(names.clone())));
         let _ = ed.load_history(history);
         println!("Strata REPL — `:help` lists functions, `:help NAME` shows one, `:quit` leaves.");
         loop {
-            let prompt = if repl.pending() { "   ...> " } else { "strata> " };
+            let prompt = if repl.pending() {
+                "   ...> "
+            } else {
+                "strata> "
+            };
             match ed.readline(prompt) {
                 Ok(line) => {
                     if !line.trim().is_empty() {

@@ -65,7 +65,11 @@ impl FileAccess {
     pub fn for_script(script_dir: &Path, paths: &[PathBuf]) -> Self {
         let mut a = FileAccess::default();
         let cwd = std::env::current_dir().unwrap_or_default();
-        let script_dir = if script_dir.as_os_str().is_empty() { cwd.clone() } else { script_dir.to_path_buf() };
+        let script_dir = if script_dir.as_os_str().is_empty() {
+            cwd.clone()
+        } else {
+            script_dir.to_path_buf()
+        };
         a.add_root(&script_dir);
         for base in [script_dir.clone(), script_dir.join(".."), cwd.clone()] {
             a.add_root(&base.join("robots"));
@@ -104,18 +108,32 @@ impl FileAccess {
     /// The file a script means by `name`, if it exists and lies under an allowed folder.
     pub fn resolve(&self, name: &str) -> Result<PathBuf> {
         let p = Path::new(name);
-        let candidates: Vec<PathBuf> =
-            if p.is_absolute() { vec![p.to_path_buf()] } else { self.bases.iter().map(|b| b.join(p)).collect() };
-        let Some(found) = candidates.iter().find_map(|c| canonical(c).filter(|c| c.is_file())) else {
+        let candidates: Vec<PathBuf> = if p.is_absolute() {
+            vec![p.to_path_buf()]
+        } else {
+            self.bases.iter().map(|b| b.join(p)).collect()
+        };
+        let Some(found) = candidates
+            .iter()
+            .find_map(|c| canonical(c).filter(|c| c.is_file()))
+        else {
             let looked: Vec<String> = candidates.iter().map(|c| c.display().to_string()).collect();
-            return Err(Error::Invalid(format!("file `{name}` not found (looked at {})", looked.join(", "))));
+            return Err(Error::Invalid(format!(
+                "file `{name}` not found (looked at {})",
+                looked.join(", ")
+            )));
         };
         if self.roots.iter().any(|r| found.starts_with(r)) {
             Ok(found)
         } else {
             Err(Error::AccessDenied {
                 path: found,
-                allowed: self.roots.iter().map(|r| r.display().to_string()).collect::<Vec<_>>().join(", "),
+                allowed: self
+                    .roots
+                    .iter()
+                    .map(|r| r.display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(", "),
             })
         }
     }

@@ -27,11 +27,29 @@ pub struct SessionOptions {
 struct SandboxedModules(Rc<RefCell<Shared>>);
 
 impl ModuleResolver for SandboxedModules {
-    fn resolve(&self, engine: &Engine, _source: Option<&str>, path: &str, pos: Position) -> Result<rhai::Shared<Module>, Box<EvalAltResult>> {
-        let name = if path.ends_with(".rhai") { path.to_string() } else { format!("{path}.rhai") };
-        let file = self.0.borrow().files.resolve(&name).map_err(|e| EvalAltResult::ErrorModuleNotFound(format!("{path}: {e}"), pos))?;
-        let ast = engine.compile_file(file).map_err(|e| EvalAltResult::ErrorInModule(path.into(), e, pos))?;
-        let m = Module::eval_ast_as_new(Scope::new(), &ast, engine).map_err(|e| EvalAltResult::ErrorInModule(path.into(), e, pos))?;
+    fn resolve(
+        &self,
+        engine: &Engine,
+        _source: Option<&str>,
+        path: &str,
+        pos: Position,
+    ) -> Result<rhai::Shared<Module>, Box<EvalAltResult>> {
+        let name = if path.ends_with(".rhai") {
+            path.to_string()
+        } else {
+            format!("{path}.rhai")
+        };
+        let file = self
+            .0
+            .borrow()
+            .files
+            .resolve(&name)
+            .map_err(|e| EvalAltResult::ErrorModuleNotFound(format!("{path}: {e}"), pos))?;
+        let ast = engine
+            .compile_file(file)
+            .map_err(|e| EvalAltResult::ErrorInModule(path.into(), e, pos))?;
+        let m = Module::eval_ast_as_new(Scope::new(), &ast, engine)
+            .map_err(|e| EvalAltResult::ErrorInModule(path.into(), e, pos))?;
         Ok(m.into())
     }
 }
@@ -52,18 +70,22 @@ pub struct Session {
 }
 
 /// The constants every script sees.
-pub const CONSTANTS: &[(&str, f64)] = &[("PI", std::f64::consts::PI), ("TAU", std::f64::consts::TAU)];
+pub const CONSTANTS: &[(&str, f64)] =
+    &[("PI", std::f64::consts::PI), ("TAU", std::f64::consts::TAU)];
 
 impl Session {
     /// A new session.
     pub fn new(options: SessionOptions) -> Self {
-        let shared = Rc::new(RefCell::new(Shared { files: FileAccess::for_script(&options.script_dir, &options.paths) }));
+        let shared = Rc::new(RefCell::new(Shared {
+            files: FileAccess::for_script(&options.script_dir, &options.paths),
+        }));
         let mut engine = Engine::new();
         let limits = options.limits.unwrap_or_default();
         limits.apply(&mut engine);
         engine.set_strict_variables(true);
         engine.set_module_resolver(SandboxedModules(shared.clone()));
-        let output: Rc<RefCell<Option<Vec<String>>>> = Rc::new(RefCell::new(options.capture_output.then(Vec::new)));
+        let output: Rc<RefCell<Option<Vec<String>>>> =
+            Rc::new(RefCell::new(options.capture_output.then(Vec::new)));
         let (o1, o2) = (output.clone(), output.clone());
         engine.on_print(move |s| match o1.borrow_mut().as_mut() {
             Some(buf) => buf.push(s.to_string()),
@@ -78,7 +100,15 @@ impl Session {
         for (name, v) in CONSTANTS {
             scope.push_constant(*name, *v);
         }
-        Session { engine, scope, functions: AST::empty(), shared, docs, limits, output }
+        Session {
+            engine,
+            scope,
+            functions: AST::empty(),
+            shared,
+            docs,
+            limits,
+            output,
+        }
     }
 
     /// Allow reading under `dir` too (the REPL's `:load` of a file elsewhere).
@@ -93,14 +123,19 @@ impl Session {
 
     /// Compile `source` (named `file` in messages) against the session's variables.
     pub fn compile(&self, file: &str, source: &str) -> Result<AST, Diagnostic> {
-        self.engine.compile_with_scope(&self.scope, source).map_err(|e| diag::from_parse(file, &e))
+        self.engine
+            .compile_with_scope(&self.scope, source)
+            .map_err(|e| diag::from_parse(file, &e))
     }
 
     /// Compile and run `source`; variables and functions it defines persist.
     pub fn eval(&mut self, file: &str, source: &str) -> Result<Dynamic, Diagnostic> {
         let ast = self.compile(file, source)?;
         let full = self.functions.merge(&ast);
-        let result = self.engine.eval_ast_with_scope::<Dynamic>(&mut self.scope, &full).map_err(|e| diag::from_eval(file, &e, &self.limits));
+        let result = self
+            .engine
+            .eval_ast_with_scope::<Dynamic>(&mut self.scope, &full)
+            .map_err(|e| diag::from_eval(file, &e, &self.limits));
         self.functions = self.functions.merge(&ast.clone_functions_only());
         result
     }
@@ -120,11 +155,18 @@ impl Session {
 
     /// Lines printed so far (when capturing), emptied.
     pub fn take_output(&self) -> Vec<String> {
-        self.output.borrow_mut().as_mut().map(std::mem::take).unwrap_or_default()
+        self.output
+            .borrow_mut()
+            .as_mut()
+            .map(std::mem::take)
+            .unwrap_or_default()
     }
 
     /// Docs of the functions called `name` (user name: `x` finds the property too).
     pub fn help(&self, name: &str) -> Vec<&FnDoc> {
-        self.docs.iter().filter(|d| d.user_name() == name || d.name == name).collect()
+        self.docs
+            .iter()
+            .filter(|d| d.user_name() == name || d.name == name)
+            .collect()
     }
 }

@@ -1,1 +1,47 @@
+//! End-to-end tests: engine numbers against independent references, scripts, the book.
 
+mod book;
+mod collision;
+mod dsl;
+mod kinematics;
+mod urdf;
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::path::PathBuf;
+
+/// Counts allocations made by the current thread, so a test can show that a hot path
+/// allocates nothing while other tests run in parallel.
+struct Counting;
+
+thread_local! {
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.with(|a| a.set(a.get() + 1));
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Allocations made by this thread so far.
+pub fn allocations() -> usize {
+    ALLOCATIONS.with(|a| a.get())
+}
+
+/// The repository's root folder.
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// A file of the repository.
+pub fn file(rel: &str) -> PathBuf {
+    root().join(rel)
+}

@@ -102,11 +102,13 @@ impl CollisionData {
     }
 }
 
-/// Rigid bodies: links joined by fixed joints share one id.
+/// Rigid bodies: links joined by fixed joints share one id. Fixed joints on the root are
+/// not followed, so a robot's base and an obstacle bolted to the same world stay apart
+/// (their pair is skipped as static against static instead, see below).
 fn rigid_bodies(model: &Model) -> Vec<usize> {
     let mut body: Vec<usize> = (0..model.links().len()).collect();
     for j in model.joints() {
-        if j.kind == JointKind::Fixed {
+        if j.kind == JointKind::Fixed && j.parent != 0 {
             body[j.child] = body[j.parent];
         }
     }
@@ -117,12 +119,21 @@ fn rigid_bodies(model: &Model) -> Vec<usize> {
 /// its range (translation ranges of unbounded joints are taken as 10 m).
 fn joint_reach(model: &Model, ji: usize) -> f64 {
     let j = &model.joints()[ji];
-    let range = |lo: f64, hi: f64| if lo.is_finite() && hi.is_finite() { lo.abs().max(hi.abs()) } else { 10.0 };
+    let range = |lo: f64, hi: f64| {
+        if lo.is_finite() && hi.is_finite() {
+            lo.abs().max(hi.abs())
+        } else {
+            10.0
+        }
+    };
     let slide = match j.kind {
         JointKind::Prismatic => {
             let m = j.mimic.map_or(1.0, |m| m.multiplier.abs());
             let (lo, hi) = match j.mimic {
-                Some(mm) => (model.joints()[mm.joint].limit.lower, model.joints()[mm.joint].limit.upper),
+                Some(mm) => (
+                    model.joints()[mm.joint].limit.lower,
+                    model.joints()[mm.joint].limit.upper,
+                ),
                 None => (j.limit.lower, j.limit.upper),
             };
             m * range(lo, hi) + j.mimic.map_or(0.0, |mm| mm.offset.abs())
@@ -135,12 +146,19 @@ fn joint_reach(model: &Model, ji: usize) -> f64 {
 
 impl CollisionChecker {
     /// Check every geometry pair except those on one rigid body, on bodies adjacent
-    /// through one moving joint, or allowed in `allowed` (by link name).
+    /// through one hinge or slider, on two static bodies, or allowed in `allowed` (by
+    /// link name).
     pub fn new(model: &Model, allowed: &AllowedCollisions) -> Self {
         let body = rigid_bodies(model);
+        // Bodies joined by one hinge or slider may touch at the joint. Planar and floating
+        // joints do not make neighbours: a mobile base or a free object must not pass
+        // through what it moves over.
         let mut adjacent = HashSet::new();
         for j in model.joints() {
-            if j.kind != JointKind::Fixed {
+            if matches!(
+                j.kind,
+                JointKind::Revolute | JointKind::Continuous | JointKind::Prismatic
+            ) {
                 let (a, b) = (body[j.parent], body[j.child]);
                 adjacent.insert((a.min(b), a.max(b)));
             }
@@ -154,6 +172,10 @@ impl CollisionChecker {
                 if ba == bb || adjacent.contains(&(ba.min(bb), ba.max(bb))) {
                     continue;
                 }
+                // Nothing moves either: their relation never changes.
+                if model.support(la).is_empty() && model.support(lb).is_empty() {
+                    continue;
+                }
                 if allowed.is_allowed(&model.links()[la].name, &model.links()[lb].name) {
                     continue;
                 }
@@ -161,7 +183,11 @@ impl CollisionChecker {
             }
         }
         let levers = geoms.iter().map(|g| Self::levers_of(model, g)).collect();
-        CollisionChecker { pairs, levers, tolerance: 1e-4 }
+        CollisionChecker {
+            pairs,
+            levers,
+            tolerance: 1e-4,
+        }
     }
 
     fn levers_of(model: &Model, g: &Geometry) -> Vec<(usize, f64)> {
@@ -196,7 +222,10 @@ impl CollisionChecker {
         for (i, g) in model.geometries.iter().enumerate() {
             let link = &data.kinematics.link_poses[g.link];
             data.poses[i] = link * g.placement;
-            data.centers[i] = link * g.center;
+            // A point, not a direction: the centre moves with the link's translation too.
+            data.centers[i] = link
+                .transform_point(&nalgebra::Point3::from(g.center))
+                .coords;
         }
     }
 
@@ -211,24 +240,52 @@ impl CollisionChecker {
         }
         let (pa, pb) = (to_parry(&data.poses[a]), to_parry(&data.poses[b]));
         // Unsupported pairs cannot happen for convex shapes; count them as colliding.
-        parry3d_f64::query::intersection_test(&pa, &*ga.shape, &pb, &*gb.shape).map_or(true, |r| r.intersecting)
+        parry3d_f64::query::intersection_test(&pa, &*ga.shape, &pb, &*gb.shape)
+            .map_or(true, |r| r.intersecting)
     }
 
     /// Distance of a pair; the bounding-sphere gap when that already exceeds `cutoff`.
-    pub(crate) fn pair_distance(model: &Model, data: &CollisionData, a: usize, b: usize, cutoff: f64) -> f64 {
+    pub(crate) fn pair_distance(
+        model: &Model,
+        data: &CollisionData,
+        a: usize,
+        b: usize,
+        cutoff: f64,
+    ) -> f64 {
         let (ga, gb) = (&model.geometries[a], &model.geometries[b]);
-        let gap = (data.centers[a] - data.centers[b]).norm() - ga.bounding_radius() - gb.bounding_radius();
+        let gap = (data.centers[a] - data.centers[b]).norm()
+            - ga.bounding_radius()
+            - gb.bounding_radius();
         if gap > cutoff {
             return gap;
         }
         let (pa, pb) = (to_parry(&data.poses[a]), to_parry(&data.poses[b]));
-        parry3d_f64::query::distance(&pa, &*ga.shape, &pb, &*gb.shape).map_or(0.0, |d| d.distance)
+        // GJK on the support maps, not parry's default dispatch: its cuboid–cuboid closest
+        // points (0.31.1) overestimate some edge–face distances by centimetres, which would
+        // break the path bound. Every shape here is convex, hence a support map.
+        match (ga.shape.as_support_map(), gb.shape.as_support_map()) {
+            (Some(sa), Some(sb)) => parry3d_f64::query::details::distance_support_map_support_map(
+                &pa.inv_mul(&pb),
+                sa,
+                sb,
+            ),
+            _ => parry3d_f64::query::distance(&pa, &*ga.shape, &pb, &*gb.shape)
+                .map_or(0.0, |d| d.distance),
+        }
     }
 
     /// The first colliding pair at `q`, if any.
-    pub fn first_collision(&self, model: &Model, data: &mut CollisionData, q: &DVector<f64>) -> Option<(usize, usize)> {
+    pub fn first_collision(
+        &self,
+        model: &Model,
+        data: &mut CollisionData,
+        q: &DVector<f64>,
+    ) -> Option<(usize, usize)> {
         self.update(model, data, q);
-        self.pairs.iter().copied().find(|&(a, b)| Self::pair_hit(model, data, a, b, 0.0))
+        self.pairs
+            .iter()
+            .copied()
+            .find(|&(a, b)| Self::pair_hit(model, data, a, b, 0.0))
     }
 
     /// Whether `q` is in collision.
@@ -237,7 +294,13 @@ impl CollisionChecker {
     }
 
     /// Every colliding pair at `q` (pairs closer than `margin` when `margin > 0`).
-    pub fn collisions(&self, model: &Model, data: &mut CollisionData, q: &DVector<f64>, margin: f64) -> Vec<Contact> {
+    pub fn collisions(
+        &self,
+        model: &Model,
+        data: &mut CollisionData,
+        q: &DVector<f64>,
+        margin: f64,
+    ) -> Vec<Contact> {
         self.update(model, data, q);
         self.pairs
             .iter()
@@ -255,11 +318,17 @@ impl CollisionChecker {
     /// Smallest distance between checked pairs at `q` (0 when two shapes overlap).
     pub fn distance(&self, model: &Model, data: &mut CollisionData, q: &DVector<f64>) -> Proximity {
         self.update(model, data, q);
-        let mut best = Proximity { distance: f64::INFINITY, pair: None };
+        let mut best = Proximity {
+            distance: f64::INFINITY,
+            pair: None,
+        };
         for &(a, b) in &self.pairs {
             let d = Self::pair_distance(model, data, a, b, best.distance);
             if d < best.distance {
-                best = Proximity { distance: d, pair: Some((a, b)) };
+                best = Proximity {
+                    distance: d,
+                    pair: Some((a, b)),
+                };
             }
         }
         best

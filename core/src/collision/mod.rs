@@ -66,7 +66,11 @@ pub struct Geometry {
 
 impl std::fmt::Debug for Geometry {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Geometry").field("name", &self.name).field("link", &self.link).field("spec", &self.spec).finish()
+        f.debug_struct("Geometry")
+            .field("name", &self.name)
+            .field("link", &self.link)
+            .field("spec", &self.spec)
+            .finish()
     }
 }
 
@@ -74,7 +78,9 @@ fn positive(what: &str, name: &str, x: f64) -> Result<f64> {
     if x.is_finite() && x > 0.0 {
         Ok(x)
     } else {
-        Err(Error::Invalid(format!("geometry `{name}`: {what} must be a positive length, got {x}")))
+        Err(Error::Invalid(format!(
+            "geometry `{name}`: {what} must be a positive length, got {x}"
+        )))
     }
 }
 
@@ -91,15 +97,29 @@ impl Geometry {
                     positive("box size y", &name, size[1])? / 2.0,
                     positive("box size z", &name, size[2])? / 2.0,
                 );
-                (SharedShape::new(Cuboid::new(parry3d_f64::math::Vector::new(h.x, h.y, h.z))), Vector3::zeros(), h.norm())
+                (
+                    SharedShape::new(Cuboid::new(parry3d_f64::math::Vector::new(h.x, h.y, h.z))),
+                    Vector3::zeros(),
+                    h.norm(),
+                )
             }
             ShapeSpec::Cylinder { radius, length } => {
-                let (r, l) = (positive("cylinder radius", &name, *radius)?, positive("cylinder length", &name, *length)?);
+                let (r, l) = (
+                    positive("cylinder radius", &name, *radius)?,
+                    positive("cylinder length", &name, *length)?,
+                );
                 offset = Isometry3::from_parts(
                     Translation3::identity(),
-                    UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
+                    UnitQuaternion::from_axis_angle(
+                        &Vector3::x_axis(),
+                        std::f64::consts::FRAC_PI_2,
+                    ),
                 );
-                (SharedShape::new(Cylinder::new(l / 2.0, r)), Vector3::zeros(), (r * r + l * l / 4.0).sqrt())
+                (
+                    SharedShape::new(Cylinder::new(l / 2.0, r)),
+                    Vector3::zeros(),
+                    (r * r + l * l / 4.0).sqrt(),
+                )
             }
             ShapeSpec::Sphere { radius } => {
                 let r = positive("sphere radius", &name, *radius)?;
@@ -116,19 +136,34 @@ impl Geometry {
                     message: "the mesh is degenerate (flat or fewer than 4 distinct points): no convex hull".into(),
                 })?;
                 let (lo, hi) = points.iter().fold(
-                    (Vector3::repeat(f64::INFINITY), Vector3::repeat(f64::NEG_INFINITY)),
+                    (
+                        Vector3::repeat(f64::INFINITY),
+                        Vector3::repeat(f64::NEG_INFINITY),
+                    ),
                     |(lo, hi), p| {
                         let v = Vector3::new(p.x, p.y, p.z);
                         (lo.inf(&v), hi.sup(&v))
                     },
                 );
                 let c = (lo + hi) / 2.0;
-                let r = points.iter().map(|p| (Vector3::new(p.x, p.y, p.z) - c).norm()).fold(0.0, f64::max);
+                let r = points
+                    .iter()
+                    .map(|p| (Vector3::new(p.x, p.y, p.z) - c).norm())
+                    .fold(0.0, f64::max);
                 (SharedShape::new(hull), c, r)
             }
         };
         let center = (origin * nalgebra::Point3::from(center)).coords;
-        Ok(Geometry { name, link: 0, placement: origin * offset, center, origin, spec, shape, radius })
+        Ok(Geometry {
+            name,
+            link: 0,
+            placement: origin * offset,
+            center,
+            origin,
+            spec,
+            shape,
+            radius,
+        })
     }
 
     /// Radius of a sphere about [`Geometry::center`] that contains the shape.
@@ -143,9 +178,16 @@ impl Geometry {
 
 /// Vertices of every mesh in the file, scaled.
 fn load_mesh_points(path: &Path, scale: &[f64; 3]) -> Result<Vec<parry3d_f64::math::Vector>> {
-    let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).unwrap_or_default();
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+        .unwrap_or_default();
     let loader = mesh_loader::Loader::default();
-    let bytes = std::fs::read(path).map_err(|source| Error::Io { path: path.to_path_buf(), source })?;
+    let bytes = std::fs::read(path).map_err(|source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
     let scene = match ext.as_str() {
         "stl" => loader.load_stl_from_slice(&bytes, path),
         "obj" => loader.load_obj_from_slice(&bytes, path),
@@ -154,19 +196,35 @@ fn load_mesh_points(path: &Path, scale: &[f64; 3]) -> Result<Vec<parry3d_f64::ma
             return Err(Error::Description {
                 path: path.to_path_buf(),
                 line: 0,
-                message: format!("unsupported mesh format `.{other}`: use STL, OBJ or COLLADA (.dae)"),
+                message: format!(
+                    "unsupported mesh format `.{other}`: use STL, OBJ or COLLADA (.dae)"
+                ),
             })
         }
     }
-    .map_err(|e| Error::Description { path: path.to_path_buf(), line: 0, message: format!("cannot parse mesh: {e}") })?;
+    .map_err(|e| Error::Description {
+        path: path.to_path_buf(),
+        line: 0,
+        message: format!("cannot parse mesh: {e}"),
+    })?;
     let points: Vec<_> = scene
         .meshes
         .iter()
         .flat_map(|m| m.vertices.iter())
-        .map(|v| parry3d_f64::math::Vector::new(v[0] as f64 * scale[0], v[1] as f64 * scale[1], v[2] as f64 * scale[2]))
+        .map(|v| {
+            parry3d_f64::math::Vector::new(
+                v[0] as f64 * scale[0],
+                v[1] as f64 * scale[1],
+                v[2] as f64 * scale[2],
+            )
+        })
         .collect();
     if points.is_empty() {
-        return Err(Error::Description { path: path.to_path_buf(), line: 0, message: "the mesh has no vertices".into() });
+        return Err(Error::Description {
+            path: path.to_path_buf(),
+            line: 0,
+            message: "the mesh has no vertices".into(),
+        });
     }
     Ok(points)
 }

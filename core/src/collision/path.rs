@@ -62,9 +62,15 @@ fn joint_rates(model: &Model, a: &DVector<f64>, b: &DVector<f64>, rates: &mut [(
             JointKind::Fixed => (0.0, 0.0),
             JointKind::Revolute | JointKind::Continuous => (0.0, m * (b[i] - a[i]).abs()),
             JointKind::Prismatic => (m * (b[i] - a[i]).abs(), 0.0),
-            JointKind::Planar => (((b[i] - a[i]).powi(2) + (b[i + 1] - a[i + 1]).powi(2)).sqrt(), (b[i + 2] - a[i + 2]).abs()),
+            JointKind::Planar => (
+                ((b[i] - a[i]).powi(2) + (b[i + 1] - a[i + 1]).powi(2)).sqrt(),
+                (b[i + 2] - a[i + 2]).abs(),
+            ),
             JointKind::Floating => {
-                let dt = ((b[i] - a[i]).powi(2) + (b[i + 1] - a[i + 1]).powi(2) + (b[i + 2] - a[i + 2]).powi(2)).sqrt();
+                let dt = ((b[i] - a[i]).powi(2)
+                    + (b[i + 1] - a[i + 1]).powi(2)
+                    + (b[i + 2] - a[i + 2]).powi(2))
+                .sqrt();
                 (dt, quat(a, i + 3).angle_to(&quat(b, i + 3)))
             }
         };
@@ -82,7 +88,12 @@ impl PathCheck for CollisionChecker {
     ) -> PathValidation {
         let mut rates = std::mem::take(&mut data.rates);
         joint_rates(model, a, b, &mut rates);
-        let speed = |g: usize| -> f64 { self.levers[g].iter().map(|&(j, lever)| rates[j].0 + lever * rates[j].1).sum() };
+        let speed = |g: usize| -> f64 {
+            self.levers[g]
+                .iter()
+                .map(|&(j, lever)| rates[j].0 + lever * rates[j].1)
+                .sum()
+        };
         let speeds: Vec<f64> = (0..model.geometries.len()).map(speed).collect();
         let mut s = 0.0;
         let mut steps = 0;

@@ -29,7 +29,12 @@ pub struct JointSpec {
 
 impl JointSpec {
     /// A fixed joint placing `child` at `origin` in `parent`.
-    pub fn fixed(name: impl Into<String>, parent: impl Into<String>, child: impl Into<String>, origin: Isometry3<f64>) -> Self {
+    pub fn fixed(
+        name: impl Into<String>,
+        parent: impl Into<String>,
+        child: impl Into<String>,
+        origin: Isometry3<f64>,
+    ) -> Self {
         Self::new(name, JointKind::Fixed, parent, child, origin)
     }
     /// A joint of `kind` with axis z and no limits.
@@ -66,7 +71,10 @@ pub struct ModelBuilder {
 impl ModelBuilder {
     /// An empty model called `name`.
     pub fn new(name: impl Into<String>) -> Self {
-        ModelBuilder { name: name.into(), ..Default::default() }
+        ModelBuilder {
+            name: name.into(),
+            ..Default::default()
+        }
     }
     /// Add a link.
     pub fn link(&mut self, name: impl Into<String>) -> &mut Self {
@@ -95,7 +103,10 @@ impl ModelBuilder {
 
     /// Sort the tree from its single root and number the coordinates.
     pub fn build(self) -> Result<Model> {
-        let err = |message: String| Error::Model { model: self.name.clone(), message };
+        let err = |message: String| Error::Model {
+            model: self.name.clone(),
+            message,
+        };
         let mut link_index: HashMap<&str, usize> = HashMap::new();
         for (i, l) in self.links.iter().enumerate() {
             if link_index.insert(l.as_str(), i).is_some() {
@@ -112,25 +123,43 @@ impl ModelBuilder {
             if joint_names.insert(j.name.as_str(), ji).is_some() {
                 return Err(err(format!("two joints are called `{}`", j.name)));
             }
-            let p = *link_index
-                .get(j.parent.as_str())
-                .ok_or_else(|| err(format!("joint `{}` names parent link `{}`, which does not exist", j.name, j.parent)))?;
-            let c = *link_index
-                .get(j.child.as_str())
-                .ok_or_else(|| err(format!("joint `{}` names child link `{}`, which does not exist", j.name, j.child)))?;
+            let p = *link_index.get(j.parent.as_str()).ok_or_else(|| {
+                err(format!(
+                    "joint `{}` names parent link `{}`, which does not exist",
+                    j.name, j.parent
+                ))
+            })?;
+            let c = *link_index.get(j.child.as_str()).ok_or_else(|| {
+                err(format!(
+                    "joint `{}` names child link `{}`, which does not exist",
+                    j.name, j.child
+                ))
+            })?;
             if let Some(other) = parent_of[c] {
-                return Err(err(format!("link `{}` is the child of two joints, `{}` and `{}`", j.child, self.joints[other].name, j.name)));
+                return Err(err(format!(
+                    "link `{}` is the child of two joints, `{}` and `{}`",
+                    j.child, self.joints[other].name, j.name
+                )));
             }
             parent_of[c] = Some(ji);
             children[p].push(ji);
         }
-        let roots: Vec<usize> = (0..self.links.len()).filter(|&i| parent_of[i].is_none()).collect();
+        let roots: Vec<usize> = (0..self.links.len())
+            .filter(|&i| parent_of[i].is_none())
+            .collect();
         let root = match roots.as_slice() {
             [r] => *r,
-            [] => return Err(err("its joints form a cycle: no link is without a parent".into())),
+            [] => {
+                return Err(err(
+                    "its joints form a cycle: no link is without a parent".into()
+                ))
+            }
             many => {
                 let names: Vec<&str> = many.iter().map(|&i| self.links[i].as_str()).collect();
-                return Err(err(format!("it has several root links ({}); connect them with joints", names.join(", "))));
+                return Err(err(format!(
+                    "it has several root links ({}); connect them with joints",
+                    names.join(", ")
+                )));
             }
         };
         // Depth-first preorder puts every parent before its children and keeps each
@@ -144,7 +173,9 @@ impl ModelBuilder {
             }
         }
         if order.len() != self.links.len() {
-            return Err(err("some links are in a cycle of joints and unreachable from the root".into()));
+            return Err(err(
+                "some links are in a cycle of joints and unreachable from the root".into(),
+            ));
         }
         let mut new_link = vec![0; self.links.len()];
         for (n, &o) in order.iter().enumerate() {
@@ -160,9 +191,15 @@ impl ModelBuilder {
             let parent_joint = parent_of[o].map(|ji| {
                 let s = &self.joints[ji];
                 let axis_norm = s.axis.norm();
-                let axis = if axis_norm > 1e-12 { Unit::new_normalize(s.axis) } else { Vector3::z_axis() };
-                let plane = UnitQuaternion::rotation_between(&Vector3::z(), &axis)
-                    .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI));
+                let axis = if axis_norm > 1e-12 {
+                    Unit::new_normalize(s.axis)
+                } else {
+                    Vector3::z_axis()
+                };
+                let plane =
+                    UnitQuaternion::rotation_between(&Vector3::z(), &axis).unwrap_or_else(|| {
+                        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+                    });
                 let j = Joint {
                     name: s.name.clone(),
                     kind: s.kind,
@@ -196,30 +233,60 @@ impl ModelBuilder {
                 joints.push(j);
                 joints.len() - 1
             });
-            links.push(Link { name: self.links[o].clone(), parent_joint });
+            links.push(Link {
+                name: self.links[o].clone(),
+                parent_joint,
+            });
         }
         // Resolve mimic joints now that every master has its coordinates.
         for s in &self.joints {
-            let Some((master, multiplier, offset)) = &s.mimic else { continue };
+            let Some((master, multiplier, offset)) = &s.mimic else {
+                continue;
+            };
             let me = new_joint[s.name.as_str()];
-            let m = *new_joint
-                .get(master.as_str())
-                .ok_or_else(|| err(format!("joint `{}` mimics `{master}`, which does not exist", s.name)))?;
+            let m = *new_joint.get(master.as_str()).ok_or_else(|| {
+                err(format!(
+                    "joint `{}` mimics `{master}`, which does not exist",
+                    s.name
+                ))
+            })?;
             let mj = &joints[m];
-            if mj.kind.nq() != 1 || mj.mimic.is_some() || self.joints[joint_names[master.as_str()]].mimic.is_some() {
-                return Err(err(format!("joint `{}` mimics `{master}`, which is not a one-DoF, non-mimic joint", s.name)));
+            if mj.kind.nq() != 1
+                || mj.mimic.is_some()
+                || self.joints[joint_names[master.as_str()]].mimic.is_some()
+            {
+                return Err(err(format!(
+                    "joint `{}` mimics `{master}`, which is not a one-DoF, non-mimic joint",
+                    s.name
+                )));
             }
             if s.kind.nq() != 1 {
-                return Err(err(format!("joint `{}` is {} and cannot mimic another joint", s.name, s.kind.as_str())));
+                return Err(err(format!(
+                    "joint `{}` is {} and cannot mimic another joint",
+                    s.name,
+                    s.kind.as_str()
+                )));
             }
             let (qi, vi) = (mj.q_index, mj.v_index);
             let j = &mut joints[me];
-            j.mimic = Some(Mimic { joint: m, multiplier: *multiplier, offset: *offset });
+            j.mimic = Some(Mimic {
+                joint: m,
+                multiplier: *multiplier,
+                offset: *offset,
+            });
             j.q_index = qi;
             j.v_index = vi;
         }
-        let link_by_name: HashMap<String, usize> = links.iter().enumerate().map(|(i, l)| (l.name.clone(), i)).collect();
-        let joint_by_name: HashMap<String, usize> = joints.iter().enumerate().map(|(i, j)| (j.name.clone(), i)).collect();
+        let link_by_name: HashMap<String, usize> = links
+            .iter()
+            .enumerate()
+            .map(|(i, l)| (l.name.clone(), i))
+            .collect();
+        let joint_by_name: HashMap<String, usize> = joints
+            .iter()
+            .enumerate()
+            .map(|(i, j)| (j.name.clone(), i))
+            .collect();
         let mut support: Vec<Vec<usize>> = vec![Vec::new(); links.len()];
         for i in 0..links.len() {
             if let Some(ji) = links[i].parent_joint {
@@ -232,9 +299,12 @@ impl ModelBuilder {
         }
         let mut geometries = Vec::with_capacity(self.geometries.len());
         for (link, mut g) in self.geometries {
-            g.link = *link_by_name
-                .get(&link)
-                .ok_or_else(|| err(format!("geometry `{}` is attached to link `{link}`, which does not exist", g.name)))?;
+            g.link = *link_by_name.get(&link).ok_or_else(|| {
+                err(format!(
+                    "geometry `{}` is attached to link `{link}`, which does not exist",
+                    g.name
+                ))
+            })?;
             geometries.push(g);
         }
         Ok(Model {

@@ -48,11 +48,17 @@ fn joint_motion(model: &Model, ji: usize, q: &DVector<f64>) -> Isometry3<f64> {
         JointKind::Fixed => Isometry3::identity(),
         JointKind::Revolute | JointKind::Continuous => {
             let a = model.joint_position(ji, q);
-            Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_axis_angle(&j.axis, a))
+            Isometry3::from_parts(
+                Translation3::identity(),
+                UnitQuaternion::from_axis_angle(&j.axis, a),
+            )
         }
         JointKind::Prismatic => {
             let a = model.joint_position(ji, q);
-            Isometry3::from_parts(Translation3::from(j.axis.into_inner() * a), UnitQuaternion::identity())
+            Isometry3::from_parts(
+                Translation3::from(j.axis.into_inner() * a),
+                UnitQuaternion::identity(),
+            )
         }
         JointKind::Planar => {
             let i = j.q_index;
@@ -66,7 +72,10 @@ fn joint_motion(model: &Model, ji: usize, q: &DVector<f64>) -> Isometry3<f64> {
         JointKind::Floating => {
             let i = j.q_index;
             let quat = nalgebra::Quaternion::new(q[i + 6], q[i + 3], q[i + 4], q[i + 5]);
-            Isometry3::from_parts(Translation3::new(q[i], q[i + 1], q[i + 2]), UnitQuaternion::from_quaternion(quat))
+            Isometry3::from_parts(
+                Translation3::new(q[i], q[i + 1], q[i + 2]),
+                UnitQuaternion::from_quaternion(quat),
+            )
         }
     }
 }
@@ -81,7 +90,11 @@ pub fn forward_kinematics(model: &Model, data: &mut Data, q: &DVector<f64>) {
     for (ji, j) in model.joints().iter().enumerate() {
         let frame = data.link_poses[j.parent] * j.origin;
         data.joint_frames[ji] = frame;
-        data.link_poses[j.child] = if j.kind == JointKind::Fixed { frame } else { frame * joint_motion(model, ji, q) };
+        data.link_poses[j.child] = if j.kind == JointKind::Fixed {
+            frame
+        } else {
+            frame * joint_motion(model, ji, q)
+        };
     }
 }
 
@@ -102,7 +115,10 @@ pub fn joint_jacobian_column(
     match j.kind {
         JointKind::Fixed => {}
         JointKind::Revolute | JointKind::Continuous => {
-            let (v, w) = rot(frame.rotation * j.axis.into_inner(), &frame.translation.vector);
+            let (v, w) = rot(
+                frame.rotation * j.axis.into_inner(),
+                &frame.translation.vector,
+            );
             put(0, v, w);
         }
         JointKind::Prismatic => put(0, frame.rotation * j.axis.into_inner(), Vector3::zeros()),
@@ -139,7 +155,10 @@ pub fn frame_jacobian(model: &Model, data: &mut Data, link: usize, frame: Frame)
             let (v, w) = match frame {
                 Frame::LocalWorldAligned => (v, w),
                 Frame::World => (v - w.cross(&p), w),
-                Frame::Local => (pose.rotation.inverse_transform_vector(&v), pose.rotation.inverse_transform_vector(&w)),
+                Frame::Local => (
+                    pose.rotation.inverse_transform_vector(&v),
+                    pose.rotation.inverse_transform_vector(&w),
+                ),
             };
             let c = j.v_index + k;
             for r in 0..3 {

@@ -82,8 +82,12 @@ pub struct JointLimit {
 
 impl JointLimit {
     /// No limits at all.
-    pub const NONE: JointLimit =
-        JointLimit { lower: f64::NEG_INFINITY, upper: f64::INFINITY, velocity: f64::INFINITY, effort: f64::INFINITY };
+    pub const NONE: JointLimit = JointLimit {
+        lower: f64::NEG_INFINITY,
+        upper: f64::INFINITY,
+        velocity: f64::INFINITY,
+        effort: f64::INFINITY,
+    };
 }
 
 /// A joint that copies another: `q = multiplier · q_master + offset`.
@@ -202,10 +206,9 @@ impl Model {
     }
     /// The joint called `name`.
     pub fn joint_id(&self, name: &str) -> Result<usize> {
-        self.joint_by_name
-            .get(name)
-            .copied()
-            .ok_or_else(|| Error::unknown("joint", name, self.joints.iter().map(|j| j.name.as_str())))
+        self.joint_by_name.get(name).copied().ok_or_else(|| {
+            Error::unknown("joint", name, self.joints.iter().map(|j| j.name.as_str()))
+        })
     }
     /// The joints whose motion moves `link`, root first.
     pub fn support(&self, link: usize) -> &[usize] {
@@ -218,7 +221,12 @@ impl Model {
     }
     /// Joints that own configuration coordinates, in the order of those coordinates.
     pub fn actuated_joints(&self) -> impl Iterator<Item = (usize, &Joint)> {
-        let mut v: Vec<(usize, &Joint)> = self.joints.iter().enumerate().filter(|(_, j)| j.nq() > 0).collect();
+        let mut v: Vec<(usize, &Joint)> = self
+            .joints
+            .iter()
+            .enumerate()
+            .filter(|(_, j)| j.nq() > 0)
+            .collect();
         v.sort_by_key(|(_, j)| j.q_index);
         v.into_iter()
     }
@@ -230,11 +238,18 @@ impl Model {
     pub fn upper_limits(&self) -> DVector<f64> {
         self.limits_vector(|l| l.upper, f64::INFINITY, 1.0)
     }
-    fn limits_vector(&self, f: impl Fn(&JointLimit) -> f64, unbounded: f64, quat: f64) -> DVector<f64> {
+    fn limits_vector(
+        &self,
+        f: impl Fn(&JointLimit) -> f64,
+        unbounded: f64,
+        quat: f64,
+    ) -> DVector<f64> {
         let mut v = DVector::from_element(self.nq, unbounded);
         for (_, j) in self.actuated_joints() {
             match j.kind {
-                JointKind::Revolute | JointKind::Prismatic | JointKind::Continuous => v[j.q_index] = f(&j.limit),
+                JointKind::Revolute | JointKind::Prismatic | JointKind::Continuous => {
+                    v[j.q_index] = f(&j.limit)
+                }
                 // Quaternion coordinates live in [-1, 1].
                 JointKind::Floating => v.rows_mut(j.q_index + 3, 4).fill(quat),
                 _ => {}
@@ -269,10 +284,17 @@ impl Model {
     /// Check that `q` has `nq` finite values.
     pub fn check_configuration(&self, q: &DVector<f64>) -> Result<()> {
         if q.len() != self.nq {
-            return Err(Error::Dimension { what: format!("configuration of `{}`", self.name), expected: self.nq, got: q.len() });
+            return Err(Error::Dimension {
+                what: format!("configuration of `{}`", self.name),
+                expected: self.nq,
+                got: q.len(),
+            });
         }
         if let Some(i) = q.iter().position(|x| !x.is_finite()) {
-            return Err(Error::Invalid(format!("configuration of `{}`: coordinate {} (`{}`) is {}", self.name, i, self.q_names[i], q[i])));
+            return Err(Error::Invalid(format!(
+                "configuration of `{}`: coordinate {} (`{}`) is {}",
+                self.name, i, self.q_names[i], q[i]
+            )));
         }
         Ok(())
     }

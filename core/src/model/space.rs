@@ -38,7 +38,10 @@ fn quat_at(q: &DVector<f64>, i: usize) -> UnitQuaternion<f64> {
 }
 
 fn se3_at(q: &DVector<f64>, i: usize) -> Isometry3<f64> {
-    Isometry3::from_parts(Translation3::new(q[i], q[i + 1], q[i + 2]), quat_at(q, i + 3))
+    Isometry3::from_parts(
+        Translation3::new(q[i], q[i + 1], q[i + 2]),
+        quat_at(q, i + 3),
+    )
 }
 
 fn put_se3(q: &mut DVector<f64>, i: usize, m: &Isometry3<f64>) {
@@ -60,9 +63,18 @@ impl ConfigSpace {
         let mut blocks = Vec::new();
         for (_, j) in model.actuated_joints() {
             blocks.push(match j.kind {
-                JointKind::Planar => Block::Planar { q: j.q_index, v: j.v_index },
-                JointKind::Floating => Block::Se3 { q: j.q_index, v: j.v_index },
-                _ => Block::Real { q: j.q_index, v: j.v_index },
+                JointKind::Planar => Block::Planar {
+                    q: j.q_index,
+                    v: j.v_index,
+                },
+                JointKind::Floating => Block::Se3 {
+                    q: j.q_index,
+                    v: j.v_index,
+                },
+                _ => Block::Real {
+                    q: j.q_index,
+                    v: j.v_index,
+                },
             });
         }
         ConfigSpace {
@@ -87,13 +99,17 @@ impl ConfigSpace {
 
     /// Bound the configuration coordinate called `name` (as in [`Model::q_names`]).
     pub fn set_bounds(&mut self, name: &str, lower: f64, upper: f64) -> Result<()> {
-        let i = self
-            .q_names
-            .iter()
-            .position(|n| n == name)
-            .ok_or_else(|| Error::unknown("configuration coordinate", name, self.q_names.iter().map(String::as_str)))?;
+        let i = self.q_names.iter().position(|n| n == name).ok_or_else(|| {
+            Error::unknown(
+                "configuration coordinate",
+                name,
+                self.q_names.iter().map(String::as_str),
+            )
+        })?;
         if lower.is_nan() || upper.is_nan() || lower > upper {
-            return Err(Error::Invalid(format!("bounds of `{name}`: lower {lower} must not exceed upper {upper}")));
+            return Err(Error::Invalid(format!(
+                "bounds of `{name}`: lower {lower} must not exceed upper {upper}"
+            )));
         }
         self.lower[i] = lower;
         self.upper[i] = upper;
@@ -103,7 +119,9 @@ impl ConfigSpace {
     /// Whether `q` lies within the bounds (quaternion parts are not checked).
     pub fn contains(&self, q: &DVector<f64>) -> bool {
         self.blocks.iter().all(|b| match *b {
-            Block::Real { q: i, .. } => q[i] >= self.lower[i] - 1e-12 && q[i] <= self.upper[i] + 1e-12,
+            Block::Real { q: i, .. } => {
+                q[i] >= self.lower[i] - 1e-12 && q[i] <= self.upper[i] + 1e-12
+            }
             // Planar x, y, θ and a floating joint's translation; quaternions are unbounded.
             Block::Planar { q: i, .. } | Block::Se3 { q: i, .. } => {
                 (i..i + 3).all(|k| q[k] >= self.lower[k] - 1e-12 && q[k] <= self.upper[k] + 1e-12)
@@ -115,8 +133,15 @@ impl ConfigSpace {
     /// Fails when a coordinate that must be sampled is unbounded.
     pub fn sample<R: rand::Rng>(&self, rng: &mut R) -> Result<DVector<f64>> {
         let mut q = DVector::zeros(self.nq);
-        let uniform = |rng: &mut R, i: usize, q: &mut DVector<f64>, default: Option<(f64, f64)>| -> Result<()> {
-            let (lo, hi) = match (self.lower[i].is_finite() && self.upper[i].is_finite(), default) {
+        let uniform = |rng: &mut R,
+                       i: usize,
+                       q: &mut DVector<f64>,
+                       default: Option<(f64, f64)>|
+         -> Result<()> {
+            let (lo, hi) = match (
+                self.lower[i].is_finite() && self.upper[i].is_finite(),
+                default,
+            ) {
                 (true, _) => (self.lower[i], self.upper[i]),
                 (false, Some(d)) => d,
                 (false, None) => {
@@ -126,7 +151,11 @@ impl ConfigSpace {
                     )))
                 }
             };
-            q[i] = if hi > lo { rng.random_range(lo..=hi) } else { lo };
+            q[i] = if hi > lo {
+                rng.random_range(lo..=hi)
+            } else {
+                lo
+            };
             Ok(())
         };
         let pi = std::f64::consts::PI;
@@ -152,7 +181,8 @@ impl ConfigSpace {
                         a * (t * u2).cos(),
                         b * (t * u3).sin(),
                     ));
-                    let m = Isometry3::from_parts(Translation3::new(q[i], q[i + 1], q[i + 2]), quat);
+                    let m =
+                        Isometry3::from_parts(Translation3::new(q[i], q[i + 1], q[i + 2]), quat);
                     put_se3(&mut q, i, &m);
                 }
             }
@@ -218,7 +248,11 @@ impl ConfigSpace {
                     let (ma, mb) = (se3_at(a, i), se3_at(b, i));
                     let t = ma.translation.vector.lerp(&mb.translation.vector, s);
                     let r = ma.rotation.slerp(&mb.rotation, s);
-                    put_se3(&mut out, i, &Isometry3::from_parts(Translation3::from(t), r));
+                    put_se3(
+                        &mut out,
+                        i,
+                        &Isometry3::from_parts(Translation3::from(t), r),
+                    );
                 }
             }
         }

@@ -39,7 +39,10 @@ pub struct UrdfRobot {
 impl UrdfRobot {
     /// The link that no joint has as child.
     pub fn root(&self) -> Option<&str> {
-        self.links.iter().map(|(n, _)| n.as_str()).find(|n| !self.joints.iter().any(|j| j.child == *n))
+        self.links
+            .iter()
+            .map(|(n, _)| n.as_str())
+            .find(|n| !self.joints.iter().any(|j| j.child == *n))
     }
 
     /// Add the robot's links, joints and geometry to `b`, every name prefixed with
@@ -93,7 +96,10 @@ impl Model {
 
 /// Parse the URDF file at `path`.
 pub fn parse_file(path: &Path, options: &UrdfOptions) -> Result<UrdfRobot> {
-    let text = std::fs::read_to_string(path).map_err(|source| Error::Io { path: path.to_path_buf(), source })?;
+    let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
     parse_str(&text, path, options)
 }
 
@@ -105,19 +111,39 @@ struct Ctx<'a> {
 impl Ctx<'_> {
     fn err(&self, node: roxmltree::Node<'_, '_>, message: impl Into<String>) -> Error {
         let line = self.doc.text_pos_at(node.range().start).row;
-        Error::Description { path: self.path.to_path_buf(), line, message: message.into() }
+        Error::Description {
+            path: self.path.to_path_buf(),
+            line,
+            message: message.into(),
+        }
     }
     fn attr<'n>(&self, node: roxmltree::Node<'n, '_>, name: &str) -> Result<&'n str> {
-        node.attribute(name).ok_or_else(|| self.err(node, format!("<{}> needs the attribute `{name}`", node.tag_name().name())))
+        node.attribute(name).ok_or_else(|| {
+            self.err(
+                node,
+                format!("<{}> needs the attribute `{name}`", node.tag_name().name()),
+            )
+        })
     }
-    fn floats(&self, node: roxmltree::Node<'_, '_>, name: &str, n: usize) -> Result<Option<Vec<f64>>> {
-        let Some(text) = node.attribute(name) else { return Ok(None) };
-        let vals: std::result::Result<Vec<f64>, _> = text.split_whitespace().map(str::parse::<f64>).collect();
+    fn floats(
+        &self,
+        node: roxmltree::Node<'_, '_>,
+        name: &str,
+        n: usize,
+    ) -> Result<Option<Vec<f64>>> {
+        let Some(text) = node.attribute(name) else {
+            return Ok(None);
+        };
+        let vals: std::result::Result<Vec<f64>, _> =
+            text.split_whitespace().map(str::parse::<f64>).collect();
         match vals {
             Ok(v) if v.len() == n && v.iter().all(|x| x.is_finite()) => Ok(Some(v)),
             _ => Err(self.err(
                 node,
-                format!("<{}> attribute `{name}=\"{text}\"` must be {n} finite number(s)", node.tag_name().name()),
+                format!(
+                    "<{}> attribute `{name}=\"{text}\"` must be {n} finite number(s)",
+                    node.tag_name().name()
+                ),
             )),
         }
     }
@@ -125,7 +151,9 @@ impl Ctx<'_> {
         Ok(self.floats(node, name, 1)?.map(|v| v[0]))
     }
     fn origin(&self, parent: roxmltree::Node<'_, '_>) -> Result<Isometry3<f64>> {
-        let Some(o) = child(parent, "origin") else { return Ok(Isometry3::identity()) };
+        let Some(o) = child(parent, "origin") else {
+            return Ok(Isometry3::identity());
+        };
         let xyz = self.floats(o, "xyz", 3)?.unwrap_or_else(|| vec![0.0; 3]);
         let rpy = self.floats(o, "rpy", 3)?.unwrap_or_else(|| vec![0.0; 3]);
         Ok(Isometry3::from_parts(
@@ -136,26 +164,43 @@ impl Ctx<'_> {
 }
 
 fn child<'a, 'i>(node: roxmltree::Node<'a, 'i>, name: &str) -> Option<roxmltree::Node<'a, 'i>> {
-    node.children().find(|c| c.is_element() && c.tag_name().name() == name)
+    node.children()
+        .find(|c| c.is_element() && c.tag_name().name() == name)
 }
 
-fn children<'a, 'i>(node: roxmltree::Node<'a, 'i>, name: &'a str) -> impl Iterator<Item = roxmltree::Node<'a, 'i>> + 'a {
-    node.children().filter(move |c| c.is_element() && c.tag_name().name() == name)
+fn children<'a, 'i>(
+    node: roxmltree::Node<'a, 'i>,
+    name: &'a str,
+) -> impl Iterator<Item = roxmltree::Node<'a, 'i>> + 'a {
+    node.children()
+        .filter(move |c| c.is_element() && c.tag_name().name() == name)
 }
 
 /// Parse URDF text; `path` names it in errors and anchors relative mesh paths.
 pub fn parse_str(text: &str, path: &Path, options: &UrdfOptions) -> Result<UrdfRobot> {
     if text.contains("xmlns:xacro") || text.contains("<xacro:") {
-        return Err(Error::Xacro { path: path.to_path_buf() });
+        return Err(Error::Xacro {
+            path: path.to_path_buf(),
+        });
     }
     let doc = roxmltree::Document::parse(text).map_err(|e| {
         let pos = e.pos();
-        Error::Description { path: path.to_path_buf(), line: pos.row, message: format!("malformed XML: {e}") }
+        Error::Description {
+            path: path.to_path_buf(),
+            line: pos.row,
+            message: format!("malformed XML: {e}"),
+        }
     })?;
     let cx = Ctx { doc: &doc, path };
     let robot = doc.root_element();
     if robot.tag_name().name() != "robot" {
-        return Err(cx.err(robot, format!("the root element is <{}>, expected <robot>", robot.tag_name().name())));
+        return Err(cx.err(
+            robot,
+            format!(
+                "the root element is <{}>, expected <robot>",
+                robot.tag_name().name()
+            ),
+        ));
     }
     let name = cx.attr(robot, "name")?.to_string();
     let base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
@@ -166,7 +211,12 @@ pub fn parse_str(text: &str, path: &Path, options: &UrdfOptions) -> Result<UrdfR
         let mut geoms = Vec::new();
         for (k, c) in children(l, "collision").enumerate() {
             let origin = cx.origin(c)?;
-            let g = child(c, "geometry").ok_or_else(|| cx.err(c, format!("<collision> of link `{lname}` has no <geometry>")))?;
+            let g = child(c, "geometry").ok_or_else(|| {
+                cx.err(
+                    c,
+                    format!("<collision> of link `{lname}` has no <geometry>"),
+                )
+            })?;
             let shape = g
                 .children()
                 .find(|n| n.is_element())
@@ -174,24 +224,39 @@ pub fn parse_str(text: &str, path: &Path, options: &UrdfOptions) -> Result<UrdfR
             let gname = format!("{lname}/{k}");
             let spec = match shape.tag_name().name() {
                 "box" => {
-                    let s = cx.floats(shape, "size", 3)?.ok_or_else(|| cx.err(shape, "<box> needs `size`"))?;
-                    ShapeSpec::Box { size: [s[0], s[1], s[2]] }
+                    let s = cx
+                        .floats(shape, "size", 3)?
+                        .ok_or_else(|| cx.err(shape, "<box> needs `size`"))?;
+                    ShapeSpec::Box {
+                        size: [s[0], s[1], s[2]],
+                    }
                 }
                 "cylinder" => ShapeSpec::Cylinder {
-                    radius: cx.float(shape, "radius")?.ok_or_else(|| cx.err(shape, "<cylinder> needs `radius`"))?,
-                    length: cx.float(shape, "length")?.ok_or_else(|| cx.err(shape, "<cylinder> needs `length`"))?,
+                    radius: cx
+                        .float(shape, "radius")?
+                        .ok_or_else(|| cx.err(shape, "<cylinder> needs `radius`"))?,
+                    length: cx
+                        .float(shape, "length")?
+                        .ok_or_else(|| cx.err(shape, "<cylinder> needs `length`"))?,
                 },
                 "sphere" => ShapeSpec::Sphere {
-                    radius: cx.float(shape, "radius")?.ok_or_else(|| cx.err(shape, "<sphere> needs `radius`"))?,
+                    radius: cx
+                        .float(shape, "radius")?
+                        .ok_or_else(|| cx.err(shape, "<sphere> needs `radius`"))?,
                 },
                 "mesh" => {
                     let uri = cx.attr(shape, "filename")?;
-                    let scale = cx.floats(shape, "scale", 3)?.unwrap_or_else(|| vec![1.0; 3]);
+                    let scale = cx
+                        .floats(shape, "scale", 3)?
+                        .unwrap_or_else(|| vec![1.0; 3]);
                     if options.skip_meshes {
                         continue;
                     }
                     match resolve_uri(uri, &base_dir, options) {
-                        Some(p) => ShapeSpec::Mesh { path: p, scale: [scale[0], scale[1], scale[2]] },
+                        Some(p) => ShapeSpec::Mesh {
+                            path: p,
+                            scale: [scale[0], scale[1], scale[2]],
+                        },
                         None => {
                             let line = doc.text_pos_at(shape.range().start).row;
                             warnings.push(format!(
@@ -202,7 +267,12 @@ pub fn parse_str(text: &str, path: &Path, options: &UrdfOptions) -> Result<UrdfR
                         }
                     }
                 }
-                other => return Err(cx.err(shape, format!("unknown geometry <{other}> in link `{lname}`"))),
+                other => {
+                    return Err(cx.err(
+                        shape,
+                        format!("unknown geometry <{other}> in link `{lname}`"),
+                    ))
+                }
             };
             let geometry = Geometry::new(gname, origin, spec).map_err(|e| match e {
                 Error::Invalid(m) => cx.err(shape, m),
@@ -231,12 +301,21 @@ pub fn parse_str(text: &str, path: &Path, options: &UrdfOptions) -> Result<UrdfR
             }
         };
         let link_of = |tag: &str| -> Result<String> {
-            let n = child(j, tag).ok_or_else(|| cx.err(j, format!("joint `{jname}` has no <{tag}>")))?;
+            let n = child(j, tag)
+                .ok_or_else(|| cx.err(j, format!("joint `{jname}` has no <{tag}>")))?;
             Ok(cx.attr(n, "link")?.to_string())
         };
-        let mut spec = JointSpec::new(jname.clone(), kind, link_of("parent")?, link_of("child")?, cx.origin(j)?);
+        let mut spec = JointSpec::new(
+            jname.clone(),
+            kind,
+            link_of("parent")?,
+            link_of("child")?,
+            cx.origin(j)?,
+        );
         if let Some(a) = child(j, "axis") {
-            let v = cx.floats(a, "xyz", 3)?.unwrap_or_else(|| vec![1.0, 0.0, 0.0]);
+            let v = cx
+                .floats(a, "xyz", 3)?
+                .unwrap_or_else(|| vec![1.0, 0.0, 0.0]);
             let v = Vector3::new(v[0], v[1], v[2]);
             if kind != JointKind::Fixed && v.norm() < 1e-12 {
                 return Err(cx.err(a, format!("joint `{jname}` has a zero axis")));
@@ -249,7 +328,10 @@ pub fn parse_str(text: &str, path: &Path, options: &UrdfOptions) -> Result<UrdfR
         let limit = child(j, "limit");
         match (kind, limit) {
             (JointKind::Revolute | JointKind::Prismatic, None) => {
-                return Err(cx.err(j, format!("{ty} joint `{jname}` needs a <limit lower upper velocity effort>")));
+                return Err(cx.err(
+                    j,
+                    format!("{ty} joint `{jname}` needs a <limit lower upper velocity effort>"),
+                ));
             }
             (_, Some(l)) => {
                 let mut lim = JointLimit::NONE;
@@ -257,7 +339,13 @@ pub fn parse_str(text: &str, path: &Path, options: &UrdfOptions) -> Result<UrdfR
                     lim.lower = cx.float(l, "lower")?.unwrap_or(0.0);
                     lim.upper = cx.float(l, "upper")?.unwrap_or(0.0);
                     if lim.lower > lim.upper {
-                        return Err(cx.err(l, format!("joint `{jname}`: lower limit {} exceeds upper limit {}", lim.lower, lim.upper)));
+                        return Err(cx.err(
+                            l,
+                            format!(
+                                "joint `{jname}`: lower limit {} exceeds upper limit {}",
+                                lim.lower, lim.upper
+                            ),
+                        ));
                     }
                 }
                 if let Some(v) = cx.float(l, "velocity")? {
@@ -272,11 +360,20 @@ pub fn parse_str(text: &str, path: &Path, options: &UrdfOptions) -> Result<UrdfR
         }
         if let Some(m) = child(j, "mimic") {
             let master = cx.attr(m, "joint")?.to_string();
-            spec.mimic = Some((master, cx.float(m, "multiplier")?.unwrap_or(1.0), cx.float(m, "offset")?.unwrap_or(0.0)));
+            spec.mimic = Some((
+                master,
+                cx.float(m, "multiplier")?.unwrap_or(1.0),
+                cx.float(m, "offset")?.unwrap_or(0.0),
+            ));
         }
         joints.push(spec);
     }
-    Ok(UrdfRobot { name, links, joints, warnings })
+    Ok(UrdfRobot {
+        name,
+        links,
+        joints,
+        warnings,
+    })
 }
 
 /// Resolve a mesh URI to an existing file, or `None`.
@@ -317,5 +414,9 @@ pub fn resolve_uri(uri: &str, base_dir: &Path, options: &UrdfOptions) -> Option<
         return existing(PathBuf::from(abs));
     }
     let p = Path::new(uri);
-    existing(if p.is_absolute() { p.to_path_buf() } else { base_dir.join(p) })
+    existing(if p.is_absolute() {
+        p.to_path_buf()
+    } else {
+        base_dir.join(p)
+    })
 }

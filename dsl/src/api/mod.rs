@@ -27,13 +27,19 @@ pub fn number(d: &Dynamic, what: &str) -> Fallible<f64> {
     } else if let Some(i) = d.clone().try_cast::<i64>() {
         Ok(i as f64)
     } else {
-        Err(script_error(format!("{what}: expected a number, got {}", d.type_name())))
+        Err(script_error(format!(
+            "{what}: expected a number, got {}",
+            d.type_name()
+        )))
     }
 }
 
 /// An array of numbers.
 pub fn numbers(a: &rhai::Array, what: &str) -> Fallible<Vec<f64>> {
-    a.iter().enumerate().map(|(i, d)| number(d, &format!("{what}[{i}]"))).collect()
+    a.iter()
+        .enumerate()
+        .map(|(i, d)| number(d, &format!("{what}[{i}]")))
+        .collect()
 }
 
 /// State shared by all bindings of one session.

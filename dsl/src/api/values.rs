@@ -28,24 +28,28 @@ pub struct Config {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Matrix(pub DMatrix<f64>);
 
+/// Six decimals, with values that round to zero printed without a sign.
 fn fmt_num(x: f64) -> String {
-    let s = format!("{x:.6}");
-    if s == "-0.000000" {
-        "0.000000".into()
-    } else {
-        s
-    }
+    format!("{:.6}", if x.abs() < 5e-7 { 0.0 } else { x })
 }
 
 fn fmt_vec(v: impl IntoIterator<Item = f64>) -> String {
-    format!("[{}]", v.into_iter().map(fmt_num).collect::<Vec<_>>().join(", "))
+    format!(
+        "[{}]",
+        v.into_iter().map(fmt_num).collect::<Vec<_>>().join(", ")
+    )
 }
 
 impl std::fmt::Display for Pose {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let t = self.0.translation.vector;
         let (r, p, y) = self.0.rotation.euler_angles();
-        write!(f, "Pose(xyz: {}, rpy: {})", fmt_vec(t.iter().copied()), fmt_vec([r, p, y]))
+        write!(
+            f,
+            "Pose(xyz: {}, rpy: {})",
+            fmt_vec(t.iter().copied()),
+            fmt_vec([r, p, y])
+        )
     }
 }
 
@@ -59,7 +63,9 @@ impl std::fmt::Display for Matrix {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let m = &self.0;
         for r in 0..m.nrows() {
-            let row: Vec<String> = (0..m.ncols()).map(|c| format!("{:>10.6}", m[(r, c)] + 0.0)).collect();
+            let row: Vec<String> = (0..m.ncols())
+                .map(|c| format!("{:>10}", fmt_num(m[(r, c)])))
+                .collect();
             writeln!(f, "[{}]", row.join(" "))?;
         }
         Ok(())
@@ -70,9 +76,16 @@ impl std::fmt::Display for Shape {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match &self.0 {
             ShapeSpec::Box { size } => write!(f, "box{}", fmt_vec(size.iter().copied())),
-            ShapeSpec::Cylinder { radius, length } => write!(f, "cylinder(radius: {radius}, length: {length})"),
+            ShapeSpec::Cylinder { radius, length } => {
+                write!(f, "cylinder(radius: {radius}, length: {length})")
+            }
             ShapeSpec::Sphere { radius } => write!(f, "sphere(radius: {radius})"),
-            ShapeSpec::Mesh { path, scale } => write!(f, "mesh({}, scale: {})", path.display(), fmt_vec(scale.iter().copied())),
+            ShapeSpec::Mesh { path, scale } => write!(
+                f,
+                "mesh({}, scale: {})",
+                path.display(),
+                fmt_vec(scale.iter().copied())
+            ),
         }
     }
 }
@@ -83,7 +96,9 @@ pub fn to_array(v: impl IntoIterator<Item = f64>) -> Array {
 }
 
 fn rows(m: &nalgebra::Matrix3<f64>) -> Array {
-    (0..3).map(|r| Dynamic::from_array(to_array((0..3).map(|c| m[(r, c)])))).collect()
+    (0..3)
+        .map(|r| Dynamic::from_array(to_array((0..3).map(|c| m[(r, c)]))))
+        .collect()
 }
 
 fn rpy(r: f64, p: f64, y: f64) -> UnitQuaternion<f64> {
@@ -99,14 +114,19 @@ fn positive(x: &Dynamic, what: &str) -> Fallible<f64> {
     if v.is_finite() && v > 0.0 {
         Ok(v)
     } else {
-        Err(script_error(format!("{what} must be a positive length, got {v}")))
+        Err(script_error(format!(
+            "{what} must be a positive length, got {v}"
+        )))
     }
 }
 
 fn vec3(a: &Array, what: &str) -> Fallible<Vector3<f64>> {
     let v = numbers(a, what)?;
     if v.len() != 3 {
-        return Err(script_error(format!("{what}: expected 3 numbers, got {}", v.len())));
+        return Err(script_error(format!(
+            "{what}: expected 3 numbers, got {}",
+            v.len()
+        )));
     }
     Ok(Vector3::new(v[0], v[1], v[2]))
 }
@@ -119,126 +139,301 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         .register_type_with_name::<Matrix>("Matrix");
 
     reg.section("Poses");
-    reg.doc("at(x: number, y: number, z: number) -> Pose", "A pose at translation (x, y, z) with no rotation.")
-        .register_fn("at", |x: Dynamic, y: Dynamic, z: Dynamic| -> Fallible<Pose> {
-            Ok(Pose(Isometry3::translation(number(&x, "x")?, number(&y, "y")?, number(&z, "z")?)))
-        });
-    reg.doc("identity() -> Pose", "The identity pose.").register_fn("identity", || Pose(Isometry3::identity()));
-    reg.doc("pose.rpy(roll: number, pitch: number, yaw: number) -> Pose", "The same translation with rotation Rz(yaw)·Ry(pitch)·Rx(roll), as URDF's rpy.")
-        .register_fn("rpy", |p: Pose, r: Dynamic, pi: Dynamic, y: Dynamic| -> Fallible<Pose> {
-            Ok(with_rotation(p, rpy(number(&r, "roll")?, number(&pi, "pitch")?, number(&y, "yaw")?)))
-        });
-    reg.doc("pose.quat(w: number, x: number, y: number, z: number) -> Pose", "The same translation with the rotation of the quaternion (w, x, y, z), normalised.")
-        .register_fn("quat", |p: Pose, w: Dynamic, x: Dynamic, y: Dynamic, z: Dynamic| -> Fallible<Pose> {
-            let q = Quaternion::new(number(&w, "w")?, number(&x, "x")?, number(&y, "y")?, number(&z, "z")?);
+    reg.doc(
+        "at(x: number, y: number, z: number) -> Pose",
+        "A pose at translation (x, y, z) with no rotation.",
+    )
+    .register_fn(
+        "at",
+        |x: Dynamic, y: Dynamic, z: Dynamic| -> Fallible<Pose> {
+            Ok(Pose(Isometry3::translation(
+                number(&x, "x")?,
+                number(&y, "y")?,
+                number(&z, "z")?,
+            )))
+        },
+    );
+    reg.doc("identity() -> Pose", "The identity pose.")
+        .register_fn("identity", || Pose(Isometry3::identity()));
+    reg.doc(
+        "pose.rpy(roll: number, pitch: number, yaw: number) -> Pose",
+        "The same translation with rotation Rz(yaw)·Ry(pitch)·Rx(roll), as URDF's rpy.",
+    )
+    .register_fn(
+        "rpy",
+        |p: Pose, r: Dynamic, pi: Dynamic, y: Dynamic| -> Fallible<Pose> {
+            Ok(with_rotation(
+                p,
+                rpy(
+                    number(&r, "roll")?,
+                    number(&pi, "pitch")?,
+                    number(&y, "yaw")?,
+                ),
+            ))
+        },
+    );
+    reg.doc(
+        "pose.quat(w: number, x: number, y: number, z: number) -> Pose",
+        "The same translation with the rotation of the quaternion (w, x, y, z), normalised.",
+    )
+    .register_fn(
+        "quat",
+        |p: Pose, w: Dynamic, x: Dynamic, y: Dynamic, z: Dynamic| -> Fallible<Pose> {
+            let q = Quaternion::new(
+                number(&w, "w")?,
+                number(&x, "x")?,
+                number(&y, "y")?,
+                number(&z, "z")?,
+            );
             if !(q.norm() > 1e-12) {
                 return Err(script_error("quat: the quaternion must not be zero"));
             }
             Ok(with_rotation(p, UnitQuaternion::from_quaternion(q)))
-        });
-    reg.doc("pose.axis_angle(axis: array, angle: number) -> Pose", "The same translation with a rotation of `angle` rad about `axis` (normalised).")
-        .register_fn("axis_angle", |p: Pose, axis: Array, angle: Dynamic| -> Fallible<Pose> {
+        },
+    );
+    reg.doc(
+        "pose.axis_angle(axis: array, angle: number) -> Pose",
+        "The same translation with a rotation of `angle` rad about `axis` (normalised).",
+    )
+    .register_fn(
+        "axis_angle",
+        |p: Pose, axis: Array, angle: Dynamic| -> Fallible<Pose> {
             let a = vec3(&axis, "axis")?;
-            let a = Unit::try_new(a, 1e-12).ok_or_else(|| script_error("axis_angle: the axis must not be zero"))?;
-            Ok(with_rotation(p, UnitQuaternion::from_axis_angle(&a, number(&angle, "angle")?)))
-        });
-    reg.doc("pose_exp(twist: array) -> Pose", "The SE(3) exponential of the twist [vx, vy, vz, wx, wy, wz].")
-        .register_fn("pose_exp", |xi: Array| -> Fallible<Pose> {
-            let v = numbers(&xi, "twist")?;
-            if v.len() != 6 {
-                return Err(script_error(format!("pose_exp: expected 6 numbers, got {}", v.len())));
-            }
-            Ok(Pose(math::exp_se3(&nalgebra::Vector6::from_row_slice(&v))))
-        });
-    reg.doc("*(a: Pose, b: Pose) -> Pose", "Composition a·b: b expressed in a's frame, mapped to a's parent.")
-        .register_fn("*", |a: Pose, b: Pose| Pose(a.0 * b.0));
-    reg.doc("a.compose(b: Pose) -> Pose", "Composition a·b, the same as `a * b`.").register_fn("compose", |a: Pose, b: Pose| Pose(a.0 * b.0));
-    reg.doc("pose.inverse() -> Pose", "The inverse transform.").register_fn("inverse", |p: Pose| Pose(p.0.inverse()));
+            let a = Unit::try_new(a, 1e-12)
+                .ok_or_else(|| script_error("axis_angle: the axis must not be zero"))?;
+            Ok(with_rotation(
+                p,
+                UnitQuaternion::from_axis_angle(&a, number(&angle, "angle")?),
+            ))
+        },
+    );
+    reg.doc(
+        "pose_exp(twist: array) -> Pose",
+        "The SE(3) exponential of the twist [vx, vy, vz, wx, wy, wz].",
+    )
+    .register_fn("pose_exp", |xi: Array| -> Fallible<Pose> {
+        let v = numbers(&xi, "twist")?;
+        if v.len() != 6 {
+            return Err(script_error(format!(
+                "pose_exp: expected 6 numbers, got {}",
+                v.len()
+            )));
+        }
+        Ok(Pose(math::exp_se3(&nalgebra::Vector6::from_row_slice(&v))))
+    });
+    reg.doc(
+        "*(a: Pose, b: Pose) -> Pose",
+        "Composition a·b: b expressed in a's frame, mapped to a's parent.",
+    )
+    .register_fn("*", |a: Pose, b: Pose| Pose(a.0 * b.0));
+    reg.doc(
+        "a.compose(b: Pose) -> Pose",
+        "Composition a·b, the same as `a * b`.",
+    )
+    .register_fn("compose", |a: Pose, b: Pose| Pose(a.0 * b.0));
+    reg.doc("pose.inverse() -> Pose", "The inverse transform.")
+        .register_fn("inverse", |p: Pose| Pose(p.0.inverse()));
     reg.doc("a.error(b: Pose) -> array", "The pose error log(a⁻¹·b) = [vx, vy, vz, wx, wy, wz]: the body twist in a's frame carrying a to b in unit time.")
         .register_fn("error", |a: Pose, b: Pose| to_array(math::pose_error(&a.0, &b.0).iter().copied()));
-    reg.doc("pose.log() -> array", "The SE(3) logarithm [vx, vy, vz, wx, wy, wz] of the pose.")
-        .register_fn("log", |p: Pose| to_array(math::log_se3(&p.0).iter().copied()));
-    reg.doc("pose.transform(point: array) -> array", "The point [x, y, z] mapped by the pose.")
-        .register_fn("transform", |p: Pose, pt: Array| -> Fallible<Array> {
-            let v = vec3(&pt, "point")?;
-            Ok(to_array((p.0 * nalgebra::Point3::from(v)).coords.iter().copied()))
-        });
-    reg.doc("a.distance(b: Pose) -> float", "Distance between the two poses' origins (m).")
-        .register_fn("distance", |a: Pose, b: Pose| (a.0.translation.vector - b.0.translation.vector).norm());
-    reg.doc("a.angle(b: Pose) -> float", "Angle of the rotation between the two poses (rad).")
-        .register_fn("angle", |a: Pose, b: Pose| a.0.rotation.angle_to(&b.0.rotation));
-    reg.doc("pose.x: float", "Translation along x.").register_get("x", |p: &mut Pose| p.0.translation.x);
-    reg.doc("pose.y: float", "Translation along y.").register_get("y", |p: &mut Pose| p.0.translation.y);
-    reg.doc("pose.z: float", "Translation along z.").register_get("z", |p: &mut Pose| p.0.translation.z);
+    reg.doc(
+        "pose.log() -> array",
+        "The SE(3) logarithm [vx, vy, vz, wx, wy, wz] of the pose.",
+    )
+    .register_fn("log", |p: Pose| {
+        to_array(math::log_se3(&p.0).iter().copied())
+    });
+    reg.doc(
+        "pose.transform(point: array) -> array",
+        "The point [x, y, z] mapped by the pose.",
+    )
+    .register_fn("transform", |p: Pose, pt: Array| -> Fallible<Array> {
+        let v = vec3(&pt, "point")?;
+        Ok(to_array(
+            (p.0 * nalgebra::Point3::from(v)).coords.iter().copied(),
+        ))
+    });
+    reg.doc(
+        "a.distance(b: Pose) -> float",
+        "Distance between the two poses' origins (m).",
+    )
+    .register_fn("distance", |a: Pose, b: Pose| {
+        (a.0.translation.vector - b.0.translation.vector).norm()
+    });
+    reg.doc(
+        "a.angle(b: Pose) -> float",
+        "Angle of the rotation between the two poses (rad).",
+    )
+    .register_fn("angle", |a: Pose, b: Pose| {
+        a.0.rotation.angle_to(&b.0.rotation)
+    });
+    reg.doc("pose.x: float", "Translation along x.")
+        .register_get("x", |p: &mut Pose| p.0.translation.x);
+    reg.doc("pose.y: float", "Translation along y.")
+        .register_get("y", |p: &mut Pose| p.0.translation.y);
+    reg.doc("pose.z: float", "Translation along z.")
+        .register_get("z", |p: &mut Pose| p.0.translation.z);
     reg.doc("pose.translation: array", "The translation [x, y, z].")
-        .register_get("translation", |p: &mut Pose| to_array(p.0.translation.vector.iter().copied()));
+        .register_get("translation", |p: &mut Pose| {
+            to_array(p.0.translation.vector.iter().copied())
+        });
     reg.doc("pose.rotation: array", "The rotation matrix as three rows.")
-        .register_get("rotation", |p: &mut Pose| rows(p.0.rotation.to_rotation_matrix().matrix()));
-    reg.doc("pose.quaternion: array", "The rotation as a unit quaternion [w, x, y, z].").register_get("quaternion", |p: &mut Pose| {
+        .register_get("rotation", |p: &mut Pose| {
+            rows(p.0.rotation.to_rotation_matrix().matrix())
+        });
+    reg.doc(
+        "pose.quaternion: array",
+        "The rotation as a unit quaternion [w, x, y, z].",
+    )
+    .register_get("quaternion", |p: &mut Pose| {
         let q = p.0.rotation.quaternion();
         to_array([q.w, q.i, q.j, q.k])
     });
-    reg.doc("pose.rpy_angles: array", "The rotation as [roll, pitch, yaw] (URDF convention).").register_get("rpy_angles", |p: &mut Pose| {
+    reg.doc(
+        "pose.rpy_angles: array",
+        "The rotation as [roll, pitch, yaw] (URDF convention).",
+    )
+    .register_get("rpy_angles", |p: &mut Pose| {
         let (r, pi, y) = p.0.rotation.euler_angles();
         to_array([r, pi, y])
     });
-    reg.doc("to_string(pose: Pose) -> string", "`Pose(xyz: [...], rpy: [...])`, six decimals.")
-        .register_fn("to_string", |p: &mut Pose| p.to_string());
-    reg.doc("to_debug(pose: Pose) -> string", "Same as to_string.").register_fn("to_debug", |p: &mut Pose| p.to_string());
+    reg.doc(
+        "to_string(pose: Pose) -> string",
+        "`Pose(xyz: [...], rpy: [...])`, six decimals.",
+    )
+    .register_fn("to_string", |p: &mut Pose| p.to_string());
+    reg.doc("to_debug(pose: Pose) -> string", "Same as to_string.")
+        .register_fn("to_debug", |p: &mut Pose| p.to_string());
 
     reg.section("Shapes");
-    reg.doc("box(x: number, y: number, z: number) -> Shape", "A box with side lengths x, y, z (m), centred on its frame.")
-        .register_fn("box", |x: Dynamic, y: Dynamic, z: Dynamic| -> Fallible<Shape> {
-            Ok(Shape(ShapeSpec::Box { size: [positive(&x, "box x")?, positive(&y, "box y")?, positive(&z, "box z")?] }))
-        });
-    reg.doc("cylinder(radius: number, length: number) -> Shape", "A cylinder along z, centred on its frame.")
-        .register_fn("cylinder", |r: Dynamic, l: Dynamic| -> Fallible<Shape> {
-            Ok(Shape(ShapeSpec::Cylinder { radius: positive(&r, "cylinder radius")?, length: positive(&l, "cylinder length")? }))
-        });
-    reg.doc("sphere(radius: number) -> Shape", "A sphere centred on its frame.")
-        .register_fn("sphere", |r: Dynamic| -> Fallible<Shape> { Ok(Shape(ShapeSpec::Sphere { radius: positive(&r, "sphere radius")? })) });
-    reg.doc("to_string(shape: Shape) -> string", "A readable description of the shape.")
-        .register_fn("to_string", |s: &mut Shape| s.to_string());
-    reg.doc("to_debug(shape: Shape) -> string", "Same as to_string.").register_fn("to_debug", |s: &mut Shape| s.to_string());
+    reg.doc(
+        "box(x: number, y: number, z: number) -> Shape",
+        "A box with side lengths x, y, z (m), centred on its frame.",
+    )
+    .register_fn(
+        "box",
+        |x: Dynamic, y: Dynamic, z: Dynamic| -> Fallible<Shape> {
+            Ok(Shape(ShapeSpec::Box {
+                size: [
+                    positive(&x, "box x")?,
+                    positive(&y, "box y")?,
+                    positive(&z, "box z")?,
+                ],
+            }))
+        },
+    );
+    reg.doc(
+        "cylinder(radius: number, length: number) -> Shape",
+        "A cylinder along z, centred on its frame.",
+    )
+    .register_fn("cylinder", |r: Dynamic, l: Dynamic| -> Fallible<Shape> {
+        Ok(Shape(ShapeSpec::Cylinder {
+            radius: positive(&r, "cylinder radius")?,
+            length: positive(&l, "cylinder length")?,
+        }))
+    });
+    reg.doc(
+        "sphere(radius: number) -> Shape",
+        "A sphere centred on its frame.",
+    )
+    .register_fn("sphere", |r: Dynamic| -> Fallible<Shape> {
+        Ok(Shape(ShapeSpec::Sphere {
+            radius: positive(&r, "sphere radius")?,
+        }))
+    });
+    reg.doc(
+        "to_string(shape: Shape) -> string",
+        "A readable description of the shape.",
+    )
+    .register_fn("to_string", |s: &mut Shape| s.to_string());
+    reg.doc("to_debug(shape: Shape) -> string", "Same as to_string.")
+        .register_fn("to_debug", |s: &mut Shape| s.to_string());
 
     reg.section("Configurations and matrices");
-    reg.doc("q.to_array() -> array", "The coordinates as an array of floats.")
-        .register_fn("to_array", |c: &mut Config| to_array(c.q.iter().copied()));
-    reg.doc("q.len: int", "Number of coordinates.").register_get("len", |c: &mut Config| c.q.len() as i64);
-    reg.doc("q.names: array", "Names of the coordinates (`robot/joint`, `object/root_joint/x`, ...).")
-        .register_get("names", |c: &mut Config| c.names.iter().map(|n| Dynamic::from(n.clone())).collect::<Array>());
-    reg.doc("q.get(name: string) -> float", "The coordinate called `name`.")
-        .register_fn("get", |c: &mut Config, name: &str| -> Fallible<f64> {
+    reg.doc(
+        "q.to_array() -> array",
+        "The coordinates as an array of floats.",
+    )
+    .register_fn("to_array", |c: &mut Config| to_array(c.q.iter().copied()));
+    reg.doc("q.len: int", "Number of coordinates.")
+        .register_get("len", |c: &mut Config| c.q.len() as i64);
+    reg.doc(
+        "q.names: array",
+        "Names of the coordinates (`robot/joint`, `object/root_joint/x`, ...).",
+    )
+    .register_get("names", |c: &mut Config| {
+        c.names
+            .iter()
+            .map(|n| Dynamic::from(n.clone()))
+            .collect::<Array>()
+    });
+    reg.doc(
+        "q.get(name: string) -> float",
+        "The coordinate called `name`.",
+    )
+    .register_fn("get", |c: &mut Config, name: &str| -> Fallible<f64> {
+        let i = c.names.iter().position(|n| n == name).ok_or_else(|| {
+            script_error(strata_core::Error::unknown(
+                "coordinate",
+                name,
+                c.names.iter().map(String::as_str),
+            ))
+        })?;
+        Ok(c.q[i])
+    });
+    reg.doc(
+        "q.with(name: string, value: number) -> Config",
+        "A copy with the coordinate `name` set to `value`.",
+    )
+    .register_fn(
+        "with",
+        |c: &mut Config, name: &str, v: Dynamic| -> Fallible<Config> {
             let i = c.names.iter().position(|n| n == name).ok_or_else(|| {
-                script_error(strata_core::Error::unknown("coordinate", name, c.names.iter().map(String::as_str)))
-            })?;
-            Ok(c.q[i])
-        });
-    reg.doc("q.with(name: string, value: number) -> Config", "A copy with the coordinate `name` set to `value`.")
-        .register_fn("with", |c: &mut Config, name: &str, v: Dynamic| -> Fallible<Config> {
-            let i = c.names.iter().position(|n| n == name).ok_or_else(|| {
-                script_error(strata_core::Error::unknown("coordinate", name, c.names.iter().map(String::as_str)))
+                script_error(strata_core::Error::unknown(
+                    "coordinate",
+                    name,
+                    c.names.iter().map(String::as_str),
+                ))
             })?;
             let mut out = c.clone();
             out.q[i] = number(&v, name)?;
             Ok(out)
-        });
-    reg.doc("to_string(q: Config) -> string", "`Config[...]`, six decimals.").register_fn("to_string", |c: &mut Config| c.to_string());
-    reg.doc("to_debug(q: Config) -> string", "Same as to_string.").register_fn("to_debug", |c: &mut Config| c.to_string());
-    reg.doc("m.rows: int", "Number of rows.").register_get("rows", |m: &mut Matrix| m.0.nrows() as i64);
-    reg.doc("m.cols: int", "Number of columns.").register_get("cols", |m: &mut Matrix| m.0.ncols() as i64);
-    reg.doc("m.get(row: int, col: int) -> float", "The entry at (row, col), 0-based.")
-        .register_fn("get", |m: &mut Matrix, r: i64, c: i64| -> Fallible<f64> {
-            let (nr, nc) = m.0.shape();
-            if r < 0 || c < 0 || r as usize >= nr || c as usize >= nc {
-                return Err(script_error(format!("matrix index ({r}, {c}) is outside {nr}×{nc}")));
-            }
-            Ok(m.0[(r as usize, c as usize)])
-        });
-    reg.doc("m.to_array() -> array", "The rows as arrays of floats.").register_fn("to_array", |m: &mut Matrix| {
-        (0..m.0.nrows()).map(|r| Dynamic::from_array(to_array(m.0.row(r).iter().copied()))).collect::<Array>()
+        },
+    );
+    reg.doc(
+        "to_string(q: Config) -> string",
+        "`Config[...]`, six decimals.",
+    )
+    .register_fn("to_string", |c: &mut Config| c.to_string());
+    reg.doc("to_debug(q: Config) -> string", "Same as to_string.")
+        .register_fn("to_debug", |c: &mut Config| c.to_string());
+    reg.doc("m.rows: int", "Number of rows.")
+        .register_get("rows", |m: &mut Matrix| m.0.nrows() as i64);
+    reg.doc("m.cols: int", "Number of columns.")
+        .register_get("cols", |m: &mut Matrix| m.0.ncols() as i64);
+    reg.doc(
+        "m.get(row: int, col: int) -> float",
+        "The entry at (row, col), 0-based.",
+    )
+    .register_fn("get", |m: &mut Matrix, r: i64, c: i64| -> Fallible<f64> {
+        let (nr, nc) = m.0.shape();
+        if r < 0 || c < 0 || r as usize >= nr || c as usize >= nc {
+            return Err(script_error(format!(
+                "matrix index ({r}, {c}) is outside {nr}×{nc}"
+            )));
+        }
+        Ok(m.0[(r as usize, c as usize)])
     });
-    reg.doc("to_string(m: Matrix) -> string", "One line per row, six decimals.").register_fn("to_string", |m: &mut Matrix| m.to_string());
-    reg.doc("to_debug(m: Matrix) -> string", "Same as to_string.").register_fn("to_debug", |m: &mut Matrix| m.to_string());
+    reg.doc("m.to_array() -> array", "The rows as arrays of floats.")
+        .register_fn("to_array", |m: &mut Matrix| {
+            (0..m.0.nrows())
+                .map(|r| Dynamic::from_array(to_array(m.0.row(r).iter().copied())))
+                .collect::<Array>()
+        });
+    reg.doc(
+        "to_string(m: Matrix) -> string",
+        "One line per row, six decimals.",
+    )
+    .register_fn("to_string", |m: &mut Matrix| m.to_string());
+    reg.doc("to_debug(m: Matrix) -> string", "Same as to_string.")
+        .register_fn("to_debug", |m: &mut Matrix| m.to_string());
 }
-

@@ -1,0 +1,61 @@
+//! Embedding the engine without scripting: load a URDF, compute forward kinematics and a
+//! Jacobian, check a cell for collisions.
+//!
+//! cargo run --release -p strata-core --example embed_fk -- robots/panda.urdf panda_hand_tcp
+
+use nalgebra::{DVector, Isometry3};
+use strata_core::cell::{Base, CellBuilder};
+use strata_core::collision::ShapeSpec;
+use strata_core::model::urdf::UrdfOptions;
+use strata_core::model::{forward_kinematics, frame_jacobian, Data, Frame, Model};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let mut args = std::env::args().skip(1);
+    let urdf = args.next().unwrap_or_else(|| "robots/panda.urdf".into());
+    let frame = args.next().unwrap_or_else(|| "panda_hand_tcp".into());
+
+    // One immutable model, one reusable buffer: nothing is allocated per evaluation.
+    let model = Model::from_urdf(&urdf)?;
+    let mut data = Data::new(&model);
+    let link = model.link_id(&frame)?;
+    let q = DVector::from_fn(model.nq(), |i, _| 0.1 * i as f64);
+    forward_kinematics(&model, &mut data, &q);
+    frame_jacobian(&model, &mut data, link, Frame::LocalWorldAligned);
+    println!(
+        "{} at q = {:?}:\n{}",
+        frame,
+        q.as_slice(),
+        data.pose(link).to_homogeneous()
+    );
+    println!("Jacobian (vx vy vz wx wy wz):{}", data.jacobian);
+
+    // A cell: the robot and a table; is q in collision?
+    let mut cell = CellBuilder::new("embedded");
+    cell.robot(
+        "arm",
+        urdf.as_ref(),
+        Base::Fixed(Isometry3::identity()),
+        &UrdfOptions::default(),
+    )?;
+    cell.obstacle(
+        "table",
+        vec![(
+            ShapeSpec::Box {
+                size: [1.0, 1.0, 0.04],
+            },
+            Isometry3::identity(),
+        )],
+        Isometry3::translation(0.5, 0.0, -0.02),
+    )?;
+    let cell = cell.build()?;
+    let mut cq = cell.default_q.clone();
+    cell.set_robot_q(&mut cq, "arm", q.as_slice())?;
+    let mut buffers = cell.data();
+    let clearance = cell.checker.distance(&cell.model, &mut buffers, &cq);
+    println!(
+        "in collision: {}, clearance {:.4} m",
+        cell.checker.in_collision(&cell.model, &mut buffers, &cq),
+        clearance.distance
+    );
+    Ok(())
+}

@@ -1,0 +1,78 @@
+//! Every ```rhai block of the book runs. A block whose info string is
+//! `rhai,fails=TEXT` must fail with TEXT in its message; `rhai,no_run` blocks are only
+//! checked statically.
+
+use crate::root;
+use strata_dsl::{check, Session, SessionOptions};
+
+fn blocks(md: &str) -> Vec<(usize, String, String)> {
+    let mut out = Vec::new();
+    let mut cur: Option<(usize, String, String)> = None;
+    for (n, line) in md.lines().enumerate() {
+        match &mut cur {
+            None => {
+                if let Some(info) = line.trim_start().strip_prefix("```rhai") {
+                    cur = Some((
+                        n + 1,
+                        info.trim_start_matches(',').to_string(),
+                        String::new(),
+                    ));
+                }
+            }
+            Some((_, _, body)) => {
+                if line.trim_start().starts_with("```") {
+                    out.push(cur.take().unwrap());
+                } else {
+                    body.push_str(line);
+                    body.push('\n');
+                }
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn every_rhai_block_in_the_book_runs() {
+    let src = root().join("book/src");
+    let mut count = 0;
+    for entry in std::fs::read_dir(&src).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_none_or(|e| e != "md") {
+            continue;
+        }
+        let md = std::fs::read_to_string(&path).unwrap();
+        for (line, info, body) in blocks(&md) {
+            count += 1;
+            let name = format!("{}:{line}", path.display());
+            // Scripts in the book run from the repository root, like the README's commands.
+            let mut s = Session::new(SessionOptions {
+                script_dir: root(),
+                capture_output: true,
+                ..Default::default()
+            });
+            if info == "no_run" {
+                let found = check::check(&s, &name, &body);
+                assert!(found.is_empty(), "{name}: {found:?}");
+                continue;
+            }
+            let result = s.eval(&name, &body);
+            match info.strip_prefix("fails=") {
+                Some(expect) => {
+                    let d = result.expect_err(&format!("{name} should fail with `{expect}`"));
+                    assert!(
+                        d.message.contains(expect),
+                        "{name}: expected `{expect}`, got `{}`",
+                        d.message
+                    );
+                }
+                None => {
+                    if let Err(d) = result {
+                        panic!("{name}: {}", d.render(&body));
+                    }
+                }
+            }
+        }
+    }
+    assert!(count >= 5, "the book has only {count} rhai blocks");
+}
