@@ -1,0 +1,147 @@
+//! The `strata` binary as a user runs it.
+
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn strata(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_strata"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into(),
+        String::from_utf8_lossy(&out.stderr).into(),
+    )
+}
+
+#[test]
+fn run_prints_the_main_scenario() {
+    let (ok, out, err) = strata(&["run", "scripts/hello_cell.rhai"]);
+    assert!(ok, "{err}");
+    assert!(
+        out.contains("in collision: false") && out.contains("in collision: true"),
+        "{out}"
+    );
+}
+
+#[test]
+fn run_fails_with_a_located_error() {
+    let dir = std::env::temp_dir().join("strata-cli-test");
+    std::fs::create_dir_all(&dir).unwrap();
+    let script = dir.join("bad.rhai");
+    std::fs::write(&script, "let a = 1;\nlet b = a.nope();\n").unwrap();
+    let (ok, _, err) = strata(&["run", script.to_str().unwrap()]);
+    assert!(!ok);
+    assert!(err.contains("bad.rhai:2:"), "{err}");
+    let (ok, _, err) = strata(&["check", script.to_str().unwrap()]);
+    assert!(!ok);
+    assert!(
+        err.contains("bad.rhai:2:11: error: unknown method `nope`"),
+        "{err}"
+    );
+    let (ok, out, _) = strata(&["check", "scripts/hello_cell.rhai"]);
+    assert!(ok && out.contains("ok"), "{out}");
+}
+
+#[test]
+fn inspect_json_has_exactly_the_documented_keys() {
+    let (ok, out, err) = strata(&[
+        "inspect",
+        "robots/puma560.urdf",
+        "--q=-0.5,1.2,-0.3,0.4,-0.2,0.1",
+        "--frame",
+        "flange",
+        "--json",
+    ]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let mut keys: Vec<&str> = v.as_object().unwrap().keys().map(String::as_str).collect();
+    keys.sort();
+    assert_eq!(keys, ["frames", "jacobian", "joints", "q_names"]);
+    assert_eq!(v["q_names"].as_array().unwrap().len(), 6);
+    let j0 = &v["joints"][0];
+    for k in [
+        "name", "type", "parent", "child", "axis", "lower", "upper", "velocity", "effort", "mimic",
+    ] {
+        assert!(j0.get(k).is_some(), "joint lacks `{k}`");
+    }
+    let rows = v["jacobian"]["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 6);
+    assert!(rows.iter().all(|r| r.as_array().unwrap().len() == 6));
+    // The flange pose against the DH chain (at q1 = −0.5 the first column is z × p).
+    let t = &v["frames"]["flange"]["translation"];
+    let (px, py) = (t[0].as_f64().unwrap(), t[1].as_f64().unwrap());
+    assert!(
+        (rows[0][0].as_f64().unwrap() + py).abs() < 1e-12
+            && (rows[1][0].as_f64().unwrap() - px).abs() < 1e-12
+    );
+    let r = &v["frames"]["flange"]["rotation"];
+    assert_eq!(r.as_array().unwrap().len(), 3);
+    // Without --q: only the tree.
+    let (ok, out, _) = strata(&["inspect", "robots/panda.urdf", "--json"]);
+    assert!(ok);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let mut keys: Vec<&str> = v.as_object().unwrap().keys().map(String::as_str).collect();
+    keys.sort();
+    assert_eq!(keys, ["joints", "q_names"]);
+    let mimic = v["joints"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|j| j["name"] == "panda_finger_joint2")
+        .unwrap();
+    assert_eq!(mimic["mimic"]["joint"], "panda_finger_joint1");
+}
+
+#[test]
+fn inspect_warns_on_missing_meshes_and_rejects_bad_input() {
+    let (ok, out, err) = strata(&["inspect", "tests/fixtures/nomesh.urdf", "--q=0.1,-0.2"]);
+    assert!(ok, "{err}");
+    assert!(
+        err.contains("warning:") && err.contains("not found"),
+        "{err}"
+    );
+    assert!(out.contains("link poses"), "{out}");
+    let (ok, _, err) = strata(&["inspect", "robots/puma560.urdf", "--q=1,2"]);
+    assert!(!ok && err.contains("expected 6 values, got 2"), "{err}");
+    let (ok, _, err) = strata(&["inspect", "robots/puma560.urdf", "--q=1,x,3,4,5,6"]);
+    assert!(!ok && err.contains("is not a number"), "{err}");
+    let (ok, _, err) = strata(&["inspect", "tests/fixtures/bad.urdf"]);
+    assert!(!ok && err.contains("bad.urdf:"), "{err}");
+}
+
+#[test]
+fn repl_reads_piped_input() {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_strata"))
+        .arg("repl")
+        .current_dir(root())
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    use std::io::Write;
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(b"let p = at(1, 2, 3);\np.nope()\np.x + p.z\n:help at\n")
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("=> 4.0"), "{stdout}");
+    assert!(
+        stdout.contains("at(x: number, y: number, z: number) -> Pose"),
+        "{stdout}"
+    );
+    assert!(
+        !out.status.success(),
+        "an input failed, so the exit code says so"
+    );
+}
