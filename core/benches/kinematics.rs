@@ -89,7 +89,7 @@ fn collision(c: &mut Criterion) {
     )
     .unwrap();
     let mut near = cell.default_q.clone();
-    // Tool 2 cm above the box: many bounding spheres overlap, the narrow phase runs.
+    // A second, free configuration with the arm turned toward the box and reaching down.
     cell.set_robot_q(&mut near, "ur5", &[-0.55, -0.75, 1.95, -2.77, -1.5708, 0.0])
         .unwrap();
     assert!(!cell.checker.in_collision(&cell.model, &mut data, &free));
@@ -105,7 +105,7 @@ fn collision(c: &mut Criterion) {
             })
         },
     );
-    c.bench_function("ur5+table+box/collision_check_near_box", |b| {
+    c.bench_function("ur5+table+box/collision_check_reaching", |b| {
         b.iter(|| {
             cell.checker
                 .in_collision(&cell.model, &mut data, black_box(&near))

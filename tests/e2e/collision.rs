@@ -133,7 +133,7 @@ fn paths_through_thin_walls_are_caught() {
         .is_free());
 }
 
-fn ur5_cell() -> Cell {
+fn ur5_and_table() -> CellBuilder {
     let mut b = CellBuilder::new("ur5 and table");
     b.robot(
         "ur5",
@@ -148,7 +148,11 @@ fn ur5_cell() -> Cell {
         Isometry3::translation(0.45, 0.0, -0.02),
     )
     .unwrap();
-    b.build().unwrap()
+    b
+}
+
+fn ur5_cell() -> Cell {
+    ur5_and_table().build().unwrap()
 }
 
 /// The validator's verdict against a dense discrete reference: if it says free, no sample
@@ -236,20 +240,7 @@ fn allowed_pairs_come_from_adjacency_srdf_and_the_user() {
     // Checked: arm against table, and forearm against the gripper.
     assert!(has("ur5/forearm_link", "table"));
     assert!(has("ur5/forearm_link", "ur5/gripper_base_link"));
-    let mut b = CellBuilder::new("allow");
-    b.robot(
-        "ur5",
-        &file("robots/ur5_gripper.urdf"),
-        Base::Fixed(Isometry3::identity()),
-        &UrdfOptions::default(),
-    )
-    .unwrap();
-    b.obstacle(
-        "table",
-        vec![(boxed(0.6, 1.0, 0.04), Isometry3::identity())],
-        Isometry3::translation(0.45, 0.0, -0.02),
-    )
-    .unwrap();
+    let mut b = ur5_and_table();
     b.allow_collision("ur5/forearm_link", "table");
     let allowed = b.build().unwrap();
     assert_eq!(

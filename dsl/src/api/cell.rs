@@ -610,29 +610,9 @@ pub(super) fn register(reg: &mut Registry<'_>, shared: Rc<RefCell<Shared>>) {
         "robot.joints: array",
         "Names of the robot's coordinates, in order.",
     )
-    .register_get("joints", |r: &mut RobotRef| {
-        r.cell.query(|cell, _, _| {
-            Ok(cell
-                .robot(&r.name)
-                .map_err(script_error)?
-                .q_names
-                .iter()
-                .map(|n| Dynamic::from(n.clone()))
-                .collect::<Array>())
-        })
-    });
+    .register_get("joints", |r: &mut RobotRef| robot_names(r, |i| &i.q_names));
     reg.doc("robot.links: array", "Names of the robot's links.")
-        .register_get("links", |r: &mut RobotRef| {
-            r.cell.query(|cell, _, _| {
-                Ok(cell
-                    .robot(&r.name)
-                    .map_err(script_error)?
-                    .links
-                    .iter()
-                    .map(|n| Dynamic::from(n.clone()))
-                    .collect::<Array>())
-            })
-        });
+        .register_get("links", |r: &mut RobotRef| robot_names(r, |i| &i.links));
     reg.doc("robot.dof: int", "Number of the robot's coordinates.")
         .register_get("dof", |r: &mut RobotRef| {
             r.cell.query(|cell, _, _| {
@@ -711,6 +691,20 @@ impl CellState {
             .map(|(c, _)| c.name.clone())
             .unwrap_or_else(|| self.builder.name().to_string())
     }
+}
+
+/// A list of names of the robot's, as a script array.
+fn robot_names(
+    r: &RobotRef,
+    pick: impl Fn(&strata_core::cell::RobotInfo) -> &Vec<String>,
+) -> Fallible<Array> {
+    r.cell.query(|cell, _, _| {
+        let info = cell.robot(&r.name).map_err(script_error)?;
+        Ok(pick(info)
+            .iter()
+            .map(|n| Dynamic::from(n.clone()))
+            .collect())
+    })
 }
 
 fn robot_fk(r: &RobotRef, link: &str, q: &Dynamic) -> Fallible<Pose> {
