@@ -22,11 +22,14 @@
 //! assert!((data.pose(arm).rotation.angle() - 0.5).abs() < 1e-15);
 //! ```
 
+#![warn(missing_docs)]
+
 pub mod cell;
 pub mod collision;
 pub mod error;
 pub mod math;
 pub mod model;
+pub mod solve;
 pub mod srdf;
 
 pub use error::{Error, Result};

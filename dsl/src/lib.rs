@@ -9,6 +9,8 @@
 //! assert_eq!(s.take_output(), vec!["1.0"]);
 //! ```
 
+#![warn(missing_docs)]
+
 pub mod api;
 pub mod check;
 pub mod diag;

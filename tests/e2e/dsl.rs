@@ -16,7 +16,8 @@ fn session() -> Session {
 #[test]
 fn hello_cell_prints_poses_jacobian_and_collisions() {
     let mut s = session();
-    s.run_file(&file("scripts/hello_cell.rhai"))
+    let _ = s
+        .run_file(&file("scripts/hello_cell.rhai"))
         .unwrap_or_else(|d| panic!("{}", d.render("")));
     let out = s.take_output().join("\n");
     // Tool pose at home, by hand from the UR5 parameters: upper arm vertical, forearm

@@ -366,3 +366,120 @@ fn configuration_space_sampling_is_seeded_and_geodesic() {
         .unwrap_err();
     assert!(err.to_string().contains("unbounded"), "{err}");
 }
+
+#[test]
+fn known_poses_of_the_puma_and_the_mobile_base() {
+    // Puma 560 at zero, from its DH table: flange at (a2 + a3, −d3, d4).
+    let puma = Model::from_urdf(file("robots/puma560.urdf")).unwrap();
+    let mut data = Data::new(&puma);
+    forward_kinematics(&puma, &mut data, &DVector::zeros(6));
+    let p = data
+        .pose(puma.link_id("flange").unwrap())
+        .translation
+        .vector;
+    assert!(
+        (p - Vector3::new(0.4318 + 0.0203, -0.15005, 0.4318)).norm() < 1e-12,
+        "{p}"
+    );
+    // The Tiago-like torso slides straight up: its link rises by exactly the joint value.
+    let mm = Model::from_urdf(file("robots/mobile_manipulator.urdf")).unwrap();
+    let mut data = Data::new(&mm);
+    let torso = mm.link_id("torso_lift_link").unwrap();
+    let i = mm.joints()[mm.joint_id("torso_lift_joint").unwrap()].q_index;
+    let mut q = mm.neutral();
+    forward_kinematics(&mm, &mut data, &q);
+    let low = data.pose(torso).translation.vector;
+    q[i] = 0.3;
+    forward_kinematics(&mm, &mut data, &q);
+    let high = data.pose(torso).translation.vector;
+    assert!((high - low - Vector3::new(0.0, 0.0, 0.3)).norm() < 1e-12);
+}
+
+#[test]
+fn a_cell_with_two_robots_and_an_object_keeps_each_part_contiguous() {
+    use strata_core::cell::{Base, CellBuilder};
+    use strata_core::collision::ShapeSpec;
+    let mut b = CellBuilder::new("two arms");
+    let opts = strata_core::model::urdf::UrdfOptions::default();
+    b.robot(
+        "left",
+        &file("robots/ur5_gripper.urdf"),
+        Base::Fixed(Isometry3::translation(0.0, 0.5, 0.0)),
+        &opts,
+    )
+    .unwrap();
+    b.robot(
+        "right",
+        &file("robots/panda.urdf"),
+        Base::Fixed(Isometry3::translation(0.0, -0.5, 0.0)),
+        &opts,
+    )
+    .unwrap();
+    b.robot(
+        "mobile",
+        &file("robots/mobile_manipulator.urdf"),
+        Base::Planar(Isometry3::translation(2.0, 0.0, 0.0)),
+        &opts,
+    )
+    .unwrap();
+    b.object(
+        "cube",
+        vec![(ShapeSpec::Box { size: [0.05; 3] }, Isometry3::identity())],
+        Isometry3::translation(0.4, 0.0, 0.5),
+    )
+    .unwrap();
+    let cell = b.build().unwrap();
+    let left = cell.robot("left").unwrap();
+    let right = cell.robot("right").unwrap();
+    let mobile = cell.robot("mobile").unwrap();
+    assert_eq!(left.q_indices, (0..6).collect::<Vec<_>>());
+    assert_eq!(right.q_indices, (6..14).collect::<Vec<_>>());
+    assert_eq!(
+        &mobile.q_names[..3],
+        ["base_joint/x", "base_joint/y", "base_joint/theta"]
+    );
+    assert_eq!(cell.object("cube").unwrap().q_index, cell.model.nq() - 7);
+    // Each robot's FK in the cell is its own FK moved by its base pose.
+    let mut q = cell.default_q.clone();
+    cell.set_robot_q(&mut q, "left", &[0.3, -1.0, 1.2, -0.5, 0.4, 0.2])
+        .unwrap();
+    let mut data = Data::new(&cell.model);
+    forward_kinematics(&cell.model, &mut data, &q);
+    let alone = Model::from_urdf(file("robots/ur5_gripper.urdf")).unwrap();
+    let mut d1 = Data::new(&alone);
+    forward_kinematics(
+        &alone,
+        &mut d1,
+        &DVector::from_vec(vec![0.3, -1.0, 1.2, -0.5, 0.4, 0.2]),
+    );
+    let expect =
+        Isometry3::translation(0.0, 0.5, 0.0) * d1.pose(alone.link_id("gripper_frame").unwrap());
+    assert!(
+        max_diff(
+            data.pose(cell.model.link_id("left/gripper_frame").unwrap()),
+            &expect
+        ) < 1e-12
+    );
+    // The object's pose is its coordinates; the mobile base starts where it was placed.
+    assert!(
+        (cell.object_pose(&q, "cube").unwrap().translation.vector - Vector3::new(0.4, 0.0, 0.5))
+            .norm()
+            < 1e-15
+    );
+    let foot = data
+        .pose(cell.model.link_id("mobile/base_footprint").unwrap())
+        .translation
+        .vector;
+    assert!((foot - Vector3::new(2.0, 0.0, 0.0)).norm() < 1e-15);
+    // Jacobians of the cell: a robot's link moves only with its own columns.
+    frame_jacobian(
+        &cell.model,
+        &mut data,
+        cell.model.link_id("left/gripper_frame").unwrap(),
+        Frame::LocalWorldAligned,
+    );
+    let others: f64 = (6..cell.model.nv())
+        .map(|c| data.jacobian.column(c).norm())
+        .sum();
+    assert_eq!(others, 0.0);
+}
