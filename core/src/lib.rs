@@ -27,8 +27,10 @@
 pub mod cell;
 pub mod collision;
 pub mod error;
+pub mod graph;
 pub mod math;
 pub mod model;
+pub mod plan;
 pub mod solve;
 pub mod srdf;
 

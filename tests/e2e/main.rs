@@ -4,6 +4,7 @@ mod book;
 mod collision;
 mod dsl;
 mod kinematics;
+mod planning;
 mod urdf;
 
 use std::alloc::{GlobalAlloc, Layout, System};

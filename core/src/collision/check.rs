@@ -64,6 +64,18 @@ pub struct Contact {
     pub links: (String, String),
 }
 
+/// Geometries carried rigidly by a link: an object held by a gripper. `offset` is the
+/// object link's pose in `link`'s frame.
+#[derive(Debug, Clone)]
+pub struct Attachment {
+    /// The carrying link.
+    pub link: usize,
+    /// Pose of the object's link in the carrying link.
+    pub offset: Isometry3<f64>,
+    /// The carried geometries.
+    pub geometries: Vec<usize>,
+}
+
 /// The checked pairs of a model and the bounds used to validate paths.
 #[derive(Debug, Clone)]
 pub struct CollisionChecker {
@@ -191,24 +203,54 @@ impl CollisionChecker {
     }
 
     fn levers_of(model: &Model, g: &Geometry) -> Vec<(usize, f64)> {
-        let extent = g.center().norm() + g.bounding_radius();
-        let support = model.support(g.link);
+        Self::levers_at(model, g.link, g.center().norm() + g.bounding_radius())
+    }
+
+    /// `(joint, lever)` for a body fixed to `link` whose points lie within `extent` of
+    /// the link's origin.
+    pub(crate) fn levers_at(model: &Model, link: usize, extent: f64) -> Vec<(usize, f64)> {
+        let support = model.support(link);
         let mut out = Vec::with_capacity(support.len());
         for &j in support {
-            // Walk from the geometry's link up to joint j, adding the reach of each joint
-            // passed on the way.
+            // Walk from the link up to joint j, adding the reach of each joint passed.
             let mut reach = 0.0;
-            let mut link = g.link;
-            while let Some(pj) = model.links()[link].parent_joint {
+            let mut l = link;
+            while let Some(pj) = model.links()[l].parent_joint {
                 if pj == j {
                     break;
                 }
                 reach += joint_reach(model, pj);
-                link = model.joints()[pj].parent;
+                l = model.joints()[pj].parent;
             }
             out.push((j, reach + extent));
         }
         out
+    }
+
+    /// Whether geometry pair `(a, b)` collides at the poses of the last update.
+    pub(crate) fn hit(model: &Model, data: &CollisionData, a: usize, b: usize) -> bool {
+        Self::pair_hit(model, data, a, b, 0.0)
+    }
+
+    /// World poses of all geometry for `q`, with the geometries in `moved` placed at
+    /// `link pose × offset × their own placement` instead of on their own link (an
+    /// object held by a gripper).
+    pub fn update_attached(
+        &self,
+        model: &Model,
+        data: &mut CollisionData,
+        q: &DVector<f64>,
+        attached: Option<&Attachment>,
+    ) {
+        self.update(model, data, q);
+        if let Some(at) = attached {
+            let base = data.kinematics.link_poses[at.link] * at.offset;
+            for &g in &at.geometries {
+                let geo = &model.geometries[g];
+                data.poses[g] = base * geo.placement;
+                data.centers[g] = (base * nalgebra::Point3::from(geo.center)).coords;
+            }
+        }
     }
 
     /// The checked geometry pairs.

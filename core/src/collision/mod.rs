@@ -7,7 +7,9 @@
 mod check;
 mod path;
 
-pub use check::{AllowedCollisions, CollisionChecker, CollisionData, Contact, Proximity};
+pub use check::{
+    AllowedCollisions, Attachment, CollisionChecker, CollisionData, Contact, Proximity,
+};
 pub use path::{PathCheck, PathValidation};
 
 use crate::{Error, Result};

@@ -6,7 +6,7 @@
 //! `s + d / (B_a + B_b)`, so stepping by the smallest such amount over all pairs misses
 //! nothing. A pair closer than the checker's tolerance counts as a collision.
 
-use super::check::{CollisionChecker, CollisionData};
+use super::check::{Attachment, CollisionChecker, CollisionData};
 use crate::model::{ConfigSpace, JointKind, Model};
 use nalgebra::{DVector, Quaternion, UnitQuaternion};
 
@@ -86,25 +86,71 @@ impl PathCheck for CollisionChecker {
         a: &DVector<f64>,
         b: &DVector<f64>,
     ) -> PathValidation {
+        self.validate_motion(
+            model,
+            data,
+            a,
+            b,
+            &mut |s| space.interpolate(a, b, s),
+            None,
+            &|_, _| false,
+        )
+    }
+}
+
+impl CollisionChecker {
+    /// Validate a motion whose configuration at `s ∈ [0, 1]` is `at(s)`, with joint
+    /// coordinates moving linearly from `a` to `b` (their rates bound the speeds), an
+    /// optional held object carried by a link, and pairs `skip` leaves unchecked.
+    pub fn validate_motion(
+        &self,
+        model: &Model,
+        data: &mut CollisionData,
+        a: &DVector<f64>,
+        b: &DVector<f64>,
+        at: &mut dyn FnMut(f64) -> DVector<f64>,
+        attached: Option<&Attachment>,
+        skip: &dyn Fn(usize, usize) -> bool,
+    ) -> PathValidation {
         let mut rates = std::mem::take(&mut data.rates);
         joint_rates(model, a, b, &mut rates);
-        let speed = |g: usize| -> f64 {
-            self.levers[g]
+        let speed = |levers: &[(usize, f64)]| -> f64 {
+            levers
                 .iter()
                 .map(|&(j, lever)| rates[j].0 + lever * rates[j].1)
                 .sum()
         };
-        let speeds: Vec<f64> = (0..model.geometries.len()).map(speed).collect();
+        let mut speeds: Vec<f64> = self.levers.iter().map(|l| speed(l)).collect();
+        if let Some(att) = attached {
+            for &g in &att.geometries {
+                let geo = &model.geometries[g];
+                let c = att.offset * nalgebra::Point3::from(geo.center());
+                let levers = CollisionChecker::levers_at(
+                    model,
+                    att.link,
+                    c.coords.norm() + geo.bounding_radius(),
+                );
+                speeds[g] = speed(&levers);
+            }
+        }
         let mut s = 0.0;
         let mut steps = 0;
         let result = loop {
-            let q = space.interpolate(a, b, s);
-            self.update(model, data, &q);
+            let q = at(s);
+            self.update_attached(model, data, &q, attached);
             steps += 1;
             let mut ds = f64::INFINITY;
             let mut hit = None;
             for &(ga, gb) in self.pairs() {
+                if skip(ga, gb) {
+                    continue;
+                }
                 let v = speeds[ga] + speeds[gb];
+                if v == 0.0 {
+                    // Neither body moves on this motion: the pair is as the endpoints are
+                    // (checked exactly by the caller), and a resting contact stays allowed.
+                    continue;
+                }
                 // Far pairs need no exact distance: the sphere gap already allows the
                 // whole remaining path.
                 let cutoff = v * (1.0 - s) + self.tolerance;
@@ -113,9 +159,7 @@ impl PathCheck for CollisionChecker {
                     hit = Some((ga, gb));
                     break;
                 }
-                if v > 0.0 {
-                    ds = ds.min((d - self.tolerance * 0.5) / v);
-                }
+                ds = ds.min((d - self.tolerance * 0.5) / v);
             }
             if let Some(pair) = hit {
                 break PathValidation::Collision { s, pair, steps };
@@ -127,5 +171,21 @@ impl PathCheck for CollisionChecker {
         };
         data.rates = rates;
         result
+    }
+
+    /// The first colliding pair at `q` with a held object and skipped pairs, if any.
+    pub fn first_collision_with(
+        &self,
+        model: &Model,
+        data: &mut CollisionData,
+        q: &DVector<f64>,
+        attached: Option<&Attachment>,
+        skip: &dyn Fn(usize, usize) -> bool,
+    ) -> Option<(usize, usize)> {
+        self.update_attached(model, data, q, attached);
+        self.pairs()
+            .iter()
+            .copied()
+            .find(|&(a, b)| !skip(a, b) && CollisionChecker::hit(model, data, a, b))
     }
 }

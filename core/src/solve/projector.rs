@@ -66,6 +66,68 @@ pub struct Projection {
     pub residuals: Vec<f64>,
 }
 
+/// The minimum-norm step `δ = −Jᵀ (J Jᵀ + εI)⁻¹ r` over the columns `cols`, with `ε` a
+/// 1e-12 fraction of the trace so rank-deficient sets stay bounded. Written with plain
+/// loops in a fixed order: the same inputs give the same bits wherever the buffers lie
+/// (a library kernel whose rounding followed memory layout broke plan determinism).
+fn min_norm_step(jac: &DMatrix<f64>, r: &DVector<f64>, cols: &[usize], nv: usize) -> DVector<f64> {
+    let m = r.len();
+    let mut a = vec![0.0; m * m];
+    for i in 0..m {
+        for j in 0..=i {
+            let mut s = 0.0;
+            for &c in cols {
+                s += jac[(i, c)] * jac[(j, c)];
+            }
+            a[i * m + j] = s;
+            a[j * m + i] = s;
+        }
+    }
+    let trace: f64 = (0..m).map(|i| a[i * m + i]).sum();
+    let eps = 1e-12 * trace / m.max(1) as f64 + 1e-300;
+    for i in 0..m {
+        a[i * m + i] += eps;
+    }
+    // Cholesky A = L Lᵀ in place (lower triangle), then two triangular solves.
+    for j in 0..m {
+        let mut d = a[j * m + j];
+        for k in 0..j {
+            d -= a[j * m + k] * a[j * m + k];
+        }
+        let d = d.max(1e-300).sqrt();
+        a[j * m + j] = d;
+        for i in j + 1..m {
+            let mut s = a[i * m + j];
+            for k in 0..j {
+                s -= a[i * m + k] * a[j * m + k];
+            }
+            a[i * m + j] = s / d;
+        }
+    }
+    let mut y = r.as_slice().to_vec();
+    for i in 0..m {
+        for k in 0..i {
+            y[i] -= a[i * m + k] * y[k];
+        }
+        y[i] /= a[i * m + i];
+    }
+    for i in (0..m).rev() {
+        for k in i + 1..m {
+            y[i] -= a[k * m + i] * y[k];
+        }
+        y[i] /= a[i * m + i];
+    }
+    let mut delta = DVector::zeros(nv);
+    for &c in cols {
+        let mut s = 0.0;
+        for i in 0..m {
+            s += jac[(i, c)] * y[i];
+        }
+        delta[c] = -s;
+    }
+    delta
+}
+
 /// Project `q` onto `f(q) = rhs` by minimum-norm Gauss–Newton steps
 /// `δ = −J⁺ (f(q) − rhs)` restricted to the velocity coordinates where `free` is true,
 /// moving by `integrate(q, α δ)`.
@@ -91,17 +153,7 @@ pub fn project(
         if norm < options.tolerance {
             return Ok(Projection { q, residuals });
         }
-        // Minimum-norm step over the free columns only.
-        let jf = DMatrix::from_fn(m, cols.len(), |i, c| jac[(i, cols[c])]);
-        let svd = jf.svd(true, true);
-        let eps = 1e-10 * svd.singular_values.max().max(1e-300);
-        let step = svd
-            .solve(&r, eps)
-            .unwrap_or_else(|_| DVector::zeros(cols.len()));
-        let mut delta = DVector::zeros(nv);
-        for (c, &k) in cols.iter().enumerate() {
-            delta[k] = -step[c];
-        }
+        let delta = min_norm_step(&jac, &r, &cols, nv);
         let mut alpha = 1.0;
         loop {
             let trial = integrate(&q, &(&delta * alpha));

@@ -1,0 +1,419 @@
+//! Grippers, handles, contact surfaces and the constraint graph built from them.
+//!
+//! A state of the graph is a mode of the cell: which handle the gripper holds, or that
+//! every object rests on a surface. Edges are the motions between modes; the waypoint
+//! states of a grasp (pre-grasp, grasp while placed, pre-place) keep the approach and
+//! the lift short and straight (seed 002, Fig. 4). Names follow HPP's factory.
+
+pub mod constraint;
+
+pub use constraint::{Anchor, ConstraintSet, RelativePose};
+
+use crate::{Error, Result};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector2, Vector3};
+
+/// A frame on a robot link that can hold handles.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Gripper {
+    /// Name, e.g. `ur5/gripper`.
+    pub name: String,
+    /// The link it is fixed to.
+    pub link: usize,
+    /// Its frame in the link; at a grasp it coincides with the handle's frame.
+    pub frame: Isometry3<f64>,
+    /// Distance kept free in front of it when approaching (m).
+    pub clearance: f64,
+}
+
+/// A frame on an object (or the environment) that a gripper can hold.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Handle {
+    /// Name, e.g. `box/handle`.
+    pub name: String,
+    /// The object it belongs to.
+    pub object: String,
+    /// The object's link.
+    pub link: usize,
+    /// Its frame in the object's link.
+    pub frame: Isometry3<f64>,
+    /// Distance kept free in front of it when approaching (m).
+    pub clearance: f64,
+    /// Direction, in the handle frame, along which the gripper moves in to grasp.
+    pub approach: Vector3<f64>,
+    /// Constrained components `x y z rx ry rz` of the grasp (false: free, e.g. a
+    /// rotation about the approach axis for a symmetric handle).
+    pub mask: [bool; 6],
+}
+
+impl Handle {
+    /// Pose of the gripper frame in the handle frame at the pre-grasp: backed off along
+    /// the approach by both clearances.
+    pub fn pregrasp(&self, gripper: &Gripper) -> Isometry3<f64> {
+        Isometry3::from_parts(
+            Translation3::from(-self.approach * (self.clearance + gripper.clearance)),
+            UnitQuaternion::identity(),
+        )
+    }
+}
+
+/// A flat convex polygon on a link: where objects rest, or the face they rest on.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ContactSurface {
+    /// Name, e.g. `table/top`.
+    pub name: String,
+    /// Owner: an object's or an obstacle's name.
+    pub owner: String,
+    /// The link it is fixed to.
+    pub link: usize,
+    /// Its frame in the link: origin at the centroid, z along the outward normal.
+    pub frame: Isometry3<f64>,
+    /// The polygon's corners in its own frame's xy plane, counter-clockwise.
+    pub polygon: Vec<Vector2<f64>>,
+}
+
+impl ContactSurface {
+    /// A surface from corners given in the link frame, counter-clockwise seen from the
+    /// outside (the normal points out of the body, as in HPP's `<contact>`).
+    pub fn new(name: &str, owner: &str, link: usize, corners: &[Vector3<f64>]) -> Result<Self> {
+        let bad = |m: &str| Error::Invalid(format!("contact surface `{name}`: {m}"));
+        if corners.len() < 3 {
+            return Err(bad("needs at least 3 corners"));
+        }
+        let c = corners.iter().fold(Vector3::zeros(), |a, p| a + p) / corners.len() as f64;
+        // Newell's normal: robust for any planar polygon.
+        let mut n = Vector3::zeros();
+        for i in 0..corners.len() {
+            let (p, q) = (corners[i], corners[(i + 1) % corners.len()]);
+            n += Vector3::new(
+                (p.y - q.y) * (p.z + q.z),
+                (p.z - q.z) * (p.x + q.x),
+                (p.x - q.x) * (p.y + q.y),
+            );
+        }
+        let n = n
+            .try_normalize(1e-12)
+            .ok_or_else(|| bad("its corners are collinear"))?;
+        if corners.iter().any(|p| (p - c).dot(&n).abs() > 1e-6) {
+            return Err(bad("its corners are not in one plane"));
+        }
+        let x = (corners[1] - corners[0])
+            .try_normalize(1e-12)
+            .ok_or_else(|| bad("two corners coincide"))?;
+        let x = (x - n * x.dot(&n)).normalize();
+        let rot = UnitQuaternion::from_basis_unchecked(&[x, n.cross(&x), n]);
+        let frame = Isometry3::from_parts(Translation3::from(c), rot);
+        let polygon: Vec<Vector2<f64>> = corners
+            .iter()
+            .map(|p| {
+                let l = frame.inverse_transform_point(&Point3::from(*p));
+                Vector2::new(l.x, l.y)
+            })
+            .collect();
+        for i in 0..polygon.len() {
+            let (a, b, d) = (
+                polygon[i],
+                polygon[(i + 1) % polygon.len()],
+                polygon[(i + 2) % polygon.len()],
+            );
+            let cross = (b - a).perp(&(d - b));
+            if cross < -1e-12 {
+                return Err(bad(
+                    "the polygon is not convex (or not counter-clockwise about its outward normal)",
+                ));
+            }
+        }
+        Ok(ContactSurface {
+            name: name.into(),
+            owner: owner.into(),
+            link,
+            frame,
+            polygon,
+        })
+    }
+
+    /// Whether the point (in the surface frame's xy plane) lies inside the polygon.
+    pub fn contains(&self, p: &Vector2<f64>) -> bool {
+        (0..self.polygon.len()).all(|i| {
+            let (a, b) = (self.polygon[i], self.polygon[(i + 1) % self.polygon.len()]);
+            (b - a).perp(&(p - a)) >= -1e-12
+        })
+    }
+}
+
+/// What a state of the graph means.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StateKind {
+    /// No grasp: every object rests on a surface.
+    Free,
+    /// The gripper is backed off from the handle along its approach; the object rests.
+    Pregrasp,
+    /// The gripper holds the handle and the object still rests.
+    Intersec,
+    /// The gripper holds the handle and the object is lifted by the clearance.
+    Preplace,
+    /// The gripper holds the handle.
+    Grasped,
+}
+
+/// A state (mode) of the graph.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct State {
+    /// HPP-style name: `free`, `ur5/gripper grasps box/handle`, `... | f_pregrasp`.
+    pub name: String,
+    /// What it means.
+    pub kind: StateKind,
+    /// The grasp `(gripper, handle)` it concerns, by index.
+    pub grasp: Option<(usize, usize)>,
+}
+
+/// How an edge moves the cell.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EdgeKind {
+    /// The robots move, every object rests where it is (path constraint: objects fixed).
+    Transit,
+    /// The robots move, the held object moves with its gripper.
+    Transfer,
+    /// A short motion between a state and the next waypoint of a grasp.
+    Waypoint,
+}
+
+/// An edge (transition) of the graph.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Edge {
+    /// HPP-style name: `Loop | f`, `ur5/gripper > box/handle | f_01`, `... < ... | 0-0_10`.
+    pub name: String,
+    /// State it leaves.
+    pub from: usize,
+    /// State it reaches.
+    pub to: usize,
+    /// How it moves.
+    pub kind: EdgeKind,
+    /// The state whose constraints hold along the motion.
+    pub along: usize,
+    /// The edge that undoes it.
+    pub reverse: usize,
+}
+
+/// Which gripper may hold which handle.
+#[derive(Debug, Clone, Default)]
+pub struct Rules {
+    /// `(gripper name, handle name)` pairs that are forbidden.
+    pub forbid: Vec<(String, String)>,
+}
+
+/// The constraint graph of a cell.
+#[derive(Debug, Clone)]
+pub struct Graph {
+    /// Grippers.
+    pub grippers: Vec<Gripper>,
+    /// Handles.
+    pub handles: Vec<Handle>,
+    /// Surfaces of the environment objects may rest on.
+    pub env_surfaces: Vec<ContactSurface>,
+    /// Faces of the objects they may rest on.
+    pub object_surfaces: Vec<ContactSurface>,
+    /// States, `free` first.
+    pub states: Vec<State>,
+    /// Edges.
+    pub edges: Vec<Edge>,
+}
+
+impl Graph {
+    /// HPP's factory: for every allowed (gripper, handle), the chain
+    /// free → pre-grasp → grasp-while-placed → pre-place → grasped, its reverse, and the
+    /// transit and transfer loops.
+    pub fn factory(
+        grippers: Vec<Gripper>,
+        handles: Vec<Handle>,
+        env_surfaces: Vec<ContactSurface>,
+        object_surfaces: Vec<ContactSurface>,
+        rules: &Rules,
+    ) -> Result<Graph> {
+        if grippers.is_empty() || handles.is_empty() {
+            return Err(Error::Invalid(
+                "a graph needs at least one gripper and one handle".into(),
+            ));
+        }
+        for h in &handles {
+            if !object_surfaces.iter().any(|s| s.owner == h.object) {
+                return Err(Error::Invalid(format!(
+                    "object `{}` (handle `{}`) has no contact surface to rest on: give it one with `contact`",
+                    h.object, h.name
+                )));
+            }
+        }
+        if env_surfaces.is_empty() {
+            return Err(Error::Invalid(
+                "no environment contact surface: objects have nowhere to be placed".into(),
+            ));
+        }
+        let mut states = vec![State {
+            name: "free".into(),
+            kind: StateKind::Free,
+            grasp: None,
+        }];
+        let mut edges: Vec<Edge> = Vec::new();
+        let add = |edges: &mut Vec<Edge>,
+                   name: String,
+                   rname: String,
+                   from: usize,
+                   to: usize,
+                   kind: EdgeKind,
+                   along: usize| {
+            let i = edges.len();
+            if from == to {
+                edges.push(Edge {
+                    name,
+                    from,
+                    to,
+                    kind,
+                    along,
+                    reverse: i,
+                });
+            } else {
+                edges.push(Edge {
+                    name,
+                    from,
+                    to,
+                    kind,
+                    along,
+                    reverse: i + 1,
+                });
+                edges.push(Edge {
+                    name: rname,
+                    from: to,
+                    to: from,
+                    kind,
+                    along,
+                    reverse: i,
+                });
+            }
+        };
+        add(
+            &mut edges,
+            "Loop | f".into(),
+            String::new(),
+            0,
+            0,
+            EdgeKind::Transit,
+            0,
+        );
+        for (gi, g) in grippers.iter().enumerate() {
+            for (hi, h) in handles.iter().enumerate() {
+                if rules
+                    .forbid
+                    .iter()
+                    .any(|(a, b)| *a == g.name && *b == h.name)
+                {
+                    continue;
+                }
+                let base = format!("{} > {} | f", g.name, h.name);
+                let back = format!("{} < {} | {gi}-{hi}", g.name, h.name);
+                let s0 = states.len();
+                for (kind, suffix) in [
+                    (StateKind::Pregrasp, "_pregrasp"),
+                    (StateKind::Intersec, "_intersec"),
+                    (StateKind::Preplace, "_preplace"),
+                ] {
+                    states.push(State {
+                        name: format!("{base}{suffix}"),
+                        kind,
+                        grasp: Some((gi, hi)),
+                    });
+                }
+                states.push(State {
+                    name: format!("{} grasps {}", g.name, h.name),
+                    kind: StateKind::Grasped,
+                    grasp: Some((gi, hi)),
+                });
+                let chain = [0, s0, s0 + 1, s0 + 2, s0 + 3];
+                // The approach happens with the object resting (along free-like states), the
+                // lift and what follows with the object held.
+                let along = [0, s0, s0 + 3, s0 + 3];
+                for k in 0..4 {
+                    add(
+                        &mut edges,
+                        format!("{base}_{k}{}", k + 1),
+                        format!("{back}_{}{k}", k + 1),
+                        chain[k],
+                        chain[k + 1],
+                        EdgeKind::Waypoint,
+                        along[k],
+                    );
+                }
+                add(
+                    &mut edges,
+                    format!("Loop | {gi}-{hi}"),
+                    String::new(),
+                    s0 + 3,
+                    s0 + 3,
+                    EdgeKind::Transfer,
+                    s0 + 3,
+                );
+            }
+        }
+        Ok(Graph {
+            grippers,
+            handles,
+            env_surfaces,
+            object_surfaces,
+            states,
+            edges,
+        })
+    }
+
+    /// The state called `name`.
+    pub fn state(&self, name: &str) -> Result<usize> {
+        self.states
+            .iter()
+            .position(|s| s.name == name)
+            .ok_or_else(|| {
+                Error::unknown("state", name, self.states.iter().map(|s| s.name.as_str()))
+            })
+    }
+
+    /// The edge called `name`.
+    pub fn edge(&self, name: &str) -> Result<usize> {
+        self.edges
+            .iter()
+            .position(|e| e.name == name)
+            .ok_or_else(|| Error::unknown("edge", name, self.edges.iter().map(|e| e.name.as_str())))
+    }
+
+    /// The edges leaving `state`.
+    pub fn out_edges(&self, state: usize) -> impl Iterator<Item = usize> + '_ {
+        self.edges
+            .iter()
+            .enumerate()
+            .filter(move |(_, e)| e.from == state)
+            .map(|(i, _)| i)
+    }
+
+    /// Graphviz DOT text of the graph: waypoint states as boxes, loops as self-edges.
+    pub fn to_dot(&self) -> String {
+        let mut out = String::from("digraph constraint_graph {\n  rankdir=LR;\n");
+        for (i, s) in self.states.iter().enumerate() {
+            let shape = if matches!(s.kind, StateKind::Free | StateKind::Grasped) {
+                "ellipse"
+            } else {
+                "box"
+            };
+            out.push_str(&format!(
+                "  s{i} [label=\"{}\", shape={shape}];\n",
+                s.name.replace('"', "\\\"")
+            ));
+        }
+        for e in &self.edges {
+            out.push_str(&format!(
+                "  s{} -> s{} [label=\"{}\"];\n",
+                e.from,
+                e.to,
+                e.name.replace('"', "\\\"")
+            ));
+        }
+        out.push_str("}\n");
+        out
+    }
+}

@@ -1,0 +1,155 @@
+//! Manipulation planning on the constraint graph: a bidirectional RRT on leaves
+//! (algorithms.md §7.3, after HPP's ManipulationPlanner), random shortcuts that keep each
+//! segment on its edge, and time parameterisation under velocity and acceleration limits.
+//!
+//! Objects that rest are locked; an object that a gripper holds is carried by it and
+//! its coordinates are computed, not solved for. Every projection therefore solves for
+//! the robots' coordinates only.
+
+mod path;
+mod rrt;
+
+pub use path::{Plan, Segment};
+pub use rrt::{solve, EdgeStats, PlanFailure, SolveOptions};
+
+use crate::cell::Cell;
+use crate::graph::{Anchor, ContactSurface, Graph, RelativePose, StateKind};
+use crate::model::{forward_kinematics, Data};
+use crate::{Error, Result};
+use nalgebra::{DVector, Isometry3, Translation3, UnitQuaternion, Vector2, Vector3};
+
+/// A manipulation problem: a cell, its graph, a start and a goal configuration.
+#[derive(Debug, Clone)]
+pub struct Problem {
+    /// The constraint graph.
+    pub graph: Graph,
+    /// Start configuration (every object resting on a surface).
+    pub start: DVector<f64>,
+    /// Goal configuration (every object resting on a surface).
+    pub goal: DVector<f64>,
+}
+
+/// The resting contact of an object: which object face lies on which surface.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Resting {
+    /// Index in [`Graph::env_surfaces`].
+    pub env: usize,
+    /// Index in [`Graph::object_surfaces`].
+    pub face: usize,
+}
+
+/// The placement constraint of `face` on `env`, lifted by `lift` along the surface
+/// normal, with the face expressed on `carrier` (its own object link, or the link of a
+/// gripper that holds the object).
+pub fn placement(
+    env: &ContactSurface,
+    face: &ContactSurface,
+    carrier: Anchor,
+    lift: f64,
+) -> RelativePose {
+    // The face's outward normal points into the surface: its frame is the surface frame
+    // turned half a turn about x.
+    let flip = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+    RelativePose {
+        name: format!("place {} on {}", face.name, env.name),
+        a: Anchor {
+            link: env.link,
+            offset: env.frame,
+        },
+        b: Anchor {
+            link: carrier.link,
+            offset: carrier.offset * face.frame,
+        },
+        target: Isometry3::from_parts(Translation3::new(0.0, 0.0, lift), flip),
+        mask: [true; 6],
+    }
+}
+
+impl Problem {
+    /// Check the problem: sizes, and every object resting on a surface at start and goal.
+    pub fn new(
+        cell: &Cell,
+        graph: Graph,
+        start: DVector<f64>,
+        goal: DVector<f64>,
+    ) -> Result<Problem> {
+        cell.model.check_configuration(&start)?;
+        cell.model.check_configuration(&goal)?;
+        let p = Problem { graph, start, goal };
+        let mut data = Data::new(&cell.model);
+        for (which, q) in [("start", &p.start), ("goal", &p.goal)] {
+            for o in &cell.objects {
+                if p.graph.object_surfaces.iter().any(|s| s.owner == o.name) {
+                    resting(cell, &p.graph, &mut data, q, &o.name)
+                        .map_err(|e| Error::Invalid(format!("{which}: {e}")))?;
+                }
+            }
+        }
+        Ok(p)
+    }
+}
+
+/// The contact `object` rests on at `q`, or why it does not rest.
+pub fn resting(
+    cell: &Cell,
+    graph: &Graph,
+    data: &mut Data,
+    q: &DVector<f64>,
+    object: &str,
+) -> Result<Resting> {
+    forward_kinematics(&cell.model, data, q);
+    let link = cell.object(object)?.link;
+    let mut best: Option<(f64, String)> = None;
+    for (fi, face) in graph
+        .object_surfaces
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| s.owner == object)
+    {
+        for (ei, env) in graph.env_surfaces.iter().enumerate() {
+            let c = placement(
+                env,
+                face,
+                Anchor {
+                    link,
+                    offset: Isometry3::identity(),
+                },
+                0.0,
+            );
+            let e = c.error(data);
+            let off = e[2].abs().max(e[3].abs()).max(e[4].abs());
+            let inside = env.contains(&Vector2::new(e[0], -e[1]));
+            if off < 1e-3 && inside {
+                return Ok(Resting { env: ei, face: fi });
+            }
+            let why = if inside {
+                format!(
+                    "face `{}` is {:.4} m / rad off `{}`",
+                    face.name, off, env.name
+                )
+            } else {
+                format!(
+                    "face `{}` is outside the polygon of `{}`",
+                    face.name, env.name
+                )
+            };
+            if best.as_ref().is_none_or(|(b, _)| off < *b) {
+                best = Some((off, why));
+            }
+        }
+    }
+    Err(Error::Invalid(format!(
+        "object `{object}` does not rest on any contact surface{}",
+        best.map(|(_, w)| format!(" (closest: {w})"))
+            .unwrap_or_default()
+    )))
+}
+
+/// Whether `state` has its object carried by the gripper (held and off the surface).
+pub fn carried(graph: &Graph, state: usize) -> Option<(usize, usize)> {
+    let s = &graph.states[state];
+    match s.kind {
+        StateKind::Preplace | StateKind::Grasped => s.grasp,
+        _ => None,
+    }
+}

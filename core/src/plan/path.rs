@@ -1,0 +1,168 @@
+//! Plans: ordered segments, each on one edge of the graph, timed.
+//!
+//! Every piece between two waypoints is a rest-to-rest move with a normalised trapezoid
+//! profile: accelerate for a fraction `r` of its time, cruise, brake for `r`. The piece's
+//! duration is the smallest for which every coordinate stays within its speed and
+//! acceleration limits.
+
+use crate::cell::Cell;
+use crate::model::{forward_kinematics, space, Data};
+use nalgebra::{DVector, Isometry3};
+
+/// One segment of a plan: a motion along one edge.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Segment {
+    /// The edge's name.
+    pub edge: String,
+    /// The state it starts in.
+    pub from: String,
+    /// The state it ends in.
+    pub to: String,
+    /// Waypoints of the whole cell (objects included); robots move between them along
+    /// the profile, resting objects stay, a carried object follows its gripper.
+    pub waypoints: Vec<Vec<f64>>,
+    /// Time at each waypoint (s), from the plan's start.
+    pub times: Vec<f64>,
+    /// Acceleration fraction of each piece.
+    pub fractions: Vec<f64>,
+    /// When an object is carried: its first coordinate, the gripper's link, and the
+    /// object's pose in that link (`x y z qx qy qz qw`).
+    pub carried: Option<(usize, usize, [f64; 7])>,
+}
+
+impl Segment {
+    /// Start time (s).
+    pub fn start(&self) -> f64 {
+        self.times[0]
+    }
+    /// End time (s).
+    pub fn end(&self) -> f64 {
+        *self.times.last().unwrap_or(&0.0)
+    }
+}
+
+/// A time-parameterised path of the whole cell, split into segments labelled by edge.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Plan {
+    /// Segments in order.
+    pub segments: Vec<Segment>,
+    /// Names of the configuration coordinates.
+    pub q_names: Vec<String>,
+    /// Time spent by the RRT (s).
+    pub planning_time: f64,
+    /// Time spent shortening and timing the path (s).
+    pub optimization_time: f64,
+    /// The seed that produced it.
+    pub seed: u64,
+}
+
+/// Fraction of the way done at fraction `u` of a piece's time.
+pub fn profile(u: f64, r: f64) -> f64 {
+    let u = u.clamp(0.0, 1.0);
+    let v = 1.0 / (1.0 - r);
+    if r <= 0.0 {
+        u
+    } else if u < r {
+        0.5 * v / r * u * u
+    } else if u <= 1.0 - r {
+        0.5 * v * r + v * (u - r)
+    } else {
+        1.0 - 0.5 * v / r * (1.0 - u) * (1.0 - u)
+    }
+}
+
+/// Duration and acceleration fraction of a rest-to-rest move by `delta`: with fraction
+/// `r` a coordinate moving `d` in time `T` peaks at speed `d/(T(1−r))` and accelerates at
+/// `d/(T² r(1−r))`; the smallest `T` over a grid of `r` is taken.
+pub fn timing(delta: &[f64], vmax: &[f64], amax: &[f64]) -> (f64, f64) {
+    let mut best = (0.0, 0.5);
+    for step in 1..=10 {
+        let r = 0.05 * step as f64;
+        let mut t = 0.0f64;
+        for k in 0..delta.len() {
+            let d = delta[k].abs();
+            if d > 0.0 {
+                t = t
+                    .max(d / (vmax[k] * (1.0 - r)))
+                    .max((d / (amax[k] * r * (1.0 - r))).sqrt());
+            }
+        }
+        if step == 1 || t < best.0 {
+            best = (t, r);
+        }
+    }
+    best
+}
+
+fn pose_from(p: &[f64; 7]) -> Isometry3<f64> {
+    space::pose_in(&DVector::from_column_slice(p), 0)
+}
+
+impl Plan {
+    /// Total duration (s).
+    pub fn duration(&self) -> f64 {
+        self.segments.last().map_or(0.0, Segment::end)
+    }
+
+    /// Index of the segment running at time `t`.
+    pub fn segment_at(&self, t: f64) -> usize {
+        self.segments
+            .iter()
+            .position(|s| t <= s.end())
+            .unwrap_or(self.segments.len().saturating_sub(1))
+    }
+
+    /// The configuration of the whole cell at time `t` (clamped to the plan).
+    pub fn at(&self, cell: &Cell, t: f64) -> DVector<f64> {
+        let t = t.clamp(0.0, self.duration());
+        let seg = &self.segments[self.segment_at(t)];
+        let k = seg.times.windows(2).position(|w| t <= w[1]).unwrap_or(0);
+        let last = seg.waypoints.len() - 1;
+        let a = DVector::from_column_slice(&seg.waypoints[k.min(last)]);
+        let b = DVector::from_column_slice(&seg.waypoints[(k + 1).min(last)]);
+        let (t0, t1) = (seg.times[k.min(last)], seg.times[(k + 1).min(last)]);
+        let u = if t1 > t0 { (t - t0) / (t1 - t0) } else { 1.0 };
+        let s = profile(u, seg.fractions.get(k).copied().unwrap_or(0.5));
+        let mut q = cell.space.interpolate(&a, &b, s);
+        if let Some((qi, link, pose)) = seg.carried {
+            let mut data = Data::new(&cell.model);
+            forward_kinematics(&cell.model, &mut data, &q);
+            space::set_pose_in(&mut q, qi, &(data.link_poses[link] * pose_from(&pose)));
+        }
+        q
+    }
+
+    /// The plan as JSON (to execute later or elsewhere).
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).unwrap_or_default()
+    }
+
+    /// A plan read back from [`Plan::to_json`].
+    pub fn from_json(text: &str) -> crate::Result<Plan> {
+        serde_json::from_str(text).map_err(|e| crate::Error::Invalid(format!("not a plan: {e}")))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn profile_is_monotone_and_respects_limits() {
+        // One joint, 1 rad, 1 rad/s, 2 rad/s²: the optimum trapezoid takes d/v + v/a = 1.5 s;
+        // the grid of fractions gets within 3 %.
+        let (t, r) = timing(&[1.0], &[1.0], &[2.0]);
+        assert!((1.5..1.5 * 1.03).contains(&t), "{t} {r}");
+        let v = 1.0 / (t * (1.0 - r));
+        let a = 1.0 / (t * t * r * (1.0 - r));
+        assert!(v <= 1.0 + 1e-12 && a <= 2.0 + 1e-12);
+        let mut prev = 0.0;
+        for i in 0..=100 {
+            let s = profile(i as f64 / 100.0, r);
+            assert!(s >= prev - 1e-15);
+            prev = s;
+        }
+        assert!((profile(1.0, r) - 1.0).abs() < 1e-15 && profile(0.0, r) == 0.0);
+        assert!((profile(0.5, 0.3) - 0.5).abs() < 1e-15);
+    }
+}

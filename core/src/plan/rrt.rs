@@ -1,0 +1,779 @@
+//! The bidirectional manipulation RRT.
+
+use super::path::{timing, Plan, Segment};
+use super::{carried, placement, resting, Problem};
+use crate::cell::Cell;
+use crate::collision::{Attachment, CollisionData, PathValidation};
+
+use crate::graph::{Anchor, ConstraintSet, EdgeKind, Graph, RelativePose, StateKind};
+use crate::model::{forward_kinematics, space, Data, JointKind};
+use crate::solve::{project, ProjectorOptions};
+use nalgebra::{DVector, Isometry3};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::time::Instant;
+
+/// How to solve.
+#[derive(Debug, Clone)]
+pub struct SolveOptions {
+    /// Seed of every random choice: the same seed gives the same plan.
+    pub seed: u64,
+    /// Wall-clock budget of the RRT (s).
+    pub timeout: f64,
+    /// Iteration budget of the RRT.
+    pub max_iterations: usize,
+    /// Shorten the path by random shortcuts before timing it.
+    pub optimize: bool,
+    /// Shortcut attempts.
+    pub shortcut_attempts: usize,
+    /// Acceleration limit of every robot coordinate (rad/s² or m/s²).
+    pub acceleration: f64,
+    /// Called every 100 iterations with (iteration, nodes in both trees).
+    pub progress: Option<fn(usize, usize)>,
+}
+
+impl Default for SolveOptions {
+    fn default() -> Self {
+        SolveOptions {
+            seed: 1,
+            timeout: 10.0,
+            max_iterations: 200_000,
+            optimize: true,
+            shortcut_attempts: 100,
+            acceleration: 3.0,
+            progress: None,
+        }
+    }
+}
+
+/// What happened on one edge while planning.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct EdgeStats {
+    /// The edge.
+    pub edge: String,
+    /// Times it was chosen.
+    pub attempts: usize,
+    /// Target configurations that could not be projected onto its constraints.
+    pub projection_failures: usize,
+    /// Targets outside the joint limits.
+    pub out_of_bounds: usize,
+    /// Targets in collision.
+    pub collisions: usize,
+    /// Motions blocked by a collision on the way.
+    pub path_collisions: usize,
+    /// Motions added to a tree.
+    pub successes: usize,
+}
+
+/// Why planning failed, with what each edge went through.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct PlanFailure {
+    /// What stopped the search.
+    pub reason: String,
+    /// RRT iterations done.
+    pub iterations: usize,
+    /// Time spent (s).
+    pub elapsed: f64,
+    /// Nodes in the start and the goal tree.
+    pub nodes: [usize; 2],
+    /// Per edge statistics.
+    pub edges: Vec<EdgeStats>,
+}
+
+impl std::fmt::Display for PlanFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(
+            f,
+            "no plan: {} after {} iterations ({:.2} s; trees of {} and {} nodes)",
+            self.reason, self.iterations, self.elapsed, self.nodes[0], self.nodes[1]
+        )?;
+        for e in self.edges.iter().filter(|e| e.attempts > 0) {
+            writeln!(
+                f,
+                "  {:<45} tried {:>6}  projection failed {:>6}  out of limits {:>5}  in collision {:>6}  blocked {:>6}  added {:>5}{}",
+                e.edge, e.attempts, e.projection_failures, e.out_of_bounds, e.collisions, e.path_collisions, e.successes,
+                if e.successes == 0 { "  <- never succeeded" } else { "" }
+            )?;
+        }
+        Ok(())
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Node {
+    q: DVector<f64>,
+    state: usize,
+    parent: Option<(usize, usize)>,
+}
+
+/// Pairs unchecked while a gripper approaches or holds an object: gripper body × object.
+fn skip_fn<'s>(
+    object_of: &'s [Option<usize>],
+    gripper_geoms: &'s [Vec<bool>],
+    info: Option<(usize, Option<usize>)>,
+) -> impl Fn(usize, usize) -> bool + 's {
+    move |a: usize, b: usize| match info {
+        Some((g, obj)) => {
+            let gg = &gripper_geoms[g];
+            (object_of[a] == obj && gg[b]) || (object_of[b] == obj && gg[a])
+        }
+        None => false,
+    }
+}
+
+struct Planner<'a> {
+    cell: &'a Cell,
+    graph: &'a Graph,
+    data: CollisionData,
+    kin: Data,
+    rng: ChaCha8Rng,
+    robot_q: Vec<usize>,
+    robot_cols: Vec<bool>,
+    vmax: Vec<f64>,
+    /// Per geometry: the object (index in cell.objects) it belongs to.
+    object_of: Vec<Option<usize>>,
+    /// Per gripper, per geometry: whether it is on the gripper's body.
+    gripper_geoms: Vec<Vec<bool>>,
+    stats: Vec<EdgeStats>,
+    projector: ProjectorOptions,
+}
+
+fn kind_rank(k: StateKind) -> usize {
+    match k {
+        StateKind::Free => 0,
+        StateKind::Pregrasp => 1,
+        StateKind::Intersec => 2,
+        StateKind::Preplace => 3,
+        StateKind::Grasped => 4,
+    }
+}
+
+impl<'a> Planner<'a> {
+    fn new(cell: &'a Cell, graph: &'a Graph, seed: u64) -> Self {
+        let model = &cell.model;
+        let object_links: Vec<usize> = cell.objects.iter().map(|o| o.link).collect();
+        let mut robot_cols = vec![true; model.nv()];
+        let mut robot_q = Vec::new();
+        for (_, j) in model.actuated_joints() {
+            if j.kind == JointKind::Floating {
+                robot_cols[j.v_index..j.v_index + 6].fill(false);
+            } else {
+                robot_q.extend(j.q_index..j.q_index + j.nq());
+            }
+        }
+        let object_of = model
+            .geometries
+            .iter()
+            .map(|g| object_links.iter().position(|&l| l == g.link))
+            .collect();
+        let gripper_geoms = graph
+            .grippers
+            .iter()
+            .map(|gr| {
+                let support = model.support(gr.link);
+                model
+                    .geometries
+                    .iter()
+                    .map(|g| model.support(g.link) == support)
+                    .collect()
+            })
+            .collect();
+        let vl = model.velocity_limits();
+        let vmax = (0..model.nv())
+            .map(|k| if vl[k].is_finite() { vl[k] } else { 1.0 })
+            .collect();
+        Planner {
+            cell,
+            graph,
+            data: cell.data(),
+            kin: Data::new(model),
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            robot_q,
+            robot_cols,
+            vmax,
+            object_of,
+            gripper_geoms,
+            stats: graph
+                .edges
+                .iter()
+                .map(|e| EdgeStats {
+                    edge: e.name.clone(),
+                    ..Default::default()
+                })
+                .collect(),
+            projector: ProjectorOptions {
+                tolerance: 1e-9,
+                max_iterations: 30,
+                ..Default::default()
+            },
+        }
+    }
+
+    fn attachment(&self, grasp: (usize, usize)) -> Attachment {
+        let (g, h) = (&self.graph.grippers[grasp.0], &self.graph.handles[grasp.1]);
+        let obj = self
+            .cell
+            .objects
+            .iter()
+            .position(|o| o.name == h.object)
+            .expect("handles name objects of the cell");
+        Attachment {
+            link: g.link,
+            offset: g.frame * h.frame.inverse(),
+            geometries: (0..self.cell.model.geometries.len())
+                .filter(|&i| self.object_of[i] == Some(obj))
+                .collect(),
+        }
+    }
+
+    /// The gripper and object whose pairs go unchecked while `grasp` is approached or held.
+    fn skip_info(&self, grasp: Option<(usize, usize)>) -> Option<(usize, Option<usize>)> {
+        grasp.map(|(g, h)| {
+            (
+                g,
+                self.cell
+                    .objects
+                    .iter()
+                    .position(|o| o.name == self.graph.handles[h].object),
+            )
+        })
+    }
+
+    /// The grasp whose gripper–object pairs are unchecked in `state`.
+    fn contact_grasp(&self, state: usize) -> Option<(usize, usize)> {
+        let s = &self.graph.states[state];
+        match s.kind {
+            StateKind::Intersec | StateKind::Preplace | StateKind::Grasped => s.grasp,
+            _ => None,
+        }
+    }
+
+    /// Put a carried object where its gripper holds it.
+    fn carry(&mut self, q: &mut DVector<f64>, grasp: (usize, usize)) {
+        let at = self.attachment(grasp);
+        forward_kinematics(&self.cell.model, &mut self.kin, q);
+        let obj = &self.cell.objects[self.object_of[at.geometries[0]].expect("object")];
+        let pose = self.kin.link_poses[at.link] * at.offset;
+        space::set_pose_in(q, obj.q_index, &pose);
+    }
+
+    fn sample(&mut self) -> DVector<f64> {
+        let mut q = self.cell.default_q.clone();
+        for &i in &self.robot_q {
+            let (lo, hi) = (self.cell.space.lower[i], self.cell.space.upper[i]);
+            let (lo, hi) = if lo.is_finite() && hi.is_finite() {
+                (lo, hi)
+            } else {
+                (-std::f64::consts::PI, std::f64::consts::PI)
+            };
+            q[i] = self.rng.random_range(lo..=hi);
+        }
+        q
+    }
+
+    /// Bring revolute angles into their limits by whole turns where that helps.
+    fn within_limits(&self, q: &mut DVector<f64>) -> bool {
+        let tau = std::f64::consts::TAU;
+        for &i in &self.robot_q {
+            let (lo, hi) = (self.cell.space.lower[i], self.cell.space.upper[i]);
+            while q[i] > hi && q[i] - tau >= lo {
+                q[i] -= tau;
+            }
+            while q[i] < lo && q[i] + tau <= hi {
+                q[i] += tau;
+            }
+            if q[i] < lo - 1e-12 || q[i] > hi + 1e-12 {
+                return false;
+            }
+        }
+        true
+    }
+
+    fn robot_distance(&self, a: &DVector<f64>, b: &DVector<f64>) -> f64 {
+        self.robot_q
+            .iter()
+            .map(|&i| (a[i] - b[i]).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    }
+
+    fn project(
+        &mut self,
+        q0: &DVector<f64>,
+        constraints: Vec<RelativePose>,
+        rhs: DVector<f64>,
+    ) -> Option<DVector<f64>> {
+        let space = &self.cell.space;
+        let mut set = ConstraintSet::new(&self.cell.model, constraints);
+        project(
+            &mut set,
+            &rhs,
+            q0,
+            &self.robot_cols,
+            &|q, v| space.integrate(q, v),
+            &self.projector,
+        )
+        .ok()
+        .map(|p| p.q)
+    }
+
+    /// A target on `edge` from node configuration `near` (see the module docs).
+    fn target(
+        &mut self,
+        edge: usize,
+        near: &DVector<f64>,
+        rand: &DVector<f64>,
+    ) -> Option<DVector<f64>> {
+        let e = &self.graph.edges[edge];
+        let (from, to) = (&self.graph.states[e.from], &self.graph.states[e.to]);
+        let with_rand = |near: &DVector<f64>, robot_q: &[usize]| {
+            let mut q = near.clone();
+            for &i in robot_q {
+                q[i] = rand[i];
+            }
+            q
+        };
+        let mut q = match (from.kind, to.kind) {
+            (StateKind::Free, StateKind::Free) => with_rand(near, &self.robot_q),
+            (StateKind::Preplace | StateKind::Grasped, StateKind::Grasped) => {
+                let mut q = with_rand(near, &self.robot_q);
+                self.carry(&mut q, to.grasp.expect("grasped states have a grasp"));
+                q
+            }
+            (StateKind::Free, StateKind::Pregrasp) | (StateKind::Pregrasp, StateKind::Intersec) => {
+                let (gi, hi) = to.grasp.expect("waypoints have a grasp");
+                let (g, h) = (&self.graph.grippers[gi], &self.graph.handles[hi]);
+                let obj = self.cell.object(&h.object).ok()?.link;
+                let pre = to.kind == StateKind::Pregrasp;
+                let mut c = RelativePose {
+                    name: format!(
+                        "{} {} {}",
+                        g.name,
+                        if pre { "pregrasps" } else { "grasps" },
+                        h.name
+                    ),
+                    a: Anchor {
+                        link: obj,
+                        offset: h.frame,
+                    },
+                    b: Anchor {
+                        link: g.link,
+                        offset: g.frame,
+                    },
+                    target: if pre {
+                        h.pregrasp(g)
+                    } else {
+                        Isometry3::identity()
+                    },
+                    mask: h.mask,
+                };
+                // Free components keep their value at `near` on the approach (same leaf).
+                let start = if pre {
+                    with_rand(near, &self.robot_q)
+                } else {
+                    near.clone()
+                };
+                let mut rhs = DVector::zeros(6);
+                if !pre {
+                    forward_kinematics(&self.cell.model, &mut self.kin, near);
+                    let err = c.error(&self.kin);
+                    for k in 0..6 {
+                        if !h.mask[k] {
+                            rhs[k] = err[k];
+                        }
+                    }
+                }
+                if pre {
+                    let dim = c.dim();
+                    rhs = DVector::zeros(dim);
+                } else {
+                    c.mask = [true; 6];
+                }
+                self.project(&start, vec![c], rhs)?
+            }
+            (StateKind::Intersec, StateKind::Preplace) => {
+                let grasp = to.grasp.expect("waypoints have a grasp");
+                let (g, h) = (&self.graph.grippers[grasp.0], &self.graph.handles[grasp.1]);
+                let rest = resting(self.cell, self.graph, &mut self.kin, near, &h.object).ok()?;
+                let carrier = Anchor {
+                    link: g.link,
+                    offset: g.frame * h.frame.inverse(),
+                };
+                let lift = h.clearance;
+                let c = placement(
+                    &self.graph.env_surfaces[rest.env],
+                    &self.graph.object_surfaces[rest.face],
+                    carrier,
+                    lift,
+                );
+                forward_kinematics(&self.cell.model, &mut self.kin, near);
+                let err = c.error(&self.kin);
+                // Lift straight along the normal: x, y and yaw stay as they are.
+                let rhs = DVector::from_vec(vec![err[0], err[1], 0.0, 0.0, 0.0, err[5]]);
+                let mut q = self.project(near, vec![c], rhs)?;
+                self.carry(&mut q, grasp);
+                q
+            }
+            _ => return None,
+        };
+        if !self.within_limits(&mut q) {
+            self.stats[edge].out_of_bounds += 1;
+            return None;
+        }
+        if let Some(g) = carried(self.graph, self.graph.edges[edge].to) {
+            self.carry(&mut q, g);
+        }
+        Some(q)
+    }
+
+    /// Validate the motion from `a` to `b` along `edge`; the last free path parameter.
+    fn motion(&mut self, edge: usize, a: &DVector<f64>, b: &DVector<f64>) -> Result<(), f64> {
+        let e = &self.graph.edges[edge];
+        let carry = carried(self.graph, e.along)
+            .or(carried(self.graph, e.to).filter(|_| e.kind != EdgeKind::Transit));
+        let contact = self.contact_grasp(e.to).or(self.contact_grasp(e.from));
+        let attachment = carry.map(|g| self.attachment(g));
+        let info = self.skip_info(contact);
+        let cell = self.cell;
+        let skip = skip_fn(&self.object_of, &self.gripper_geoms, info);
+        let mut at = |s: f64| cell.space.interpolate(a, b, s);
+        let v = cell.checker.validate_motion(
+            &cell.model,
+            &mut self.data,
+            a,
+            b,
+            &mut at,
+            attachment.as_ref(),
+            &skip,
+        );
+        match v {
+            PathValidation::Free { .. } => Ok(()),
+            PathValidation::Collision { s, .. } => Err(s),
+        }
+    }
+
+    fn config_free(&mut self, q: &DVector<f64>, state: usize) -> bool {
+        let attachment = carried(self.graph, state).map(|g| self.attachment(g));
+        let info = self.skip_info(self.contact_grasp(state));
+        let cell = self.cell;
+        let skip = skip_fn(&self.object_of, &self.gripper_geoms, info);
+        cell.checker
+            .first_collision_with(&cell.model, &mut self.data, q, attachment.as_ref(), &skip)
+            .is_none()
+    }
+
+    /// Try `edge` from node `near` of `tree`; new node indices.
+    fn expand(
+        &mut self,
+        trees: &mut [Vec<Node>; 2],
+        tree: usize,
+        near: usize,
+        edge: usize,
+        rand: &DVector<f64>,
+    ) -> Vec<usize> {
+        let mut added = Vec::new();
+        let mut from = near;
+        let mut e = edge;
+        loop {
+            self.stats[e].attempts += 1;
+            let qn = trees[tree][from].q.clone();
+            let Some(target) = self.target(e, &qn, rand) else {
+                self.stats[e].projection_failures += 1;
+                break;
+            };
+            let to = self.graph.edges[e].to;
+            if !self.config_free(&target, to) {
+                self.stats[e].collisions += 1;
+                break;
+            }
+            match self.motion(e, &qn, &target) {
+                Ok(()) => {}
+                Err(s) => {
+                    self.stats[e].path_collisions += 1;
+                    // Keep the valid prefix of loops (everything before s is free).
+                    let kind = self.graph.edges[e].kind;
+                    if kind != EdgeKind::Waypoint && s > 0.2 {
+                        let mut q = self.cell.space.interpolate(&qn, &target, 0.8 * s);
+                        if let Some(g) = carried(self.graph, to) {
+                            self.carry(&mut q, g);
+                        }
+                        trees[tree].push(Node {
+                            q,
+                            state: to,
+                            parent: Some((from, e)),
+                        });
+                        added.push(trees[tree].len() - 1);
+                        self.stats[e].successes += 1;
+                    }
+                    break;
+                }
+            }
+            trees[tree].push(Node {
+                q: target,
+                state: to,
+                parent: Some((from, e)),
+            });
+            let n = trees[tree].len() - 1;
+            added.push(n);
+            self.stats[e].successes += 1;
+            // A grasp's waypoints are generated in one go, as HPP's waypoint edges are.
+            let next = self.graph.out_edges(to).find(|&x| {
+                let ed = &self.graph.edges[x];
+                ed.kind == EdgeKind::Waypoint
+                    && kind_rank(self.graph.states[ed.to].kind)
+                        > kind_rank(self.graph.states[ed.from].kind)
+            });
+            match next {
+                Some(x) => {
+                    from = n;
+                    e = x;
+                }
+                None => break,
+            }
+        }
+        added
+    }
+
+    /// Whether two nodes lie on one leaf of a state with a loop: the same free or grasped
+    /// state, and every object that is not carried resting at the same pose.
+    fn same_leaf(&self, a: &Node, b: &Node) -> bool {
+        if a.state != b.state
+            || !matches!(
+                self.graph.states[a.state].kind,
+                StateKind::Free | StateKind::Grasped
+            )
+        {
+            return false;
+        }
+        let held = carried(self.graph, a.state).map(|(_, h)| self.graph.handles[h].object.clone());
+        self.cell
+            .objects
+            .iter()
+            .filter(|o| Some(&o.name) != held.as_ref())
+            .all(|o| (0..7).all(|k| (a.q[o.q_index + k] - b.q[o.q_index + k]).abs() < 1e-9))
+    }
+
+    fn loop_edge(&self, state: usize) -> usize {
+        self.graph
+            .out_edges(state)
+            .find(|&e| self.graph.edges[e].to == state)
+            .expect("free and grasped states have loops")
+    }
+}
+
+/// Solve `problem` in `cell`.
+pub fn solve(cell: &Cell, problem: &Problem, options: &SolveOptions) -> Result<Plan, PlanFailure> {
+    let started = Instant::now();
+    let graph = &problem.graph;
+    let mut p = Planner::new(cell, graph, options.seed);
+    let free = 0;
+    let mut trees = [
+        vec![Node {
+            q: problem.start.clone(),
+            state: free,
+            parent: None,
+        }],
+        vec![Node {
+            q: problem.goal.clone(),
+            state: free,
+            parent: None,
+        }],
+    ];
+    let fail =
+        |p: &Planner<'_>, trees: &[Vec<Node>; 2], reason: String, iterations: usize| PlanFailure {
+            reason,
+            iterations,
+            elapsed: started.elapsed().as_secs_f64(),
+            nodes: [trees[0].len(), trees[1].len()],
+            edges: p.stats.clone(),
+        };
+    for (i, q) in [&problem.start, &problem.goal].into_iter().enumerate() {
+        if !p.config_free(q, free) {
+            return Err(fail(
+                &p,
+                &trees,
+                format!("the {} configuration is in collision", ["start", "goal"][i]),
+                0,
+            ));
+        }
+    }
+    // Start and goal on one leaf: try the direct motion first.
+    let transit = p.loop_edge(free);
+    if p.same_leaf(&trees[0][0], &trees[1][0])
+        && p.motion(transit, &problem.start, &problem.goal).is_ok()
+    {
+        return Ok(finish(&mut p, &trees, (0, 0), transit, options, started));
+    }
+    for iteration in 0..options.max_iterations {
+        if started.elapsed().as_secs_f64() > options.timeout {
+            return Err(fail(
+                &p,
+                &trees,
+                format!("timeout of {} s reached", options.timeout),
+                iteration,
+            ));
+        }
+        if let Some(cb) = options.progress {
+            if iteration % 100 == 0 {
+                cb(iteration, trees[0].len() + trees[1].len());
+            }
+        }
+        let tree = iteration % 2;
+        let rand = p.sample();
+        let near = (0..trees[tree].len())
+            .min_by(|&a, &b| {
+                p.robot_distance(&trees[tree][a].q, &rand)
+                    .total_cmp(&p.robot_distance(&trees[tree][b].q, &rand))
+            })
+            .expect("trees have a root");
+        let state = trees[tree][near].state;
+        let choices: Vec<usize> = graph
+            .out_edges(state)
+            .filter(|&e| {
+                let ed = &graph.edges[e];
+                ed.from == ed.to
+                    || kind_rank(graph.states[ed.to].kind) > kind_rank(graph.states[ed.from].kind)
+            })
+            .collect();
+        if choices.is_empty() {
+            continue;
+        }
+        let edge = choices[p.rng.random_range(0..choices.len())];
+        let added = p.expand(&mut trees, tree, near, edge, &rand);
+        // Connect each new node to the nearest nodes of the other tree on its leaf.
+        for &n in &added {
+            let other = 1 - tree;
+            let mut cands: Vec<usize> = (0..trees[other].len())
+                .filter(|&m| p.same_leaf(&trees[tree][n], &trees[other][m]))
+                .collect();
+            cands.sort_by(|&a, &b| {
+                p.robot_distance(&trees[other][a].q, &trees[tree][n].q)
+                    .total_cmp(&p.robot_distance(&trees[other][b].q, &trees[tree][n].q))
+            });
+            for &m in cands.iter().take(3) {
+                let e = p.loop_edge(trees[tree][n].state);
+                let (qa, qb) = (trees[tree][n].q.clone(), trees[other][m].q.clone());
+                if p.motion(e, &qa, &qb).is_ok() {
+                    let pair = if tree == 0 { (n, m) } else { (m, n) };
+                    return Ok(finish(&mut p, &trees, pair, e, options, started));
+                }
+            }
+        }
+    }
+    Err(fail(
+        &p,
+        &trees,
+        format!("iteration budget of {} reached", options.max_iterations),
+        options.max_iterations,
+    ))
+}
+
+/// Assemble the plan from the start tree's branch to `ends.0`, the connecting `edge`, and
+/// the goal tree's branch from `ends.1` back to the goal; shorten and time it.
+fn finish(
+    p: &mut Planner<'_>,
+    trees: &[Vec<Node>; 2],
+    ends: (usize, usize),
+    edge: usize,
+    options: &SolveOptions,
+    started: Instant,
+) -> Plan {
+    let graph = p.graph;
+    let planning_time = started.elapsed().as_secs_f64();
+    // (edge into the configuration, configuration)
+    let mut steps: Vec<(Option<usize>, DVector<f64>)> = Vec::new();
+    let mut n = Some(ends.0);
+    let mut back = Vec::new();
+    while let Some(i) = n {
+        let node = &trees[0][i];
+        back.push((node.parent.map(|(_, e)| e), node.q.clone()));
+        n = node.parent.map(|(pi, _)| pi);
+    }
+    back.reverse();
+    steps.extend(back);
+    let mut n = Some(ends.1);
+    let mut prev_edge = Some(edge);
+    while let Some(i) = n {
+        let node = &trees[1][i];
+        steps.push((prev_edge, node.q.clone()));
+        prev_edge = node.parent.map(|(_, e)| graph.edges[e].reverse);
+        n = node.parent.map(|(pi, _)| pi);
+    }
+    // Group into segments by edge.
+    let mut raw: Vec<(usize, Vec<DVector<f64>>)> = Vec::new();
+    for w in 1..steps.len() {
+        let e = steps[w].0.expect("every step after the start has an edge");
+        match raw.last_mut() {
+            Some((le, pts)) if *le == e && graph.edges[e].kind != EdgeKind::Waypoint => {
+                pts.push(steps[w].1.clone())
+            }
+            _ => raw.push((e, vec![steps[w - 1].1.clone(), steps[w].1.clone()])),
+        }
+    }
+    let opt_started = Instant::now();
+    if options.optimize {
+        for (e, pts) in raw.iter_mut() {
+            for _ in 0..options.shortcut_attempts {
+                if pts.len() < 3 {
+                    break;
+                }
+                let i = p.rng.random_range(0..pts.len() - 2);
+                let j = p.rng.random_range(i + 2..pts.len());
+                let (a, b) = (pts[i].clone(), pts[j].clone());
+                if p.motion(*e, &a, &b).is_ok() {
+                    pts.drain(i + 1..j);
+                }
+            }
+        }
+    }
+    let amax = vec![options.acceleration; p.cell.model.nv()];
+    let mut t = 0.0;
+    let mut segments = Vec::new();
+    for (e, pts) in raw {
+        let ed = &graph.edges[e];
+        let carry = carried(graph, ed.along)
+            .or(carried(graph, ed.to).filter(|_| ed.kind != EdgeKind::Transit));
+        let mut times = vec![t];
+        let mut fractions = Vec::new();
+        for w in pts.windows(2) {
+            let delta: Vec<f64> = (0..p.vmax.len())
+                .map(|k| {
+                    if p.robot_cols[k] {
+                        p.cell.space.difference(&w[0], &w[1])[k]
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            let (dt, r) = timing(&delta, &p.vmax, &amax);
+            t += dt;
+            times.push(t);
+            fractions.push(r);
+        }
+        let carried_info = carry.map(|g| {
+            let at = p.attachment(g);
+            let obj = &p.cell.objects[p.object_of[at.geometries[0]].expect("object")];
+            let mut v = DVector::zeros(7);
+            space::set_pose_in(&mut v, 0, &at.offset);
+            let mut arr = [0.0; 7];
+            arr.copy_from_slice(v.as_slice());
+            (obj.q_index, at.link, arr)
+        });
+        segments.push(Segment {
+            edge: ed.name.clone(),
+            from: graph.states[ed.from].name.clone(),
+            to: graph.states[ed.to].name.clone(),
+            waypoints: pts.iter().map(|q| q.as_slice().to_vec()).collect(),
+            times,
+            fractions,
+            carried: carried_info,
+        });
+    }
+    Plan {
+        segments,
+        q_names: p.cell.model.q_names().to_vec(),
+        planning_time,
+        optimization_time: opt_started.elapsed().as_secs_f64(),
+        seed: options.seed,
+    }
+}
