@@ -259,3 +259,38 @@ fn pick_and_place_is_solved_and_checked() {
     let back = Plan::from_json(&plan.to_json()).unwrap();
     assert_eq!(back.segments, plan.segments);
 }
+
+#[test]
+#[ignore]
+fn timing_probe() {
+    let (cell, problem) = pick_and_place();
+    let mut times = Vec::new();
+    let mut fails = 0;
+    for seed in 1..=20 {
+        let t = std::time::Instant::now();
+        match solve(
+            &cell,
+            &problem,
+            &SolveOptions {
+                seed,
+                optimize: false,
+                ..Default::default()
+            },
+        ) {
+            Ok(p) => times.push((t.elapsed().as_secs_f64(), p.planning_time)),
+            Err(f) => {
+                fails += 1;
+                println!("seed {seed}: {f}");
+            }
+        }
+    }
+    let mut pt: Vec<f64> = times.iter().map(|t| t.1).collect();
+    pt.sort_by(f64::total_cmp);
+    println!(
+        "ok {} fail {fails}: median {:.3} min {:.3} max {:.3}",
+        pt.len(),
+        pt[pt.len() / 2],
+        pt[0],
+        pt[pt.len() - 1]
+    );
+}

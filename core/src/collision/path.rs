@@ -133,24 +133,31 @@ impl CollisionChecker {
                 speeds[g] = speed(&levers);
             }
         }
+        // Each pair is safe up to the path parameter its last distance allows; it is
+        // measured again only when the path gets there.
+        let mut safe_until: Vec<f64> = self
+            .pairs()
+            .iter()
+            .map(|&(ga, gb)| {
+                if skip(ga, gb) || speeds[ga] + speeds[gb] == 0.0 {
+                    f64::INFINITY
+                } else {
+                    0.0
+                }
+            })
+            .collect();
         let mut s = 0.0;
         let mut steps = 0;
         let result = loop {
             let q = at(s);
             self.update_attached(model, data, &q, attached);
             steps += 1;
-            let mut ds = f64::INFINITY;
             let mut hit = None;
-            for &(ga, gb) in self.pairs() {
-                if skip(ga, gb) {
+            for (k, &(ga, gb)) in self.pairs().iter().enumerate() {
+                if safe_until[k] > s {
                     continue;
                 }
                 let v = speeds[ga] + speeds[gb];
-                if v == 0.0 {
-                    // Neither body moves on this motion: the pair is as the endpoints are
-                    // (checked exactly by the caller), and a resting contact stays allowed.
-                    continue;
-                }
                 // Far pairs need no exact distance: the sphere gap already allows the
                 // whole remaining path.
                 let cutoff = v * (1.0 - s) + self.tolerance;
@@ -159,7 +166,7 @@ impl CollisionChecker {
                     hit = Some((ga, gb));
                     break;
                 }
-                ds = ds.min((d - self.tolerance * 0.5) / v);
+                safe_until[k] = s + (d - self.tolerance * 0.5) / v;
             }
             if let Some(pair) = hit {
                 break PathValidation::Collision { s, pair, steps };
@@ -167,7 +174,10 @@ impl CollisionChecker {
             if s >= 1.0 {
                 break PathValidation::Free { steps };
             }
-            s = (s + ds).min(1.0);
+            // Pairs whose bodies do not move on this motion are as the endpoints are (the
+            // caller checks those exactly), so a resting contact stays allowed.
+            let next = safe_until.iter().copied().fold(f64::INFINITY, f64::min);
+            s = next.min(1.0);
         };
         data.rates = rates;
         result
