@@ -65,6 +65,18 @@ enum Command {
         #[arg(long = "package", value_name = "NAME=DIR")]
         packages: Vec<String>,
     },
+    /// Run a script with every `problem.solve` repeated over seeds, printing the median,
+    /// min and max planning time and the success rate (without and with optimisation).
+    Bench {
+        /// The script.
+        script: PathBuf,
+        /// Seeds: `A..B` (inclusive) or `A,B,C`.
+        #[arg(long, default_value = "1..20")]
+        seeds: String,
+        /// More folders the script may read (repeatable).
+        #[arg(long = "path", value_name = "DIR")]
+        paths: Vec<PathBuf>,
+    },
     /// Print the DSL reference (Markdown) generated from the registered functions.
     Doc,
 }
@@ -89,7 +101,7 @@ fn main() -> ExitCode {
                 script_dir: script_dir(&script),
                 paths,
                 limits: Some(limits),
-                capture_output: false,
+                ..Default::default()
             });
             match s.run_file(&script) {
                 Ok(_) => ExitCode::SUCCESS,
@@ -194,11 +206,59 @@ fn main() -> ExitCode {
                 }
             }
         }
+        Command::Bench {
+            script,
+            seeds,
+            paths,
+        } => {
+            let seeds = match parse_seeds(&seeds) {
+                Ok(s) => s,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::FAILURE;
+                }
+            };
+            let mut s = Session::new(SessionOptions {
+                script_dir: script_dir(&script),
+                paths,
+                bench_seeds: Some(seeds),
+                ..Default::default()
+            });
+            match s.run_file(&script) {
+                Ok(_) => ExitCode::SUCCESS,
+                Err(d) => {
+                    eprintln!(
+                        "{}",
+                        d.render(&std::fs::read_to_string(&script).unwrap_or_default())
+                    );
+                    ExitCode::FAILURE
+                }
+            }
+        }
         Command::Doc => {
             let s = Session::new(SessionOptions::default());
             print!("{}", strata_dsl::docs::reference_markdown(&s.docs));
             ExitCode::SUCCESS
         }
+    }
+}
+
+/// `A..B` (inclusive) or a comma-separated list.
+fn parse_seeds(text: &str) -> Result<Vec<u64>, String> {
+    let bad = || format!("--seeds `{text}`: write A..B or A,B,C with non-negative integers");
+    if let Some((a, b)) = text.split_once("..") {
+        let (a, b): (u64, u64) = (
+            a.trim().parse().map_err(|_| bad())?,
+            b.trim().parse().map_err(|_| bad())?,
+        );
+        if a > b {
+            return Err(bad());
+        }
+        Ok((a..=b).collect())
+    } else {
+        text.split(',')
+            .map(|x| x.trim().parse().map_err(|_| bad()))
+            .collect()
     }
 }
 

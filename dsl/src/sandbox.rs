@@ -105,6 +105,33 @@ impl FileAccess {
         &self.roots
     }
 
+    /// Where a script may write `name`: relative to its folder, inside an allowed folder.
+    pub fn writable(&self, name: &str) -> Result<PathBuf> {
+        let p = Path::new(name);
+        let base = self.bases.first().cloned().unwrap_or_default();
+        let full = if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            base.join(p)
+        };
+        let parent = full.parent().and_then(canonical).ok_or_else(|| {
+            Error::Invalid(format!("cannot write `{name}`: its folder does not exist"))
+        })?;
+        if self.roots.iter().any(|r| parent.starts_with(r)) {
+            Ok(parent.join(full.file_name().unwrap_or_default()))
+        } else {
+            Err(Error::AccessDenied {
+                path: full,
+                allowed: self
+                    .roots
+                    .iter()
+                    .map(|r| r.display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            })
+        }
+    }
+
     /// The file a script means by `name`, if it exists and lies under an allowed folder.
     pub fn resolve(&self, name: &str) -> Result<PathBuf> {
         let p = Path::new(name);

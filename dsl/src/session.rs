@@ -21,6 +21,8 @@ pub struct SessionOptions {
     pub limits: Option<Limits>,
     /// Keep printed lines in memory instead of writing them to stdout.
     pub capture_output: bool,
+    /// Bench mode: run every `problem.solve` over these seeds and print statistics.
+    pub bench_seeds: Option<Vec<u64>>,
 }
 
 /// Imports read `.rhai` modules only from the folders scripts may read.
@@ -78,6 +80,7 @@ impl Session {
     pub fn new(options: SessionOptions) -> Self {
         let shared = Rc::new(RefCell::new(Shared {
             files: FileAccess::for_script(&options.script_dir, &options.paths),
+            bench_seeds: options.bench_seeds.clone(),
         }));
         let mut engine = Engine::new();
         let limits = options.limits.unwrap_or_default();

@@ -3,114 +3,35 @@
 //! every segment on a real edge.
 
 use crate::file;
-use nalgebra::{DVector, Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
-use strata_core::cell::{Base, Cell, CellBuilder};
-use strata_core::collision::ShapeSpec;
-use strata_core::graph::{ContactSurface, Graph, Gripper, Handle, Rules};
-use strata_core::model::urdf::UrdfOptions;
+use nalgebra::{DVector, Isometry3};
+use strata_core::cell::Cell;
 use strata_core::model::{forward_kinematics, Data};
 use strata_core::plan::{solve, Plan, Problem, SolveOptions};
+use strata_dsl::api::{PlanRef, ProblemRef};
+use strata_dsl::{Session, SessionOptions};
 
-pub fn pick_and_place() -> (Cell, Problem) {
-    let mut b = CellBuilder::new("pick and place");
-    b.robot(
-        "ur5",
-        &file("robots/ur5_gripper.urdf"),
-        Base::Fixed(Isometry3::identity()),
-        &UrdfOptions::default(),
-    )
-    .unwrap();
-    let bx = |x: f64, y: f64, z: f64| ShapeSpec::Box { size: [x, y, z] };
-    b.obstacle(
-        "table",
-        vec![(bx(0.6, 1.0, 0.04), Isometry3::identity())],
-        Isometry3::translation(0.45, 0.0, -0.02),
-    )
-    .unwrap();
-    b.obstacle(
-        "wall",
-        vec![(bx(0.2, 0.04, 0.2), Isometry3::identity())],
-        Isometry3::translation(0.45, 0.0, 0.1),
-    )
-    .unwrap();
-    b.object(
-        "box",
-        vec![(bx(0.05, 0.05, 0.05), Isometry3::identity())],
-        Isometry3::translation(0.45, -0.25, 0.0251),
-    )
-    .unwrap();
-    let cell = b.build().unwrap();
-    let m = &cell.model;
-    let rot = Rotation3::from_matrix_unchecked(Matrix3::new(
-        0.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, -1.0,
-    ));
-    let gripper = Gripper {
-        name: "ur5/gripper".into(),
-        link: m.link_id("ur5/wrist_3_link").unwrap(),
-        frame: Isometry3::from_parts(
-            Translation3::new(0.0, 0.1373, 0.0),
-            UnitQuaternion::from_rotation_matrix(&rot),
-        ),
-        clearance: 0.03,
-    };
-    let handle = Handle {
-        name: "box/handle".into(),
-        object: "box".into(),
-        link: m.link_id("box").unwrap(),
-        frame: Isometry3::from_parts(
-            Translation3::identity(),
-            UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f64::consts::FRAC_PI_2),
-        ),
-        clearance: 0.025,
-        approach: Vector3::x(),
-        mask: [true; 6],
-    };
-    let h = 0.025;
-    let face = ContactSurface::new(
-        "box/surface",
-        "box",
-        m.link_id("box").unwrap(),
-        &[
-            Vector3::new(-h, -h, -h),
-            Vector3::new(-h, h, -h),
-            Vector3::new(h, h, -h),
-            Vector3::new(h, -h, -h),
-        ],
-    )
-    .unwrap();
-    let top = ContactSurface::new(
-        "table/top",
-        "table",
-        m.link_id("table").unwrap(),
-        &[
-            Vector3::new(-0.3, -0.5, 0.02),
-            Vector3::new(0.3, -0.5, 0.02),
-            Vector3::new(0.3, 0.5, 0.02),
-            Vector3::new(-0.3, 0.5, 0.02),
-        ],
-    )
-    .unwrap();
-    let graph = Graph::factory(
-        vec![gripper],
-        vec![handle],
-        vec![top],
-        vec![face],
-        &Rules::default(),
-    )
-    .unwrap();
-    let hpi = std::f64::consts::FRAC_PI_2;
-    let mut start = cell.default_q.clone();
-    cell.set_robot_q(&mut start, "ur5", &[0.0, -hpi, hpi, -hpi, -hpi, 0.0])
-        .unwrap();
-    let mut goal = start.clone();
-    cell.set_object_pose(
-        &mut goal,
-        "box",
-        &Isometry3::translation(0.45, 0.25, 0.0251),
-    )
-    .unwrap();
-    let problem = Problem::new(&cell, graph, start, goal).unwrap();
-    (cell, problem)
+/// Run a scenario script and take its `problem` and `plan` variables.
+pub fn run_scenario(script: &str) -> (Session, ProblemRef, PlanRef) {
+    let mut s = Session::new(SessionOptions {
+        script_dir: file("scripts"),
+        capture_output: true,
+        ..Default::default()
+    });
+    if let Err(d) = s.run_file(&file(script)) {
+        panic!(
+            "{}",
+            d.render(&std::fs::read_to_string(file(script)).unwrap_or_default())
+        );
+    }
+    let problem = s
+        .scope
+        .get_value::<ProblemRef>("problem")
+        .expect("the script defines `problem`");
+    let plan = s
+        .scope
+        .get_value::<PlanRef>("plan")
+        .expect("the script defines `plan`");
+    (s, problem, plan)
 }
 
 /// The checks every plan must pass.
@@ -190,107 +111,104 @@ pub fn check_plan(cell: &Cell, problem: &Problem, plan: &Plan) {
 
 #[test]
 fn pick_and_place_is_solved_and_checked() {
-    let (cell, problem) = pick_and_place();
+    let (s, problem, plan) = run_scenario("scripts/pick_and_place.rhai");
+    let (problem, cell) = problem.parts();
+    let (plan, _) = plan.parts();
     assert_eq!(problem.graph.states.len(), 5);
-    let plan = solve(
-        &cell,
-        &problem,
-        &SolveOptions {
-            seed: 1,
-            ..Default::default()
-        },
-    )
-    .unwrap_or_else(|f| panic!("{f}"));
     let names: Vec<&str> = plan.segments.iter().map(|s| s.edge.as_str()).collect();
     assert!(
         names.contains(&"ur5/gripper > box/handle | f_01")
             && names.contains(&"ur5/gripper < box/handle | 0-0_10"),
         "{names:?}"
     );
-    check_plan(&cell, &problem, &plan);
-    // Deterministic per seed.
+    check_plan(cell, problem, plan);
+    let out = s.take_output().join("\n");
+    assert!(
+        out.contains("box at the end: Pose(xyz: [0.450000, 0.250000, 0.025100]"),
+        "{out}"
+    );
+    // Deterministic per seed, to the bit.
     let again = solve(
-        &cell,
-        &problem,
+        cell,
+        problem,
         &SolveOptions {
             seed: 1,
             ..Default::default()
         },
     )
     .unwrap();
-    assert_eq!(plan.segments.len(), again.segments.len());
-    for (k, (a, b)) in plan.segments.iter().zip(&again.segments).enumerate() {
-        assert_eq!(a.edge, b.edge);
-        for (w, (x, y)) in a.waypoints.iter().zip(&b.waypoints).enumerate() {
-            for (i, (u, v)) in x.iter().zip(y).enumerate() {
-                assert!(
-                    u.to_bits() == v.to_bits(),
-                    "seed 1 twice: segment {k} `{}` waypoint {w} coordinate {i}: {u:e} vs {v:e}",
-                    a.edge
-                );
-            }
-        }
-    }
-    for (k, seg) in plan.segments.iter().enumerate() {
-        for (w, q) in seg.waypoints.iter().enumerate() {
-            assert!(
-                q.iter().all(|x| x.is_finite()),
-                "segment {k} `{}` waypoint {w} is not finite: {q:?}",
-                seg.edge
-            );
-        }
-        assert!(
-            seg.times
-                .iter()
-                .chain(&seg.fractions)
-                .all(|x| x.is_finite()),
-            "segment {k} times {:?} fractions {:?}",
-            seg.times,
-            seg.fractions
-        );
-    }
-    for (k, (a, b)) in plan.segments.iter().zip(&again.segments).enumerate() {
-        assert_eq!(a.times, b.times, "segment {k} times");
-        assert_eq!(a.fractions, b.fractions, "segment {k} fractions");
-        assert_eq!(a.carried, b.carried, "segment {k} carried");
-    }
     assert_eq!(plan.segments, again.segments);
-    // Serialisable.
+    let other = solve(
+        cell,
+        problem,
+        &SolveOptions {
+            seed: 2,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_ne!(
+        plan.segments, other.segments,
+        "another seed explores differently"
+    );
+    check_plan(cell, problem, &other);
+    // Serialisable: the plan reads back exactly.
     let back = Plan::from_json(&plan.to_json()).unwrap();
     assert_eq!(back.segments, plan.segments);
 }
 
 #[test]
-#[ignore]
-fn timing_probe() {
-    let (cell, problem) = pick_and_place();
-    let mut times = Vec::new();
-    let mut fails = 0;
-    for seed in 1..=20 {
-        let t = std::time::Instant::now();
-        match solve(
-            &cell,
-            &problem,
-            &SolveOptions {
-                seed,
-                optimize: false,
-                ..Default::default()
-            },
-        ) {
-            Ok(p) => times.push((t.elapsed().as_secs_f64(), p.planning_time)),
-            Err(f) => {
-                fails += 1;
-                println!("seed {seed}: {f}");
-            }
-        }
+fn failures_are_reported_per_edge() {
+    let (_, problem, _) = run_scenario("scripts/pick_and_place.rhai");
+    let (problem, cell) = problem.parts();
+    let f = solve(
+        cell,
+        problem,
+        &SolveOptions {
+            seed: 1,
+            max_iterations: 3,
+            ..Default::default()
+        },
+    )
+    .unwrap_err();
+    assert!(f.reason.contains("iteration budget of 3"), "{}", f.reason);
+    assert_eq!(f.iterations, 3);
+    let tried: usize = f.edges.iter().map(|e| e.attempts).sum();
+    assert!(tried >= 3, "{f}");
+    let report = f.to_string();
+    assert!(
+        report.contains("Loop | f") || report.contains("f_01"),
+        "{report}"
+    );
+    // A goal in collision is refused before searching.
+    let mut goal = problem.goal.clone();
+    cell.set_object_pose(&mut goal, "box", &Isometry3::translation(0.45, 0.0, 0.0251))
+        .unwrap();
+    let err = Problem::new(
+        cell,
+        problem.graph.clone(),
+        problem.start.clone(),
+        goal.clone(),
+    )
+    .map(|p| solve(cell, &p, &SolveOptions::default()));
+    match err {
+        Ok(Err(f)) => assert!(
+            f.reason.contains("goal configuration is in collision"),
+            "{}",
+            f.reason
+        ),
+        other => panic!(
+            "expected a refused goal, got {:?}",
+            other.map(|r| r.map(|p| p.segments.len()))
+        ),
     }
-    let mut pt: Vec<f64> = times.iter().map(|t| t.1).collect();
-    pt.sort_by(f64::total_cmp);
-    println!(
-        "ok {} fail {fails}: median {:.3} min {:.3} max {:.3}",
-        pt.len(),
-        pt[pt.len() / 2],
-        pt[0],
-        pt[pt.len() - 1]
+    // A goal with the box in the air is not a placement.
+    cell.set_object_pose(&mut goal, "box", &Isometry3::translation(0.45, 0.3, 0.2))
+        .unwrap();
+    let err = Problem::new(cell, problem.graph.clone(), problem.start.clone(), goal).unwrap_err();
+    assert!(
+        err.to_string()
+            .contains("does not rest on any contact surface"),
+        "{err}"
     );
 }

@@ -17,35 +17,67 @@ use strata_core::collision::{CollisionData, PathCheck};
 use strata_core::model::urdf::UrdfOptions;
 use strata_core::model::{forward_kinematics, frame_jacobian, Frame};
 
-struct CellState {
+/// A gripper as declared: resolved to link indices when a graph is built.
+#[derive(Debug, Clone)]
+pub(crate) struct GripperSpec {
+    pub name: String,
+    pub link: String,
+    pub frame: Isometry3<f64>,
+    pub clearance: f64,
+}
+
+/// A handle as declared.
+#[derive(Debug, Clone)]
+pub(crate) struct HandleSpec {
+    pub name: String,
+    pub object: String,
+    pub frame: Isometry3<f64>,
+    pub clearance: f64,
+    pub approach: nalgebra::Vector3<f64>,
+    pub mask: [bool; 6],
+}
+
+/// A contact surface as declared: corners in the owner's frame.
+#[derive(Debug, Clone)]
+pub(crate) struct ContactSpec {
+    pub name: String,
+    pub owner: String,
+    pub corners: Vec<nalgebra::Vector3<f64>>,
+}
+
+pub(crate) struct CellState {
+    pub(crate) grippers: Vec<GripperSpec>,
+    pub(crate) handles: Vec<HandleSpec>,
+    pub(crate) contacts: Vec<ContactSpec>,
     builder: CellBuilder,
     built: Option<(Rc<Cell>, Rc<Vec<String>>)>,
     data: Option<CollisionData>,
-    shared: Rc<RefCell<Shared>>,
+    pub(crate) shared: Rc<RefCell<Shared>>,
 }
 
 /// A cell being declared or queried.
 #[derive(Clone)]
-pub struct CellRef(Rc<RefCell<CellState>>);
+pub struct CellRef(pub(crate) Rc<RefCell<CellState>>);
 
 /// A robot of a cell.
 #[derive(Clone)]
 pub struct RobotRef {
-    cell: CellRef,
-    name: String,
+    pub(crate) cell: CellRef,
+    pub(crate) name: String,
 }
 
 /// A free object of a cell.
 #[derive(Clone)]
 pub struct ObjectRef {
-    cell: CellRef,
-    name: String,
+    pub(crate) cell: CellRef,
+    pub(crate) name: String,
 }
 
 /// A static obstacle of a cell.
 #[derive(Clone)]
 pub struct ObstacleRef {
-    name: String,
+    pub(crate) cell: CellRef,
+    pub(crate) name: String,
 }
 
 impl CellRef {
@@ -63,7 +95,7 @@ impl CellRef {
     }
 
     /// Run `f` on the assembled cell and its query buffers.
-    fn query<R>(
+    pub(crate) fn query<R>(
         &self,
         f: impl FnOnce(&Cell, &mut CollisionData, &Rc<Vec<String>>) -> Fallible<R>,
     ) -> Fallible<R> {
@@ -255,6 +287,9 @@ pub(super) fn register(reg: &mut Registry<'_>, shared: Rc<RefCell<Shared>>) {
     reg.doc("cell(name: string) -> Cell", "A new, empty robot cell.")
         .register_fn("cell", move |name: &str| {
             CellRef(Rc::new(RefCell::new(CellState {
+                grippers: Vec::new(),
+                handles: Vec::new(),
+                contacts: Vec::new(),
                 builder: CellBuilder::new(name),
                 built: None,
                 data: None,
@@ -327,6 +362,7 @@ pub(super) fn register(reg: &mut Registry<'_>, shared: Rc<RefCell<Shared>>) {
                     .map(|_| ())
             })?;
             Ok(ObstacleRef {
+                cell: c.clone(),
                 name: name.to_string(),
             })
         },

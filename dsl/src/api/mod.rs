@@ -1,9 +1,11 @@
 //! The Rhai bindings: thin wrappers that convert values and call the engine.
 
 mod cell;
+mod plan;
 mod values;
 
 pub use cell::{CellRef, ObjectRef, RobotRef};
+pub use plan::{bench, GraphRef, PlanRef, ProblemRef};
 pub use values::{Config, Matrix, Pose, Shape};
 
 use crate::docs::{FnDoc, Registry};
@@ -47,6 +49,8 @@ pub fn numbers(a: &rhai::Array, what: &str) -> Fallible<Vec<f64>> {
 pub struct Shared {
     /// Where scripts may read files.
     pub files: FileAccess,
+    /// In bench mode, the seeds every `solve` is run with (statistics printed).
+    pub bench_seeds: Option<Vec<u64>>,
 }
 
 /// Register every type and function of the DSL into `engine`, returning their docs.
@@ -55,5 +59,6 @@ pub fn register(engine: &mut Engine, shared: Rc<RefCell<Shared>>) -> Vec<FnDoc> 
     let mut reg = Registry::new(engine, &mut docs);
     values::register(&mut reg);
     cell::register(&mut reg, shared);
+    plan::register(&mut reg);
     docs
 }

@@ -1,0 +1,718 @@
+//! Grippers, handles, contacts, the constraint graph, problems and plans as script values.
+
+use super::cell::{
+    CellRef, ContactSpec, GripperSpec, HandleSpec, ObjectRef, ObstacleRef, RobotRef,
+};
+use super::values::{Config, Pose};
+use super::{number, numbers, script_error, Fallible, Shared};
+use crate::docs::Registry;
+use nalgebra::Vector3;
+use rhai::{Array, Dynamic, Map};
+use std::cell::RefCell;
+use std::rc::Rc;
+use strata_core::cell::Cell;
+use strata_core::graph::{ContactSurface, Graph, Gripper, Handle, Rules};
+use strata_core::plan::{solve, Plan, PlanFailure, Problem, SolveOptions};
+
+/// A gripper declared on a robot.
+#[derive(Clone)]
+pub struct GripperRef {
+    name: String,
+}
+
+/// A handle declared on an object.
+#[derive(Clone)]
+pub struct HandleRef {
+    name: String,
+}
+
+/// A constraint graph of a cell.
+#[derive(Clone)]
+pub struct GraphRef {
+    graph: Rc<Graph>,
+    cell: Rc<Cell>,
+}
+
+/// A manipulation problem.
+#[derive(Clone)]
+pub struct ProblemRef {
+    problem: Rc<Problem>,
+    cell: Rc<Cell>,
+    shared: Rc<RefCell<Shared>>,
+}
+
+/// A plan.
+#[derive(Clone)]
+pub struct PlanRef {
+    plan: Rc<Plan>,
+    cell: Rc<Cell>,
+    shared: Rc<RefCell<Shared>>,
+}
+
+impl ProblemRef {
+    /// The problem and its cell (for embedding and tests).
+    pub fn parts(&self) -> (&Problem, &Cell) {
+        (&self.problem, &self.cell)
+    }
+}
+
+impl PlanRef {
+    /// The plan and its cell (for embedding and tests).
+    pub fn parts(&self) -> (&Plan, &Cell) {
+        (&self.plan, &self.cell)
+    }
+}
+
+fn opt_num(m: &Map, key: &str, default: f64) -> Fallible<f64> {
+    m.get(key).map_or(Ok(default), |v| number(v, key))
+}
+
+fn check_keys(m: &Map, what: &str, allowed: &[&str]) -> Fallible<()> {
+    for k in m.keys() {
+        if !allowed.contains(&k.as_str()) {
+            return Err(script_error(format!(
+                "unknown {what} option `{k}`: use {}",
+                allowed.join(", ")
+            )));
+        }
+    }
+    Ok(())
+}
+
+fn vec3(a: &Array, what: &str) -> Fallible<Vector3<f64>> {
+    let v = numbers(a, what)?;
+    if v.len() != 3 {
+        return Err(script_error(format!(
+            "{what}: expected 3 numbers, got {}",
+            v.len()
+        )));
+    }
+    Ok(Vector3::new(v[0], v[1], v[2]))
+}
+
+fn corners(a: &Array) -> Fallible<Vec<Vector3<f64>>> {
+    a.iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let arr = p
+                .read_lock::<Array>()
+                .ok_or_else(|| script_error(format!("corner {i}: expected [x, y, z]")))?;
+            vec3(&arr, &format!("corner {i}"))
+        })
+        .collect()
+}
+
+fn add_contact(cell: &CellRef, owner: &str, name: &str, pts: &Array) -> Fallible<()> {
+    let corners = corners(pts)?;
+    // Check the polygon now, so the error points at this line.
+    ContactSurface::new(name, owner, 0, &corners).map_err(script_error)?;
+    cell.0.borrow_mut().contacts.push(ContactSpec {
+        name: format!("{owner}/{name}"),
+        owner: owner.into(),
+        corners,
+    });
+    Ok(())
+}
+
+/// Build the graph from the declared parts (all of them, or those named in `opts`).
+fn build_graph(c: &CellRef, opts: &Map) -> Fallible<GraphRef> {
+    check_keys(opts, "graph", &["grippers", "handles", "forbid"])?;
+    let names = |key: &str| -> Fallible<Option<Vec<String>>> {
+        match opts.get(key) {
+            None => Ok(None),
+            Some(v) => {
+                let arr = v
+                    .read_lock::<Array>()
+                    .ok_or_else(|| script_error(format!("{key}: expected an array")))?;
+                arr.iter()
+                    .map(|x| {
+                        if let Some(g) = x.read_lock::<GripperRef>() {
+                            Ok(g.name.clone())
+                        } else if let Some(h) = x.read_lock::<HandleRef>() {
+                            Ok(h.name.clone())
+                        } else {
+                            Ok(x.to_string())
+                        }
+                    })
+                    .map(|r: Fallible<String>| r)
+                    .collect::<Fallible<Vec<String>>>()
+                    .map(Some)
+            }
+        }
+    };
+    let (want_g, want_h) = (names("grippers")?, names("handles")?);
+    let mut rules = Rules::default();
+    if let Some(v) = opts.get("forbid") {
+        let arr = v
+            .read_lock::<Array>()
+            .ok_or_else(|| script_error("forbid: expected an array of [gripper, handle] pairs"))?;
+        for pair in arr.iter() {
+            let p = pair
+                .read_lock::<Array>()
+                .ok_or_else(|| script_error("forbid: expected [gripper, handle] pairs"))?;
+            let name = |d: &Dynamic| {
+                d.read_lock::<GripperRef>()
+                    .map(|g| g.name.clone())
+                    .or_else(|| d.read_lock::<HandleRef>().map(|h| h.name.clone()))
+                    .unwrap_or_else(|| d.to_string())
+            };
+            if p.len() != 2 {
+                return Err(script_error("forbid: each entry is [gripper, handle]"));
+            }
+            rules.forbid.push((name(&p[0]), name(&p[1])));
+        }
+    }
+    let (gs, hs, cs) = {
+        let s = c.0.borrow();
+        (s.grippers.clone(), s.handles.clone(), s.contacts.clone())
+    };
+    let cell = c.cell()?;
+    {
+        let model = &cell.model;
+        let link = |n: &str| model.link_id(n).map_err(script_error);
+        let mut grippers = Vec::new();
+        for g in gs
+            .iter()
+            .filter(|g| want_g.as_ref().is_none_or(|w| w.contains(&g.name)))
+        {
+            grippers.push(Gripper {
+                name: g.name.clone(),
+                link: link(&g.link)?,
+                frame: g.frame,
+                clearance: g.clearance,
+            });
+        }
+        let mut handles = Vec::new();
+        for h in hs
+            .iter()
+            .filter(|h| want_h.as_ref().is_none_or(|w| w.contains(&h.name)))
+        {
+            handles.push(Handle {
+                name: h.name.clone(),
+                object: h.object.clone(),
+                link: link(&h.object)?,
+                frame: h.frame,
+                clearance: h.clearance,
+                approach: h.approach,
+                mask: h.mask,
+            });
+        }
+        let (mut env, mut faces) = (Vec::new(), Vec::new());
+        for ct in &cs {
+            let s = ContactSurface::new(&ct.name, &ct.owner, link(&ct.owner)?, &ct.corners)
+                .map_err(script_error)?;
+            if cell.object(&ct.owner).is_ok() {
+                faces.push(s);
+            } else {
+                env.push(s);
+            }
+        }
+        let graph = Graph::factory(grippers, handles, env, faces, &rules).map_err(script_error)?;
+        Ok(GraphRef {
+            graph: Rc::new(graph),
+            cell: cell.clone(),
+        })
+    }
+}
+
+fn progress(iteration: usize, nodes: usize) {
+    use std::io::Write;
+    eprint!("\rplanning: iteration {iteration:>7}, {nodes:>6} nodes");
+    let _ = std::io::stderr().flush();
+}
+
+fn options(m: &Map) -> Fallible<SolveOptions> {
+    check_keys(
+        m,
+        "solve",
+        &[
+            "seed",
+            "timeout",
+            "max_iterations",
+            "optimize",
+            "shortcuts",
+            "acceleration",
+        ],
+    )?;
+    let d = SolveOptions::default();
+    let seed = opt_num(m, "seed", d.seed as f64)?;
+    if seed < 0.0 || seed.fract() != 0.0 {
+        return Err(script_error(format!(
+            "seed must be a non-negative integer, got {seed}"
+        )));
+    }
+    let timeout = opt_num(m, "timeout", d.timeout)?;
+    if !(timeout > 0.0) {
+        return Err(script_error(format!(
+            "timeout must be positive, got {timeout}"
+        )));
+    }
+    let optimize = match m.get("optimize") {
+        Some(v) => v
+            .as_bool()
+            .map_err(|t| script_error(format!("optimize: expected true or false, got {t}")))?,
+        None => d.optimize,
+    };
+    let progress_bar = std::io::IsTerminal::is_terminal(&std::io::stderr())
+        && std::env::var_os("STRATA_NO_PROGRESS").is_none();
+    Ok(SolveOptions {
+        seed: seed as u64,
+        timeout,
+        max_iterations: opt_num(m, "max_iterations", d.max_iterations as f64)? as usize,
+        optimize,
+        shortcut_attempts: opt_num(m, "shortcuts", d.shortcut_attempts as f64)? as usize,
+        acceleration: opt_num(m, "acceleration", d.acceleration)?,
+        progress: if progress_bar { Some(progress) } else { None },
+    })
+}
+
+/// Solve once, or, in bench mode, over every bench seed (printing the statistics) and
+/// return the plan of the script's own seed.
+fn solve_checked(p: &ProblemRef, opts: &SolveOptions) -> Result<Plan, PlanFailure> {
+    let seeds = p.shared.borrow().bench_seeds.clone();
+    if let Some(seeds) = seeds {
+        bench(&p.cell, &p.problem, opts, &seeds);
+    }
+    let out = solve(&p.cell, &p.problem, opts);
+    if opts.progress.is_some() {
+        eprintln!();
+    }
+    out
+}
+
+/// Planning time over seeds without and with path optimisation.
+pub fn bench(cell: &Cell, problem: &Problem, opts: &SolveOptions, seeds: &[u64]) {
+    for optimize in [false, true] {
+        let mut times = Vec::new();
+        let mut durations = Vec::new();
+        for &seed in seeds {
+            let o = SolveOptions {
+                seed,
+                optimize,
+                progress: None,
+                ..opts.clone()
+            };
+            let t = std::time::Instant::now();
+            if let Ok(plan) = solve(cell, problem, &o) {
+                times.push(t.elapsed().as_secs_f64());
+                durations.push(plan.duration());
+            }
+        }
+        times.sort_by(f64::total_cmp);
+        durations.sort_by(f64::total_cmp);
+        let med = |v: &[f64]| {
+            if v.is_empty() {
+                f64::NAN
+            } else if v.len() % 2 == 1 {
+                v[v.len() / 2]
+            } else {
+                (v[v.len() / 2 - 1] + v[v.len() / 2]) / 2.0
+            }
+        };
+        println!(
+            "bench {}: {}/{} solved; time median {:.3} s, min {:.3} s, max {:.3} s; plan duration median {:.2} s",
+            if optimize { "plan + shortcut + timing" } else { "plan, no shortcut       " },
+            times.len(),
+            seeds.len(),
+            med(&times),
+            times.first().copied().unwrap_or(f64::NAN),
+            times.last().copied().unwrap_or(f64::NAN),
+            med(&durations)
+        );
+    }
+}
+
+pub(super) fn register(reg: &mut Registry<'_>) {
+    reg.engine()
+        .register_type_with_name::<GripperRef>("Gripper")
+        .register_type_with_name::<HandleRef>("Handle")
+        .register_type_with_name::<GraphRef>("Graph")
+        .register_type_with_name::<ProblemRef>("Problem")
+        .register_type_with_name::<PlanRef>("Plan");
+    reg.section("Manipulation: grippers, handles, contacts");
+    let gripper =
+        |r: &RobotRef, name: &str, link: &str, frame: &Pose, m: &Map| -> Fallible<GripperRef> {
+            check_keys(m, "gripper", &["clearance"])?;
+            let clearance = opt_num(m, "clearance", 0.0)?;
+            let full = format!("{}/{name}", r.name);
+            r.cell.query(|cell, _, _| {
+                cell.model
+                    .link_id(&format!("{}/{link}", r.name))
+                    .map_err(|_| {
+                        let known = cell
+                            .robot(&r.name)
+                            .map(|i| i.links.clone())
+                            .unwrap_or_default();
+                        script_error(strata_core::Error::unknown(
+                            "link",
+                            link,
+                            known.iter().map(String::as_str),
+                        ))
+                    })
+            })?;
+            r.cell.0.borrow_mut().grippers.push(GripperSpec {
+                name: full.clone(),
+                link: format!("{}/{link}", r.name),
+                frame: frame.0,
+                clearance,
+            });
+            Ok(GripperRef { name: full })
+        };
+    reg.doc("robot.gripper(name: string, link: string, frame: Pose, options: map) -> Gripper", "Declare a gripper: a frame on a link (at a grasp it coincides with the handle's); option `clearance` (m).")
+        .register_fn("gripper", move |r: &mut RobotRef, name: &str, link: &str, f: Pose, m: Map| gripper(r, name, link, &f, &m));
+    reg.doc(
+        "robot.gripper(name: string, link: string, frame: Pose) -> Gripper",
+        "Declare a gripper with no clearance.",
+    )
+    .register_fn(
+        "gripper",
+        move |r: &mut RobotRef, name: &str, link: &str, f: Pose| {
+            gripper(r, name, link, &f, &Map::new())
+        },
+    );
+    let handle = |o: &ObjectRef, name: &str, frame: &Pose, m: &Map| -> Fallible<HandleRef> {
+        check_keys(
+            m,
+            "handle",
+            &["clearance", "approach", "mask", "free_rotation"],
+        )?;
+        let clearance = opt_num(m, "clearance", 0.0)?;
+        let approach = match m.get("approach") {
+            Some(v) => vec3(
+                &*v.read_lock::<Array>()
+                    .ok_or_else(|| script_error("approach: expected [x, y, z]"))?,
+                "approach",
+            )?,
+            None => Vector3::x(),
+        };
+        let approach = approach
+            .try_normalize(1e-12)
+            .ok_or_else(|| script_error("approach must not be zero"))?;
+        let mut mask = [true; 6];
+        if let Some(v) = m.get("mask") {
+            let a = v
+                .read_lock::<Array>()
+                .ok_or_else(|| script_error("mask: expected 6 bools [x, y, z, rx, ry, rz]"))?;
+            if a.len() != 6 {
+                return Err(script_error(format!(
+                    "mask: expected 6 bools, got {}",
+                    a.len()
+                )));
+            }
+            for (k, b) in a.iter().enumerate() {
+                mask[k] = b
+                    .as_bool()
+                    .map_err(|t| script_error(format!("mask[{k}]: expected a bool, got {t}")))?;
+            }
+        }
+        if m.get("free_rotation").and_then(|v| v.as_bool().ok()) == Some(true) {
+            // Free rotation about the approach axis: only valid for an axis of the frame.
+            let k = (0..3)
+                .find(|&k| (approach[k].abs() - 1.0).abs() < 1e-9)
+                .ok_or_else(|| {
+                    script_error(
+                        "free_rotation needs the approach along x, y or z of the handle frame",
+                    )
+                })?;
+            mask[3 + k] = false;
+        }
+        let full = format!("{}/{name}", o.name);
+        o.cell.0.borrow_mut().handles.push(HandleSpec {
+            name: full.clone(),
+            object: o.name.clone(),
+            frame: frame.0,
+            clearance,
+            approach,
+            mask,
+        });
+        Ok(HandleRef { name: full })
+    };
+    reg.doc(
+        "object.handle(name: string, frame: Pose, options: map) -> Handle",
+        "Declare a handle: options `clearance` (m), `approach` (direction in the handle frame, default x), `mask` (6 bools), `free_rotation` (about the approach).",
+    )
+    .register_fn("handle", move |o: &mut ObjectRef, name: &str, f: Pose, m: Map| handle(o, name, &f, &m));
+    reg.doc(
+        "object.handle(name: string, frame: Pose) -> Handle",
+        "Declare a handle approached along its x axis, no clearance.",
+    )
+    .register_fn("handle", move |o: &mut ObjectRef, name: &str, f: Pose| {
+        handle(o, name, &f, &Map::new())
+    });
+    reg.doc("object.contact(name: string, corners: array) -> string", "Declare a face the object rests on: convex polygon corners [x, y, z] in the object frame, counter-clockwise seen from outside.")
+        .register_fn("contact", |o: &mut ObjectRef, name: &str, pts: Array| -> Fallible<String> {
+            add_contact(&o.cell, &o.name, name, &pts)?;
+            Ok(format!("{}/{name}", o.name))
+        });
+    reg.doc("obstacle.contact(name: string, corners: array) -> string", "Declare a surface objects rest on: convex polygon corners [x, y, z] in the obstacle frame, counter-clockwise seen from above.")
+        .register_fn("contact", |o: &mut ObstacleRef, name: &str, pts: Array| -> Fallible<String> {
+            add_contact(&o.cell, &o.name, name, &pts)?;
+            Ok(format!("{}/{name}", o.name))
+        });
+    reg.doc(
+        "gripper.name: string",
+        "The gripper's full name (`robot/name`).",
+    )
+    .register_get("name", |g: &mut GripperRef| g.name.clone());
+    reg.doc(
+        "handle.name: string",
+        "The handle's full name (`object/name`).",
+    )
+    .register_get("name", |h: &mut HandleRef| h.name.clone());
+    reg.doc("to_string(gripper: Gripper) -> string", "`Gripper(name)`.")
+        .register_fn("to_string", |g: &mut GripperRef| {
+            format!("Gripper({})", g.name)
+        });
+    reg.doc("to_string(handle: Handle) -> string", "`Handle(name)`.")
+        .register_fn("to_string", |h: &mut HandleRef| {
+            format!("Handle({})", h.name)
+        });
+
+    reg.section("Manipulation: the constraint graph");
+    reg.doc("cell.graph() -> Graph", "The constraint graph of every declared gripper, handle and contact (HPP's factory: pre-grasp, grasp-while-placed, pre-place waypoints).")
+        .register_fn("graph", |c: &mut CellRef| build_graph(c, &Map::new()));
+    reg.doc("cell.graph(options: map) -> Graph", "The graph of some grippers and handles (`grippers`, `handles`: arrays) with `forbid`: [[gripper, handle], ...].")
+        .register_fn("graph", |c: &mut CellRef, m: Map| build_graph(c, &m));
+    reg.doc("graph.states() -> array", "Names of the graph's states.")
+        .register_fn("states", |g: &mut GraphRef| {
+            g.graph
+                .states
+                .iter()
+                .map(|s| Dynamic::from(s.name.clone()))
+                .collect::<Array>()
+        });
+    reg.doc(
+        "graph.edges() -> array",
+        "The edges as maps `#{name, from, to, kind}`.",
+    )
+    .register_fn("edges", |g: &mut GraphRef| {
+        g.graph
+            .edges
+            .iter()
+            .map(|e| {
+                let mut m = Map::new();
+                m.insert("name".into(), e.name.clone().into());
+                m.insert("from".into(), g.graph.states[e.from].name.clone().into());
+                m.insert("to".into(), g.graph.states[e.to].name.clone().into());
+                m.insert("kind".into(), format!("{:?}", e.kind).to_lowercase().into());
+                Dynamic::from_map(m)
+            })
+            .collect::<Array>()
+    });
+    reg.doc(
+        "graph.edge(name: string) -> map",
+        "One edge with the constraints that hold along it and at its target, as text.",
+    )
+    .register_fn("edge", |g: &mut GraphRef, name: &str| -> Fallible<Map> {
+        let gr = &g.graph;
+        let e = &gr.edges[gr.edge(name).map_err(script_error)?];
+        let mut m = Map::new();
+        m.insert("name".into(), e.name.clone().into());
+        m.insert("from".into(), gr.states[e.from].name.clone().into());
+        m.insert("to".into(), gr.states[e.to].name.clone().into());
+        m.insert("kind".into(), format!("{:?}", e.kind).to_lowercase().into());
+        m.insert("along".into(), gr.states[e.along].name.clone().into());
+        m.insert(
+            "constraints".into(),
+            Dynamic::from_array(
+                edge_constraints(gr, e)
+                    .into_iter()
+                    .map(Dynamic::from)
+                    .collect(),
+            ),
+        );
+        Ok(m)
+    });
+    reg.doc(
+        "graph.dot() -> string",
+        "The graph in Graphviz DOT (render with `dot -Tsvg`).",
+    )
+    .register_fn("dot", |g: &mut GraphRef| g.graph.to_dot());
+    reg.doc(
+        "to_string(graph: Graph) -> string",
+        "A summary: states and edges.",
+    )
+    .register_fn("to_string", |g: &mut GraphRef| {
+        format!(
+            "Graph: {} states, {} edges",
+            g.graph.states.len(),
+            g.graph.edges.len()
+        )
+    });
+
+    reg.section("Manipulation: problems and plans");
+    reg.doc(
+        "cell.problem(graph: Graph, start: Config, goal: Config) -> Problem",
+        "A problem: from start to goal (every object resting on a contact surface in both).",
+    )
+    .register_fn(
+        "problem",
+        |c: &mut CellRef, g: GraphRef, start: Config, goal: Config| -> Fallible<ProblemRef> {
+            let shared = c.0.borrow().shared.clone();
+            let problem =
+                Problem::new(&g.cell, (*g.graph).clone(), start.q.clone(), goal.q.clone())
+                    .map_err(script_error)?;
+            Ok(ProblemRef {
+                problem: Rc::new(problem),
+                cell: g.cell.clone(),
+                shared,
+            })
+        },
+    );
+    reg.doc("problem.solve(options: map) -> Plan", "Plan: options `seed`, `timeout` (s), `max_iterations`, `optimize` (shortcut, default true), `shortcuts`, `acceleration`. Fails with a report per edge.")
+        .register_fn("solve", |p: &mut ProblemRef, m: Map| -> Fallible<PlanRef> {
+            let o = options(&m)?;
+            let plan = solve_checked(p, &o).map_err(script_error)?;
+            Ok(PlanRef { plan: Rc::new(plan), cell: p.cell.clone(), shared: p.shared.clone() })
+        });
+    reg.doc("problem.try_solve(options: map) -> map", "Plan without failing: `#{solved, plan, report, edges}` where `edges` holds each edge's statistics.")
+        .register_fn("try_solve", |p: &mut ProblemRef, m: Map| -> Fallible<Map> {
+            let o = options(&m)?;
+            let mut out = Map::new();
+            match solve_checked(p, &o) {
+                Ok(plan) => {
+                    out.insert("solved".into(), true.into());
+                    out.insert("plan".into(), Dynamic::from(PlanRef { plan: Rc::new(plan), cell: p.cell.clone(), shared: p.shared.clone() }));
+                    out.insert("report".into(), "".into());
+                    out.insert("edges".into(), Dynamic::from_array(Array::new()));
+                }
+                Err(f) => {
+                    out.insert("solved".into(), false.into());
+                    out.insert("plan".into(), Dynamic::UNIT);
+                    out.insert("report".into(), f.to_string().into());
+                    let edges = f
+                        .edges
+                        .iter()
+                        .map(|e| {
+                            let mut m = Map::new();
+                            m.insert("edge".into(), e.edge.clone().into());
+                            for (k, v) in [("attempts", e.attempts), ("projection_failures", e.projection_failures), ("out_of_bounds", e.out_of_bounds), ("collisions", e.collisions), ("path_collisions", e.path_collisions), ("successes", e.successes)] {
+                                m.insert(k.into(), (v as i64).into());
+                            }
+                            Dynamic::from_map(m)
+                        })
+                        .collect();
+                    out.insert("edges".into(), Dynamic::from_array(edges));
+                }
+            }
+            Ok(out)
+        });
+    reg.doc(
+        "plan.segments: array",
+        "The segments as maps `#{edge, from, to, start, end}` (times in s).",
+    )
+    .register_get("segments", |p: &mut PlanRef| {
+        p.plan
+            .segments
+            .iter()
+            .map(|s| {
+                let mut m = Map::new();
+                m.insert("edge".into(), s.edge.clone().into());
+                m.insert("from".into(), s.from.clone().into());
+                m.insert("to".into(), s.to.clone().into());
+                m.insert("start".into(), s.start().into());
+                m.insert("end".into(), s.end().into());
+                Dynamic::from_map(m)
+            })
+            .collect::<Array>()
+    });
+    reg.doc(
+        "plan.duration: float",
+        "Total duration of the timed plan (s).",
+    )
+    .register_get("duration", |p: &mut PlanRef| p.plan.duration());
+    reg.doc("plan.planning_time: float", "Time the RRT took (s).")
+        .register_get("planning_time", |p: &mut PlanRef| p.plan.planning_time);
+    reg.doc(
+        "plan.at(t: number) -> Config",
+        "The whole cell at time t: robots on their profile, a carried object with its gripper.",
+    )
+    .register_fn("at", |p: &mut PlanRef, t: Dynamic| -> Fallible<Config> {
+        let t = number(&t, "t")?;
+        Ok(Config {
+            q: p.plan.at(&p.cell, t),
+            names: Rc::new(p.cell.model.q_names().to_vec()),
+        })
+    });
+    reg.doc(
+        "plan.to_json() -> string",
+        "The plan as JSON, to execute later or elsewhere.",
+    )
+    .register_fn("to_json", |p: &mut PlanRef| p.plan.to_json());
+    reg.doc(
+        "plan.save(file: string)",
+        "Write the plan as JSON to a file in the script's folder (or a --path folder).",
+    )
+    .register_fn("save", |p: &mut PlanRef, file: &str| -> Fallible<()> {
+        let path = p
+            .shared
+            .borrow()
+            .files
+            .writable(file)
+            .map_err(script_error)?;
+        std::fs::write(&path, p.plan.to_json())
+            .map_err(|e| script_error(format!("{}: cannot write: {e}", path.display())))
+    });
+    reg.doc(
+        "to_string(plan: Plan) -> string",
+        "A summary: segments, duration, planning time.",
+    )
+    .register_fn("to_string", |p: &mut PlanRef| {
+        format!(
+            "Plan: {} segments, {:.2} s long, planned in {:.3} s",
+            p.plan.segments.len(),
+            p.plan.duration(),
+            p.plan.planning_time
+        )
+    });
+}
+
+/// The constraints of an edge, described for people.
+fn edge_constraints(g: &Graph, e: &strata_core::graph::Edge) -> Vec<String> {
+    use strata_core::graph::{EdgeKind, StateKind};
+    let target = &g.states[e.to];
+    let mut out = Vec::new();
+    match e.kind {
+        EdgeKind::Transit => {
+            out.push("path: every object fixed at its start pose (leaf)".to_string())
+        }
+        EdgeKind::Transfer => out.push("path: the held object moves with its gripper".to_string()),
+        EdgeKind::Waypoint => {
+            let (gi, hi) = target
+                .grasp
+                .or(g.states[e.from].grasp)
+                .expect("waypoint edges concern a grasp");
+            let (gr, h) = (&g.grippers[gi], &g.handles[hi]);
+            let placed = matches!(
+                g.states[e.along].kind,
+                StateKind::Free | StateKind::Pregrasp
+            );
+            out.push(if placed {
+                "path: the object rests, fixed at its pose (leaf)".into()
+            } else {
+                format!("path: {} held by {}", h.name, gr.name)
+            });
+        }
+    }
+    if let Some((gi, hi)) = target.grasp {
+        let (gr, h) = (&g.grippers[gi], &g.handles[hi]);
+        out.push(match target.kind {
+            StateKind::Pregrasp => format!(
+                "target: {} at {:.3} m before {} along its approach",
+                gr.name,
+                h.clearance + gr.clearance,
+                h.name
+            ),
+            StateKind::Intersec => format!(
+                "target: {} on {} (mask {:?}), object resting",
+                gr.name, h.name, h.mask
+            ),
+            StateKind::Preplace => format!(
+                "target: object held, lifted {:.3} m off its surface along the normal",
+                h.clearance
+            ),
+            _ => format!("target: {} holds {}", gr.name, h.name),
+        });
+    }
+    out
+}
