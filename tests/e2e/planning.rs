@@ -212,3 +212,40 @@ fn failures_are_reported_per_edge() {
         "{err}"
     );
 }
+
+#[test]
+fn hpp_descriptions_load_unchanged_and_plan() {
+    let (_, hpp, plan) = run_scenario("scripts/pick_and_place_hpp.rhai");
+    let (_, mine, _) = run_scenario("scripts/pick_and_place.rhai");
+    let (hp, cell) = hpp.parts();
+    let (mp, _) = mine.parts();
+    // The SRDF tags give the frames the hand-written script declares.
+    let (a, b) = (&hp.graph.grippers[0], &mp.graph.grippers[0]);
+    assert_eq!(a.name, b.name);
+    assert!(
+        (a.frame.to_homogeneous() - b.frame.to_homogeneous())
+            .abs()
+            .max()
+            < 1e-12
+            && a.clearance == b.clearance
+    );
+    let (a, b) = (&hp.graph.handles[0], &mp.graph.handles[0]);
+    assert!(
+        (a.frame.to_homogeneous() - b.frame.to_homogeneous())
+            .abs()
+            .max()
+            < 1e-12
+            && a.clearance == b.clearance
+            && a.mask == b.mask
+    );
+    assert_eq!(hp.graph.env_surfaces[0].name, "table/top");
+    let (pa, pb) = (
+        &hp.graph.env_surfaces[0].polygon,
+        &mp.graph.env_surfaces[0].polygon,
+    );
+    assert!(
+        pa.iter().zip(pb).all(|(x, y)| (x - y).norm() < 1e-12),
+        "{pa:?} vs {pb:?}"
+    );
+    check_plan(cell, hp, plan.parts().0);
+}

@@ -37,6 +37,56 @@ pub struct UrdfRobot {
 }
 
 impl UrdfRobot {
+    /// For a description without moving joints (a rigid object): its root link, every
+    /// collision shape in the root's frame, and each link's pose in the root frame.
+    pub fn rigid(
+        &self,
+    ) -> Result<(
+        String,
+        Vec<(crate::collision::ShapeSpec, Isometry3<f64>)>,
+        Vec<(String, Isometry3<f64>)>,
+    )> {
+        if let Some(j) = self.joints.iter().find(|j| j.kind != JointKind::Fixed) {
+            return Err(Error::Invalid(format!(
+                "`{}` is not rigid: joint `{}` is {}; load it as a robot",
+                self.name,
+                j.name,
+                j.kind.as_str()
+            )));
+        }
+        let root = self
+            .root()
+            .ok_or_else(|| Error::Invalid(format!("`{}` has no root link", self.name)))?
+            .to_string();
+        let mut poses = vec![(root.clone(), Isometry3::identity())];
+        // Joints may come in any order: place a link once its parent is placed.
+        let mut changed = true;
+        while changed {
+            changed = false;
+            for j in &self.joints {
+                if poses.iter().any(|(n, _)| *n == j.child) {
+                    continue;
+                }
+                if let Some(p) = poses.iter().find(|(n, _)| *n == j.parent).map(|(_, p)| *p) {
+                    poses.push((j.child.clone(), p * j.origin));
+                    changed = true;
+                }
+            }
+        }
+        let mut shapes = Vec::new();
+        for (name, geoms) in &self.links {
+            let at = poses
+                .iter()
+                .find(|(n, _)| n == name)
+                .map(|(_, p)| *p)
+                .unwrap_or_else(Isometry3::identity);
+            for g in geoms {
+                shapes.push((g.spec.clone(), at * g.origin));
+            }
+        }
+        Ok((root, shapes, poses))
+    }
+
     /// The link that no joint has as child.
     pub fn root(&self) -> Option<&str> {
         self.links

@@ -37,11 +37,12 @@ pub(crate) struct HandleSpec {
     pub mask: [bool; 6],
 }
 
-/// A contact surface as declared: corners in the owner's frame.
+/// A contact surface as declared: corners in the frame of `link` (a full cell link name).
 #[derive(Debug, Clone)]
 pub(crate) struct ContactSpec {
     pub name: String,
     pub owner: String,
+    pub link: String,
     pub corners: Vec<nalgebra::Vector3<f64>>,
 }
 
@@ -312,6 +313,38 @@ pub(super) fn register(reg: &mut Registry<'_>, shared: Rc<RefCell<Shared>>) {
             }
             Ok(())
         })?;
+        // HPP's <gripper> and <contact> tags of the SRDF beside the URDF (or the given one).
+        for file in [Some(path.with_extension("srdf")), srdf.clone()]
+            .into_iter()
+            .flatten()
+            .filter(|f| f.is_file())
+        {
+            let s = strata_core::srdf::Srdf::from_file(&file).map_err(script_error)?;
+            let mut st = c.0.borrow_mut();
+            for g in &s.grippers {
+                st.grippers.push(GripperSpec {
+                    name: format!("{name}/{}", g.name),
+                    link: format!("{name}/{}", g.link),
+                    frame: g.frame,
+                    clearance: g.clearance,
+                });
+            }
+            for ct in &s.contacts {
+                for (k, poly) in ct.polygons.iter().enumerate() {
+                    let cname = if ct.polygons.len() == 1 {
+                        ct.name.clone()
+                    } else {
+                        format!("{}_{k}", ct.name)
+                    };
+                    st.contacts.push(ContactSpec {
+                        name: format!("{name}/{cname}"),
+                        owner: name.into(),
+                        link: format!("{name}/{}", ct.link),
+                        corners: poly.clone(),
+                    });
+                }
+            }
+        }
         Ok(RobotRef {
             cell: c.clone(),
             name: name.to_string(),
@@ -350,6 +383,38 @@ pub(super) fn register(reg: &mut Registry<'_>, shared: Rc<RefCell<Shared>>) {
         "object",
         move |c: &mut CellRef, name: &str, s: Shape, p: Pose| add_object(c, name, &s, p.0),
     );
+    reg.doc(
+        "cell.object(name: string, urdf: string, pose: Pose) -> Object",
+        "Add a free object described by a rigid URDF (its shapes), starting at `pose`; an SRDF beside it declares its handles and contacts.",
+    )
+    .register_fn("object", |c: &mut CellRef, name: &str, urdf: &str, p: Pose| -> Fallible<ObjectRef> {
+        let path = c.0.borrow().shared.borrow().files.resolve(urdf).map_err(script_error)?;
+        let robot = strata_core::model::urdf::parse_file(&path, &UrdfOptions::default()).map_err(script_error)?;
+        let (_, shapes, poses) = robot.rigid().map_err(script_error)?;
+        c.declare(|b, _| b.object(name, shapes.clone(), p.0).map(|_| ()))?;
+        let srdf = path.with_extension("srdf");
+        if srdf.is_file() {
+            let s = strata_core::srdf::Srdf::from_file(&srdf).map_err(script_error)?;
+            let at = |link: &str| -> Fallible<Isometry3<f64>> {
+                poses.iter().find(|(n, _)| n == link).map(|(_, p)| *p).ok_or_else(|| {
+                    script_error(strata_core::Error::unknown("link", link, poses.iter().map(|(n, _)| n.as_str())))
+                })
+            };
+            let mut st = c.0.borrow_mut();
+            for h in &s.handles {
+                st.handles.push(HandleSpec { name: format!("{name}/{}", h.name), object: name.into(), frame: at(&h.link)? * h.frame, clearance: h.clearance, approach: h.approach, mask: h.mask });
+            }
+            for ct in &s.contacts {
+                let off = at(&ct.link)?;
+                for (k, poly) in ct.polygons.iter().enumerate() {
+                    let cname = if ct.polygons.len() == 1 { ct.name.clone() } else { format!("{}_{k}", ct.name) };
+                    let corners = poly.iter().map(|p| (off * nalgebra::Point3::from(*p)).coords).collect();
+                    st.contacts.push(ContactSpec { name: format!("{name}/{cname}"), owner: name.into(), link: name.into(), corners });
+                }
+            }
+        }
+        Ok(ObjectRef { cell: c.clone(), name: name.to_string() })
+    });
     reg.doc(
         "cell.obstacle(name: string, shape: Shape, pose: Pose) -> Obstacle",
         "Add a static obstacle at `pose`.",

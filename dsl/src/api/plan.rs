@@ -63,6 +63,13 @@ impl PlanRef {
     }
 }
 
+/// Add a declaration; one with the same name (e.g. from an SRDF) is replaced, so a
+/// script can correct what a description file declares.
+fn push_named<T>(list: &mut Vec<T>, name: impl Fn(&T) -> &String, item: T) {
+    list.retain(|x| name(x) != name(&item));
+    list.push(item);
+}
+
 fn opt_num(m: &Map, key: &str, default: f64) -> Fallible<f64> {
     m.get(key).map_or(Ok(default), |v| number(v, key))
 }
@@ -106,11 +113,16 @@ fn add_contact(cell: &CellRef, owner: &str, name: &str, pts: &Array) -> Fallible
     let corners = corners(pts)?;
     // Check the polygon now, so the error points at this line.
     ContactSurface::new(name, owner, 0, &corners).map_err(script_error)?;
-    cell.0.borrow_mut().contacts.push(ContactSpec {
-        name: format!("{owner}/{name}"),
-        owner: owner.into(),
-        corners,
-    });
+    push_named(
+        &mut cell.0.borrow_mut().contacts,
+        |c: &ContactSpec| &c.name,
+        ContactSpec {
+            name: format!("{owner}/{name}"),
+            owner: owner.into(),
+            link: owner.into(),
+            corners,
+        },
+    );
     Ok(())
 }
 
@@ -199,7 +211,7 @@ fn build_graph(c: &CellRef, opts: &Map) -> Fallible<GraphRef> {
         }
         let (mut env, mut faces) = (Vec::new(), Vec::new());
         for ct in &cs {
-            let s = ContactSurface::new(&ct.name, &ct.owner, link(&ct.owner)?, &ct.corners)
+            let s = ContactSurface::new(&ct.name, &ct.owner, link(&ct.link)?, &ct.corners)
                 .map_err(script_error)?;
             if cell.object(&ct.owner).is_ok() {
                 faces.push(s);
@@ -350,12 +362,16 @@ pub(super) fn register(reg: &mut Registry<'_>) {
                         ))
                     })
             })?;
-            r.cell.0.borrow_mut().grippers.push(GripperSpec {
-                name: full.clone(),
-                link: format!("{}/{link}", r.name),
-                frame: frame.0,
-                clearance,
-            });
+            push_named(
+                &mut r.cell.0.borrow_mut().grippers,
+                |g: &GripperSpec| &g.name,
+                GripperSpec {
+                    name: full.clone(),
+                    link: format!("{}/{link}", r.name),
+                    frame: frame.0,
+                    clearance,
+                },
+            );
             Ok(GripperRef { name: full })
         };
     reg.doc("robot.gripper(name: string, link: string, frame: Pose, options: map) -> Gripper", "Declare a gripper: a frame on a link (at a grasp it coincides with the handle's); option `clearance` (m).")
@@ -417,14 +433,18 @@ pub(super) fn register(reg: &mut Registry<'_>) {
             mask[3 + k] = false;
         }
         let full = format!("{}/{name}", o.name);
-        o.cell.0.borrow_mut().handles.push(HandleSpec {
-            name: full.clone(),
-            object: o.name.clone(),
-            frame: frame.0,
-            clearance,
-            approach,
-            mask,
-        });
+        push_named(
+            &mut o.cell.0.borrow_mut().handles,
+            |h: &HandleSpec| &h.name,
+            HandleSpec {
+                name: full.clone(),
+                object: o.name.clone(),
+                frame: frame.0,
+                clearance,
+                approach,
+                mask,
+            },
+        );
         Ok(HandleRef { name: full })
     };
     reg.doc(
