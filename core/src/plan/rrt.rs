@@ -104,6 +104,8 @@ struct Node {
     q: DVector<f64>,
     state: usize,
     parent: Option<(usize, usize)>,
+    /// In a carried state, the object's pose in its gripper's link (the leaf).
+    held: Option<Isometry3<f64>>,
 }
 
 /// Pairs unchecked while a gripper approaches or holds an object: gripper body × object.
@@ -209,17 +211,32 @@ impl<'a> Planner<'a> {
         }
     }
 
-    fn attachment(&self, grasp: (usize, usize)) -> Attachment {
-        let (g, h) = (&self.graph.grippers[grasp.0], &self.graph.handles[grasp.1]);
-        let obj = self
-            .cell
+    /// The object of a grasp, as an index into `cell.objects`.
+    fn object_of_grasp(&self, grasp: (usize, usize)) -> usize {
+        let h = &self.graph.handles[grasp.1];
+        self.cell
             .objects
             .iter()
             .position(|o| o.name == h.object)
-            .expect("handles name objects of the cell");
+            .expect("handles name objects of the cell")
+    }
+
+    /// Pose of the held object's link in the gripper's link, read from `q`: the leaf of a
+    /// carried state (with a free rotation about the approach it is not the handle frame).
+    fn held_offset(&mut self, q: &DVector<f64>, grasp: (usize, usize)) -> Isometry3<f64> {
+        forward_kinematics(&self.cell.model, &mut self.kin, q);
+        let obj = &self.cell.objects[self.object_of_grasp(grasp)];
+        let link = self.graph.grippers[grasp.0].link;
+        self.kin.link_poses[link].inverse() * space::pose_in(q, obj.q_index)
+    }
+
+    /// The held object carried by its gripper as it is held in `from`.
+    fn attachment(&mut self, grasp: (usize, usize), from: &DVector<f64>) -> Attachment {
+        let offset = self.held_offset(from, grasp);
+        let obj = self.object_of_grasp(grasp);
         Attachment {
-            link: g.link,
-            offset: g.frame * h.frame.inverse(),
+            link: self.graph.grippers[grasp.0].link,
+            offset,
             geometries: (0..self.cell.model.geometries.len())
                 .filter(|&i| self.object_of[i] == Some(obj))
                 .collect(),
@@ -248,12 +265,22 @@ impl<'a> Planner<'a> {
         }
     }
 
-    /// Put a carried object where its gripper holds it.
-    fn carry(&mut self, q: &mut DVector<f64>, grasp: (usize, usize)) {
-        let at = self.attachment(grasp);
+    fn node(&mut self, q: DVector<f64>, state: usize, parent: Option<(usize, usize)>) -> Node {
+        let held = carried(self.graph, state).map(|g| self.held_offset(&q, g));
+        Node {
+            q,
+            state,
+            parent,
+            held,
+        }
+    }
+
+    /// Put a carried object where its gripper holds it, held as in `from`.
+    fn carry(&mut self, q: &mut DVector<f64>, grasp: (usize, usize), from: &DVector<f64>) {
+        let offset = self.held_offset(from, grasp);
         forward_kinematics(&self.cell.model, &mut self.kin, q);
-        let obj = &self.cell.objects[self.object_of[at.geometries[0]].expect("object")];
-        let pose = self.kin.link_poses[at.link] * at.offset;
+        let obj = &self.cell.objects[self.object_of_grasp(grasp)];
+        let pose = self.kin.link_poses[self.graph.grippers[grasp.0].link] * offset;
         space::set_pose_in(q, obj.q_index, &pose);
     }
 
@@ -337,7 +364,7 @@ impl<'a> Planner<'a> {
             (StateKind::Free, StateKind::Free) => with_rand(near, &self.robot_q),
             (StateKind::Preplace | StateKind::Grasped, StateKind::Grasped) => {
                 let mut q = with_rand(near, &self.robot_q);
-                self.carry(&mut q, to.grasp.expect("grasped states have a grasp"));
+                self.carry(&mut q, to.grasp.expect("grasped states have a grasp"), near);
                 q
             }
             (StateKind::Free, StateKind::Pregrasp) | (StateKind::Pregrasp, StateKind::Intersec) => {
@@ -411,7 +438,7 @@ impl<'a> Planner<'a> {
                 // Lift straight along the normal: x, y and yaw stay as they are.
                 let rhs = DVector::from_vec(vec![err[0], err[1], 0.0, 0.0, 0.0, err[5]]);
                 let mut q = self.project(near, vec![c], rhs)?;
-                self.carry(&mut q, grasp);
+                self.carry(&mut q, grasp, near);
                 q
             }
             _ => return None,
@@ -421,7 +448,7 @@ impl<'a> Planner<'a> {
             return None;
         }
         if let Some(g) = carried(self.graph, self.graph.edges[edge].to) {
-            self.carry(&mut q, g);
+            self.carry(&mut q, g, near);
         }
         Some(q)
     }
@@ -432,7 +459,7 @@ impl<'a> Planner<'a> {
         let carry = carried(self.graph, e.along)
             .or(carried(self.graph, e.to).filter(|_| e.kind != EdgeKind::Transit));
         let contact = self.contact_grasp(e.to).or(self.contact_grasp(e.from));
-        let attachment = carry.map(|g| self.attachment(g));
+        let attachment = carry.map(|g| self.attachment(g, a));
         let info = self.skip_info(contact);
         let cell = self.cell;
         let skip = skip_fn(&self.object_of, &self.gripper_geoms, info);
@@ -453,7 +480,7 @@ impl<'a> Planner<'a> {
     }
 
     fn config_free(&mut self, q: &DVector<f64>, state: usize) -> bool {
-        let attachment = carried(self.graph, state).map(|g| self.attachment(g));
+        let attachment = carried(self.graph, state).map(|g| self.attachment(g, q));
         let info = self.skip_info(self.contact_grasp(state));
         let cell = self.cell;
         let skip = skip_fn(&self.object_of, &self.gripper_geoms, info);
@@ -495,24 +522,18 @@ impl<'a> Planner<'a> {
                     if kind != EdgeKind::Waypoint && s > 0.2 {
                         let mut q = self.cell.space.interpolate(&qn, &target, 0.8 * s);
                         if let Some(g) = carried(self.graph, to) {
-                            self.carry(&mut q, g);
+                            self.carry(&mut q, g, &qn);
                         }
-                        trees[tree].push(Node {
-                            q,
-                            state: to,
-                            parent: Some((from, e)),
-                        });
+                        let node = self.node(q, to, Some((from, e)));
+                        trees[tree].push(node);
                         added.push(trees[tree].len() - 1);
                         self.stats[e].successes += 1;
                     }
                     break;
                 }
             }
-            trees[tree].push(Node {
-                q: target,
-                state: to,
-                parent: Some((from, e)),
-            });
+            let node = self.node(target, to, Some((from, e)));
+            trees[tree].push(node);
             let n = trees[tree].len() - 1;
             added.push(n);
             self.stats[e].successes += 1;
@@ -545,7 +566,14 @@ impl<'a> Planner<'a> {
         {
             return false;
         }
-        let held = carried(self.graph, a.state).map(|(_, h)| self.graph.handles[h].object.clone());
+        let held = carried(self.graph, a.state);
+        if let (Some(oa), Some(ob)) = (&a.held, &b.held) {
+            // One leaf per way of holding: the object's pose in the gripper must agree.
+            if (oa.to_homogeneous() - ob.to_homogeneous()).abs().max() > 1e-9 {
+                return false;
+            }
+        }
+        let held = held.map(|(_, h)| self.graph.handles[h].object.clone());
         self.cell
             .objects
             .iter()
@@ -567,18 +595,12 @@ pub fn solve(cell: &Cell, problem: &Problem, options: &SolveOptions) -> Result<P
     let graph = &problem.graph;
     let mut p = Planner::new(cell, graph, options.seed);
     let free = 0;
-    let mut trees = [
-        vec![Node {
-            q: problem.start.clone(),
-            state: free,
-            parent: None,
-        }],
-        vec![Node {
-            q: problem.goal.clone(),
-            state: free,
-            parent: None,
-        }],
+    let roots = [
+        p.node(problem.start.clone(), free, None),
+        p.node(problem.goal.clone(), free, None),
     ];
+    let [a, b] = roots;
+    let mut trees = [vec![a], vec![b]];
     let fail =
         |p: &Planner<'_>, trees: &[Vec<Node>; 2], reason: String, iterations: usize| PlanFailure {
             reason,
@@ -751,7 +773,7 @@ fn finish(
             fractions.push(r);
         }
         let carried_info = carry.map(|g| {
-            let at = p.attachment(g);
+            let at = p.attachment(g, &pts[0]);
             let obj = &p.cell.objects[p.object_of[at.geometries[0]].expect("object")];
             let mut v = DVector::zeros(7);
             space::set_pose_in(&mut v, 0, &at.offset);
