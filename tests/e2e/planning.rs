@@ -4,6 +4,7 @@
 
 use crate::file;
 use nalgebra::{DVector, Isometry3};
+
 use strata_core::cell::Cell;
 use strata_core::model::{forward_kinematics, Data};
 use strata_core::plan::{solve, Plan, Problem, SolveOptions};
@@ -68,10 +69,16 @@ pub fn check_plan(cell: &Cell, problem: &Problem, plan: &Plan) {
             let t = seg.start() + (seg.end() - seg.start()) * i as f64 / 200.0;
             let q = plan.at(cell, t);
             forward_kinematics(&cell.model, &mut kin, &q);
-            let box_pose = kin.link_poses[box_link];
-            let tool = kin.link_poses[graph.grippers[0].link] * graph.grippers[0].frame;
-            let handle = box_pose * graph.handles[0].frame;
+            let edge = &graph.edges[e];
+            let grasp = graph.states[edge.along]
+                .grasp
+                .or(graph.states[edge.to].grasp)
+                .or(graph.states[edge.from].grasp);
             if seg.carried.is_some() {
+                // The held box keeps the grasp it was taken with: gripper frame on the handle.
+                let (gi, hi) = grasp.expect("a carrying segment concerns a grasp");
+                let tool = kin.link_poses[graph.grippers[gi].link] * graph.grippers[gi].frame;
+                let handle = kin.link_poses[box_link] * graph.handles[hi].frame;
                 let err = strata_core::math::pose_error(&tool, &handle);
                 assert!(
                     err.norm() < 1e-6,
@@ -80,12 +87,15 @@ pub fn check_plan(cell: &Cell, problem: &Problem, plan: &Plan) {
                     err.norm()
                 );
             } else {
-                // A resting box does not move.
-                let first = DVector::from_column_slice(&seg.waypoints[0]);
-                let o = cell.object("box").unwrap().q_index;
+                // A resting box does not move (poses compared: q and −q are one rotation).
+                let first = cell
+                    .object_pose(&DVector::from_column_slice(&seg.waypoints[0]), "box")
+                    .unwrap();
+                let now = cell.object_pose(&q, "box").unwrap();
+                let moved = strata_core::math::pose_error(&first, &now).norm();
                 assert!(
-                    (0..7).all(|c| (q[o + c] - first[o + c]).abs() < 1e-6),
-                    "segment {k} `{}`: the resting box moved",
+                    moved < 1e-6,
+                    "segment {k} `{}`: the resting box moved by {moved:e}",
                     seg.edge
                 );
             }
@@ -248,4 +258,35 @@ fn hpp_descriptions_load_unchanged_and_plan() {
         "{pa:?} vs {pb:?}"
     );
     check_plan(cell, hp, plan.parts().0);
+}
+
+/// Seed 002's box flip: needs intermediate placements and regrasps (one gripper).
+#[test]
+fn box_flip_regrasps_through_intermediate_placements() {
+    let (s, problem, plan) = run_scenario("scripts/box_flip.rhai");
+    let (problem, cell) = problem.parts();
+    let (plan, _) = plan.parts();
+    check_plan(cell, problem, plan);
+    let grasps: Vec<&str> = plan
+        .segments
+        .iter()
+        .filter(|s| s.edge.ends_with("_01"))
+        .map(|s| s.edge.as_str())
+        .collect();
+    assert!(
+        grasps.len() >= 2,
+        "a flip takes at least two grasps: {grasps:?}"
+    );
+    let end = cell
+        .object_pose(&plan.at(cell, plan.duration()), "box")
+        .unwrap();
+    // Upside down: the box's z axis points down.
+    assert!(
+        (end.rotation * nalgebra::Vector3::z()).z < -1.0 + 1e-9,
+        "{end}"
+    );
+    assert!(s
+        .take_output()
+        .join("\n")
+        .contains("rpy: [3.141593, 0.000000, 0.000000]"));
 }

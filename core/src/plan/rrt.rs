@@ -108,6 +108,13 @@ struct Node {
     held: Option<Isometry3<f64>>,
 }
 
+/// Weight of a release edge against 1 for loops and grasps.
+const RELEASE_WEIGHT: f64 = 0.25;
+
+/// How far above its surface the planner puts an object down (m): resting exactly on it
+/// would be a contact; HPP's problems use the same 0.1 mm.
+const PLACE_GAP: f64 = 1e-4;
+
 /// Pairs unchecked while a gripper approaches or holds an object: gripper body × object.
 fn skip_fn<'s>(
     object_of: &'s [Option<usize>],
@@ -263,6 +270,29 @@ impl<'a> Planner<'a> {
             StateKind::Intersec | StateKind::Preplace | StateKind::Grasped => s.grasp,
             _ => None,
         }
+    }
+
+    /// Whether putting the object of `state` down and taking it again can reach a leaf a
+    /// direct transfer cannot: another handle, another face to rest on, or a handle with
+    /// free components.
+    fn regrasp_helps(&self, state: usize) -> bool {
+        let Some((_, h)) = self.graph.states[state].grasp else {
+            return false;
+        };
+        let object = &self.graph.handles[h].object;
+        let handles = self
+            .graph
+            .handles
+            .iter()
+            .filter(|x| &x.object == object)
+            .count();
+        let faces = self
+            .graph
+            .object_surfaces
+            .iter()
+            .filter(|f| &f.owner == object)
+            .count();
+        handles > 1 || faces > 1 || self.graph.handles[h].mask.iter().any(|m| !m)
     }
 
     fn node(&mut self, q: DVector<f64>, state: usize, parent: Option<(usize, usize)>) -> Node {
@@ -441,6 +471,100 @@ impl<'a> Planner<'a> {
                 self.carry(&mut q, grasp, near);
                 q
             }
+            (StateKind::Grasped, StateKind::Preplace) => {
+                // Release somewhere new: a face of the object over a surface, chosen at
+                // random, lifted by the clearance; x, y and yaw follow the sample.
+                let grasp = from.grasp.expect("grasped states have a grasp");
+                let h = &self.graph.handles[grasp.1];
+                let faces: Vec<usize> = (0..self.graph.object_surfaces.len())
+                    .filter(|&f| self.graph.object_surfaces[f].owner == h.object)
+                    .collect();
+                let face = faces[self.rng.random_range(0..faces.len())];
+                let env = self.rng.random_range(0..self.graph.env_surfaces.len());
+                let carrier = Anchor {
+                    link: self.graph.grippers[grasp.0].link,
+                    offset: self.held_offset(near, grasp),
+                };
+                let c = placement(
+                    &self.graph.env_surfaces[env],
+                    &self.graph.object_surfaces[face],
+                    carrier,
+                    h.clearance,
+                );
+                // The spot is drawn inside the polygon (a small surface is as likely as a
+                // large one) with a random yaw; the arm is solved for it from the sample.
+                let poly = &self.graph.env_surfaces[env].polygon;
+                let (lo, hi) = poly.iter().fold(
+                    (
+                        nalgebra::Vector2::repeat(f64::INFINITY),
+                        nalgebra::Vector2::repeat(f64::NEG_INFINITY),
+                    ),
+                    |(l, u), p| (l.inf(p), u.sup(p)),
+                );
+                let spot = loop {
+                    let p = nalgebra::Vector2::new(
+                        self.rng.random_range(lo.x..=hi.x),
+                        self.rng.random_range(lo.y..=hi.y),
+                    );
+                    if self.graph.env_surfaces[env].contains(&p) {
+                        break p;
+                    }
+                };
+                let yaw = self
+                    .rng
+                    .random_range(-std::f64::consts::PI..std::f64::consts::PI);
+                // In the error's frame (the surface turned half a turn about x), y is mirrored.
+                let rhs = DVector::from_vec(vec![spot.x, -spot.y, 0.0, 0.0, 0.0, yaw]);
+                let mut q = self.project(&with_rand(near, &self.robot_q), vec![c], rhs)?;
+                self.carry(&mut q, grasp, near);
+                q
+            }
+            (StateKind::Preplace, StateKind::Intersec) => {
+                // Put it down straight along the normal, 0.1 mm short of contact.
+                let grasp = from.grasp.expect("waypoints have a grasp");
+                let carrier = Anchor {
+                    link: self.graph.grippers[grasp.0].link,
+                    offset: self.held_offset(near, grasp),
+                };
+                let (env, face) = self.lifted(near, grasp, carrier)?;
+                let c = placement(
+                    &self.graph.env_surfaces[env],
+                    &self.graph.object_surfaces[face],
+                    carrier,
+                    PLACE_GAP,
+                );
+                forward_kinematics(&self.cell.model, &mut self.kin, near);
+                let err = c.error(&self.kin);
+                let rhs = DVector::from_vec(vec![err[0], err[1], 0.0, 0.0, 0.0, err[5]]);
+                let mut q = self.project(near, vec![c], rhs)?;
+                self.carry(&mut q, grasp, near);
+                q
+            }
+            (StateKind::Intersec, StateKind::Pregrasp) => {
+                // Back off along the approach, the object resting where it was put.
+                let (gi, hi) = from.grasp.expect("waypoints have a grasp");
+                let (g, h) = (&self.graph.grippers[gi], &self.graph.handles[hi]);
+                let obj = self.cell.object(&h.object).ok()?.link;
+                let c = RelativePose {
+                    name: format!("{} backs off {}", g.name, h.name),
+                    a: Anchor {
+                        link: obj,
+                        offset: h.frame,
+                    },
+                    b: Anchor {
+                        link: g.link,
+                        offset: g.frame,
+                    },
+                    target: h.pregrasp(g),
+                    mask: [true; 6],
+                };
+                forward_kinematics(&self.cell.model, &mut self.kin, near);
+                let err = c.error(&self.kin);
+                let rhs =
+                    DVector::from_iterator(6, (0..6).map(|k| if h.mask[k] { 0.0 } else { err[k] }));
+                self.project(near, vec![c], rhs)?
+            }
+            (StateKind::Pregrasp, StateKind::Free) => with_rand(near, &self.robot_q),
             _ => return None,
         };
         if !self.within_limits(&mut q) {
@@ -451,6 +575,35 @@ impl<'a> Planner<'a> {
             self.carry(&mut q, g, near);
         }
         Some(q)
+    }
+
+    /// The contact surface and face over which the carried object is lifted at `q`.
+    fn lifted(
+        &mut self,
+        q: &DVector<f64>,
+        grasp: (usize, usize),
+        carrier: Anchor,
+    ) -> Option<(usize, usize)> {
+        let lift = self.graph.handles[grasp.1].clearance;
+        let object = &self.graph.handles[grasp.1].object;
+        forward_kinematics(&self.cell.model, &mut self.kin, q);
+        for (fi, face) in self
+            .graph
+            .object_surfaces
+            .iter()
+            .enumerate()
+            .filter(|(_, f)| &f.owner == object)
+        {
+            for (ei, env) in self.graph.env_surfaces.iter().enumerate() {
+                let e = placement(env, face, carrier, lift).error(&self.kin);
+                if e[2].abs().max(e[3].abs()).max(e[4].abs()) < 1e-6
+                    && env.contains(&nalgebra::Vector2::new(e[0], -e[1]))
+                {
+                    return Some((ei, fi));
+                }
+            }
+        }
+        None
     }
 
     /// Validate the motion from `a` to `b` along `edge`; the last free path parameter.
@@ -537,13 +690,21 @@ impl<'a> Planner<'a> {
             let n = trees[tree].len() - 1;
             added.push(n);
             self.stats[e].successes += 1;
-            // A grasp's waypoints are generated in one go, as HPP's waypoint edges are.
-            let next = self.graph.out_edges(to).find(|&x| {
-                let ed = &self.graph.edges[x];
-                ed.kind == EdgeKind::Waypoint
-                    && kind_rank(self.graph.states[ed.to].kind)
-                        > kind_rank(self.graph.states[ed.from].kind)
-            });
+            // A grasp's (or a release's) waypoints are generated in one go, as HPP's
+            // waypoint edges are.
+            let rising = |ed: &crate::graph::Edge| {
+                kind_rank(self.graph.states[ed.to].kind)
+                    > kind_rank(self.graph.states[ed.from].kind)
+            };
+            let up = rising(&self.graph.edges[e]);
+            let next = if self.graph.edges[e].kind != EdgeKind::Waypoint {
+                None
+            } else {
+                self.graph.out_edges(to).find(|&x| {
+                    let ed = &self.graph.edges[x];
+                    ed.kind == EdgeKind::Waypoint && rising(ed) == up && ed.from != ed.to
+                })
+            };
             match next {
                 Some(x) => {
                     from = n;
@@ -578,7 +739,15 @@ impl<'a> Planner<'a> {
             .objects
             .iter()
             .filter(|o| Some(&o.name) != held.as_ref())
-            .all(|o| (0..7).all(|k| (a.q[o.q_index + k] - b.q[o.q_index + k]).abs() < 1e-9))
+            // Poses, not coordinates: q and −q are one rotation.
+            .all(|o| {
+                crate::math::pose_error(
+                    &space::pose_in(&a.q, o.q_index),
+                    &space::pose_in(&b.q, o.q_index),
+                )
+                .norm()
+                    < 1e-9
+            })
     }
 
     fn loop_edge(&self, state: usize) -> usize {
@@ -649,18 +818,40 @@ pub fn solve(cell: &Cell, problem: &Problem, options: &SolveOptions) -> Result<P
             })
             .expect("trees have a root");
         let state = trees[tree][near].state;
-        let choices: Vec<usize> = graph
+        // Loops and grasps weigh 1; releasing (to regrasp elsewhere) weighs less, as it is
+        // needed only when one grasp cannot do the whole task.
+        let choices: Vec<(usize, f64)> = graph
             .out_edges(state)
-            .filter(|&e| {
+            .filter_map(|e| {
                 let ed = &graph.edges[e];
-                ed.from == ed.to
-                    || kind_rank(graph.states[ed.to].kind) > kind_rank(graph.states[ed.from].kind)
+                let (rf, rt) = (
+                    kind_rank(graph.states[ed.from].kind),
+                    kind_rank(graph.states[ed.to].kind),
+                );
+                if ed.from == ed.to || rt > rf {
+                    Some((e, 1.0))
+                } else if graph.states[ed.from].kind == StateKind::Grasped
+                    && p.regrasp_helps(ed.from)
+                {
+                    Some((e, RELEASE_WEIGHT))
+                } else {
+                    None
+                }
             })
             .collect();
         if choices.is_empty() {
             continue;
         }
-        let edge = choices[p.rng.random_range(0..choices.len())];
+        let total: f64 = choices.iter().map(|c| c.1).sum();
+        let mut pick = p.rng.random_range(0.0..total);
+        let mut edge = choices[0].0;
+        for &(e, w) in &choices {
+            if pick < w {
+                edge = e;
+                break;
+            }
+            pick -= w;
+        }
         let added = p.expand(&mut trees, tree, near, edge, &rand);
         // Connect each new node to the nearest nodes of the other tree on its leaf.
         for &n in &added {
