@@ -3,7 +3,9 @@
 
 mod projector;
 
-pub use projector::{project, Failure, Projection, ProjectorOptions};
+pub use projector::{
+    project, project_hierarchy, Failure, HierarchicalProjection, Projection, ProjectorOptions,
+};
 
 use nalgebra::{DMatrix, DVector};
 

@@ -182,6 +182,106 @@ pub fn project(
     }
 }
 
+/// The result of a prioritised projection.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HierarchicalProjection {
+    /// The configuration.
+    pub q: DVector<f64>,
+    /// Final residual norm of each level.
+    pub residuals: Vec<f64>,
+}
+
+/// Project onto several constraint sets with strict priorities: level 1 is solved (its
+/// residual must fall below the tolerance), each lower level as well as it can be inside
+/// the null space of the levels above it, so a lower level never disturbs a higher one.
+/// Each iteration stacks the levels' minimum-norm Gauss–Newton steps through null-space
+/// projectors (algorithms.md §6.2); it stops when level 1 holds and the step is below
+/// 1e-12, or fails as [`project`] does on level 1.
+pub fn project_hierarchy(
+    levels: &mut [(&mut dyn Function, DVector<f64>)],
+    q: &DVector<f64>,
+    free: &[bool],
+    integrate: &dyn Fn(&DVector<f64>, &DVector<f64>) -> DVector<f64>,
+    options: &ProjectorOptions,
+) -> Result<HierarchicalProjection, Failure> {
+    let nv = free.len();
+    let cols: Vec<usize> = (0..nv).filter(|&k| free[k]).collect();
+    let mut q = q.clone();
+    let eval = |levels: &mut [(&mut dyn Function, DVector<f64>)],
+                q: &DVector<f64>|
+     -> Vec<(DVector<f64>, DMatrix<f64>)> {
+        levels
+            .iter_mut()
+            .map(|(f, rhs)| {
+                let (mut v, mut j) = (DVector::zeros(f.dim()), DMatrix::zeros(f.dim(), nv));
+                f.eval(q, &mut v, &mut j);
+                (v - &*rhs, j)
+            })
+            .collect()
+    };
+    let mut cur = eval(levels, &q);
+    for _ in 0..options.max_iterations {
+        // δ = Σ_k N_{k−1} δ_k with δ_k the minimum-norm step of level k restricted to N_{k−1}.
+        let mut delta = DVector::zeros(nv);
+        let mut null = DMatrix::<f64>::identity(nv, nv);
+        for k in 0..nv {
+            if !free[k] {
+                null[(k, k)] = 0.0;
+            }
+        }
+        for (r, j) in &cur {
+            let jn = j * &null;
+            // J N step = −(r + J δ): what this level still lacks after the levels above.
+            let step = min_norm_step(&jn, &(r + j * &delta), &cols, nv);
+            delta += &null * step;
+            // N ← N (I − (J N)⁺ (J N)), with the pseudo-inverse from the same normal equations.
+            let m = jn.nrows();
+            let mut proj = DMatrix::zeros(nv, nv);
+            for i in 0..m {
+                let e = DVector::from_fn(m, |a, _| if a == i { 1.0 } else { 0.0 });
+                let col = -min_norm_step(&jn, &e, &cols, nv);
+                for a in 0..nv {
+                    for b in 0..nv {
+                        proj[(a, b)] += col[a] * jn[(i, b)];
+                    }
+                }
+            }
+            null = &null * (DMatrix::identity(nv, nv) - proj);
+        }
+        let n1 = cur[0].0.norm();
+        let mut alpha = 1.0;
+        loop {
+            let trial = integrate(&q, &(&delta * alpha));
+            let next = eval(levels, &trial);
+            let t1 = next[0].0.norm();
+            // Level 1 first; once it holds, accept steps that keep it held.
+            if !options.line_search
+                || t1 <= (1.0 - alpha / 2.0) * n1
+                || (n1 < options.tolerance && t1 < options.tolerance)
+            {
+                q = trial;
+                cur = next;
+                break;
+            }
+            alpha /= 2.0;
+            if alpha < options.min_step {
+                return Err(Failure::LineSearch { residual: n1 });
+            }
+        }
+        if cur[0].0.norm() < options.tolerance && delta.norm() * alpha < 1e-12 {
+            break;
+        }
+    }
+    let residuals: Vec<f64> = cur.iter().map(|(r, _)| r.norm()).collect();
+    if residuals[0] < options.tolerance {
+        Ok(HierarchicalProjection { q, residuals })
+    } else {
+        Err(Failure::MaxIterations {
+            residual: residuals[0],
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -343,6 +443,74 @@ mod tests {
             ),
             "{far:?}"
         );
+    }
+
+    /// Priorities: the 2R arm puts its tip at x = 1.2 (level 1) and stays as close as it can
+    /// to the posture q = (0.9, 0) (level 2). Reference: a dense scan of the constraint curve
+    /// x(q) = 1.2 for the point nearest the posture.
+    #[test]
+    fn priorities_keep_the_first_level_and_optimise_the_second() {
+        let mut tip = Closure(
+            1,
+            |q: &DVector<f64>, v: &mut DVector<f64>, j: &mut DMatrix<f64>| {
+                let (x, _, jj) = two_r(q[0], q[1]);
+                v[0] = x;
+                j[(0, 0)] = jj[0];
+                j[(0, 1)] = jj[1];
+            },
+        );
+        let mut posture = Closure(
+            2,
+            |q: &DVector<f64>, v: &mut DVector<f64>, j: &mut DMatrix<f64>| {
+                v[0] = q[0];
+                v[1] = q[1];
+                j.fill_with_identity();
+            },
+        );
+        let mut levels: Vec<(&mut dyn Function, DVector<f64>)> = vec![
+            (&mut tip, DVector::from_vec(vec![1.2])),
+            (&mut posture, DVector::from_vec(vec![0.9, 0.0])),
+        ];
+        let opts = ProjectorOptions {
+            tolerance: 1e-10,
+            max_iterations: 200,
+            ..Default::default()
+        };
+        let p = project_hierarchy(
+            &mut levels,
+            &DVector::from_vec(vec![0.3, 0.3]),
+            &[true; 2],
+            &add,
+            &opts,
+        )
+        .unwrap();
+        let (x, _, _) = two_r(p.q[0], p.q[1]);
+        assert!((x - 1.2).abs() < 1e-10);
+        // Reference: on x = 1.2, q2 = acos-branch for each q1; minimise |q − (0.9, 0)|.
+        let mut best = (f64::INFINITY, 0.0, 0.0);
+        for i in 0..=200_000 {
+            let q1 = -1.0 + 3.0 * i as f64 / 200_000.0;
+            // cos q1 + cos(q1 + q2) = 1.2  →  q1 + q2 = ±acos(1.2 − cos q1)
+            let c = 1.2 - q1.cos();
+            if c.abs() > 1.0 {
+                continue;
+            }
+            for s in [1.0, -1.0] {
+                let q2 = s * c.acos() - q1;
+                let d = ((q1 - 0.9).powi(2) + q2 * q2).sqrt();
+                if d < best.0 {
+                    best = (d, q1, q2);
+                }
+            }
+        }
+        assert!(
+            (p.q[0] - best.1).abs() < 1e-4 && (p.q[1] - best.2).abs() < 1e-4,
+            "{} vs ({}, {})",
+            p.q,
+            best.1,
+            best.2
+        );
+        assert!((p.residuals[1] - best.0).abs() < 1e-6);
     }
 
     /// T7.3: a grasp of a free point object: the minimum-norm step moves arm and object;
