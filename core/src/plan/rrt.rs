@@ -108,6 +108,16 @@ struct Node {
     held: Option<Isometry3<f64>>,
 }
 
+/// Whether the floating-joint blocks at `i` of two configurations are one pose: equal
+/// translations, and quaternions equal up to sign (q and −q are one rotation).
+fn same_pose(a: &DVector<f64>, b: &DVector<f64>, i: usize) -> bool {
+    if (0..3).any(|k| (a[i + k] - b[i + k]).abs() > 1e-9) {
+        return false;
+    }
+    let dot: f64 = (3..7).map(|k| a[i + k] * b[i + k]).sum();
+    dot.abs() > 1.0 - 1e-12
+}
+
 /// Weight of a release edge against 1 for loops and grasps.
 const RELEASE_WEIGHT: f64 = 0.25;
 
@@ -740,14 +750,7 @@ impl<'a> Planner<'a> {
             .iter()
             .filter(|o| Some(&o.name) != held.as_ref())
             // Poses, not coordinates: q and −q are one rotation.
-            .all(|o| {
-                crate::math::pose_error(
-                    &space::pose_in(&a.q, o.q_index),
-                    &space::pose_in(&b.q, o.q_index),
-                )
-                .norm()
-                    < 1e-9
-            })
+            .all(|o| same_pose(&a.q, &b.q, o.q_index))
     }
 
     fn loop_edge(&self, state: usize) -> usize {
