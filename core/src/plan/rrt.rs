@@ -459,27 +459,12 @@ impl<'a> Planner<'a> {
                 self.project(&start, vec![c], rhs)?
             }
             (StateKind::Intersec, StateKind::Preplace) => {
+                // Lift straight off the surface it rests on by the handle's clearance.
                 let grasp = to.grasp.expect("waypoints have a grasp");
-                let (g, h) = (&self.graph.grippers[grasp.0], &self.graph.handles[grasp.1]);
+                let h = &self.graph.handles[grasp.1];
                 let rest = resting(self.cell, self.graph, &mut self.kin, near, &h.object).ok()?;
-                let carrier = Anchor {
-                    link: g.link,
-                    offset: g.frame * h.frame.inverse(),
-                };
                 let lift = h.clearance;
-                let c = placement(
-                    &self.graph.env_surfaces[rest.env],
-                    &self.graph.object_surfaces[rest.face],
-                    carrier,
-                    lift,
-                );
-                forward_kinematics(&self.cell.model, &mut self.kin, near);
-                let err = c.error(&self.kin);
-                // Lift straight along the normal: x, y and yaw stay as they are.
-                let rhs = DVector::from_vec(vec![err[0], err[1], 0.0, 0.0, 0.0, err[5]]);
-                let mut q = self.project(near, vec![c], rhs)?;
-                self.carry(&mut q, grasp, near);
-                q
+                self.along_normal(near, grasp, (rest.env, rest.face), lift)?
             }
             (StateKind::Grasped, StateKind::Preplace) => {
                 // Release somewhere new: a face of the object over a surface, chosen at
@@ -536,19 +521,8 @@ impl<'a> Planner<'a> {
                     link: self.graph.grippers[grasp.0].link,
                     offset: self.held_offset(near, grasp),
                 };
-                let (env, face) = self.lifted(near, grasp, carrier)?;
-                let c = placement(
-                    &self.graph.env_surfaces[env],
-                    &self.graph.object_surfaces[face],
-                    carrier,
-                    PLACE_GAP,
-                );
-                forward_kinematics(&self.cell.model, &mut self.kin, near);
-                let err = c.error(&self.kin);
-                let rhs = DVector::from_vec(vec![err[0], err[1], 0.0, 0.0, 0.0, err[5]]);
-                let mut q = self.project(near, vec![c], rhs)?;
-                self.carry(&mut q, grasp, near);
-                q
+                let contact = self.lifted(near, grasp, carrier)?;
+                self.along_normal(near, grasp, contact, PLACE_GAP)?
             }
             (StateKind::Intersec, StateKind::Pregrasp) => {
                 // Back off along the approach, the object resting where it was put.
@@ -584,6 +558,33 @@ impl<'a> Planner<'a> {
         if let Some(g) = carried(self.graph, self.graph.edges[edge].to) {
             self.carry(&mut q, g, near);
         }
+        Some(q)
+    }
+
+    /// Move the held object along the normal of `contact` (env surface, object face) to
+    /// `height` above it, keeping its x, y and yaw there (the leaf of the lift).
+    fn along_normal(
+        &mut self,
+        near: &DVector<f64>,
+        grasp: (usize, usize),
+        contact: (usize, usize),
+        height: f64,
+    ) -> Option<DVector<f64>> {
+        let carrier = Anchor {
+            link: self.graph.grippers[grasp.0].link,
+            offset: self.held_offset(near, grasp),
+        };
+        let c = placement(
+            &self.graph.env_surfaces[contact.0],
+            &self.graph.object_surfaces[contact.1],
+            carrier,
+            height,
+        );
+        forward_kinematics(&self.cell.model, &mut self.kin, near);
+        let err = c.error(&self.kin);
+        let rhs = DVector::from_vec(vec![err[0], err[1], 0.0, 0.0, 0.0, err[5]]);
+        let mut q = self.project(near, vec![c], rhs)?;
+        self.carry(&mut q, grasp, near);
         Some(q)
     }
 

@@ -724,32 +724,12 @@ pub(super) fn register(reg: &mut Registry<'_>, shared: Rc<RefCell<Shared>>) {
         "robot.lower: array",
         "Lower position limits of the robot's coordinates.",
     )
-    .register_get("lower", |r: &mut RobotRef| {
-        r.cell.query(|cell, _, _| {
-            Ok(to_array(
-                cell.robot(&r.name)
-                    .map_err(script_error)?
-                    .q_indices
-                    .iter()
-                    .map(|&i| cell.space.lower[i]),
-            ))
-        })
-    });
+    .register_get("lower", |r: &mut RobotRef| robot_limits(r, false));
     reg.doc(
         "robot.upper: array",
         "Upper position limits of the robot's coordinates.",
     )
-    .register_get("upper", |r: &mut RobotRef| {
-        r.cell.query(|cell, _, _| {
-            Ok(to_array(
-                cell.robot(&r.name)
-                    .map_err(script_error)?
-                    .q_indices
-                    .iter()
-                    .map(|&i| cell.space.upper[i]),
-            ))
-        })
-    });
+    .register_get("upper", |r: &mut RobotRef| robot_limits(r, true));
     reg.doc("to_string(robot: Robot) -> string", "`Robot(name)`.")
         .register_fn("to_string", |r: &mut RobotRef| format!("Robot({})", r.name));
     reg.doc(
@@ -792,6 +772,24 @@ impl CellState {
             .map(|(c, _)| c.name.clone())
             .unwrap_or_else(|| self.builder.name().to_string())
     }
+}
+
+/// The robot's lower or upper position limits, as a script array.
+fn robot_limits(r: &RobotRef, upper: bool) -> Fallible<Array> {
+    r.cell.query(|cell, _, _| {
+        let bound = if upper {
+            &cell.space.upper
+        } else {
+            &cell.space.lower
+        };
+        Ok(to_array(
+            cell.robot(&r.name)
+                .map_err(script_error)?
+                .q_indices
+                .iter()
+                .map(|&i| bound[i]),
+        ))
+    })
 }
 
 /// A list of names of the robot's, as a script array.

@@ -3,8 +3,8 @@
 use super::cell::{
     CellRef, ContactSpec, GripperSpec, HandleSpec, ObjectRef, ObstacleRef, RobotRef,
 };
-use super::values::{Config, Pose};
-use super::{number, numbers, script_error, Fallible, Shared};
+use super::values::{vec3, Config, Pose};
+use super::{number, script_error, Fallible, Shared};
 use crate::docs::Registry;
 use nalgebra::Vector3;
 use rhai::{Array, Dynamic, Map};
@@ -84,17 +84,6 @@ fn check_keys(m: &Map, what: &str, allowed: &[&str]) -> Fallible<()> {
         }
     }
     Ok(())
-}
-
-fn vec3(a: &Array, what: &str) -> Fallible<Vector3<f64>> {
-    let v = numbers(a, what)?;
-    if v.len() != 3 {
-        return Err(script_error(format!(
-            "{what}: expected 3 numbers, got {}",
-            v.len()
-        )));
-    }
-    Ok(Vector3::new(v[0], v[1], v[2]))
 }
 
 fn corners(a: &Array) -> Fallible<Vec<Vector3<f64>>> {

@@ -120,7 +120,8 @@ fn positive(x: &Dynamic, what: &str) -> Fallible<f64> {
     }
 }
 
-fn vec3(a: &Array, what: &str) -> Fallible<Vector3<f64>> {
+/// Three numbers `[x, y, z]`.
+pub(super) fn vec3(a: &Array, what: &str) -> Fallible<Vector3<f64>> {
     let v = numbers(a, what)?;
     if v.len() != 3 {
         return Err(script_error(format!(
