@@ -170,7 +170,12 @@ fn check_reports_every_problem_with_its_place() {
         undefined[0].line == 2 && undefined[0].message.contains("y"),
         "{undefined:?}"
     );
-    for script in ["hello_cell.rhai"] {
+    for script in [
+        "hello_cell.rhai",
+        "pick_and_place.rhai",
+        "pick_and_place_hpp.rhai",
+        "box_flip.rhai",
+    ] {
         let src = std::fs::read_to_string(file(&format!("scripts/{script}"))).unwrap();
         assert!(
             check::check(&s, script, &src).is_empty(),
@@ -247,4 +252,44 @@ fn every_registered_function_has_a_doc_and_the_reference_is_current() {
         book == generated,
         "book/src/reference.md is stale: run `cargo run --release -- doc > book/src/reference.md`"
     );
+}
+
+#[test]
+fn plans_are_saved_and_loaded_back() {
+    let dir = std::env::temp_dir().join(format!("strata-plan-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut s = Session::new(SessionOptions {
+        script_dir: file("scripts"),
+        paths: vec![dir.clone()],
+        capture_output: true,
+        ..Default::default()
+    });
+    let src = std::fs::read_to_string(file("scripts/pick_and_place.rhai")).unwrap();
+    let _ = s
+        .eval("pick_and_place.rhai", &src)
+        .unwrap_or_else(|d| panic!("{}", d.render(&src)));
+    let out = dir.join("plan.json");
+    let more = format!(
+        "plan.save({0:?});\nlet back = cell.load_plan({0:?});\nif back.duration != plan.duration || cell.config_distance(back.at(3.3), plan.at(3.3)) != 0.0 {{ throw \"differs\"; }}\nback.segments.len()",
+        out.display().to_string()
+    );
+    let n = s
+        .eval("more.rhai", &more)
+        .unwrap_or_else(|d| panic!("{}", d.render(&more)));
+    assert_eq!(n.as_int().unwrap(), 11);
+    // A plan for another cell is refused with the reason.
+    let other = format!("let c2 = cell(\"other\");\nc2.robot(\"ur5\", \"robots/ur5_gripper.urdf\");\nc2.load_plan({:?})", out.display().to_string());
+    let d = s.eval("other.rhai", &other).unwrap_err();
+    assert!(
+        d.message
+            .contains("the plan is for a cell with coordinates"),
+        "{}",
+        d.message
+    );
+    // Writing outside the allowed folders is refused.
+    let d = s
+        .eval("w.rhai", "plan.save(\"/etc/strata-plan.json\")")
+        .unwrap_err();
+    assert!(d.message.contains("access denied"), "{}", d.message);
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -162,6 +162,35 @@ fn pick_and_place_is_solved_and_checked() {
         "another seed explores differently"
     );
     check_plan(cell, problem, &other);
+    // Timed within the limits: joint speeds from central differences of plan.at stay
+    // within the URDF's velocity limits (3.15 rad/s) and accelerations within 3 rad/s².
+    let vmax = cell.model.velocity_limits();
+    let robot: Vec<usize> = cell.robot("ur5").unwrap().q_indices.clone();
+    let h = 1e-4;
+    let (mut peak_v, mut peak_a) = (0.0f64, 0.0f64);
+    for seg in &plan.segments {
+        for w in seg.times.windows(2) {
+            for i in 1..40 {
+                let t = w[0] + (w[1] - w[0]) * i as f64 / 40.0;
+                let (a, b, c) = (plan.at(cell, t - h), plan.at(cell, t), plan.at(cell, t + h));
+                for &k in &robot {
+                    let v = (c[k] - a[k]) / (2.0 * h);
+                    let acc = (c[k] - 2.0 * b[k] + a[k]) / (h * h);
+                    assert!(
+                        v.abs() <= vmax[k] * (1.0 + 1e-6),
+                        "joint {k} at {v} rad/s at t = {t}"
+                    );
+                    peak_v = peak_v.max(v.abs() / vmax[k]);
+                    peak_a = peak_a.max(acc.abs());
+                }
+            }
+        }
+    }
+    assert!(peak_a <= 3.0 * (1.0 + 1e-3), "acceleration {peak_a}");
+    assert!(
+        peak_v > 0.5,
+        "the timing uses the limits rather than crawling: peak {peak_v} of the limit"
+    );
     // Serialisable: the plan reads back exactly.
     let back = Plan::from_json(&plan.to_json()).unwrap();
     assert_eq!(back.segments, plan.segments);

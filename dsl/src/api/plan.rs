@@ -649,6 +649,35 @@ pub(super) fn register(reg: &mut Registry<'_>) {
     )
     .register_fn("to_json", |p: &mut PlanRef| p.plan.to_json());
     reg.doc(
+        "cell.load_plan(file: string) -> Plan",
+        "Read a plan saved with `plan.save`; it must be for a cell with the same coordinates.",
+    )
+    .register_fn(
+        "load_plan",
+        |c: &mut CellRef, file: &str| -> Fallible<PlanRef> {
+            let shared = c.0.borrow().shared.clone();
+            let path = shared.borrow().files.resolve(file).map_err(script_error)?;
+            let text = std::fs::read_to_string(&path)
+                .map_err(|e| script_error(format!("{}: cannot read: {e}", path.display())))?;
+            let plan = Plan::from_json(&text)
+                .map_err(|e| script_error(format!("{}: {e}", path.display())))?;
+            let cell = c.cell()?;
+            if plan.q_names != cell.model.q_names() {
+                return Err(script_error(format!(
+                    "{}: the plan is for a cell with coordinates {:?}, this cell has {:?}",
+                    path.display(),
+                    plan.q_names,
+                    cell.model.q_names()
+                )));
+            }
+            Ok(PlanRef {
+                plan: Rc::new(plan),
+                cell,
+                shared,
+            })
+        },
+    );
+    reg.doc(
         "plan.save(file: string)",
         "Write the plan as JSON to a file in the script's folder (or a --path folder).",
     )
