@@ -118,8 +118,9 @@ fn same_pose(a: &DVector<f64>, b: &DVector<f64>, i: usize) -> bool {
     dot.abs() > 1.0 - 1e-12
 }
 
-/// Weight of a release edge against 1 for loops and grasps.
-const RELEASE_WEIGHT: f64 = 0.25;
+/// Weight of a release edge against 1 for loops and grasps (box flip, seeds 1–3: 0.25 gave
+/// 30 / 15 / 8 s, 1.0 gives 9 / 14 / 5 s, 2.0 no faster with longer plans).
+const RELEASE_WEIGHT: f64 = 1.0;
 
 /// How far above its surface the planner puts an object down (m): resting exactly on it
 /// would be a contact; HPP's problems use the same 0.1 mm.
@@ -716,6 +717,28 @@ impl<'a> Planner<'a> {
                     ed.kind == EdgeKind::Waypoint && rising(ed) == up && ed.from != ed.to
                 })
             };
+            // A release that reached a new resting place goes on with a grasp by another
+            // handle from there: regrasping is why it was released.
+            let next = next.or_else(|| {
+                let released = self.graph.edges[e].kind == EdgeKind::Waypoint
+                    && !up
+                    && self.graph.states[to].kind == StateKind::Free;
+                let old = self.graph.states[self.graph.edges[e].from].grasp;
+                if !released {
+                    return None;
+                }
+                let grasps: Vec<usize> = self
+                    .graph
+                    .out_edges(to)
+                    .filter(|&x| {
+                        let ed = &self.graph.edges[x];
+                        ed.kind == EdgeKind::Waypoint
+                            && rising(ed)
+                            && self.graph.states[ed.to].grasp != old
+                    })
+                    .collect();
+                (!grasps.is_empty()).then(|| grasps[self.rng.random_range(0..grasps.len())])
+            });
             match next {
                 Some(x) => {
                     from = n;
