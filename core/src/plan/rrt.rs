@@ -63,6 +63,8 @@ pub struct EdgeStats {
     pub path_collisions: usize,
     /// Motions added to a tree.
     pub successes: usize,
+    /// Of those, motions added to the goal tree.
+    pub goal_tree: usize,
 }
 
 /// Why planning failed, with what each edge went through.
@@ -90,9 +92,10 @@ impl std::fmt::Display for PlanFailure {
         for e in self.edges.iter().filter(|e| e.attempts > 0) {
             writeln!(
                 f,
-                "  {:<45} tried {:>6}  projection failed {:>6}  out of limits {:>5}  in collision {:>6}  blocked {:>6}  added {:>5}{}",
+                "  {:<45} tried {:>6}  projection failed {:>6}  out of limits {:>5}  in collision {:>6}  blocked {:>6}  added {:>5} (start {:>5}, goal {:>5}){}",
                 e.edge, e.attempts, e.projection_failures, e.out_of_bounds, e.collisions, e.path_collisions, e.successes,
-                if e.successes == 0 { "  <- never succeeded" } else { "" }
+                e.successes - e.goal_tree, e.goal_tree,
+                if e.successes == 0 { "  <- never succeeded" } else if e.goal_tree == 0 { "  <- never in the goal tree" } else if e.goal_tree == e.successes { "  <- never in the start tree" } else { "" }
             )?;
         }
         Ok(())
@@ -693,6 +696,7 @@ impl<'a> Planner<'a> {
                         trees[tree].push(node);
                         added.push(trees[tree].len() - 1);
                         self.stats[e].successes += 1;
+                        self.stats[e].goal_tree += tree;
                     }
                     break;
                 }
@@ -702,6 +706,7 @@ impl<'a> Planner<'a> {
             let n = trees[tree].len() - 1;
             added.push(n);
             self.stats[e].successes += 1;
+            self.stats[e].goal_tree += tree;
             // A grasp's (or a release's) waypoints are generated in one go, as HPP's
             // waypoint edges are.
             let rising = |ed: &crate::graph::Edge| {

@@ -595,7 +595,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
                         .map(|e| {
                             let mut m = Map::new();
                             m.insert("edge".into(), e.edge.clone().into());
-                            for (k, v) in [("attempts", e.attempts), ("projection_failures", e.projection_failures), ("out_of_bounds", e.out_of_bounds), ("collisions", e.collisions), ("path_collisions", e.path_collisions), ("successes", e.successes)] {
+                            for (k, v) in [("attempts", e.attempts), ("projection_failures", e.projection_failures), ("out_of_bounds", e.out_of_bounds), ("collisions", e.collisions), ("path_collisions", e.path_collisions), ("successes", e.successes), ("goal_tree", e.goal_tree)] {
                                 m.insert(k.into(), (v as i64).into());
                             }
                             Dynamic::from_map(m)
