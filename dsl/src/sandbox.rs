@@ -105,6 +105,23 @@ impl FileAccess {
         &self.roots
     }
 
+    /// Ok when `canonical` lies under an allowed folder; else access denied for `shown`.
+    fn inside(&self, canonical: &Path, shown: &Path) -> Result<()> {
+        if self.roots.iter().any(|r| canonical.starts_with(r)) {
+            return Ok(());
+        }
+        let allowed = self
+            .roots
+            .iter()
+            .map(|r| r.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", ");
+        Err(Error::AccessDenied {
+            path: shown.to_path_buf(),
+            allowed,
+        })
+    }
+
     /// Where a script may write `name`: relative to its folder, inside an allowed folder.
     pub fn writable(&self, name: &str) -> Result<PathBuf> {
         let p = Path::new(name);
@@ -117,19 +134,8 @@ impl FileAccess {
         let parent = full.parent().and_then(canonical).ok_or_else(|| {
             Error::Invalid(format!("cannot write `{name}`: its folder does not exist"))
         })?;
-        if self.roots.iter().any(|r| parent.starts_with(r)) {
-            Ok(parent.join(full.file_name().unwrap_or_default()))
-        } else {
-            Err(Error::AccessDenied {
-                path: full,
-                allowed: self
-                    .roots
-                    .iter()
-                    .map(|r| r.display().to_string())
-                    .collect::<Vec<_>>()
-                    .join(", "),
-            })
-        }
+        self.inside(&parent, &full)?;
+        Ok(parent.join(full.file_name().unwrap_or_default()))
     }
 
     /// The file a script means by `name`, if it exists and lies under an allowed folder.
@@ -150,18 +156,7 @@ impl FileAccess {
                 looked.join(", ")
             )));
         };
-        if self.roots.iter().any(|r| found.starts_with(r)) {
-            Ok(found)
-        } else {
-            Err(Error::AccessDenied {
-                path: found,
-                allowed: self
-                    .roots
-                    .iter()
-                    .map(|r| r.display().to_string())
-                    .collect::<Vec<_>>()
-                    .join(", "),
-            })
-        }
+        self.inside(&found, &found)?;
+        Ok(found)
     }
 }

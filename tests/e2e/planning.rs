@@ -194,6 +194,19 @@ fn pick_and_place_is_solved_and_checked() {
     // Serialisable: the plan reads back exactly.
     let back = Plan::from_json(&plan.to_json()).unwrap();
     assert_eq!(back.segments, plan.segments);
+    // Damaged plans are refused with the reason, not used.
+    let mut broken = plan.clone();
+    broken.segments[2].times.pop();
+    assert!(Plan::from_json(&broken.to_json())
+        .unwrap_err()
+        .to_string()
+        .contains("segment 2 has 2 waypoints, 1 times"));
+    broken.segments.clear();
+    assert!(Plan::from_json(&broken.to_json())
+        .unwrap_err()
+        .to_string()
+        .contains("no segments"));
+    assert!(Plan::from_json("{\"segments\": 3}").is_err());
 }
 
 #[test]

@@ -263,24 +263,16 @@ impl Graph {
                    kind: EdgeKind,
                    along: usize| {
             let i = edges.len();
-            if from == to {
-                edges.push(Edge {
-                    name,
-                    from,
-                    to,
-                    kind,
-                    along,
-                    reverse: i,
-                });
-            } else {
-                edges.push(Edge {
-                    name,
-                    from,
-                    to,
-                    kind,
-                    along,
-                    reverse: i + 1,
-                });
+            let reverse = if from == to { i } else { i + 1 };
+            edges.push(Edge {
+                name,
+                from,
+                to,
+                kind,
+                along,
+                reverse,
+            });
+            if from != to {
                 edges.push(Edge {
                     name: rname,
                     from: to,

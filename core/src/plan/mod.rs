@@ -75,6 +75,27 @@ impl Problem {
     ) -> Result<Problem> {
         cell.model.check_configuration(&start)?;
         cell.model.check_configuration(&goal)?;
+        for h in &graph.handles {
+            let o = cell
+                .object(&h.object)
+                .map_err(|e| Error::Invalid(format!("handle `{}`: {e}", h.name)))?;
+            if o.link != h.link {
+                return Err(Error::Invalid(format!(
+                    "handle `{}` is not on the link of object `{}`",
+                    h.name, h.object
+                )));
+            }
+        }
+        for g in &graph.grippers {
+            if g.link >= cell.model.links().len() {
+                return Err(Error::Invalid(format!(
+                    "gripper `{}` names link {} of a {}-link cell",
+                    g.name,
+                    g.link,
+                    cell.model.links().len()
+                )));
+            }
+        }
         let p = Problem { graph, start, goal };
         let mut data = Data::new(&cell.model);
         for (which, q) in [("start", &p.start), ("goal", &p.goal)] {

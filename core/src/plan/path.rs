@@ -139,7 +139,33 @@ impl Plan {
 
     /// A plan read back from [`Plan::to_json`].
     pub fn from_json(text: &str) -> crate::Result<Plan> {
-        serde_json::from_str(text).map_err(|e| crate::Error::Invalid(format!("not a plan: {e}")))
+        let plan: Plan = serde_json::from_str(text)
+            .map_err(|e| crate::Error::Invalid(format!("not a plan: {e}")))?;
+        let bad = |m: String| crate::Error::Invalid(format!("not a plan: {m}"));
+        if plan.segments.is_empty() {
+            return Err(bad("it has no segments".into()));
+        }
+        for (k, s) in plan.segments.iter().enumerate() {
+            let n = s.waypoints.len();
+            if n == 0 || s.times.len() != n || s.fractions.len() + 1 != n {
+                return Err(bad(format!(
+                    "segment {k} has {n} waypoints, {} times and {} fractions",
+                    s.times.len(),
+                    s.fractions.len()
+                )));
+            }
+            if let Some(w) = s.waypoints.iter().find(|w| w.len() != plan.q_names.len()) {
+                return Err(bad(format!(
+                    "segment {k} has a waypoint of {} values for {} coordinates",
+                    w.len(),
+                    plan.q_names.len()
+                )));
+            }
+            if s.times.windows(2).any(|t| !(t[1] >= t[0])) {
+                return Err(bad(format!("segment {k}: times must not decrease")));
+            }
+        }
+        Ok(plan)
     }
 }
 
