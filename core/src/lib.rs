@@ -26,6 +26,7 @@
 
 pub mod cell;
 pub mod collision;
+pub mod control;
 pub mod error;
 pub mod graph;
 pub mod math;
