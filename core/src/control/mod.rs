@@ -1,8 +1,13 @@
 //! Prioritised task control (algorithms.md §6): each level is a task `J q̇ = ė*`; levels
 //! are solved in strict priority, each in the null space of the ones above.
 //!
-//! This is the equality-only fast path (damped null-space projection). The cascade of QPs
-//! with inequalities comes with the controller stacks.
+//! Two solvers: [`solve_nullspace`], the equality-only fast path (damped null-space
+//! projection), and [`solve_cascade`], the cascade of QPs with bounds; they agree on
+//! equality stacks.
+
+mod qp;
+
+pub use qp::{solve_cascade, QpFailure};
 
 use nalgebra::{DMatrix, DVector};
 
@@ -84,13 +89,13 @@ pub fn solve_nullspace(levels: &[Level], n: usize, damping: Damping) -> DVector<
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     const L: [f64; 3] = [1.0, 0.8, 0.6];
 
     /// Planar 3R: tip of link `k` (1-based) and its 2×3 Jacobian.
-    fn point(q: &[f64], k: usize) -> (f64, f64, DMatrix<f64>) {
+    pub(crate) fn point(q: &[f64], k: usize) -> (f64, f64, DMatrix<f64>) {
         let mut angle = 0.0;
         let (mut x, mut y) = (0.0, 0.0);
         let mut angles = [0.0; 3];
