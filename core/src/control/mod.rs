@@ -48,9 +48,14 @@ const RANK_TOLERANCE: f64 = 1e-12;
 /// eigen-decomposition of `AAᵀ`: nalgebra's SVD returned inconsistent singular vectors on
 /// rank-deficient projectors, which broke strict priorities.
 pub fn damped_inverse(a: &DMatrix<f64>, damping: Damping) -> DMatrix<f64> {
+    inverses(a, damping).0
+}
+
+/// The damped inverse and the undamped pseudo-inverse of `a` from one eigen-decomposition.
+fn inverses(a: &DMatrix<f64>, damping: Damping) -> (DMatrix<f64>, DMatrix<f64>) {
     let (m, n) = a.shape();
     if m == 0 || n == 0 {
-        return DMatrix::zeros(n, m);
+        return (DMatrix::zeros(n, m), DMatrix::zeros(n, m));
     }
     let eig = (a * a.transpose()).symmetric_eigen();
     let lmax = eig.eigenvalues.max().max(0.0);
@@ -66,12 +71,15 @@ pub fn damped_inverse(a: &DMatrix<f64>, damping: Damping) -> DMatrix<f64> {
     } else {
         0.0
     };
-    let mut inner = DMatrix::zeros(m, m);
+    let (mut damped, mut plain) = (DMatrix::zeros(m, m), DMatrix::zeros(m, m));
     for &i in &kept {
         let w = eig.eigenvectors.column(i);
-        inner += w * w.transpose() / (eig.eigenvalues[i] + mu2);
+        let ww = w * w.transpose();
+        damped += &ww / (eig.eigenvalues[i] + mu2);
+        plain += ww / eig.eigenvalues[i];
     }
-    a.transpose() * inner
+    let at = a.transpose();
+    (&at * damped, at * plain)
 }
 
 /// Strict-priority velocities: `q̇_k = q̇_{k−1} + (J_k P_{k−1})^# (ė*_k − J_k q̇_{k−1})`,
@@ -79,11 +87,15 @@ pub fn damped_inverse(a: &DMatrix<f64>, damping: Damping) -> DMatrix<f64> {
 pub fn solve_nullspace(levels: &[Level], n: usize, damping: Damping) -> DVector<f64> {
     let mut qd = DVector::zeros(n);
     let mut p = DMatrix::<f64>::identity(n, n);
-    for level in levels {
+    for (k, level) in levels.iter().enumerate() {
         let jp = &level.jacobian * &p;
         let residual = &level.target - &level.jacobian * &qd;
-        qd += damped_inverse(&jp, damping) * residual;
-        p -= damped_inverse(&jp, Damping::NONE) * jp;
+        let (damped, plain) = inverses(&jp, damping);
+        qd += damped * residual;
+        // Nothing below the last level needs its null space.
+        if k + 1 < levels.len() {
+            p -= plain * jp;
+        }
     }
     qd
 }
