@@ -172,7 +172,8 @@ impl CellBuilder {
         Ok(self)
     }
 
-    /// Read extra `<disable_collisions>` for robot `robot` from an SRDF file.
+    /// Read another SRDF for robot `robot`: its `<disable_collisions>`, `<gripper>`s and
+    /// `<contact>`s join those of the SRDF beside the URDF.
     pub fn robot_srdf(&mut self, robot: &str, path: &Path) -> Result<&mut Self> {
         let srdf = Srdf::from_file(path)?;
         let known: Vec<String> = self.robots.iter().map(|r| r.name.clone()).collect();
@@ -182,10 +183,23 @@ impl CellBuilder {
             .find(|r| r.name == robot)
             .ok_or_else(|| Error::unknown("robot", robot, known.iter().map(String::as_str)))?;
         match &mut r.srdf {
-            Some(s) => s.disabled.extend(srdf.disabled),
+            Some(s) => {
+                s.disabled.extend(srdf.disabled);
+                s.grippers.extend(srdf.grippers);
+                s.handles.extend(srdf.handles);
+                s.contacts.extend(srdf.contacts);
+            }
             None => r.srdf = Some(srdf),
         }
         Ok(self)
+    }
+
+    /// The semantic description read for robot `robot` (beside its URDF, plus any given).
+    pub fn srdf(&self, robot: &str) -> Option<&Srdf> {
+        self.robots
+            .iter()
+            .find(|r| r.name == robot)
+            .and_then(|r| r.srdf.as_ref())
     }
 
     /// Add a free object made of `shapes` (each at a pose in the object's frame), starting at `pose`.

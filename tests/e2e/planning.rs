@@ -67,7 +67,7 @@ pub fn check_plan(cell: &Cell, problem: &Problem, plan: &Plan) {
         // Dense re-check: 200 samples per segment.
         for i in 0..=200 {
             let t = seg.start() + (seg.end() - seg.start()) * i as f64 / 200.0;
-            let q = plan.at(cell, t);
+            let q = plan.at_with(cell, &mut kin, t);
             forward_kinematics(&cell.model, &mut kin, &q);
             let edge = &graph.edges[e];
             let grasp = graph.states[edge.along]

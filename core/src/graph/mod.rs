@@ -383,6 +383,55 @@ impl Graph {
             .map(|(i, _)| i)
     }
 
+    /// The constraints that hold along edge `e` and at its target, described for people.
+    pub fn describe_edge(&self, e: &Edge) -> Vec<String> {
+        let target = &self.states[e.to];
+        let mut out = Vec::new();
+        match e.kind {
+            EdgeKind::Transit => {
+                out.push("path: every object fixed at its start pose (leaf)".to_string())
+            }
+            EdgeKind::Transfer => {
+                out.push("path: the held object moves with its gripper".to_string())
+            }
+            EdgeKind::Waypoint => {
+                if let Some((gi, hi)) = target.grasp.or(self.states[e.from].grasp) {
+                    let (gr, h) = (&self.grippers[gi], &self.handles[hi]);
+                    let placed = matches!(
+                        self.states[e.along].kind,
+                        StateKind::Free | StateKind::Pregrasp
+                    );
+                    out.push(if placed {
+                        "path: the object rests, fixed at its pose (leaf)".into()
+                    } else {
+                        format!("path: {} held by {}", h.name, gr.name)
+                    });
+                }
+            }
+        }
+        if let Some((gi, hi)) = target.grasp {
+            let (gr, h) = (&self.grippers[gi], &self.handles[hi]);
+            out.push(match target.kind {
+                StateKind::Pregrasp => format!(
+                    "target: {} at {:.3} m before {} along its approach",
+                    gr.name,
+                    h.clearance + gr.clearance,
+                    h.name
+                ),
+                StateKind::Intersec => format!(
+                    "target: {} on {} (mask {:?}), object resting",
+                    gr.name, h.name, h.mask
+                ),
+                StateKind::Preplace => format!(
+                    "target: object held, lifted {:.3} m off its surface along the normal",
+                    h.clearance
+                ),
+                _ => format!("target: {} holds {}", gr.name, h.name),
+            });
+        }
+        out
+    }
+
     /// Graphviz DOT text of the graph: waypoint states as boxes, loops as self-edges.
     pub fn to_dot(&self) -> String {
         let mut out = String::from("digraph constraint_graph {\n  rankdir=LR;\n");

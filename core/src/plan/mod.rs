@@ -174,3 +174,10 @@ pub fn carried(graph: &Graph, state: usize) -> Option<(usize, usize)> {
         _ => None,
     }
 }
+
+/// The grasp whose object moves with its gripper along edge `e`: the one of the state the
+/// edge lies in, or of its target when that carries (the last step of a grasp's chain).
+pub fn edge_carried(graph: &Graph, e: &crate::graph::Edge) -> Option<(usize, usize)> {
+    carried(graph, e.along)
+        .or(carried(graph, e.to).filter(|_| e.kind != crate::graph::EdgeKind::Transit))
+}

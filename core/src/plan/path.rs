@@ -114,6 +114,12 @@ impl Plan {
 
     /// The configuration of the whole cell at time `t` (clamped to the plan).
     pub fn at(&self, cell: &Cell, t: f64) -> DVector<f64> {
+        self.at_with(cell, &mut Data::new(&cell.model), t)
+    }
+
+    /// [`Plan::at`] with the caller's kinematic buffers, for sampling every tick without
+    /// allocating them again.
+    pub fn at_with(&self, cell: &Cell, data: &mut Data, t: f64) -> DVector<f64> {
         let t = t.clamp(0.0, self.duration());
         let seg = &self.segments[self.segment_at(t)];
         let k = seg.times.windows(2).position(|w| t <= w[1]).unwrap_or(0);
@@ -125,8 +131,7 @@ impl Plan {
         let s = profile(u, seg.fractions.get(k).copied().unwrap_or(0.5));
         let mut q = cell.space.interpolate(&a, &b, s);
         if let Some((qi, link, pose)) = seg.carried {
-            let mut data = Data::new(&cell.model);
-            forward_kinematics(&cell.model, &mut data, &q);
+            forward_kinematics(&cell.model, data, &q);
             space::set_pose_in(&mut q, qi, &(data.link_poses[link] * pose_from(&pose)));
         }
         q

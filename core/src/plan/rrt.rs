@@ -1,7 +1,7 @@
 //! The bidirectional manipulation RRT.
 
 use super::path::{timing, Plan, Segment};
-use super::{carried, placement, resting, Problem};
+use super::{carried, edge_carried, placement, resting, Problem};
 use crate::cell::Cell;
 use crate::collision::{Attachment, CollisionData, PathValidation};
 
@@ -624,8 +624,7 @@ impl<'a> Planner<'a> {
     /// Validate the motion from `a` to `b` along `edge`; the last free path parameter.
     fn motion(&mut self, edge: usize, a: &DVector<f64>, b: &DVector<f64>) -> Result<(), f64> {
         let e = &self.graph.edges[edge];
-        let carry = carried(self.graph, e.along)
-            .or(carried(self.graph, e.to).filter(|_| e.kind != EdgeKind::Transit));
+        let carry = edge_carried(self.graph, e);
         let contact = self.contact_grasp(e.to).or(self.contact_grasp(e.from));
         let attachment = carry.map(|g| self.attachment(g, a));
         let info = self.skip_info(contact);
@@ -976,8 +975,7 @@ fn finish(
     let mut segments = Vec::new();
     for (e, pts) in raw {
         let ed = &graph.edges[e];
-        let carry = carried(graph, ed.along)
-            .or(carried(graph, ed.to).filter(|_| ed.kind != EdgeKind::Transit));
+        let carry = edge_carried(graph, ed);
         let mut times = vec![t];
         let mut fractions = Vec::new();
         for w in pts.windows(2) {

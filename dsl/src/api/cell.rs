@@ -313,13 +313,9 @@ pub(super) fn register(reg: &mut Registry<'_>, shared: Rc<RefCell<Shared>>) {
             }
             Ok(())
         })?;
-        // HPP's <gripper> and <contact> tags of the SRDF beside the URDF (or the given one).
-        for file in [Some(path.with_extension("srdf")), srdf.clone()]
-            .into_iter()
-            .flatten()
-            .filter(|f| f.is_file())
-        {
-            let s = strata_core::srdf::Srdf::from_file(&file).map_err(script_error)?;
+        // HPP's <gripper> and <contact> tags, as the cell read them (beside the URDF, or given).
+        let srdf = c.0.borrow().builder.srdf(name).cloned();
+        if let Some(s) = srdf {
             let mut st = c.0.borrow_mut();
             for g in &s.grippers {
                 st.grippers.push(GripperSpec {

@@ -523,12 +523,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         m.insert("along".into(), gr.states[e.along].name.clone().into());
         m.insert(
             "constraints".into(),
-            Dynamic::from_array(
-                edge_constraints(gr, e)
-                    .into_iter()
-                    .map(Dynamic::from)
-                    .collect(),
-            ),
+            Dynamic::from_array(gr.describe_edge(e).into_iter().map(Dynamic::from).collect()),
         );
         Ok(m)
     });
@@ -703,54 +698,4 @@ pub(super) fn register(reg: &mut Registry<'_>) {
             p.plan.planning_time
         )
     });
-}
-
-/// The constraints of an edge, described for people.
-fn edge_constraints(g: &Graph, e: &strata_core::graph::Edge) -> Vec<String> {
-    use strata_core::graph::{EdgeKind, StateKind};
-    let target = &g.states[e.to];
-    let mut out = Vec::new();
-    match e.kind {
-        EdgeKind::Transit => {
-            out.push("path: every object fixed at its start pose (leaf)".to_string())
-        }
-        EdgeKind::Transfer => out.push("path: the held object moves with its gripper".to_string()),
-        EdgeKind::Waypoint => {
-            let (gi, hi) = target
-                .grasp
-                .or(g.states[e.from].grasp)
-                .expect("waypoint edges concern a grasp");
-            let (gr, h) = (&g.grippers[gi], &g.handles[hi]);
-            let placed = matches!(
-                g.states[e.along].kind,
-                StateKind::Free | StateKind::Pregrasp
-            );
-            out.push(if placed {
-                "path: the object rests, fixed at its pose (leaf)".into()
-            } else {
-                format!("path: {} held by {}", h.name, gr.name)
-            });
-        }
-    }
-    if let Some((gi, hi)) = target.grasp {
-        let (gr, h) = (&g.grippers[gi], &g.handles[hi]);
-        out.push(match target.kind {
-            StateKind::Pregrasp => format!(
-                "target: {} at {:.3} m before {} along its approach",
-                gr.name,
-                h.clearance + gr.clearance,
-                h.name
-            ),
-            StateKind::Intersec => format!(
-                "target: {} on {} (mask {:?}), object resting",
-                gr.name, h.name, h.mask
-            ),
-            StateKind::Preplace => format!(
-                "target: object held, lifted {:.3} m off its surface along the normal",
-                h.clearance
-            ),
-            _ => format!("target: {} holds {}", gr.name, h.name),
-        });
-    }
-    out
 }
