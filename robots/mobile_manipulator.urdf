@@ -407,8 +407,15 @@
     <origin xyz="0.15 0 0" rpy="0 0 0"/>
   </joint>
 
-  <!-- tip of the held drill: 0.15 m beyond the grasping frame along the approach (x) axis -->
-  <link name="drill_tip"/>
+  <!-- tip of the held drill: 0.15 m beyond the grasping frame along the approach (x) axis;
+       the drill's body (a cylinder of radius 2 cm) ends 1 cm short of the tip, so the bit
+       can enter a hole without the body touching the part -->
+  <link name="drill_tip">
+    <collision>
+      <origin xyz="-0.075 0 0" rpy="0 1.5707963267948966 0"/>
+      <geometry><cylinder radius="0.02" length="0.13"/></geometry>
+    </collision>
+  </link>
 
   <joint name="tool_joint" type="fixed">
     <parent link="drill_tip"/>

@@ -122,7 +122,7 @@ pub fn check_plan(cell: &Cell, problem: &Problem, plan: &Plan) {
 #[test]
 fn pick_and_place_is_solved_and_checked() {
     let (s, problem, plan) = run_scenario("scripts/pick_and_place.rhai");
-    let (problem, cell) = problem.parts();
+    let (problem, cell) = problem.reach().expect("a reach problem");
     let (plan, _) = plan.parts();
     assert_eq!(problem.graph.states.len(), 5);
     let names: Vec<&str> = plan.segments.iter().map(|s| s.edge.as_str()).collect();
@@ -212,7 +212,7 @@ fn pick_and_place_is_solved_and_checked() {
 #[test]
 fn failures_are_reported_per_edge() {
     let (_, problem, _) = run_scenario("scripts/pick_and_place.rhai");
-    let (problem, cell) = problem.parts();
+    let (problem, cell) = problem.reach().expect("a reach problem");
     let f = solve(
         cell,
         problem,
@@ -269,8 +269,8 @@ fn failures_are_reported_per_edge() {
 fn hpp_descriptions_load_unchanged_and_plan() {
     let (_, hpp, plan) = run_scenario("scripts/pick_and_place_hpp.rhai");
     let (_, mine, _) = run_scenario("scripts/pick_and_place.rhai");
-    let (hp, cell) = hpp.parts();
-    let (mp, _) = mine.parts();
+    let (hp, cell) = hpp.reach().expect("a reach problem");
+    let (mp, _) = mine.reach().expect("a reach problem");
     // The SRDF tags give the frames the hand-written script declares.
     let (a, b) = (&hp.graph.grippers[0], &mp.graph.grippers[0]);
     assert_eq!(a.name, b.name);
@@ -306,7 +306,7 @@ fn hpp_descriptions_load_unchanged_and_plan() {
 #[test]
 fn box_flip_regrasps_through_intermediate_placements() {
     let (s, problem, plan) = run_scenario("scripts/box_flip.rhai");
-    let (problem, cell) = problem.parts();
+    let (problem, cell) = problem.reach().expect("a reach problem");
     let (plan, _) = plan.parts();
     check_plan(cell, problem, plan);
     let grasps: Vec<&str> = plan
@@ -331,4 +331,120 @@ fn box_flip_regrasps_through_intermediate_placements() {
         .take_output()
         .join("\n")
         .contains("rpy: [3.141593, 0.000000, 0.000000]"));
+}
+
+/// Seed 002's deburring: a tour of the holes of a part, each hole a fixed handle.
+#[test]
+fn deburring_tour_visits_every_hole_and_is_checked() {
+    let (_, problem, plan) = run_scenario("scripts/deburring.rhai");
+    let (tour, cell) = problem.tour().expect("a tour");
+    let (plan, _) = plan.parts();
+    let graph = &tour.graph;
+    let near = |a: &DVector<f64>, b: &DVector<f64>| cell.space.distance(a, b) < 1e-9;
+    assert!(near(&plan.at(cell, 0.0), &tour.start));
+    assert!(near(
+        &plan.at(cell, plan.duration()),
+        tour.end.as_ref().unwrap()
+    ));
+    let mut kin = Data::new(&cell.model);
+    let mut data = cell.data();
+    let part = cell.model.link_id("part").unwrap();
+    let mut reached = Vec::new();
+    for (k, seg) in plan.segments.iter().enumerate() {
+        let e = graph.edge(&seg.edge).expect("a real edge");
+        let edge = &graph.edges[e];
+        assert_eq!(graph.states[edge.from].name, seg.from);
+        assert_eq!(graph.states[edge.to].name, seg.to);
+        if k > 0 {
+            assert_eq!(
+                plan.segments[k - 1].to,
+                seg.from,
+                "segment {k} does not follow on"
+            );
+        }
+        // The approach and the way out keep the bit on the hole's axis (at every waypoint
+        // to 1e-6; between them, joint interpolation strays by well under a millimetre).
+        let into = graph.states[edge.to].kind == strata_core::graph::StateKind::Grasped;
+        let out = graph.states[edge.from].kind == strata_core::graph::StateKind::Grasped;
+        let (gi, hi) = graph.states[edge.to]
+            .grasp
+            .or(graph.states[edge.from].grasp)
+            .unwrap_or((0, 0));
+        let axis_error = |q: &DVector<f64>, kin: &mut Data| {
+            forward_kinematics(&cell.model, kin, q);
+            let tool = kin.link_poses[graph.grippers[gi].link] * graph.grippers[gi].frame;
+            let hole = kin.link_poses[part] * graph.handles[hi].frame;
+            let rel = hole.inverse() * tool;
+            let off_axis = rel.translation.vector.yz().norm();
+            let tilt = (rel.rotation * nalgebra::Vector3::x()).x;
+            (off_axis, 1.0 - tilt, rel.translation.x)
+        };
+        if into || out {
+            for w in &seg.waypoints {
+                let (off, tilt, _) = axis_error(&DVector::from_column_slice(w), &mut kin);
+                assert!(
+                    off < 1e-6 && tilt < 1e-9,
+                    "segment {k}: off the axis by {off:e} m"
+                );
+            }
+            for i in 0..=100 {
+                let t = seg.start() + (seg.end() - seg.start()) * i as f64 / 100.0;
+                let (off, _, _) = axis_error(&plan.at_with(cell, &mut kin, t), &mut kin);
+                assert!(off < 5e-4, "segment {k}: {off} m off the axis at t = {t}");
+            }
+            // Pre-grasp 10 cm out (both clearances), grasp in the hole.
+            let first = DVector::from_column_slice(&seg.waypoints[0]);
+            let last = DVector::from_column_slice(seg.waypoints.last().unwrap());
+            let (_, _, x0) = axis_error(&first, &mut kin);
+            let (_, _, x1) = axis_error(&last, &mut kin);
+            let (pre, grasp) = if into { (x0, x1) } else { (x1, x0) };
+            assert!(
+                (pre + 0.1).abs() < 1e-6 && grasp.abs() < 1e-6,
+                "{pre} {grasp}"
+            );
+            if into {
+                reached.push(graph.handles[hi].name.clone());
+            }
+        }
+        // Dense re-check: nothing collides but the bit in its hole.
+        for i in 0..=200 {
+            let t = seg.start() + (seg.end() - seg.start()) * i as f64 / 200.0;
+            let q = plan.at_with(cell, &mut kin, t);
+            let hits = cell.checker.collisions(&cell.model, &mut data, &q, 0.0);
+            let bad: Vec<_> = hits
+                .iter()
+                .filter(|c| !((into || out) && (c.links.0 == "part" || c.links.1 == "part")))
+                .collect();
+            assert!(
+                bad.is_empty(),
+                "segment {k} `{}` collides at t = {t}: {bad:?}",
+                seg.edge
+            );
+        }
+    }
+    assert_eq!(
+        reached,
+        ["part/hole_1", "part/hole_2", "part/hole_3", "part/hole_4"]
+    );
+    // The base moves between holes 1 m apart (the arm alone cannot reach them all).
+    let base = cell.robot("tiago").unwrap().q_indices[0];
+    let ys: Vec<f64> = plan
+        .segments
+        .iter()
+        .filter(|s| s.edge.ends_with("_12"))
+        .map(|s| s.waypoints.last().unwrap()[base + 1])
+        .collect();
+    assert!(ys[0] < ys[3] - 0.2, "base y at the holes: {ys:?}");
+    // Deterministic per seed.
+    let again = strata_core::plan::solve_tour(
+        cell,
+        tour,
+        &SolveOptions {
+            seed: 1,
+            timeout: 60.0,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(again.segments, plan.segments);
 }

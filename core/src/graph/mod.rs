@@ -43,6 +43,10 @@ pub struct Handle {
     /// Constrained components `x y z rx ry rz` of the grasp (false: free, e.g. a
     /// rotation about the approach axis for a symmetric handle).
     pub mask: [bool; 6],
+    /// On the environment (a static obstacle): a grasp of it is a task for the robot
+    /// (a hole to deburr, a point to touch) and nothing is carried; its chain is
+    /// free → pre-grasp → grasp, with no placement waypoints.
+    pub fixed: bool,
 }
 
 impl Handle {
@@ -236,7 +240,7 @@ impl Graph {
                 "a graph needs at least one gripper and one handle".into(),
             ));
         }
-        for h in &handles {
+        for h in handles.iter().filter(|h| !h.fixed) {
             if !object_surfaces.iter().any(|s| s.owner == h.object) {
                 return Err(Error::Invalid(format!(
                     "object `{}` (handle `{}`) has no contact surface to rest on: give it one with `contact`",
@@ -244,7 +248,7 @@ impl Graph {
                 )));
             }
         }
-        if env_surfaces.is_empty() {
+        if env_surfaces.is_empty() && handles.iter().any(|h| !h.fixed) {
             return Err(Error::Invalid(
                 "no environment contact surface: objects have nowhere to be placed".into(),
             ));
@@ -304,6 +308,32 @@ impl Graph {
                 let base = format!("{} > {} | f", g.name, h.name);
                 let back = format!("{} < {} | {gi}-{hi}", g.name, h.name);
                 let s0 = states.len();
+                if h.fixed {
+                    states.push(State {
+                        name: format!("{base}_pregrasp"),
+                        kind: StateKind::Pregrasp,
+                        grasp: Some((gi, hi)),
+                    });
+                    states.push(State {
+                        name: format!("{} grasps {}", g.name, h.name),
+                        kind: StateKind::Grasped,
+                        grasp: Some((gi, hi)),
+                    });
+                    // Nothing is carried: every motion of the chain lies in free.
+                    let chain = [0, s0, s0 + 1];
+                    for k in 0..2 {
+                        add(
+                            &mut edges,
+                            format!("{base}_{k}{}", k + 1),
+                            format!("{back}_{}{k}", k + 1),
+                            chain[k],
+                            chain[k + 1],
+                            EdgeKind::Waypoint,
+                            0,
+                        );
+                    }
+                    continue;
+                }
                 for (kind, suffix) in [
                     (StateKind::Pregrasp, "_pregrasp"),
                     (StateKind::Intersec, "_intersec"),
@@ -401,7 +431,16 @@ impl Graph {
                         self.states[e.along].kind,
                         StateKind::Free | StateKind::Pregrasp
                     );
-                    out.push(if placed {
+                    let into = self.states[e.to].kind == StateKind::Grasped
+                        || self.states[e.from].kind == StateKind::Grasped;
+                    out.push(if h.fixed && into {
+                        format!(
+                            "path: {} moves straight along the approach of {}",
+                            gr.name, h.name
+                        )
+                    } else if h.fixed {
+                        "path: every object fixed at its start pose (leaf)".into()
+                    } else if placed {
                         "path: the object rests, fixed at its pose (leaf)".into()
                     } else {
                         format!("path: {} held by {}", h.name, gr.name)

@@ -8,9 +8,11 @@
 
 mod path;
 mod rrt;
+mod tour;
 
 pub use path::{Plan, Segment};
 pub use rrt::{solve, EdgeStats, PlanFailure, SolveOptions};
+pub use tour::{solve_tour, Tour};
 
 use crate::cell::Cell;
 use crate::graph::{Anchor, ContactSurface, Graph, RelativePose, StateKind};
@@ -75,7 +77,7 @@ impl Problem {
     ) -> Result<Problem> {
         cell.model.check_configuration(&start)?;
         cell.model.check_configuration(&goal)?;
-        for h in &graph.handles {
+        for h in graph.handles.iter().filter(|h| !h.fixed) {
             let o = cell
                 .object(&h.object)
                 .map_err(|e| Error::Invalid(format!("handle `{}`: {e}", h.name)))?;
@@ -170,7 +172,9 @@ pub fn resting(
 pub fn carried(graph: &Graph, state: usize) -> Option<(usize, usize)> {
     let s = &graph.states[state];
     match s.kind {
-        StateKind::Preplace | StateKind::Grasped => s.grasp,
+        StateKind::Preplace | StateKind::Grasped => {
+            s.grasp.filter(|&(_, h)| !graph.handles[h].fixed)
+        }
         _ => None,
     }
 }

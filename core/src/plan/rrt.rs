@@ -129,35 +129,38 @@ const RELEASE_WEIGHT: f64 = 1.0;
 /// would be a contact; HPP's problems use the same 0.1 mm.
 const PLACE_GAP: f64 = 1e-4;
 
-/// Pairs unchecked while a gripper approaches or holds an object: gripper body × object.
+/// Pairs unchecked while a gripper approaches or holds a handle: gripper body × the
+/// handle's body (an object, or the obstacle a fixed handle is on).
 fn skip_fn<'s>(
-    object_of: &'s [Option<usize>],
+    geom_link: &'s [usize],
     gripper_geoms: &'s [Vec<bool>],
-    info: Option<(usize, Option<usize>)>,
+    info: Option<(usize, usize)>,
 ) -> impl Fn(usize, usize) -> bool + 's {
     move |a: usize, b: usize| match info {
-        Some((g, obj)) => {
+        Some((g, link)) => {
             let gg = &gripper_geoms[g];
-            (object_of[a] == obj && gg[b]) || (object_of[b] == obj && gg[a])
+            (geom_link[a] == link && gg[b]) || (geom_link[b] == link && gg[a])
         }
         None => false,
     }
 }
 
-struct Planner<'a> {
-    cell: &'a Cell,
-    graph: &'a Graph,
+pub(super) struct Planner<'a> {
+    pub(super) cell: &'a Cell,
+    pub(super) graph: &'a Graph,
     data: CollisionData,
-    kin: Data,
-    rng: ChaCha8Rng,
-    robot_q: Vec<usize>,
+    pub(super) kin: Data,
+    pub(super) rng: ChaCha8Rng,
+    pub(super) robot_q: Vec<usize>,
     robot_cols: Vec<bool>,
     vmax: Vec<f64>,
     /// Per geometry: the object (index in cell.objects) it belongs to.
     object_of: Vec<Option<usize>>,
+    /// Per geometry: its link.
+    geom_link: Vec<usize>,
     /// Per gripper, per geometry: whether it is on the gripper's body.
     gripper_geoms: Vec<Vec<bool>>,
-    stats: Vec<EdgeStats>,
+    pub(super) stats: Vec<EdgeStats>,
     projector: ProjectorOptions,
 }
 
@@ -172,7 +175,7 @@ fn kind_rank(k: StateKind) -> usize {
 }
 
 impl<'a> Planner<'a> {
-    fn new(cell: &'a Cell, graph: &'a Graph, seed: u64) -> Self {
+    pub(super) fn new(cell: &'a Cell, graph: &'a Graph, seed: u64) -> Self {
         let model = &cell.model;
         let object_links: Vec<usize> = cell.objects.iter().map(|o| o.link).collect();
         let mut robot_cols = vec![true; model.nv()];
@@ -215,6 +218,7 @@ impl<'a> Planner<'a> {
             robot_cols,
             vmax,
             object_of,
+            geom_link: model.geometries.iter().map(|g| g.link).collect(),
             gripper_geoms,
             stats: graph
                 .edges
@@ -264,21 +268,14 @@ impl<'a> Planner<'a> {
         }
     }
 
-    /// The gripper and object whose pairs go unchecked while `grasp` is approached or held.
-    fn skip_info(&self, grasp: Option<(usize, usize)>) -> Option<(usize, Option<usize>)> {
-        grasp.map(|(g, h)| {
-            (
-                g,
-                self.cell
-                    .objects
-                    .iter()
-                    .position(|o| o.name == self.graph.handles[h].object),
-            )
-        })
+    /// The gripper and handle body whose pairs go unchecked while `grasp` is approached
+    /// or held.
+    fn skip_info(&self, grasp: Option<(usize, usize)>) -> Option<(usize, usize)> {
+        grasp.map(|(g, h)| (g, self.graph.handles[h].link))
     }
 
     /// The grasp whose gripper–object pairs are unchecked in `state`.
-    fn contact_grasp(&self, state: usize) -> Option<(usize, usize)> {
+    pub(super) fn contact_grasp(&self, state: usize) -> Option<(usize, usize)> {
         let s = &self.graph.states[state];
         match s.kind {
             StateKind::Intersec | StateKind::Preplace | StateKind::Grasped => s.grasp,
@@ -328,7 +325,7 @@ impl<'a> Planner<'a> {
         space::set_pose_in(q, obj.q_index, &pose);
     }
 
-    fn sample(&mut self) -> DVector<f64> {
+    pub(super) fn sample(&mut self) -> DVector<f64> {
         let mut q = self.cell.default_q.clone();
         for &i in &self.robot_q {
             let (lo, hi) = (self.cell.space.lower[i], self.cell.space.upper[i]);
@@ -343,7 +340,7 @@ impl<'a> Planner<'a> {
     }
 
     /// Bring revolute angles into their limits by whole turns where that helps.
-    fn within_limits(&self, q: &mut DVector<f64>) -> bool {
+    pub(super) fn within_limits(&self, q: &mut DVector<f64>) -> bool {
         let tau = std::f64::consts::TAU;
         for &i in &self.robot_q {
             let (lo, hi) = (self.cell.space.lower[i], self.cell.space.upper[i]);
@@ -360,7 +357,7 @@ impl<'a> Planner<'a> {
         true
     }
 
-    fn robot_distance(&self, a: &DVector<f64>, b: &DVector<f64>) -> f64 {
+    pub(super) fn robot_distance(&self, a: &DVector<f64>, b: &DVector<f64>) -> f64 {
         self.robot_q
             .iter()
             .map(|&i| (a[i] - b[i]).powi(2))
@@ -368,7 +365,7 @@ impl<'a> Planner<'a> {
             .sqrt()
     }
 
-    fn project(
+    pub(super) fn project(
         &mut self,
         q0: &DVector<f64>,
         constraints: Vec<RelativePose>,
@@ -622,14 +619,19 @@ impl<'a> Planner<'a> {
     }
 
     /// Validate the motion from `a` to `b` along `edge`; the last free path parameter.
-    fn motion(&mut self, edge: usize, a: &DVector<f64>, b: &DVector<f64>) -> Result<(), f64> {
+    pub(super) fn motion(
+        &mut self,
+        edge: usize,
+        a: &DVector<f64>,
+        b: &DVector<f64>,
+    ) -> Result<(), f64> {
         let e = &self.graph.edges[edge];
         let carry = edge_carried(self.graph, e);
         let contact = self.contact_grasp(e.to).or(self.contact_grasp(e.from));
         let attachment = carry.map(|g| self.attachment(g, a));
         let info = self.skip_info(contact);
         let cell = self.cell;
-        let skip = skip_fn(&self.object_of, &self.gripper_geoms, info);
+        let skip = skip_fn(&self.geom_link, &self.gripper_geoms, info);
         let mut at = |s: f64| cell.space.interpolate(a, b, s);
         let v = cell.checker.validate_motion(
             &cell.model,
@@ -646,11 +648,11 @@ impl<'a> Planner<'a> {
         }
     }
 
-    fn config_free(&mut self, q: &DVector<f64>, state: usize) -> bool {
+    pub(super) fn config_free(&mut self, q: &DVector<f64>, state: usize) -> bool {
         let attachment = carried(self.graph, state).map(|g| self.attachment(g, q));
         let info = self.skip_info(self.contact_grasp(state));
         let cell = self.cell;
-        let skip = skip_fn(&self.object_of, &self.gripper_geoms, info);
+        let skip = skip_fn(&self.geom_link, &self.gripper_geoms, info);
         cell.checker
             .first_collision_with(&cell.model, &mut self.data, q, attachment.as_ref(), &skip)
             .is_none()
@@ -781,7 +783,22 @@ impl<'a> Planner<'a> {
             .all(|o| same_pose(&a.q, &b.q, o.q_index))
     }
 
-    fn loop_edge(&self, state: usize) -> usize {
+    /// Random shortcuts that keep the waypoints on `edge`.
+    pub(super) fn shortcut(&mut self, edge: usize, pts: &mut Vec<DVector<f64>>, attempts: usize) {
+        for _ in 0..attempts {
+            if pts.len() < 3 {
+                break;
+            }
+            let i = self.rng.random_range(0..pts.len() - 2);
+            let j = self.rng.random_range(i + 2..pts.len());
+            let (a, b) = (pts[i].clone(), pts[j].clone());
+            if self.motion(edge, &a, &b).is_ok() {
+                pts.drain(i + 1..j);
+            }
+        }
+    }
+
+    pub(super) fn loop_edge(&self, state: usize) -> usize {
         self.graph
             .out_edges(state)
             .find(|&e| self.graph.edges[e].to == state)
@@ -859,7 +876,13 @@ pub fn solve(cell: &Cell, problem: &Problem, options: &SolveOptions) -> Result<P
                     kind_rank(graph.states[ed.from].kind),
                     kind_rank(graph.states[ed.to].kind),
                 );
-                if ed.from == ed.to || rt > rf {
+                // Grasps of fixed handles are goals of a tour, not steps of a transfer.
+                let fixed = graph.states[ed.to]
+                    .grasp
+                    .is_some_and(|(_, h)| graph.handles[h].fixed);
+                if fixed {
+                    None
+                } else if ed.from == ed.to || rt > rf {
                     Some((e, 1.0))
                 } else if graph.states[ed.from].kind == StateKind::Grasped
                     && p.regrasp_helps(ed.from)
@@ -957,19 +980,21 @@ fn finish(
     let opt_started = Instant::now();
     if options.optimize {
         for (e, pts) in raw.iter_mut() {
-            for _ in 0..options.shortcut_attempts {
-                if pts.len() < 3 {
-                    break;
-                }
-                let i = p.rng.random_range(0..pts.len() - 2);
-                let j = p.rng.random_range(i + 2..pts.len());
-                let (a, b) = (pts[i].clone(), pts[j].clone());
-                if p.motion(*e, &a, &b).is_ok() {
-                    pts.drain(i + 1..j);
-                }
-            }
+            p.shortcut(*e, pts, options.shortcut_attempts);
         }
     }
+    assemble(p, raw, options, planning_time, opt_started)
+}
+
+/// Time the segments `(edge, waypoints)` rest-to-rest and make them a plan.
+pub(super) fn assemble(
+    p: &mut Planner<'_>,
+    raw: Vec<(usize, Vec<DVector<f64>>)>,
+    options: &SolveOptions,
+    planning_time: f64,
+    opt_started: Instant,
+) -> Plan {
+    let graph = p.graph;
     let amax = vec![options.acceleration; p.cell.model.nv()];
     let mut t = 0.0;
     let mut segments = Vec::new();

@@ -5,7 +5,7 @@ mod plan;
 mod values;
 
 pub use cell::{CellRef, ObjectRef, RobotRef};
-pub use plan::{bench, GraphRef, PlanRef, ProblemRef};
+pub use plan::{bench, Goal, GraphRef, PlanRef, ProblemRef};
 pub use values::{Config, Matrix, Pose, Shape};
 
 use crate::docs::{FnDoc, Registry};

@@ -12,7 +12,7 @@ use std::cell::RefCell;
 use std::rc::Rc;
 use strata_core::cell::Cell;
 use strata_core::graph::{ContactSurface, Graph, Gripper, Handle, Rules};
-use strata_core::plan::{solve, Plan, PlanFailure, Problem, SolveOptions};
+use strata_core::plan::{solve, solve_tour, Plan, PlanFailure, Problem, SolveOptions, Tour};
 
 /// A gripper declared on a robot.
 #[derive(Clone)]
@@ -36,7 +36,7 @@ pub struct GraphRef {
 /// A manipulation problem.
 #[derive(Clone)]
 pub struct ProblemRef {
-    problem: Rc<Problem>,
+    problem: Rc<Goal>,
     cell: Rc<Cell>,
     shared: Rc<RefCell<Shared>>,
 }
@@ -49,10 +49,29 @@ pub struct PlanRef {
     shared: Rc<RefCell<Shared>>,
 }
 
+/// What a problem asks: reach a goal configuration, or visit states in order.
+pub enum Goal {
+    /// From start to a goal configuration.
+    Reach(Problem),
+    /// A tour of grasp states of fixed handles.
+    Tour(Tour),
+}
+
 impl ProblemRef {
-    /// The problem and its cell (for embedding and tests).
-    pub fn parts(&self) -> (&Problem, &Cell) {
-        (&self.problem, &self.cell)
+    /// The reach problem and its cell (for embedding and tests), if it is one.
+    pub fn reach(&self) -> Option<(&Problem, &Cell)> {
+        match &*self.problem {
+            Goal::Reach(p) => Some((p, &self.cell)),
+            Goal::Tour(_) => None,
+        }
+    }
+
+    /// The tour and its cell, if it is one.
+    pub fn tour(&self) -> Option<(&Tour, &Cell)> {
+        match &*self.problem {
+            Goal::Tour(t) => Some((t, &self.cell)),
+            Goal::Reach(_) => None,
+        }
     }
 }
 
@@ -196,6 +215,7 @@ fn build_graph(c: &CellRef, opts: &Map) -> Fallible<GraphRef> {
                 clearance: h.clearance,
                 approach: h.approach,
                 mask: h.mask,
+                fixed: cell.object(&h.object).is_err(),
             });
         }
         let (mut env, mut faces) = (Vec::new(), Vec::new());
@@ -214,6 +234,76 @@ fn build_graph(c: &CellRef, opts: &Map) -> Fallible<GraphRef> {
             cell: cell.clone(),
         })
     }
+}
+
+fn tour(
+    c: &CellRef,
+    g: &GraphRef,
+    start: &Config,
+    visits: &Array,
+    end: Option<&Config>,
+) -> Fallible<ProblemRef> {
+    let graph = &g.graph;
+    let mut states = Vec::new();
+    for (k, v) in visits.iter().enumerate() {
+        let state = if let Some(h) = v.read_lock::<HandleRef>() {
+            let hi = graph
+                .handles
+                .iter()
+                .position(|x| x.name == h.name)
+                .ok_or_else(|| {
+                    script_error(format!(
+                        "visit {k}: handle `{}` is not in the graph",
+                        h.name
+                    ))
+                })?;
+            let grasps: Vec<usize> = (0..graph.states.len())
+                .filter(|&s| {
+                    graph.states[s].kind == strata_core::graph::StateKind::Grasped
+                        && graph.states[s].grasp.map(|x| x.1) == Some(hi)
+                })
+                .collect();
+            match grasps[..] {
+                [s] => s,
+                [] => {
+                    return Err(script_error(format!(
+                        "visit {k}: no gripper may hold `{}`",
+                        h.name
+                    )))
+                }
+                _ => {
+                    return Err(script_error(format!(
+                        "visit {k}: several grippers may hold `{}`: name the state, e.g. `{}`",
+                        h.name, graph.states[grasps[0]].name
+                    )))
+                }
+            }
+        } else if let Ok(name) = v.clone().into_immutable_string() {
+            graph
+                .state(&name)
+                .map_err(|e| script_error(format!("visit {k}: {e}")))?
+        } else {
+            return Err(script_error(format!(
+                "visit {k}: expected a state name or a handle, got {}",
+                v.type_name()
+            )));
+        };
+        states.push(state);
+    }
+    let shared = c.0.borrow().shared.clone();
+    let t = Tour::new(
+        &g.cell,
+        (**graph).clone(),
+        start.q.clone(),
+        states,
+        end.map(|e| e.q.clone()),
+    )
+    .map_err(script_error)?;
+    Ok(ProblemRef {
+        problem: Rc::new(Goal::Tour(t)),
+        cell: g.cell.clone(),
+        shared,
+    })
 }
 
 fn progress(iteration: usize, nodes: usize) {
@@ -271,10 +361,14 @@ fn options(m: &Map) -> Fallible<SolveOptions> {
 /// return the plan of the script's own seed.
 fn solve_checked(p: &ProblemRef, opts: &SolveOptions) -> Result<Plan, PlanFailure> {
     let seeds = p.shared.borrow().bench_seeds.clone();
+    let run = |o: &SolveOptions| match &*p.problem {
+        Goal::Reach(problem) => solve(&p.cell, problem, o),
+        Goal::Tour(tour) => solve_tour(&p.cell, tour, o),
+    };
     if let Some(seeds) = seeds {
-        bench(&p.cell, &p.problem, opts, &seeds);
+        bench(&run, opts, &seeds);
     }
-    let out = solve(&p.cell, &p.problem, opts);
+    let out = run(opts);
     if opts.progress.is_some() {
         eprintln!();
     }
@@ -282,7 +376,11 @@ fn solve_checked(p: &ProblemRef, opts: &SolveOptions) -> Result<Plan, PlanFailur
 }
 
 /// Planning time over seeds without and with path optimisation.
-pub fn bench(cell: &Cell, problem: &Problem, opts: &SolveOptions, seeds: &[u64]) {
+pub fn bench(
+    solve: &dyn Fn(&SolveOptions) -> Result<Plan, PlanFailure>,
+    opts: &SolveOptions,
+    seeds: &[u64],
+) {
     for optimize in [false, true] {
         let mut times = Vec::new();
         let mut durations = Vec::new();
@@ -294,7 +392,7 @@ pub fn bench(cell: &Cell, problem: &Problem, opts: &SolveOptions, seeds: &[u64])
                 ..opts.clone()
             };
             let t = std::time::Instant::now();
-            if let Ok(plan) = solve(cell, problem, &o) {
+            if let Ok(plan) = solve(&o) {
                 times.push(t.elapsed().as_secs_f64());
                 durations.push(plan.duration());
             }
@@ -375,79 +473,85 @@ pub(super) fn register(reg: &mut Registry<'_>) {
             gripper(r, name, link, &f, &Map::new())
         },
     );
-    let handle = |o: &ObjectRef, name: &str, frame: &Pose, m: &Map| -> Fallible<HandleRef> {
-        check_keys(
-            m,
-            "handle",
-            &["clearance", "approach", "mask", "free_rotation"],
-        )?;
-        let clearance = opt_num(m, "clearance", 0.0)?;
-        let approach = match m.get("approach") {
-            Some(v) => vec3(
-                &*v.read_lock::<Array>()
-                    .ok_or_else(|| script_error("approach: expected [x, y, z]"))?,
-                "approach",
-            )?,
-            None => Vector3::x(),
+    let handle =
+        |cell: &CellRef, owner: &str, name: &str, frame: &Pose, m: &Map| -> Fallible<HandleRef> {
+            check_keys(
+                m,
+                "handle",
+                &["clearance", "approach", "mask", "free_rotation"],
+            )?;
+            let clearance = opt_num(m, "clearance", 0.0)?;
+            let approach = match m.get("approach") {
+                Some(v) => vec3(
+                    &*v.read_lock::<Array>()
+                        .ok_or_else(|| script_error("approach: expected [x, y, z]"))?,
+                    "approach",
+                )?,
+                None => Vector3::x(),
+            };
+            let approach = approach
+                .try_normalize(1e-12)
+                .ok_or_else(|| script_error("approach must not be zero"))?;
+            let mut mask = [true; 6];
+            if let Some(v) = m.get("mask") {
+                let a = v
+                    .read_lock::<Array>()
+                    .ok_or_else(|| script_error("mask: expected 6 bools [x, y, z, rx, ry, rz]"))?;
+                if a.len() != 6 {
+                    return Err(script_error(format!(
+                        "mask: expected 6 bools, got {}",
+                        a.len()
+                    )));
+                }
+                for (k, b) in a.iter().enumerate() {
+                    mask[k] = b.as_bool().map_err(|t| {
+                        script_error(format!("mask[{k}]: expected a bool, got {t}"))
+                    })?;
+                }
+            }
+            if m.get("free_rotation").and_then(|v| v.as_bool().ok()) == Some(true) {
+                // Free rotation about the approach axis: only valid for an axis of the frame.
+                let k = (0..3)
+                    .find(|&k| (approach[k].abs() - 1.0).abs() < 1e-9)
+                    .ok_or_else(|| {
+                        script_error(
+                            "free_rotation needs the approach along x, y or z of the handle frame",
+                        )
+                    })?;
+                mask[3 + k] = false;
+            }
+            let full = format!("{owner}/{name}");
+            push_named(
+                &mut cell.0.borrow_mut().handles,
+                |h: &HandleSpec| &h.name,
+                HandleSpec {
+                    name: full.clone(),
+                    object: owner.into(),
+                    frame: frame.0,
+                    clearance,
+                    approach,
+                    mask,
+                },
+            );
+            Ok(HandleRef { name: full })
         };
-        let approach = approach
-            .try_normalize(1e-12)
-            .ok_or_else(|| script_error("approach must not be zero"))?;
-        let mut mask = [true; 6];
-        if let Some(v) = m.get("mask") {
-            let a = v
-                .read_lock::<Array>()
-                .ok_or_else(|| script_error("mask: expected 6 bools [x, y, z, rx, ry, rz]"))?;
-            if a.len() != 6 {
-                return Err(script_error(format!(
-                    "mask: expected 6 bools, got {}",
-                    a.len()
-                )));
-            }
-            for (k, b) in a.iter().enumerate() {
-                mask[k] = b
-                    .as_bool()
-                    .map_err(|t| script_error(format!("mask[{k}]: expected a bool, got {t}")))?;
-            }
-        }
-        if m.get("free_rotation").and_then(|v| v.as_bool().ok()) == Some(true) {
-            // Free rotation about the approach axis: only valid for an axis of the frame.
-            let k = (0..3)
-                .find(|&k| (approach[k].abs() - 1.0).abs() < 1e-9)
-                .ok_or_else(|| {
-                    script_error(
-                        "free_rotation needs the approach along x, y or z of the handle frame",
-                    )
-                })?;
-            mask[3 + k] = false;
-        }
-        let full = format!("{}/{name}", o.name);
-        push_named(
-            &mut o.cell.0.borrow_mut().handles,
-            |h: &HandleSpec| &h.name,
-            HandleSpec {
-                name: full.clone(),
-                object: o.name.clone(),
-                frame: frame.0,
-                clearance,
-                approach,
-                mask,
-            },
-        );
-        Ok(HandleRef { name: full })
-    };
     reg.doc(
         "object.handle(name: string, frame: Pose, options: map) -> Handle",
         "Declare a handle: options `clearance` (m), `approach` (direction in the handle frame, default x), `mask` (6 bools), `free_rotation` (about the approach).",
     )
-    .register_fn("handle", move |o: &mut ObjectRef, name: &str, f: Pose, m: Map| handle(o, name, &f, &m));
+    .register_fn("handle", move |o: &mut ObjectRef, name: &str, f: Pose, m: Map| handle(&o.cell, &o.name, name, &f, &m));
     reg.doc(
         "object.handle(name: string, frame: Pose) -> Handle",
         "Declare a handle approached along its x axis, no clearance.",
     )
     .register_fn("handle", move |o: &mut ObjectRef, name: &str, f: Pose| {
-        handle(o, name, &f, &Map::new())
+        handle(&o.cell, &o.name, name, &f, &Map::new())
     });
+    reg.doc(
+        "obstacle.handle(name: string, frame: Pose, options: map) -> Handle",
+        "Declare a handle on the environment (a hole to deburr, a point to touch): grasping it is a task for the robot, nothing is carried. Options as for `object.handle`.",
+    )
+    .register_fn("handle", move |o: &mut ObstacleRef, name: &str, f: Pose, m: Map| handle(&o.cell, &o.name, name, &f, &m));
     reg.doc("object.contact(name: string, corners: array) -> string", "Declare a face the object rests on: convex polygon corners [x, y, z] in the object frame, counter-clockwise seen from outside.")
         .register_fn("contact", |o: &mut ObjectRef, name: &str, pts: Array| -> Fallible<String> {
             add_contact(&o.cell, &o.name, name, &pts)?;
@@ -557,11 +661,34 @@ pub(super) fn register(reg: &mut Registry<'_>) {
                 Problem::new(&g.cell, (*g.graph).clone(), start.q.clone(), goal.q.clone())
                     .map_err(script_error)?;
             Ok(ProblemRef {
-                problem: Rc::new(problem),
+                problem: Rc::new(Goal::Reach(problem)),
                 cell: g.cell.clone(),
                 shared,
             })
         },
+    );
+    reg.doc(
+        "cell.problem(graph: Graph, start: Config, visits: array) -> Problem",
+        "A tour: from start, reach each state of `visits` in order (state names, or handles on the environment), going in and out along each handle's approach; ends at the last pre-grasp.",
+    )
+    .register_fn(
+        "problem",
+        |c: &mut CellRef, g: GraphRef, start: Config, visits: Array| -> Fallible<ProblemRef> {
+            tour(c, &g, &start, &visits, None)
+        },
+    );
+    reg.doc(
+        "cell.problem(graph: Graph, start: Config, visits: array, end: Config) -> Problem",
+        "A tour that ends at `end`.",
+    )
+    .register_fn(
+        "problem",
+        |c: &mut CellRef,
+         g: GraphRef,
+         start: Config,
+         visits: Array,
+         end: Config|
+         -> Fallible<ProblemRef> { tour(c, &g, &start, &visits, Some(&end)) },
     );
     reg.doc("problem.solve(options: map) -> Plan", "Plan: options `seed`, `timeout` (s), `max_iterations`, `optimize` (shortcut, default true), `shortcuts`, `acceleration`. Fails with a report per edge.")
         .register_fn("solve", |p: &mut ProblemRef, m: Map| -> Fallible<PlanRef> {
