@@ -64,6 +64,14 @@ pub enum Error {
     /// A parameter is out of its domain (a negative size, a NaN, an unbounded sample...).
     #[error("{0}")]
     Invalid(String),
+    /// A recording (an MCAP file) could not be created, written or finished.
+    #[error("{}: {message}", path.display())]
+    Record {
+        /// The recording's file.
+        path: PathBuf,
+        /// What failed, with the operating system's or the MCAP writer's reason.
+        message: String,
+    },
     /// A file outside the folders a script may read.
     #[error("{}: access denied: scripts may read files only under {}", path.display(), allowed)]
     AccessDenied {

@@ -32,6 +32,7 @@ pub mod graph;
 pub mod math;
 pub mod model;
 pub mod plan;
+pub mod record;
 pub mod solve;
 pub mod srdf;
 
