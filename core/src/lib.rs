@@ -34,5 +34,6 @@ pub mod model;
 pub mod plan;
 pub mod solve;
 pub mod srdf;
+pub mod vision;
 
 pub use error::{Error, Result};

@@ -1,0 +1,25 @@
+//! Cameras and square fiducial tags: pinhole projection with its Jacobians, visibility,
+//! tag pose estimation (PnP) and simulated pixel noise.
+//!
+//! Conventions (OpenCV): a camera frame has its optical axis along +z, x to the right
+//! and y down in the image; pixel `(0, 0)` is the centre of the top-left pixel. A pose
+//! named `cam_pose` is the world pose of the camera frame (`p_world = cam_pose · p_cam`);
+//! an attached camera or tag sits at `link pose · offset`. Twists are `(v, ω)`, linear
+//! part first, and perturb a pose on the right (`T · exp(ξ)`), as in [`crate::math`].
+//!
+//! Everything here is a pure function over fixed-size nalgebra types: nothing allocates,
+//! and everything random takes the caller's RNG so simulations replay exactly.
+
+mod camera;
+mod noise;
+mod pnp;
+mod tag;
+
+pub use camera::{
+    point_jacobian, pose_jacobian, project, project_world, visible, Camera, Pinhole, MIN_DEPTH,
+};
+pub use noise::{add_pixel_noise, standard_normal_pair};
+pub use pnp::{estimate_tag_pose, tag_pose_covariance, PnpEstimate, PNP_MAX_ITERATIONS};
+pub use tag::{
+    project_tag, relative_body_pose, tag_corners, tag_visible, Tag, TAG_MAX_VIEWING_ANGLE,
+};
