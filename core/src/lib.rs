@@ -35,5 +35,6 @@ pub mod plan;
 pub mod record;
 pub mod solve;
 pub mod srdf;
+pub mod vision;
 
 pub use error::{Error, Result};
