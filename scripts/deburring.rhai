@@ -19,12 +19,13 @@ let part = cell.obstacle("part", box(0.1, 1.6, 0.8), at(1.6, 0.0, 0.9));
 // The drill tip, x along the bit.
 let drill = tiago.gripper("drill", "drill_tip", identity(), #{ clearance: 0.05 });
 
-// Holes 5 mm deep in the face, their x axis into the part; the bit is round, so the
-// rotation about its axis is free.
+// Holes 5 mm deep in the face, x into the part, z up: the drill comes in level, with its
+// camera tag on top.
+let spots = [[-0.5, -0.05], [-0.3, 0.1], [0.3, 0.1], [0.5, -0.05]];
 let holes = [];
-for h in [[-0.5, -0.05], [-0.3, 0.1], [0.3, 0.1], [0.5, -0.05]] {
+for h in spots {
     let n = holes.len() + 1;
-    holes.push(part.handle(`hole_${n}`, at(-0.045, h[0], h[1]), #{ clearance: 0.05, approach: [1.0, 0.0, 0.0], free_rotation: true }));
+    holes.push(part.handle(`hole_${n}`, at(-0.045, h[0], h[1]), #{ clearance: 0.05, approach: [1.0, 0.0, 0.0] }));
 }
 
 let graph = cell.graph();
@@ -37,4 +38,25 @@ let plan = problem.solve(#{ seed: 1, timeout: 60.0 });
 print(plan);
 for s in plan.segments {
     print(`  ${s.start.to_string().sub_string(0, 5)} s .. ${s.end.to_string().sub_string(0, 5)} s   ${s.edge}`);
+}
+
+// Execution (seed 002 §III): a camera on the torso sees fiducial tags on the part (one
+// above each hole, facing the robot) and on top of the drill. The simulated base is 5 cm
+// off where it believes it is; corners are detected with 0.5 px noise, 30 frames/s, 30 ms late.
+// It looks 34° down and 16° to the right, where the arm works.
+tiago.camera("head", "torso_lift_link", at(0.05, 0.0, 0.35).rpy(-PI / 2 - 0.6, 0.0, -PI / 2) * identity().rpy(0.0, 0.28, 0.0), #{ fx: 3000.0, width: 1920, height: 1440 });
+for k in 0..spots.len() {
+    part.tag(10 + k, 0.12, at(-0.05, spots[k][0], spots[k][1] + 0.11).rpy(0.0, -PI / 2, 0.0));
+}
+tiago.tag(1, "drill_tip", 0.08, at(-0.08, 0.0, 0.025).rpy(0.0, -0.8, 0.0));
+let faults = #{ base_error: [0.05, -0.03, 0.02], camera_noise_px: 0.5, latency: 0.03, camera_rate: 30.0, seed: 1 };
+let open_loop = cell.execute(plan, rules(#{ servo: false }), sim(faults));
+let servoed = cell.execute(plan, rules(), sim(faults));
+print(open_loop);
+print(servoed);
+print("hole      open loop   servoed (tool-to-hole position error)");
+let a = open_loop.final_errors();
+let b = servoed.final_errors();
+for k in 0..a.len() {
+    print(`${a[k].handle}   ${(a[k].position * 1000.0).to_string().sub_string(0, 5)} mm    ${(b[k].position * 1000.0).to_string().sub_string(0, 5)} mm`);
 }

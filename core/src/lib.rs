@@ -28,6 +28,7 @@ pub mod cell;
 pub mod collision;
 pub mod control;
 pub mod error;
+pub mod exec;
 pub mod graph;
 pub mod math;
 pub mod model;

@@ -29,6 +29,12 @@ enum Command {
         /// Operation budget before a runaway script is stopped.
         #[arg(long, default_value_t = Limits::default().max_operations)]
         max_operations: u64,
+        /// Record every `cell.execute` to this MCAP file (later runs: FILE.2, FILE.3, ...).
+        #[arg(long, value_name = "FILE.mcap")]
+        record: Option<PathBuf>,
+        /// Record to a Rerun `.rrd` file (needs a build with the `rerun` feature).
+        #[arg(long, value_name = "FILE.rrd")]
+        rerun: Option<PathBuf>,
     },
     /// Parse and validate scripts without running them; report every problem.
     Check {
@@ -92,7 +98,16 @@ fn main() -> ExitCode {
             script,
             paths,
             max_operations,
+            record,
+            rerun,
         } => {
+            if let Some(r) = rerun {
+                eprintln!(
+                    "error: --rerun {}: this build of strata has no Rerun writer (the `rerun` feature is not built); record with --record FILE.mcap and open it in Foxglove or any MCAP reader",
+                    r.display()
+                );
+                return ExitCode::FAILURE;
+            }
             let limits = Limits {
                 max_operations,
                 ..Limits::default()
@@ -101,6 +116,7 @@ fn main() -> ExitCode {
                 script_dir: script_dir(&script),
                 paths,
                 limits: Some(limits),
+                record,
                 ..Default::default()
             });
             match s.run_file(&script) {

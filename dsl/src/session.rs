@@ -23,6 +23,8 @@ pub struct SessionOptions {
     pub capture_output: bool,
     /// Bench mode: run every `problem.solve` over these seeds and print statistics.
     pub bench_seeds: Option<Vec<u64>>,
+    /// Record every run to this MCAP file (`strata run --record`).
+    pub record: Option<PathBuf>,
 }
 
 /// Imports read `.rhai` modules only from the folders scripts may read.
@@ -81,6 +83,8 @@ impl Session {
         let shared = Rc::new(RefCell::new(Shared {
             files: FileAccess::for_script(&options.script_dir, &options.paths),
             bench_seeds: options.bench_seeds.clone(),
+            record: options.record.clone(),
+            runs: 0,
         }));
         let mut engine = Engine::new();
         let limits = options.limits.unwrap_or_default();

@@ -6,6 +6,7 @@
 //! equality stacks.
 
 mod qp;
+pub mod task;
 
 pub use qp::{solve_cascade, QpFailure};
 

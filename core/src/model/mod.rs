@@ -181,6 +181,16 @@ pub struct Model {
 }
 
 impl Model {
+    /// A copy with joint `joint`'s origin replaced: the same tree with one placement
+    /// changed, e.g. a simulated world whose calibration differs from the model's.
+    pub fn with_joint_origin(&self, joint: usize, origin: Isometry3<f64>) -> Model {
+        let mut m = self.clone();
+        if let Some(j) = m.joints.get_mut(joint) {
+            j.origin = origin;
+        }
+        m
+    }
+
     /// All links, root first.
     pub fn links(&self) -> &[Link] {
         &self.links

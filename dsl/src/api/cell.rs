@@ -46,7 +46,27 @@ pub(crate) struct ContactSpec {
     pub corners: Vec<nalgebra::Vector3<f64>>,
 }
 
+/// A camera as declared: on a link (a full cell link name; `world` for a fixed one).
+#[derive(Debug, Clone)]
+pub(crate) struct CameraSpec {
+    pub name: String,
+    pub link: String,
+    pub frame: Isometry3<f64>,
+    pub intrinsics: strata_core::vision::Pinhole,
+}
+
+/// A fiducial tag as declared.
+#[derive(Debug, Clone)]
+pub(crate) struct TagSpec {
+    pub id: u32,
+    pub size: f64,
+    pub link: String,
+    pub frame: Isometry3<f64>,
+}
+
 pub(crate) struct CellState {
+    pub(crate) cameras: Vec<CameraSpec>,
+    pub(crate) tags: Vec<TagSpec>,
     pub(crate) grippers: Vec<GripperSpec>,
     pub(crate) handles: Vec<HandleSpec>,
     pub(crate) contacts: Vec<ContactSpec>,
@@ -288,6 +308,8 @@ pub(super) fn register(reg: &mut Registry<'_>, shared: Rc<RefCell<Shared>>) {
     reg.doc("cell(name: string) -> Cell", "A new, empty robot cell.")
         .register_fn("cell", move |name: &str| {
             CellRef(Rc::new(RefCell::new(CellState {
+                cameras: Vec::new(),
+                tags: Vec::new(),
                 grippers: Vec::new(),
                 handles: Vec::new(),
                 contacts: Vec::new(),

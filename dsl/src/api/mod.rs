@@ -1,10 +1,12 @@
 //! The Rhai bindings: thin wrappers that convert values and call the engine.
 
 mod cell;
+mod exec;
 mod plan;
 mod values;
 
 pub use cell::{CellRef, ObjectRef, RobotRef};
+pub use exec::{RulesRef, RunRef};
 pub use plan::{bench, Goal, GraphRef, PlanRef, ProblemRef};
 pub use values::{Config, Matrix, Pose, Shape};
 
@@ -51,6 +53,11 @@ pub struct Shared {
     pub files: FileAccess,
     /// In bench mode, the seeds every `solve` is run with (statistics printed).
     pub bench_seeds: Option<Vec<u64>>,
+    /// Record every run to this MCAP file (`strata run --record`, a path chosen by the
+    /// user, not the script); later runs get `.2`, `.3`, ...
+    pub record: Option<std::path::PathBuf>,
+    /// Runs executed so far.
+    pub runs: usize,
 }
 
 /// Register every type and function of the DSL into `engine`, returning their docs.
@@ -60,5 +67,6 @@ pub fn register(engine: &mut Engine, shared: Rc<RefCell<Shared>>) -> Vec<FnDoc> 
     values::register(&mut reg);
     cell::register(&mut reg, shared);
     plan::register(&mut reg);
+    exec::register(&mut reg);
     docs
 }

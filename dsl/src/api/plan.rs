@@ -44,9 +44,11 @@ pub struct ProblemRef {
 /// A plan.
 #[derive(Clone)]
 pub struct PlanRef {
-    plan: Rc<Plan>,
-    cell: Rc<Cell>,
-    shared: Rc<RefCell<Shared>>,
+    pub(crate) plan: Rc<Plan>,
+    pub(crate) cell: Rc<Cell>,
+    pub(crate) shared: Rc<RefCell<Shared>>,
+    /// The graph it was planned on (none for a plan loaded from a file).
+    pub(crate) graph: Option<Rc<Graph>>,
 }
 
 /// What a problem asks: reach a goal configuration, or visit states in order.
@@ -64,6 +66,14 @@ impl ProblemRef {
             Goal::Reach(p) => Some((p, &self.cell)),
             Goal::Tour(_) => None,
         }
+    }
+
+    /// The graph it is posed on.
+    pub fn graph(&self) -> Rc<Graph> {
+        Rc::new(match &*self.problem {
+            Goal::Reach(p) => p.graph.clone(),
+            Goal::Tour(t) => t.graph.clone(),
+        })
     }
 
     /// The tour and its cell, if it is one.
@@ -89,11 +99,11 @@ fn push_named<T>(list: &mut Vec<T>, name: impl Fn(&T) -> &String, item: T) {
     list.push(item);
 }
 
-fn opt_num(m: &Map, key: &str, default: f64) -> Fallible<f64> {
+pub(crate) fn opt_num(m: &Map, key: &str, default: f64) -> Fallible<f64> {
     m.get(key).map_or(Ok(default), |v| number(v, key))
 }
 
-fn check_keys(m: &Map, what: &str, allowed: &[&str]) -> Fallible<()> {
+pub(crate) fn check_keys(m: &Map, what: &str, allowed: &[&str]) -> Fallible<()> {
     for k in m.keys() {
         if !allowed.contains(&k.as_str()) {
             return Err(script_error(format!(
@@ -694,7 +704,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         .register_fn("solve", |p: &mut ProblemRef, m: Map| -> Fallible<PlanRef> {
             let o = options(&m)?;
             let plan = solve_checked(p, &o).map_err(script_error)?;
-            Ok(PlanRef { plan: Rc::new(plan), cell: p.cell.clone(), shared: p.shared.clone() })
+            Ok(PlanRef { plan: Rc::new(plan), cell: p.cell.clone(), shared: p.shared.clone(), graph: Some(p.graph()) })
         });
     reg.doc("problem.try_solve(options: map) -> map", "Plan without failing: `#{solved, plan, report, edges}` where `edges` holds each edge's statistics.")
         .register_fn("try_solve", |p: &mut ProblemRef, m: Map| -> Fallible<Map> {
@@ -703,7 +713,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
             match solve_checked(p, &o) {
                 Ok(plan) => {
                     out.insert("solved".into(), true.into());
-                    out.insert("plan".into(), Dynamic::from(PlanRef { plan: Rc::new(plan), cell: p.cell.clone(), shared: p.shared.clone() }));
+                    out.insert("plan".into(), Dynamic::from(PlanRef { plan: Rc::new(plan), cell: p.cell.clone(), shared: p.shared.clone(), graph: Some(p.graph()) }));
                     out.insert("report".into(), "".into());
                     out.insert("edges".into(), Dynamic::from_array(Array::new()));
                 }
@@ -796,6 +806,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
                 plan: Rc::new(plan),
                 cell,
                 shared,
+                graph: None,
             })
         },
     );

@@ -1,0 +1,224 @@
+//! Tasks (algorithms.md §6.1): maps from the configuration to R^n or SE(3), each with a
+//! reference taken from the planned path (`T*(t) = T(Γ(t))`, seed 002 eq. 3), an error, a
+//! gain, and a source of measurement (the model at the believed configuration, or a
+//! camera's estimate).
+//!
+//! A task becomes a priority [`Level`] `J q̇ = λ e + ė_ff`: the Jacobian is of the error's
+//! own frame (SE(3) tasks use body twists), so a static reference gives `ė = −λ e`.
+
+use super::Level;
+use crate::graph::Anchor;
+use crate::math::{adjoint, pose_error};
+use crate::model::{forward_kinematics, frame_jacobian, Data, Frame, Model};
+use nalgebra::{DMatrix, DVector, Isometry3, Matrix6, Point3, Vector3};
+
+/// What a task controls.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TaskKind {
+    /// The world pose of a frame.
+    Pose(Anchor),
+    /// The world position of a frame's origin.
+    Position(Anchor),
+    /// The pose of frame `b` in frame `a` (gripper in handle, object in surface).
+    Relative {
+        /// Reference frame.
+        a: Anchor,
+        /// Controlled frame.
+        b: Anchor,
+    },
+    /// Coordinates tracking the plan: `(q index, v index)` pairs of one-DoF or planar
+    /// coordinates.
+    Posture(Vec<(usize, usize)>),
+    /// Keep `point` on the optical axis (+z) of `camera`: the error is the normalised image
+    /// coordinates `(X/Z, Y/Z)` of the point, driven to zero.
+    Gaze {
+        /// The camera frame.
+        camera: Anchor,
+        /// The point looked at (its origin).
+        point: Anchor,
+    },
+}
+
+/// Where a task's current value comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Measure {
+    /// Forward kinematics of the believed configuration.
+    Model,
+    /// A camera's estimate (relative-pose tasks): the executor supplies it; while none is
+    /// available the task waits (its level is left out).
+    Camera,
+}
+
+/// A task with its gain.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Task {
+    /// Name shown in recordings and reports (e.g. `gripper-rel-object`).
+    pub name: String,
+    /// What it controls.
+    pub kind: TaskKind,
+    /// Convergence rate λ (1/s).
+    pub gain: f64,
+    /// Where its value comes from.
+    pub measure: Measure,
+}
+
+/// A task's value: a vector or a pose.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Value {
+    /// In R^n.
+    Vector(DVector<f64>),
+    /// In SE(3).
+    Pose(Isometry3<f64>),
+}
+
+/// The body Jacobian (6 × nv, linear rows first) of an anchor frame; FK must be current.
+fn anchor_body_jacobian(model: &Model, data: &mut Data, a: &Anchor) -> DMatrix<f64> {
+    frame_jacobian(model, data, a.link, Frame::Local);
+    let ad = adjoint(&a.offset.inverse());
+    let j = &data.jacobian;
+    DMatrix::from_fn(6, model.nv(), |r, c| {
+        (0..6).map(|k| ad[(r, k)] * j[(k, c)]).sum::<f64>()
+    })
+}
+
+/// Point Jacobian (3 × nv, world axes) of an anchor's origin; FK must be current.
+fn anchor_point_jacobian(model: &Model, data: &mut Data, a: &Anchor) -> DMatrix<f64> {
+    frame_jacobian(model, data, a.link, Frame::LocalWorldAligned);
+    let r = data.link_poses[a.link].rotation * a.offset.translation.vector;
+    let j = &data.jacobian;
+    DMatrix::from_fn(3, model.nv(), |row, c| {
+        let w = Vector3::new(j[(3, c)], j[(4, c)], j[(5, c)]);
+        j[(row, c)] + w.cross(&r)[row]
+    })
+}
+
+fn mul6(ad: &Matrix6<f64>, j: &DMatrix<f64>) -> DMatrix<f64> {
+    DMatrix::from_fn(6, j.ncols(), |r, c| {
+        (0..6).map(|k| ad[(r, k)] * j[(k, c)]).sum::<f64>()
+    })
+}
+
+impl Task {
+    /// The task's value at the kinematics in `data` (FK of `q` must be current).
+    pub fn value(&self, data: &Data, q: &DVector<f64>) -> Value {
+        match &self.kind {
+            TaskKind::Pose(a) => Value::Pose(a.pose(data)),
+            TaskKind::Position(a) => Value::Vector(DVector::from_column_slice(
+                a.pose(data).translation.vector.as_slice(),
+            )),
+            TaskKind::Relative { a, b } => Value::Pose(a.pose(data).inverse() * b.pose(data)),
+            TaskKind::Posture(c) => Value::Vector(DVector::from_iterator(
+                c.len(),
+                c.iter().map(|&(i, _)| q[i]),
+            )),
+            TaskKind::Gaze { camera, point } => {
+                let p = camera
+                    .pose(data)
+                    .inverse_transform_point(&Point3::from(point.pose(data).translation.vector));
+                let z = p.z.max(1e-6);
+                Value::Vector(DVector::from_vec(vec![p.x / z, p.y / z]))
+            }
+        }
+    }
+
+    /// The Jacobian of the task's value (SE(3): of its body twist) at the kinematics in
+    /// `data` (FK current).
+    pub fn jacobian(&self, model: &Model, data: &mut Data) -> DMatrix<f64> {
+        match &self.kind {
+            TaskKind::Pose(a) => anchor_body_jacobian(model, data, a),
+            TaskKind::Position(a) => anchor_point_jacobian(model, data, a),
+            TaskKind::Relative { a, b } => {
+                let jb = anchor_body_jacobian(model, data, b);
+                let ja = anchor_body_jacobian(model, data, a);
+                let ad = adjoint(&(b.pose(data).inverse() * a.pose(data)));
+                jb - mul6(&ad, &ja)
+            }
+            TaskKind::Posture(c) => {
+                let mut j = DMatrix::zeros(c.len(), model.nv());
+                for (r, &(_, v)) in c.iter().enumerate() {
+                    j[(r, v)] = 1.0;
+                }
+                j
+            }
+            TaskKind::Gaze { camera, point } => {
+                let tc = camera.pose(data);
+                let pw = point.pose(data).translation.vector;
+                let p = tc.inverse_transform_point(&Point3::from(pw));
+                let z = p.z.max(1e-6);
+                // d(x, y)/dP in camera axes, then dP = Rᵀ (dp − dc − ω_c × (p − c)).
+                let dxy = nalgebra::Matrix2x3::new(
+                    1.0 / z,
+                    0.0,
+                    -p.x / (z * z),
+                    0.0,
+                    1.0 / z,
+                    -p.y / (z * z),
+                );
+                let jp = anchor_point_jacobian(model, data, point);
+                let jc_point = anchor_point_jacobian(model, data, camera);
+                frame_jacobian(model, data, camera.link, Frame::LocalWorldAligned);
+                let r = pw - tc.translation.vector;
+                let rt = tc.rotation.to_rotation_matrix().into_inner().transpose();
+                let j = &data.jacobian;
+                DMatrix::from_fn(2, model.nv(), |row, c| {
+                    let w = Vector3::new(j[(3, c)], j[(4, c)], j[(5, c)]);
+                    let dp = Vector3::new(
+                        jp[(0, c)] - jc_point[(0, c)],
+                        jp[(1, c)] - jc_point[(1, c)],
+                        jp[(2, c)] - jc_point[(2, c)],
+                    ) - w.cross(&r);
+                    (dxy * (rt * dp))[row]
+                })
+            }
+        }
+    }
+
+    /// The error `e = T* ⊖ T`: SE(3) as the body twist `log(T⁻¹ T*)`, else `T* − T`.
+    /// Gaze tasks ignore the reference: their goal is the optical axis.
+    pub fn error(&self, current: &Value, reference: &Value) -> DVector<f64> {
+        match (current, reference, &self.kind) {
+            (Value::Vector(x), _, TaskKind::Gaze { .. }) => -x,
+            (Value::Pose(t), Value::Pose(r), _) => {
+                DVector::from_column_slice(pose_error(t, r).as_slice())
+            }
+            (Value::Vector(x), Value::Vector(r), _) => r - x,
+            _ => DVector::zeros(0),
+        }
+    }
+
+    /// The level `J q̇ = λ e + ff` of this task at the believed configuration `q` (FK of
+    /// `q` current in `data`), with the value measured as `current`, and references at
+    /// the plan's `t` and `t + dt` (their difference is the feed-forward).
+    #[allow(clippy::too_many_arguments)]
+    pub fn level(
+        &self,
+        model: &Model,
+        data: &mut Data,
+        current: &Value,
+        reference: &Value,
+        reference_next: &Value,
+        dt: f64,
+    ) -> (Level, DVector<f64>) {
+        let e = self.error(current, reference);
+        let jacobian = self.jacobian(model, data);
+        let ff = match (current, reference, reference_next, &self.kind) {
+            (_, _, _, TaskKind::Gaze { .. }) => DVector::zeros(e.len()),
+            (Value::Pose(t), Value::Pose(r0), Value::Pose(r1), _) => {
+                // The reference's body twist, carried into the current frame.
+                let v = pose_error(r0, r1) / dt;
+                let ad = adjoint(&(t.inverse() * r0));
+                DVector::from_column_slice((ad * v).as_slice())
+            }
+            (_, Value::Vector(r0), Value::Vector(r1), _) => (r1 - r0) / dt,
+            _ => DVector::zeros(e.len()),
+        };
+        let target = &e * self.gain + ff;
+        (Level { jacobian, target }, e)
+    }
+}
+
+/// The value of `task` at configuration `q` of `model` (runs FK in `data`).
+pub fn value_at(task: &Task, model: &Model, data: &mut Data, q: &DVector<f64>) -> Value {
+    forward_kinematics(model, data, q);
+    task.value(data, q)
+}

@@ -1,0 +1,677 @@
+//! Executing a plan: one controller per segment, switched by a finite-state machine at
+//! segment ends (algorithms.md §7.5), on a [`Backend`] (the simulator here; a networked
+//! robot later).
+//!
+//! The loop runs at a fixed rate. Each tick reads the robot's state, takes the camera
+//! measurements that have arrived, builds every task's level against the plan's reference
+//! at the segment's time, solves the stack in strict priority and sends the velocity. A
+//! segment ends when its time has elapsed and its camera-measured tasks have stayed below
+//! the threshold for the dwell time; if they do not within the settle time, the run stops
+//! safely or hands back for replanning.
+
+pub mod rules;
+pub mod sim;
+
+pub use rules::{compile, Rules, SegmentController};
+pub use sim::{Faults, Simulator};
+
+use crate::cell::Cell;
+use crate::control::task::{Measure, Task, TaskKind, Value};
+use crate::control::{solve_cascade, solve_nullspace, Damping, Level};
+use crate::graph::{Graph, StateKind};
+use crate::model::{forward_kinematics, Data, Model};
+use crate::plan::Plan;
+use crate::record::{
+    Command, ExecutorChannels, JointState, Recorder, SegmentEvent, SegmentPhase, TaskError,
+    TaskLevel,
+};
+use crate::vision::{relative_body_pose, Camera, Tag};
+use nalgebra::{DMatrix, DVector, Isometry3};
+
+/// Cameras and fiducial tags of a cell.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Sensors {
+    /// Cameras.
+    pub cameras: Vec<Camera>,
+    /// Tags on bodies.
+    pub tags: Vec<Tag>,
+}
+
+/// A tag seen by a camera: its pose in the camera frame, estimated from its corners.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sighting {
+    /// Exposure time (s).
+    pub time: f64,
+    /// When the measurement became available (s).
+    pub available: f64,
+    /// Index of the camera in [`Sensors::cameras`].
+    pub camera: usize,
+    /// The tag's id.
+    pub tag: u32,
+    /// The tag's pose in the camera frame.
+    pub pose: Isometry3<f64>,
+    /// Reprojection residual of the estimate (px).
+    pub rms: f64,
+}
+
+/// What can go wrong with a robot link.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BackendError {
+    /// The robot has not answered since `last` (s): the watchdog stops it.
+    #[error("robot link lost (no state since t = {last:.3} s)")]
+    LinkLost {
+        /// Time of the last state received.
+        last: f64,
+    },
+    /// The robot refused a command.
+    #[error("command rejected: {0}")]
+    Rejected(String),
+}
+
+/// A robot to execute on. A networked robot fits it: `state` returns the latest state
+/// received with its time stamp (the executor's watchdog stops the robot when it is older
+/// than allowed, or when the link reports it lost), `command` queues the velocity for the
+/// next send, and `step` waits for the next tick.
+pub trait Backend {
+    /// The time stamp and configuration (cell layout: robots' readings, objects' poses)
+    /// of the latest state.
+    fn state(&mut self) -> Result<(f64, DVector<f64>), BackendError>;
+    /// Joint velocities (cell velocity layout) to apply until the next command.
+    fn command(&mut self, velocity: &DVector<f64>) -> Result<(), BackendError>;
+    /// Advance one control period.
+    fn step(&mut self) -> Result<(), BackendError>;
+    /// Append the camera measurements that have become available since the last call.
+    fn sightings(&mut self, out: &mut Vec<Sighting>);
+    /// Close (`true`) or open the gripper on `link` around the object whose pose starts at
+    /// coordinate `object_q` (None: a fixed handle, nothing to hold).
+    fn grasp(&mut self, link: usize, object_q: Option<usize>, close: bool);
+    /// Stop moving now.
+    fn stop(&mut self);
+    /// Ground truth, when the backend knows it (a simulator): the real model and
+    /// configuration.
+    fn truth(&self) -> Option<(&Model, DVector<f64>)>;
+    /// The control period (s).
+    fn dt(&self) -> f64;
+}
+
+/// Which stack solver a run uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Solver {
+    /// Damped null-space projection (equality levels), speeds scaled into their limits.
+    NullSpace,
+    /// Cascade of QPs with the speed and position limits as inequalities.
+    Qp,
+}
+
+/// What to do when a segment does not converge.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OnFailure {
+    /// Stop the robot and end the run.
+    Abort,
+    /// Stop the robot and return the state for replanning.
+    HandBack,
+}
+
+/// How to run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExecOptions {
+    /// A camera-measured task has converged below this position error (m)...
+    pub threshold: f64,
+    /// ... held for this long (s).
+    pub dwell: f64,
+    /// Longest wait for convergence after a segment's time (s).
+    pub settle: f64,
+    /// Measurements older than this are not used (s).
+    pub max_age: f64,
+    /// The watchdog: a state older than this stops the robot (s).
+    pub watchdog: f64,
+    /// Stack solver.
+    pub solver: Solver,
+    /// Damping of the null-space solver.
+    pub damping: Damping,
+    /// On a segment that does not converge.
+    pub on_failure: OnFailure,
+}
+
+impl Default for ExecOptions {
+    fn default() -> Self {
+        ExecOptions {
+            threshold: 2e-3,
+            dwell: 0.5,
+            settle: 5.0,
+            max_age: 0.5,
+            watchdog: 0.05,
+            solver: Solver::NullSpace,
+            damping: Damping {
+                mu0: 0.02,
+                sigma0: 0.05,
+            },
+            on_failure: OnFailure::Abort,
+        }
+    }
+}
+
+/// How a segment ended.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct SegmentResult {
+    /// Index in the plan.
+    pub index: usize,
+    /// Its edge.
+    pub edge: String,
+    /// The controller, as `level | level | ...`.
+    pub controller: String,
+    /// Run time at its start and end (s).
+    pub start: f64,
+    /// Run time at its end (s).
+    pub end: f64,
+    /// `time` (its time elapsed, nothing to wait for), `converged`, or `not converged`.
+    pub ended_by: String,
+    /// Per task: its name and final error norm (camera tasks: as measured).
+    pub errors: Vec<(String, f64)>,
+    /// When the segment reaches a grasp: the real gripper-to-handle position and angle
+    /// error at its end (ground truth, from a simulator).
+    pub grasp_error: Option<(String, f64, f64)>,
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RunStatus {
+    /// Every segment ran.
+    Completed,
+    /// Stopped at a segment.
+    Aborted {
+        /// The segment.
+        segment: usize,
+        /// Why.
+        reason: String,
+    },
+    /// Stopped and handed back for replanning from `q`.
+    HandedBack {
+        /// The segment.
+        segment: usize,
+        /// Why.
+        reason: String,
+        /// Where the robot stopped.
+        q: Vec<f64>,
+    },
+}
+
+/// The outcome of a run.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct RunReport {
+    /// How it ended.
+    pub status: RunStatus,
+    /// Each segment run.
+    pub segments: Vec<SegmentResult>,
+    /// Run time (s).
+    pub duration: f64,
+    /// Control ticks.
+    pub ticks: usize,
+    /// Camera measurements used.
+    pub sightings: usize,
+}
+
+impl RunReport {
+    /// The real gripper-to-handle errors `(handle, position m, angle rad)` at every grasp
+    /// reached, in order.
+    pub fn final_errors(&self) -> Vec<(String, f64, f64)> {
+        self.segments
+            .iter()
+            .filter_map(|s| s.grasp_error.clone())
+            .collect()
+    }
+}
+
+/// The latest relative pose of two bodies measured by one camera in one frame.
+fn measured_relative(
+    sensors: &Sensors,
+    latest: &[Option<Sighting>],
+    task: &Task,
+    now: f64,
+    max_age: f64,
+) -> Option<Isometry3<f64>> {
+    let TaskKind::Relative { a, b } = &task.kind else {
+        return None;
+    };
+    // A tag on each body, seen in the same exposure of the same camera; of those, the
+    // pair nearest the two frames (a tag's angular noise grows with its lever arm).
+    let mut best: Option<(f64, Isometry3<f64>)> = None;
+    for (ia, ta) in sensors
+        .tags
+        .iter()
+        .enumerate()
+        .filter(|(_, t)| t.link == a.link)
+    {
+        for (ib, tb) in sensors
+            .tags
+            .iter()
+            .enumerate()
+            .filter(|(_, t)| t.link == b.link)
+        {
+            let (Some(sa), Some(sb)) = (latest[ia], latest[ib]) else {
+                continue;
+            };
+            if sa.camera != sb.camera || (sa.time - sb.time).abs() > 1e-9 || now - sa.time > max_age
+            {
+                continue;
+            }
+            let lever = (ta.offset.translation.vector - a.offset.translation.vector).norm()
+                + (tb.offset.translation.vector - b.offset.translation.vector).norm();
+            if best.as_ref().is_some_and(|(l, _)| *l <= lever) {
+                continue;
+            }
+            // Pose of link b in link a, then of the anchors.
+            let links = relative_body_pose(&sa.pose, &ta.offset, &sb.pose, &tb.offset);
+            best = Some((lever, a.offset.inverse() * links * b.offset));
+        }
+    }
+    best.map(|(_, p)| p)
+}
+
+fn stack(levels: &[(Level, usize)], nv: usize) -> Level {
+    let m: usize = levels.iter().map(|(l, _)| l.target.len()).sum();
+    let mut jacobian = DMatrix::zeros(m, nv);
+    let mut target = DVector::zeros(m);
+    let mut r = 0;
+    for (l, _) in levels {
+        let k = l.target.len();
+        jacobian.view_mut((r, 0), (k, nv)).copy_from(&l.jacobian);
+        target.rows_mut(r, k).copy_from(&l.target);
+        r += k;
+    }
+    Level { jacobian, target }
+}
+
+/// The real position and angle error of the grasp a segment reaches (simulators only).
+fn grasp_error(graph: &Graph, seg_to: &str, backend: &dyn Backend) -> Option<(String, f64, f64)> {
+    let s = graph.states.iter().find(|s| s.name == seg_to)?;
+    if !matches!(s.kind, StateKind::Grasped | StateKind::Intersec) {
+        return None;
+    }
+    let (gi, hi) = s.grasp?;
+    let (model, q) = backend.truth()?;
+    let mut data = Data::new(model);
+    forward_kinematics(model, &mut data, &q);
+    let (g, h) = (&graph.grippers[gi], &graph.handles[hi]);
+    let tool = data.link_poses[g.link] * g.frame;
+    let handle = data.link_poses[h.link] * h.frame;
+    let rel = handle.inverse() * tool;
+    // Components the handle leaves free (a symmetric bit's spin) are not errors.
+    let e = crate::math::pose_error(&handle, &tool);
+    let pos = rel.translation.vector.norm();
+    let ang = (0..3)
+        .filter(|&k| h.mask[3 + k])
+        .map(|k| e[3 + k] * e[3 + k])
+        .sum::<f64>()
+        .sqrt();
+    Some((h.name.clone(), pos, ang))
+}
+
+/// Run `plan` with one controller per segment on `backend`, recording to `recorder`.
+pub fn execute(
+    cell: &Cell,
+    graph: &Graph,
+    plan: &Plan,
+    controllers: &[SegmentController],
+    sensors: &Sensors,
+    backend: &mut dyn Backend,
+    options: &ExecOptions,
+    mut recorder: Option<&mut Recorder>,
+) -> crate::Result<RunReport> {
+    if controllers.len() != plan.segments.len() {
+        return Err(crate::Error::Invalid(format!(
+            "{} controllers for {} segments",
+            controllers.len(),
+            plan.segments.len()
+        )));
+    }
+    let model = &cell.model;
+    let nv = model.nv();
+    let dt = backend.dt();
+    let channels = match recorder.as_deref_mut() {
+        Some(r) => Some(ExecutorChannels::register(r)?),
+        None => None,
+    };
+    let names: Vec<String> = model.q_names().to_vec();
+    let vmax = model.velocity_limits();
+    let (lower, upper) = (model.lower_limits(), model.upper_limits());
+    let mut data = Data::new(model);
+    let mut ref_data = Data::new(model);
+    let mut plan_data = Data::new(model);
+    let mut latest: Vec<Option<Sighting>> = vec![None; sensors.tags.len()];
+    let mut arrived = Vec::new();
+    let mut report = RunReport {
+        status: RunStatus::Completed,
+        segments: Vec::new(),
+        duration: 0.0,
+        ticks: 0,
+        sightings: 0,
+    };
+    let mut t = 0.0;
+    let mut qd = DVector::zeros(nv);
+    let mut prev_q: Option<DVector<f64>> = None;
+    let ns = |t: f64| crate::record::seconds_to_ns(t);
+    for (k, (seg, ctrl)) in plan.segments.iter().zip(controllers).enumerate() {
+        let seg_start = t;
+        if let (Some(r), Some(c)) = (recorder.as_deref_mut(), &channels) {
+            r.write(
+                c.segment,
+                ns(t),
+                &SegmentEvent {
+                    t,
+                    index: k,
+                    edge: &seg.edge,
+                    event: SegmentPhase::Start,
+                    reason: "",
+                },
+            )?;
+        }
+        let camera_tasks = ctrl
+            .levels
+            .iter()
+            .flatten()
+            .any(|task| task.measure == Measure::Camera);
+        let mut below_since: Option<f64> = None;
+        let mut filtered: std::collections::HashMap<String, DVector<f64>> = Default::default();
+        let mut last_errors: Vec<(String, f64)> = Vec::new();
+        let ended_by;
+        loop {
+            // Read the robot; a quiet or lost link stops it.
+            let (stamp, q) = match backend.state() {
+                Ok(s) => s,
+                Err(e) => {
+                    backend.stop();
+                    report.status = RunStatus::Aborted {
+                        segment: k,
+                        reason: e.to_string(),
+                    };
+                    ended_by = "link lost".to_string();
+                    break;
+                }
+            };
+            if t - stamp > options.watchdog {
+                backend.stop();
+                report.status = RunStatus::Aborted {
+                    segment: k,
+                    reason: format!("watchdog: state {:.3} s old", t - stamp),
+                };
+                ended_by = "watchdog".to_string();
+                break;
+            }
+            arrived.clear();
+            backend.sightings(&mut arrived);
+            for s in &arrived {
+                if let Some(i) = sensors.tags.iter().position(|x| x.id == s.tag) {
+                    latest[i] = Some(*s);
+                    report.sightings += 1;
+                }
+            }
+            let tp = (seg.start() + (t - seg_start)).min(seg.end());
+            let tn = (tp + dt).min(seg.end());
+            let q_ref = plan.at_with(cell, &mut plan_data, tp);
+            let q_next = plan.at_with(cell, &mut plan_data, tn);
+            forward_kinematics(model, &mut data, &q);
+            let mut levels: Vec<Level> = Vec::new();
+            let mut errs: Vec<(String, Vec<f64>, f64)> = Vec::new();
+            let mut converged = true;
+            for level in &ctrl.levels {
+                let mut parts: Vec<(Level, usize)> = Vec::new();
+                for task in level {
+                    let current = match task.measure {
+                        Measure::Model => Some(task.value(&data, &q)),
+                        Measure::Camera => {
+                            measured_relative(sensors, &latest, task, t, options.max_age)
+                                .map(Value::Pose)
+                        }
+                    };
+                    let Some(current) = current else {
+                        // Waiting for a measurement: not converged, level left out.
+                        converged = false;
+                        continue;
+                    };
+                    forward_kinematics(model, &mut ref_data, &q_ref);
+                    let r0 = task.value(&ref_data, &q_ref);
+                    forward_kinematics(model, &mut ref_data, &q_next);
+                    let r1 = task.value(&ref_data, &q_next);
+                    let (lvl, e) = task.level(model, &mut data, &current, &r0, &r1, dt);
+                    let norm = match task.kind {
+                        TaskKind::Pose(_) | TaskKind::Relative { .. } => e.rows(0, 3).norm(),
+                        _ => e.norm(),
+                    };
+                    if task.measure == Measure::Camera {
+                        // Convergence is judged on the error low-passed over the dwell
+                        // time: single frames carry the camera's noise.
+                        let a = (dt / options.dwell.max(dt)).min(1.0);
+                        let f = filtered
+                            .entry(task.name.clone())
+                            .or_insert_with(|| e.clone());
+                        if f.len() == e.len() {
+                            *f = &*f * (1.0 - a) + &e * a;
+                        }
+                        if f.rows(0, 3.min(f.len())).norm() > options.threshold {
+                            converged = false;
+                        }
+                    }
+                    errs.push((task.name.clone(), e.iter().copied().collect(), norm));
+                    parts.push((lvl, 0));
+                }
+                if !parts.is_empty() {
+                    levels.push(stack(&parts, nv));
+                }
+            }
+            last_errors = errs.iter().map(|(n, _, x)| (n.clone(), *x)).collect();
+            // End of the segment: its time elapsed and, with camera tasks, converged.
+            if tp >= seg.end() - 1e-12 {
+                if !camera_tasks {
+                    ended_by = "time".to_string();
+                    break;
+                }
+                if converged {
+                    let since = *below_since.get_or_insert(t);
+                    if t - since >= options.dwell - 1e-12 {
+                        ended_by = "converged".to_string();
+                        break;
+                    }
+                } else {
+                    below_since = None;
+                }
+                if t - seg_start - (seg.end() - seg.start()) > options.settle {
+                    backend.stop();
+                    let reason = format!(
+                        "segment {k} `{}` did not converge within {} s",
+                        seg.edge, options.settle
+                    );
+                    report.status = match options.on_failure {
+                        OnFailure::Abort => RunStatus::Aborted { segment: k, reason },
+                        OnFailure::HandBack => RunStatus::HandedBack {
+                            segment: k,
+                            reason,
+                            q: q.iter().copied().collect(),
+                        },
+                    };
+                    ended_by = "not converged".to_string();
+                    break;
+                }
+            }
+            qd = match options.solver {
+                Solver::NullSpace => {
+                    let mut v = solve_nullspace(&levels, nv, options.damping);
+                    // Keep the direction, scale into the speed limits.
+                    let s = (0..nv)
+                        .map(|i| {
+                            if vmax[i].is_finite() {
+                                v[i].abs() / vmax[i]
+                            } else {
+                                0.0
+                            }
+                        })
+                        .fold(1.0, f64::max);
+                    v /= s;
+                    v
+                }
+                Solver::Qp => {
+                    let lo = DVector::from_fn(nv, |i, _| {
+                        let l = if vmax[i].is_finite() { -vmax[i] } else { -1e3 };
+                        qpos_bound(model, i, &q, &lower, dt, l, true)
+                    });
+                    let hi = DVector::from_fn(nv, |i, _| {
+                        let u = if vmax[i].is_finite() { vmax[i] } else { 1e3 };
+                        qpos_bound(model, i, &q, &upper, dt, u, false)
+                    });
+                    solve_cascade(&levels, &lo, &hi).unwrap_or_else(|_| DVector::zeros(nv))
+                }
+            };
+            if let Err(e) = backend.command(&qd) {
+                backend.stop();
+                report.status = RunStatus::Aborted {
+                    segment: k,
+                    reason: e.to_string(),
+                };
+                ended_by = "command rejected".to_string();
+                break;
+            }
+            if let (Some(r), Some(c)) = (recorder.as_deref_mut(), &channels) {
+                let velocity: Vec<f64> = match &prev_q {
+                    Some(p) => cell
+                        .space
+                        .difference(p, &q)
+                        .iter()
+                        .map(|x| x / dt)
+                        .collect(),
+                    None => vec![0.0; nv],
+                };
+                r.write(
+                    c.joint_state,
+                    ns(t),
+                    &JointState {
+                        t,
+                        names: &names,
+                        position: q.as_slice(),
+                        velocity: &velocity,
+                    },
+                )?;
+                r.write(
+                    c.command,
+                    ns(t),
+                    &Command {
+                        t,
+                        velocity: qd.as_slice(),
+                    },
+                )?;
+                let lv: Vec<TaskLevel<'_>> = errs
+                    .iter()
+                    .enumerate()
+                    .map(|(i, (n, e, x))| TaskLevel {
+                        level: i + 1,
+                        task: n,
+                        error: e,
+                        norm: *x,
+                    })
+                    .collect();
+                r.write(
+                    c.task_error,
+                    ns(t),
+                    &TaskError {
+                        t,
+                        segment: k,
+                        edge: &seg.edge,
+                        levels: &lv,
+                    },
+                )?;
+            }
+            prev_q = Some(q);
+            if let Err(e) = backend.step() {
+                backend.stop();
+                report.status = RunStatus::Aborted {
+                    segment: k,
+                    reason: e.to_string(),
+                };
+                ended_by = "link lost".to_string();
+                break;
+            }
+            t += dt;
+            report.ticks += 1;
+        }
+        // Close or open the gripper where the plan grasps or releases.
+        if let (Some(from), Some(to)) = (
+            graph.states.iter().find(|s| s.name == seg.from),
+            graph.states.iter().find(|s| s.name == seg.to),
+        ) {
+            if let Some((gi, hi)) = to.grasp.or(from.grasp) {
+                let h = &graph.handles[hi];
+                let oq = cell.object(&h.object).ok().map(|o| o.q_index);
+                if to.kind == StateKind::Intersec && from.kind == StateKind::Pregrasp {
+                    backend.grasp(graph.grippers[gi].link, oq, true);
+                } else if from.kind == StateKind::Intersec && to.kind == StateKind::Pregrasp {
+                    backend.grasp(graph.grippers[gi].link, oq, false);
+                }
+            }
+        }
+        let grasp_err = grasp_error(graph, &seg.to, backend).filter(|_| seg.to != seg.from);
+        let aborted = !matches!(report.status, RunStatus::Completed);
+        if let (Some(r), Some(c)) = (recorder.as_deref_mut(), &channels) {
+            let phase = if aborted {
+                SegmentPhase::Abort
+            } else {
+                SegmentPhase::End
+            };
+            r.write(
+                c.segment,
+                ns(t),
+                &SegmentEvent {
+                    t,
+                    index: k,
+                    edge: &seg.edge,
+                    event: phase,
+                    reason: &ended_by,
+                },
+            )?;
+        }
+        report.segments.push(SegmentResult {
+            index: k,
+            edge: seg.edge.clone(),
+            controller: ctrl.describe(),
+            start: seg_start,
+            end: t,
+            ended_by,
+            errors: last_errors,
+            grasp_error: grasp_err,
+        });
+        if aborted {
+            break;
+        }
+    }
+    backend.stop();
+    let _ = qd;
+    report.duration = t;
+    Ok(report)
+}
+
+/// A speed bound that also keeps a one-DoF coordinate inside its position limit within
+/// one period.
+fn qpos_bound(
+    model: &Model,
+    v: usize,
+    q: &DVector<f64>,
+    limit: &DVector<f64>,
+    dt: f64,
+    speed: f64,
+    lower: bool,
+) -> f64 {
+    // Position limits apply to coordinates whose q and v indices coincide in kind; find
+    // the joint of this velocity index.
+    for (_, j) in model.actuated_joints() {
+        if j.v_index == v && j.nq() == 1 && j.nv() == 1 {
+            let room = (limit[j.q_index] - q[j.q_index]) / dt;
+            if room.is_finite() {
+                return if lower {
+                    speed.max(room.min(0.0))
+                } else {
+                    speed.min(room.max(0.0))
+                };
+            }
+        }
+    }
+    speed
+}

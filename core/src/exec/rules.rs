@@ -1,0 +1,235 @@
+//! Segment controllers compiled from a plan by rules (seed 002 §III-B, algorithms.md §7.5).
+//!
+//! The default rule: level 1 the system task (the planned base trajectory of a mobile
+//! manipulator), level 2 the relative pose of the gripper in the handle on the edges
+//! between pre-grasp and grasp, and of the object on its surface on the edges between
+//! grasp-while-placed and pre-place, both measured by cameras; last level the posture
+//! along the planned trajectory. Scripts override it per edge or per state.
+
+use crate::cell::Cell;
+use crate::control::task::{Measure, Task, TaskKind};
+use crate::graph::{Anchor, Graph, StateKind};
+use crate::plan::{placement, resting, Plan};
+use crate::{Error, Result};
+use nalgebra::DVector;
+
+/// The controller of one plan segment: its levels, highest priority first; the tasks of
+/// one level are stacked into one.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SegmentController {
+    /// The segment's index in the plan.
+    pub segment: usize,
+    /// Its edge.
+    pub edge: String,
+    /// Levels of tasks.
+    pub levels: Vec<Vec<Task>>,
+}
+
+impl SegmentController {
+    /// The levels' names, e.g. `[["base"], ["gripper-rel-object"], ["posture"]]` as
+    /// `"base | gripper-rel-object | posture"`.
+    pub fn describe(&self) -> String {
+        self.levels
+            .iter()
+            .map(|l| {
+                l.iter()
+                    .map(|t| t.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(" + ")
+            })
+            .collect::<Vec<_>>()
+            .join(" | ")
+    }
+}
+
+/// Gains and choices of the default rule.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rules {
+    /// Gain of the system (base) task (1/s).
+    pub system_gain: f64,
+    /// Gain of the camera-measured relative-pose tasks (1/s); keep it well below the
+    /// camera rate (seed 002 uses a small one because of the slow visual loop).
+    pub servo_gain: f64,
+    /// Gain of the posture task (1/s).
+    pub posture_gain: f64,
+    /// Use the relative-pose level at all (false: open loop, posture only).
+    pub servo: bool,
+    /// Per edge or state name: the controller's levels by name, highest first (`base`,
+    /// `gripper-rel-object`, `object-rel-surface`, `posture`).
+    pub overrides: Vec<(String, Vec<String>)>,
+}
+
+impl Default for Rules {
+    fn default() -> Self {
+        Rules {
+            system_gain: 10.0,
+            servo_gain: 4.0,
+            posture_gain: 10.0,
+            servo: true,
+            overrides: Vec::new(),
+        }
+    }
+}
+
+/// The edge-specific task of the default rule on an edge from `from` to `to`.
+enum Level2 {
+    GripperRelObject,
+    ObjectRelSurface,
+    None,
+}
+
+fn level2(from: StateKind, to: StateKind, fixed: bool) -> Level2 {
+    use StateKind::*;
+    match (from, to) {
+        (Pregrasp, Intersec) | (Intersec, Pregrasp) => Level2::GripperRelObject,
+        (Pregrasp, Grasped) | (Grasped, Pregrasp) if fixed => Level2::GripperRelObject,
+        (Intersec, Preplace) | (Preplace, Intersec) => Level2::ObjectRelSurface,
+        _ => Level2::None,
+    }
+}
+
+/// Robot coordinates as posture pairs `(q index, v index)`: the base's and the others'.
+fn posture_coords(cell: &Cell) -> (Vec<(usize, usize)>, Vec<(usize, usize)>) {
+    let (mut base, mut rest) = (Vec::new(), Vec::new());
+    for r in &cell.robots {
+        for (k, (&q, &v)) in r.q_indices.iter().zip(&r.v_indices).enumerate() {
+            if r.mobile && k < 3 {
+                base.push((q, v));
+            } else {
+                rest.push((q, v));
+            }
+        }
+    }
+    (base, rest)
+}
+
+/// Compile one controller per segment of `plan` with `rules`.
+pub fn compile(
+    cell: &Cell,
+    graph: &Graph,
+    plan: &Plan,
+    rules: &Rules,
+) -> Result<Vec<SegmentController>> {
+    let (base, rest) = posture_coords(cell);
+    let mut data = crate::model::Data::new(&cell.model);
+    let mut out = Vec::new();
+    for (k, seg) in plan.segments.iter().enumerate() {
+        let e = graph
+            .edge(&seg.edge)
+            .map_err(|e| Error::Invalid(format!("segment {k}: {e}")))?;
+        let edge = &graph.edges[e];
+        let (from, to) = (&graph.states[edge.from], &graph.states[edge.to]);
+        let grasp = to.grasp.or(from.grasp);
+        let fixed = grasp.is_some_and(|(_, h)| graph.handles[h].fixed);
+        let names: Vec<String> = match rules
+            .overrides
+            .iter()
+            .find(|(name, _)| *name == seg.edge || *name == seg.to || *name == seg.from)
+        {
+            Some((_, levels)) => levels.clone(),
+            None => {
+                let mut n = Vec::new();
+                if !base.is_empty() {
+                    n.push("base".to_string());
+                }
+                if rules.servo {
+                    match level2(from.kind, to.kind, fixed) {
+                        Level2::GripperRelObject => n.push("gripper-rel-object".into()),
+                        Level2::ObjectRelSurface => n.push("object-rel-surface".into()),
+                        Level2::None => {}
+                    }
+                }
+                n.push("posture".into());
+                n
+            }
+        };
+        let mut levels = Vec::new();
+        for name in &names {
+            let bad = |why: &str| {
+                Error::Invalid(format!("segment {k} `{}`: level `{name}`: {why}", seg.edge))
+            };
+            let task =
+                match name.as_str() {
+                    "base" if !base.is_empty() => Task {
+                        name: "base".into(),
+                        kind: TaskKind::Posture(base.clone()),
+                        gain: rules.system_gain,
+                        measure: Measure::Model,
+                    },
+                    "base" => return Err(bad("the cell has no mobile base")),
+                    "posture" => Task {
+                        name: "posture".into(),
+                        // Without a base level the base follows the plan with the rest.
+                        kind: TaskKind::Posture(if names.iter().any(|n| n == "base") {
+                            rest.clone()
+                        } else {
+                            base.iter().chain(&rest).copied().collect()
+                        }),
+                        gain: rules.posture_gain,
+                        measure: Measure::Model,
+                    },
+                    "gripper-rel-object" => {
+                        let (gi, hi) = grasp.ok_or_else(|| bad("the edge concerns no grasp"))?;
+                        let (g, h) = (&graph.grippers[gi], &graph.handles[hi]);
+                        Task {
+                            name: name.clone(),
+                            kind: TaskKind::Relative {
+                                a: Anchor {
+                                    link: h.link,
+                                    offset: h.frame,
+                                },
+                                b: Anchor {
+                                    link: g.link,
+                                    offset: g.frame,
+                                },
+                            },
+                            gain: rules.servo_gain,
+                            measure: Measure::Camera,
+                        }
+                    }
+                    "object-rel-surface" => {
+                        let (_, hi) = grasp.ok_or_else(|| bad("the edge concerns no grasp"))?;
+                        let h = &graph.handles[hi];
+                        if h.fixed {
+                            return Err(bad("the handle is on the environment"));
+                        }
+                        // The surface it rests on at the segment's grasp-while-placed end.
+                        let placed = if from.kind == StateKind::Intersec {
+                            &seg.waypoints[0]
+                        } else {
+                            seg.waypoints.last().ok_or_else(|| bad("no waypoints"))?
+                        };
+                        let q = DVector::from_column_slice(placed);
+                        let r = resting(cell, graph, &mut data, &q, &h.object)
+                            .map_err(|e| bad(&e.to_string()))?;
+                        let link = cell.object(&h.object)?.link;
+                        let c = placement(
+                            &graph.env_surfaces[r.env],
+                            &graph.object_surfaces[r.face],
+                            Anchor {
+                                link,
+                                offset: nalgebra::Isometry3::identity(),
+                            },
+                            0.0,
+                        );
+                        Task {
+                            name: name.clone(),
+                            kind: TaskKind::Relative { a: c.a, b: c.b },
+                            gain: rules.servo_gain,
+                            measure: Measure::Camera,
+                        }
+                    }
+                    _ => return Err(bad(
+                        "unknown level: use base, gripper-rel-object, object-rel-surface, posture",
+                    )),
+                };
+            levels.push(vec![task]);
+        }
+        out.push(SegmentController {
+            segment: k,
+            edge: seg.edge.clone(),
+            levels,
+        });
+    }
+    Ok(out)
+}

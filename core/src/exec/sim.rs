@@ -1,0 +1,329 @@
+//! The simulator backend: integrates velocity commands on a kinematic model that differs
+//! from the planning model as asked (poor calibration, base localisation error, a tool
+//! not where it is believed to be, an object slipping in the gripper), and sees the cell
+//! through pinhole cameras with pixel noise, latency, a frame rate and dropped frames.
+
+use super::{Backend, BackendError, Sensors, Sighting};
+use crate::cell::Cell;
+use crate::model::{forward_kinematics, space, Data, JointKind, Model};
+use crate::vision::{add_pixel_noise, estimate_tag_pose, project_tag, tag_visible};
+use crate::{Error, Result};
+use nalgebra::{DVector, Isometry3, Translation3, UnitQuaternion, Vector3};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::collections::VecDeque;
+
+/// How the simulated world differs from the planning model, and how it is seen.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Faults {
+    /// Base localisation error `[dx, dy, dθ]` (m, m, rad): the base is really there
+    /// relative to where it believes it is.
+    pub base_error: [f64; 3],
+    /// Encoder offsets: `(coordinate index, offset)`; the joint is really at the reading
+    /// plus the offset.
+    pub joint_offsets: Vec<(usize, f64)>,
+    /// Joint origin errors (calibration, a tool held off its nominal pose):
+    /// `(joint index, extra pose after the nominal origin)`.
+    pub origin_errors: Vec<(usize, Isometry3<f64>)>,
+    /// When a gripper closes on an object, the object ends up this far off in the
+    /// gripper's frame (translation, then rotation vector) from where the plan holds it.
+    pub slip: [f64; 6],
+    /// Pixel noise σ of detected tag corners (px).
+    pub camera_noise_px: f64,
+    /// Time from exposure to the measurement being available (s).
+    pub camera_latency: f64,
+    /// Camera frame rate (Hz).
+    pub camera_rate: f64,
+    /// Probability that a frame is lost.
+    pub drop_rate: f64,
+    /// From this time on the robot stops answering (a lost link), if set.
+    pub link_lost_at: Option<f64>,
+    /// Seed of the noise.
+    pub seed: u64,
+}
+
+impl Default for Faults {
+    fn default() -> Self {
+        Faults {
+            base_error: [0.0; 3],
+            joint_offsets: Vec::new(),
+            origin_errors: Vec::new(),
+            slip: [0.0; 6],
+            camera_noise_px: 0.0,
+            camera_latency: 0.0,
+            camera_rate: 30.0,
+            drop_rate: 0.0,
+            link_lost_at: None,
+            seed: 1,
+        }
+    }
+}
+
+/// A held object in the simulated world: its pose in the gripper link.
+#[derive(Debug, Clone)]
+struct Held {
+    object_q: usize,
+    link: usize,
+    offset: Isometry3<f64>,
+}
+
+/// The simulator.
+#[derive(Debug, Clone)]
+pub struct Simulator {
+    /// The world's real kinematics.
+    pub truth: Model,
+    faults: Faults,
+    sensors: Sensors,
+    /// The robot's readings (and the objects' real poses), cell layout.
+    q: DVector<f64>,
+    vmax: DVector<f64>,
+    command: DVector<f64>,
+    robot_v: Vec<(usize, usize)>,
+    time: f64,
+    dt: f64,
+    held: Vec<Held>,
+    data: Data,
+    rng: ChaCha8Rng,
+    next_frame: f64,
+    pending: VecDeque<Sighting>,
+    /// Per camera × tag: the last estimate and its time.
+    tracks: Vec<Option<(f64, Isometry3<f64>)>>,
+}
+
+/// A tag unseen for longer than this is detected afresh (s).
+const TRACK_TIMEOUT: f64 = 0.5;
+
+impl Simulator {
+    /// A simulator of `cell` starting at `q0` (the robot's readings), stepping by `dt`.
+    pub fn new(
+        cell: &Cell,
+        sensors: Sensors,
+        faults: Faults,
+        q0: &DVector<f64>,
+        dt: f64,
+    ) -> Result<Simulator> {
+        cell.model.check_configuration(q0)?;
+        if !(dt > 0.0 && dt.is_finite()) {
+            return Err(Error::Invalid(format!(
+                "simulator: time step must be positive, got {dt}"
+            )));
+        }
+        if !(faults.camera_rate > 0.0)
+            || !(0.0..=1.0).contains(&faults.drop_rate)
+            || faults.camera_latency < 0.0
+        {
+            return Err(Error::Invalid("simulator: camera rate must be positive, latency non-negative, drop rate in [0, 1]".into()));
+        }
+        let mut truth = cell.model.clone();
+        for &(j, extra) in &faults.origin_errors {
+            let origin = truth
+                .joints()
+                .get(j)
+                .ok_or_else(|| Error::Invalid(format!("origin error: no joint {j}")))?
+                .origin;
+            truth = truth.with_joint_origin(j, origin * extra);
+        }
+        if faults.base_error != [0.0; 3] {
+            let [dx, dy, dth] = faults.base_error;
+            let e = Isometry3::from_parts(
+                Translation3::new(dx, dy, 0.0),
+                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), dth),
+            );
+            let mut found = false;
+            for (ji, j) in cell.model.actuated_joints() {
+                if j.kind == JointKind::Planar {
+                    let origin = truth.joints()[ji].origin;
+                    truth = truth.with_joint_origin(ji, e * origin);
+                    found = true;
+                }
+            }
+            if !found {
+                return Err(Error::Invalid(
+                    "base_error: the cell has no mobile base".into(),
+                ));
+            }
+        }
+        for &(i, _) in &faults.joint_offsets {
+            if i >= q0.len() {
+                return Err(Error::Invalid(format!("joint offset: no coordinate {i}")));
+            }
+        }
+        let mut robot_v = Vec::new();
+        for r in &cell.robots {
+            robot_v.extend(r.q_indices.iter().copied().zip(r.v_indices.iter().copied()));
+        }
+        let vl = cell.model.velocity_limits();
+        let sensors_len = sensors.cameras.len() * sensors.tags.len();
+        Ok(Simulator {
+            data: Data::new(&truth),
+            truth,
+            rng: ChaCha8Rng::seed_from_u64(faults.seed),
+            faults,
+            sensors,
+            q: q0.clone(),
+            vmax: vl,
+            command: DVector::zeros(cell.model.nv()),
+            robot_v,
+            time: 0.0,
+            dt,
+            held: Vec::new(),
+            next_frame: 0.0,
+            pending: VecDeque::new(),
+            tracks: vec![None; sensors_len],
+        })
+    }
+
+    /// The real configuration: readings plus encoder offsets (objects as they are).
+    pub fn true_q(&self) -> DVector<f64> {
+        let mut q = self.q.clone();
+        for &(i, off) in &self.faults.joint_offsets {
+            q[i] += off;
+        }
+        q
+    }
+
+    fn expose(&mut self) {
+        let q = self.true_q();
+        forward_kinematics(&self.truth, &mut self.data, &q);
+        let dropped =
+            self.faults.drop_rate > 0.0 && self.rng.random_range(0.0..1.0) < self.faults.drop_rate;
+        if dropped {
+            return;
+        }
+        for c in 0..self.sensors.cameras.len() {
+            let cam = &self.sensors.cameras[c];
+            let cam_pose = cam.pose(&self.data.link_poses[cam.link]);
+            for t in 0..self.sensors.tags.len() {
+                let tag = self.sensors.tags[t];
+                let tag_pose = tag.pose(&self.data.link_poses[tag.link]);
+                if !tag_visible(&cam_pose, &cam.intrinsics, &tag_pose, tag.size) {
+                    continue;
+                }
+                let Some(mut px) = project_tag(&cam_pose, &cam.intrinsics, &tag_pose, tag.size)
+                else {
+                    continue;
+                };
+                if add_pixel_noise(&mut px, self.faults.camera_noise_px, &mut self.rng).is_err() {
+                    continue;
+                }
+                // Track: start from this camera's last estimate of the tag, as a detector
+                // pipeline does; a fresh detection takes the better of the two planar
+                // solutions.
+                let key = c * self.sensors.tags.len() + t;
+                let initial = self.tracks[key]
+                    .filter(|(when, _)| self.time - when < TRACK_TIMEOUT)
+                    .map(|(_, p)| p);
+                let est = estimate_tag_pose(&cam.intrinsics, tag.size, &px, initial)
+                    .or_else(|_| estimate_tag_pose(&cam.intrinsics, tag.size, &px, None));
+                if let Ok(est) = est {
+                    self.tracks[key] = Some((self.time, est.pose));
+                    self.pending.push_back(Sighting {
+                        time: self.time,
+                        available: self.time + self.faults.camera_latency,
+                        camera: c,
+                        tag: tag.id,
+                        pose: est.pose,
+                        rms: est.rms,
+                    });
+                }
+            }
+        }
+    }
+
+    fn carry(&mut self) {
+        if self.held.is_empty() {
+            return;
+        }
+        let q = self.true_q();
+        forward_kinematics(&self.truth, &mut self.data, &q);
+        for h in &self.held {
+            let pose = self.data.link_poses[h.link] * h.offset;
+            space::set_pose_in(&mut self.q, h.object_q, &pose);
+        }
+    }
+}
+
+impl Backend for Simulator {
+    fn state(&mut self) -> std::result::Result<(f64, DVector<f64>), BackendError> {
+        if self.faults.link_lost_at.is_some_and(|t| self.time >= t) {
+            return Err(BackendError::LinkLost {
+                last: self.faults.link_lost_at.unwrap_or(0.0),
+            });
+        }
+        Ok((self.time, self.q.clone()))
+    }
+
+    fn command(&mut self, velocity: &DVector<f64>) -> std::result::Result<(), BackendError> {
+        if velocity.len() != self.command.len() || velocity.iter().any(|v| !v.is_finite()) {
+            return Err(BackendError::Rejected(
+                "velocity command of the wrong size or not finite".into(),
+            ));
+        }
+        self.command.copy_from(velocity);
+        Ok(())
+    }
+
+    fn step(&mut self) -> std::result::Result<(), BackendError> {
+        if self.time + 1e-12 >= self.next_frame {
+            self.expose();
+            self.next_frame += 1.0 / self.faults.camera_rate;
+        }
+        // Actuators saturate at their speed limits.
+        for &(qi, vi) in &self.robot_v {
+            let v = self.command[vi].clamp(-self.vmax[vi], self.vmax[vi]);
+            self.q[qi] += v * self.dt;
+        }
+        self.time += self.dt;
+        self.carry();
+        Ok(())
+    }
+
+    fn sightings(&mut self, out: &mut Vec<Sighting>) {
+        while self
+            .pending
+            .front()
+            .is_some_and(|s| s.available <= self.time + 1e-12)
+        {
+            if let Some(s) = self.pending.pop_front() {
+                out.push(s);
+            }
+        }
+    }
+
+    fn grasp(&mut self, link: usize, object_q: Option<usize>, close: bool) {
+        let Some(oq) = object_q else {
+            return;
+        };
+        if close {
+            let q = self.true_q();
+            forward_kinematics(&self.truth, &mut self.data, &q);
+            let s = self.faults.slip;
+            let slip = Isometry3::from_parts(
+                Translation3::new(s[0], s[1], s[2]),
+                UnitQuaternion::from_scaled_axis(Vector3::new(s[3], s[4], s[5])),
+            );
+            let offset = self.data.link_poses[link].inverse() * space::pose_in(&self.q, oq) * slip;
+            self.held.retain(|h| h.object_q != oq);
+            self.held.push(Held {
+                object_q: oq,
+                link,
+                offset,
+            });
+            self.carry();
+        } else {
+            self.held.retain(|h| h.object_q != oq);
+        }
+    }
+
+    fn stop(&mut self) {
+        self.command.fill(0.0);
+    }
+
+    fn truth(&self) -> Option<(&Model, DVector<f64>)> {
+        Some((&self.truth, self.true_q()))
+    }
+
+    fn dt(&self) -> f64 {
+        self.dt
+    }
+}

@@ -1,0 +1,547 @@
+//! Execution as script values: cameras and tags, rules, the simulator, runs.
+
+use super::cell::{CameraSpec, CellRef, ObjectRef, ObstacleRef, RobotRef, TagSpec};
+use super::plan::{check_keys, opt_num, PlanRef};
+use super::values::Pose;
+use super::{number, numbers, script_error, Fallible};
+use crate::docs::Registry;
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use rhai::{Array, Dynamic, Map};
+use std::rc::Rc;
+use strata_core::cell::Cell;
+use strata_core::exec::{
+    compile, execute, ExecOptions, Faults, OnFailure, Rules, RunReport, RunStatus, Sensors,
+    Simulator, Solver,
+};
+use strata_core::vision::{Camera, Pinhole, Tag};
+
+/// Rules that compile a plan into segment controllers.
+#[derive(Clone)]
+pub struct RulesRef(pub(crate) Rc<Rules>);
+
+/// A simulator description: faults and rate.
+#[derive(Clone)]
+pub struct SimRef {
+    faults: Faults,
+    rate: f64,
+    joint_offsets: Vec<(String, f64)>,
+    origin_errors: Vec<(String, Isometry3<f64>)>,
+}
+
+/// The outcome of a run.
+#[derive(Clone)]
+pub struct RunRef {
+    /// The report.
+    pub report: Rc<RunReport>,
+    /// The recording written, if any.
+    pub record: Option<String>,
+}
+
+fn intrinsics(m: &Map) -> Fallible<Pinhole> {
+    check_keys(m, "camera", &["fx", "fy", "cx", "cy", "width", "height"])?;
+    let fx = opt_num(m, "fx", 600.0)?;
+    let fy = opt_num(m, "fy", fx)?;
+    let width = opt_num(m, "width", 640.0)?;
+    let height = opt_num(m, "height", 480.0)?;
+    let cx = opt_num(m, "cx", width / 2.0)?;
+    let cy = opt_num(m, "cy", height / 2.0)?;
+    if !(width >= 1.0 && height >= 1.0 && width.fract() == 0.0 && height.fract() == 0.0) {
+        return Err(script_error(
+            "camera: width and height must be positive whole pixels",
+        ));
+    }
+    Pinhole::new(fx, fy, cx, cy, width as u32, height as u32).map_err(script_error)
+}
+
+fn add_camera(c: &CellRef, name: &str, link: String, frame: &Pose, m: &Map) -> Fallible<String> {
+    let intr = intrinsics(m)?;
+    c.query(|cell, _, _| cell.model.link_id(&link).map(|_| ()).map_err(script_error))?;
+    let mut s = c.0.borrow_mut();
+    s.cameras.retain(|x| x.name != name);
+    s.cameras.push(CameraSpec {
+        name: name.into(),
+        link,
+        frame: frame.0,
+        intrinsics: intr,
+    });
+    Ok(name.into())
+}
+
+fn add_tag(c: &CellRef, id: i64, size: f64, link: String, frame: &Pose) -> Fallible<i64> {
+    if !(0..=u32::MAX as i64).contains(&id) {
+        return Err(script_error(format!(
+            "tag id must be a non-negative 32-bit number, got {id}"
+        )));
+    }
+    if !(size > 0.0 && size.is_finite()) {
+        return Err(script_error(format!(
+            "tag {id}: size must be positive, got {size}"
+        )));
+    }
+    c.query(|cell, _, _| cell.model.link_id(&link).map(|_| ()).map_err(script_error))?;
+    let mut s = c.0.borrow_mut();
+    if s.tags.iter().any(|t| t.id == id as u32) {
+        return Err(script_error(format!("tag {id} is declared twice")));
+    }
+    s.tags.push(TagSpec {
+        id: id as u32,
+        size,
+        link,
+        frame: frame.0,
+    });
+    Ok(id)
+}
+
+fn sensors(c: &CellRef, cell: &Cell) -> Fallible<Sensors> {
+    let s = c.0.borrow();
+    let link = |n: &str| cell.model.link_id(n).map_err(script_error);
+    let mut out = Sensors::default();
+    for cam in &s.cameras {
+        out.cameras.push(Camera {
+            name: cam.name.clone(),
+            intrinsics: cam.intrinsics,
+            link: link(&cam.link)?,
+            offset: cam.frame,
+        });
+    }
+    for t in &s.tags {
+        out.tags.push(Tag {
+            id: t.id,
+            size: t.size,
+            link: link(&t.link)?,
+            offset: t.frame,
+        });
+    }
+    Ok(out)
+}
+
+fn rules(m: &Map) -> Fallible<RulesRef> {
+    check_keys(
+        m,
+        "rules",
+        &[
+            "servo",
+            "servo_gain",
+            "posture_gain",
+            "system_gain",
+            "overrides",
+        ],
+    )?;
+    let d = Rules::default();
+    let servo = match m.get("servo") {
+        Some(v) => v
+            .as_bool()
+            .map_err(|t| script_error(format!("servo: expected true or false, got {t}")))?,
+        None => d.servo,
+    };
+    let mut overrides = Vec::new();
+    if let Some(o) = m.get("overrides") {
+        let o = o.read_lock::<Map>().ok_or_else(|| {
+            script_error("overrides: expected a map of edge or state name to level names")
+        })?;
+        for (k, v) in o.iter() {
+            let a = v.read_lock::<Array>().ok_or_else(|| {
+                script_error(format!("overrides `{k}`: expected an array of level names"))
+            })?;
+            let names = a
+                .iter()
+                .map(|x| {
+                    x.clone().into_string().map_err(|t| {
+                        script_error(format!("overrides `{k}`: expected level names, got {t}"))
+                    })
+                })
+                .collect::<Fallible<Vec<String>>>()?;
+            overrides.push((k.to_string(), names));
+        }
+    }
+    let gain = |k: &str, dv: f64| -> Fallible<f64> {
+        let g = opt_num(m, k, dv)?;
+        if !(g > 0.0 && g.is_finite()) {
+            return Err(script_error(format!("{k} must be positive, got {g}")));
+        }
+        Ok(g)
+    };
+    Ok(RulesRef(Rc::new(Rules {
+        system_gain: gain("system_gain", d.system_gain)?,
+        servo_gain: gain("servo_gain", d.servo_gain)?,
+        posture_gain: gain("posture_gain", d.posture_gain)?,
+        servo,
+        overrides,
+    })))
+}
+
+fn sim(m: &Map) -> Fallible<SimRef> {
+    check_keys(
+        m,
+        "sim",
+        &[
+            "base_error",
+            "slip",
+            "camera_noise_px",
+            "latency",
+            "camera_rate",
+            "drop_rate",
+            "joint_offsets",
+            "origin_errors",
+            "link_lost_at",
+            "seed",
+            "rate",
+        ],
+    )?;
+    let d = Faults::default();
+    let arr = |k: &str, n: usize| -> Fallible<Option<Vec<f64>>> {
+        match m.get(k) {
+            Some(v) => {
+                let a = v.read_lock::<Array>().ok_or_else(|| {
+                    script_error(format!("{k}: expected an array of {n} numbers"))
+                })?;
+                let x = numbers(&a, k)?;
+                if x.len() != n {
+                    return Err(script_error(format!(
+                        "{k}: expected {n} numbers, got {}",
+                        x.len()
+                    )));
+                }
+                Ok(Some(x))
+            }
+            None => Ok(None),
+        }
+    };
+    let base_error = arr("base_error", 3)?
+        .map(|v| [v[0], v[1], v[2]])
+        .unwrap_or(d.base_error);
+    let slip = arr("slip", 6)?
+        .map(|v| [v[0], v[1], v[2], v[3], v[4], v[5]])
+        .unwrap_or(d.slip);
+    let mut joint_offsets = Vec::new();
+    if let Some(o) = m.get("joint_offsets") {
+        let o = o.read_lock::<Map>().ok_or_else(|| {
+            script_error("joint_offsets: expected a map of coordinate name to offset")
+        })?;
+        for (k, v) in o.iter() {
+            joint_offsets.push((k.to_string(), number(v, &format!("joint_offsets.{k}"))?));
+        }
+    }
+    let mut origin_errors = Vec::new();
+    if let Some(o) = m.get("origin_errors") {
+        let o = o
+            .read_lock::<Map>()
+            .ok_or_else(|| script_error("origin_errors: expected a map of joint name to Pose"))?;
+        for (k, v) in o.iter() {
+            let p = v
+                .clone()
+                .try_cast::<Pose>()
+                .ok_or_else(|| script_error(format!("origin_errors.{k}: expected a Pose")))?;
+            origin_errors.push((k.to_string(), p.0));
+        }
+    }
+    let seed = opt_num(m, "seed", d.seed as f64)?;
+    if seed < 0.0 || seed.fract() != 0.0 {
+        return Err(script_error(format!(
+            "seed must be a non-negative integer, got {seed}"
+        )));
+    }
+    let rate = opt_num(m, "rate", 1000.0)?;
+    if !(rate > 0.0 && rate.is_finite()) {
+        return Err(script_error(format!(
+            "rate must be positive (Hz), got {rate}"
+        )));
+    }
+    let link_lost_at = match m.get("link_lost_at") {
+        Some(v) => Some(number(v, "link_lost_at")?),
+        None => None,
+    };
+    let faults = Faults {
+        base_error,
+        joint_offsets: Vec::new(),
+        origin_errors: Vec::new(),
+        slip,
+        camera_noise_px: opt_num(m, "camera_noise_px", d.camera_noise_px)?,
+        camera_latency: opt_num(m, "latency", d.camera_latency)?,
+        camera_rate: opt_num(m, "camera_rate", d.camera_rate)?,
+        drop_rate: opt_num(m, "drop_rate", d.drop_rate)?,
+        link_lost_at,
+        seed: seed as u64,
+    };
+    if !(faults.camera_noise_px >= 0.0) {
+        return Err(script_error("camera_noise_px must be non-negative"));
+    }
+    Ok(SimRef {
+        faults,
+        rate,
+        joint_offsets,
+        origin_errors,
+    })
+}
+
+fn exec_options(m: &Map) -> Fallible<(ExecOptions, Option<String>)> {
+    check_keys(
+        m,
+        "execute",
+        &[
+            "threshold",
+            "dwell",
+            "settle",
+            "solver",
+            "on_failure",
+            "record",
+            "watchdog",
+        ],
+    )?;
+    let d = ExecOptions::default();
+    let solver = match m.get("solver").map(|v| v.clone().into_string()) {
+        None => d.solver,
+        Some(Ok(s)) if s == "nullspace" => Solver::NullSpace,
+        Some(Ok(s)) if s == "qp" => Solver::Qp,
+        Some(other) => {
+            return Err(script_error(format!(
+                "solver: expected \"nullspace\" or \"qp\", got {other:?}"
+            )))
+        }
+    };
+    let on_failure = match m.get("on_failure").map(|v| v.clone().into_string()) {
+        None => d.on_failure,
+        Some(Ok(s)) if s == "abort" => OnFailure::Abort,
+        Some(Ok(s)) if s == "hand_back" => OnFailure::HandBack,
+        Some(other) => {
+            return Err(script_error(format!(
+                "on_failure: expected \"abort\" or \"hand_back\", got {other:?}"
+            )))
+        }
+    };
+    let record = match m.get("record") {
+        Some(v) => Some(
+            v.clone()
+                .into_string()
+                .map_err(|t| script_error(format!("record: expected a file name, got {t}")))?,
+        ),
+        None => None,
+    };
+    Ok((
+        ExecOptions {
+            threshold: opt_num(m, "threshold", d.threshold)?,
+            dwell: opt_num(m, "dwell", d.dwell)?,
+            settle: opt_num(m, "settle", d.settle)?,
+            watchdog: opt_num(m, "watchdog", d.watchdog)?,
+            solver,
+            on_failure,
+            ..d
+        },
+        record,
+    ))
+}
+
+fn run(c: &CellRef, p: &PlanRef, r: &RulesRef, s: &SimRef, m: &Map) -> Fallible<RunRef> {
+    let (options, record) = exec_options(m)?;
+    let graph = p.graph.clone().ok_or_else(|| {
+        script_error(
+            "this plan was loaded from a file: give its graph, `execute(plan, graph, rules, sim)`",
+        )
+    })?;
+    let cell = &p.cell;
+    let sensors = sensors(c, cell)?;
+    let mut faults = s.faults.clone();
+    for (name, off) in &s.joint_offsets {
+        let i = cell
+            .model
+            .q_names()
+            .iter()
+            .position(|n| n == name)
+            .ok_or_else(|| {
+                script_error(strata_core::Error::unknown(
+                    "coordinate",
+                    name,
+                    cell.model.q_names().iter().map(String::as_str),
+                ))
+            })?;
+        faults.joint_offsets.push((i, *off));
+    }
+    for (name, pose) in &s.origin_errors {
+        let j = cell.model.joint_id(name).map_err(script_error)?;
+        faults.origin_errors.push((j, *pose));
+    }
+    let controllers = compile(cell, &graph, &p.plan, &r.0).map_err(script_error)?;
+    let q0 = p.plan.at(cell, 0.0);
+    let mut backend =
+        Simulator::new(cell, sensors.clone(), faults, &q0, 1.0 / s.rate).map_err(script_error)?;
+    // A recording asked by the script (inside its folders), or by `strata run --record`
+    // for every run.
+    let shared = p.shared.clone();
+    let path = match &record {
+        Some(file) => Some(shared.borrow().files.writable(file).map_err(script_error)?),
+        None => {
+            let mut sh = shared.borrow_mut();
+            sh.record.clone().map(|path| {
+                sh.runs += 1;
+                if sh.runs == 1 {
+                    path
+                } else {
+                    std::path::PathBuf::from(format!("{}.{}", path.display(), sh.runs))
+                }
+            })
+        }
+    };
+    let mut recorder = match &path {
+        Some(p) => Some(strata_core::record::Recorder::create(p).map_err(script_error)?),
+        None => None,
+    };
+    let record = path.map(|p| p.display().to_string());
+    let report = execute(
+        cell,
+        &graph,
+        &p.plan,
+        &controllers,
+        &sensors,
+        &mut backend,
+        &options,
+        recorder.as_mut(),
+    )
+    .map_err(script_error)?;
+    if let Some(r) = recorder {
+        r.finish().map_err(script_error)?;
+    }
+    Ok(RunRef {
+        report: Rc::new(report),
+        record,
+    })
+}
+
+fn pose_of(v: &[f64; 6]) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(v[0], v[1], v[2]),
+        UnitQuaternion::from_scaled_axis(Vector3::new(v[3], v[4], v[5])),
+    )
+}
+
+pub(super) fn register(reg: &mut Registry<'_>) {
+    reg.engine()
+        .register_type_with_name::<RulesRef>("Rules")
+        .register_type_with_name::<SimRef>("Sim")
+        .register_type_with_name::<RunRef>("Run");
+    reg.section("Execution: cameras and tags");
+    reg.doc("robot.camera(name: string, link: string, frame: Pose, intrinsics: map) -> string", "Mount a pinhole camera on a robot link (optical axis +z, x right, y down): `fx`, `fy`, `cx`, `cy` (px), `width`, `height`.")
+        .register_fn("camera", |r: &mut RobotRef, name: &str, link: &str, f: Pose, m: Map| add_camera(&r.cell, name, format!("{}/{link}", r.name), &f, &m));
+    reg.doc(
+        "cell.camera(name: string, frame: Pose, intrinsics: map) -> string",
+        "A camera fixed in the cell.",
+    )
+    .register_fn("camera", |c: &mut CellRef, name: &str, f: Pose, m: Map| {
+        add_camera(c, name, "world".into(), &f, &m)
+    });
+    reg.doc(
+        "robot.tag(id: int, link: string, size: number, frame: Pose) -> int",
+        "A square fiducial tag of side `size` (m) on a robot link, facing its frame's +z.",
+    )
+    .register_fn(
+        "tag",
+        |r: &mut RobotRef, id: i64, link: &str, size: Dynamic, f: Pose| {
+            add_tag(
+                &r.cell,
+                id,
+                number(&size, "size")?,
+                format!("{}/{link}", r.name),
+                &f,
+            )
+        },
+    );
+    reg.doc(
+        "object.tag(id: int, size: number, frame: Pose) -> int",
+        "A fiducial tag on an object.",
+    )
+    .register_fn(
+        "tag",
+        |o: &mut ObjectRef, id: i64, size: Dynamic, f: Pose| {
+            add_tag(&o.cell, id, number(&size, "size")?, o.name.clone(), &f)
+        },
+    );
+    reg.doc(
+        "obstacle.tag(id: int, size: number, frame: Pose) -> int",
+        "A fiducial tag on an obstacle.",
+    )
+    .register_fn(
+        "tag",
+        |o: &mut ObstacleRef, id: i64, size: Dynamic, f: Pose| {
+            add_tag(&o.cell, id, number(&size, "size")?, o.name.clone(), &f)
+        },
+    );
+
+    reg.section("Execution: rules, simulator, runs");
+    reg.doc("rules() -> Rules", "Seed 002's default rule: base trajectory, camera-measured relative pose on approach and lift edges, posture.")
+        .register_fn("rules", || rules(&Map::new()));
+    reg.doc("rules(options: map) -> Rules", "The default rule with `servo` (false: open loop), `servo_gain`, `posture_gain`, `system_gain` (1/s) and `overrides`: #{ edge or state: [level names] } from base, gripper-rel-object, object-rel-surface, posture.")
+        .register_fn("rules", |m: Map| rules(&m));
+    reg.doc("sim(faults: map) -> Sim", "A simulator: `base_error` [dx, dy, dθ], `joint_offsets` #{coordinate: rad}, `origin_errors` #{joint: Pose}, `slip` [x, y, z, rx, ry, rz] at grasp, `camera_noise_px`, `latency` (s), `camera_rate` (Hz), `drop_rate`, `link_lost_at` (s), `seed`, `rate` (control Hz, default 1000).")
+        .register_fn("sim", |m: Map| sim(&m));
+    reg.doc("sim() -> Sim", "A perfect simulator at 1 kHz.")
+        .register_fn("sim", || sim(&Map::new()));
+    reg.doc("cell.execute(plan: Plan, rules: Rules, sim: Sim) -> Run", "Run the plan on the simulator, one controller per segment (compiled by the rules), with the cell's cameras and tags.")
+        .register_fn("execute", |c: &mut CellRef, p: PlanRef, r: RulesRef, s: SimRef| run(c, &p, &r, &s, &Map::new()));
+    reg.doc("cell.execute(plan: Plan, rules: Rules, sim: Sim, options: map) -> Run", "Options: `threshold` (m), `dwell`, `settle` (s), `solver` (\"nullspace\" or \"qp\"), `on_failure` (\"abort\" or \"hand_back\"), `watchdog` (s), `record` (MCAP file).")
+        .register_fn("execute", |c: &mut CellRef, p: PlanRef, r: RulesRef, s: SimRef, m: Map| run(c, &p, &r, &s, &m));
+    reg.doc(
+        "run.status: string",
+        "`completed`, `aborted: reason` or `handed back: reason`.",
+    )
+    .register_get("status", |r: &mut RunRef| match &r.report.status {
+        RunStatus::Completed => "completed".to_string(),
+        RunStatus::Aborted { reason, .. } => format!("aborted: {reason}"),
+        RunStatus::HandedBack { reason, .. } => format!("handed back: {reason}"),
+    });
+    reg.doc("run.duration: float", "Run time (s).")
+        .register_get("duration", |r: &mut RunRef| r.report.duration);
+    reg.doc("run.sightings: int", "Camera measurements received.")
+        .register_get("sightings", |r: &mut RunRef| r.report.sightings as i64);
+    reg.doc("run.record: string", "The MCAP file written, or \"\".")
+        .register_get("record", |r: &mut RunRef| {
+            r.record.clone().unwrap_or_default()
+        });
+    reg.doc("run.final_errors() -> array", "At every grasp reached: #{handle, position (m), angle (rad)}, the real gripper-to-handle error.")
+        .register_fn("final_errors", |r: &mut RunRef| -> Array {
+            r.report.final_errors().into_iter().map(|(h, p, a)| {
+                let mut m = Map::new();
+                m.insert("handle".into(), h.into());
+                m.insert("position".into(), p.into());
+                m.insert("angle".into(), a.into());
+                Dynamic::from_map(m)
+            }).collect()
+        });
+    reg.doc(
+        "run.segments: array",
+        "Per segment: #{edge, controller, start, end, ended_by, errors: #{task: norm}}.",
+    )
+    .register_get("segments", |r: &mut RunRef| -> Array {
+        r.report
+            .segments
+            .iter()
+            .map(|s| {
+                let mut m = Map::new();
+                m.insert("edge".into(), s.edge.clone().into());
+                m.insert("controller".into(), s.controller.clone().into());
+                m.insert("start".into(), s.start.into());
+                m.insert("end".into(), s.end.into());
+                m.insert("ended_by".into(), s.ended_by.clone().into());
+                let mut e = Map::new();
+                for (n, x) in &s.errors {
+                    e.insert(n.as_str().into(), (*x).into());
+                }
+                m.insert("errors".into(), Dynamic::from_map(e));
+                Dynamic::from_map(m)
+            })
+            .collect()
+    });
+    reg.doc("to_string(run: Run) -> string", "A summary.")
+        .register_fn("to_string", |r: &mut RunRef| {
+            format!(
+                "Run: {} segments, {:.2} s, {} camera measurements, {}",
+                r.report.segments.len(),
+                r.report.duration,
+                r.report.sightings,
+                match &r.report.status {
+                    RunStatus::Completed => "completed".to_string(),
+                    RunStatus::Aborted { reason, .. } => format!("aborted: {reason}"),
+                    RunStatus::HandedBack { reason, .. } => format!("handed back: {reason}"),
+                }
+            )
+        });
+    let _ = pose_of;
+}
