@@ -3,6 +3,7 @@
 mod book;
 mod collision;
 mod dsl;
+mod exec;
 mod kinematics;
 mod planning;
 mod urdf;

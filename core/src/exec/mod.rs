@@ -367,6 +367,8 @@ pub fn execute(
                 },
             )?;
         }
+        // Open the gripper before retreating from a grasp.
+        gripper_event(cell, graph, seg, backend, false);
         let camera_tasks = ctrl
             .levels
             .iter()
@@ -593,21 +595,8 @@ pub fn execute(
             t += dt;
             report.ticks += 1;
         }
-        // Close or open the gripper where the plan grasps or releases.
-        if let (Some(from), Some(to)) = (
-            graph.states.iter().find(|s| s.name == seg.from),
-            graph.states.iter().find(|s| s.name == seg.to),
-        ) {
-            if let Some((gi, hi)) = to.grasp.or(from.grasp) {
-                let h = &graph.handles[hi];
-                let oq = cell.object(&h.object).ok().map(|o| o.q_index);
-                if to.kind == StateKind::Intersec && from.kind == StateKind::Pregrasp {
-                    backend.grasp(graph.grippers[gi].link, oq, true);
-                } else if from.kind == StateKind::Intersec && to.kind == StateKind::Pregrasp {
-                    backend.grasp(graph.grippers[gi].link, oq, false);
-                }
-            }
-        }
+        // Close the gripper when the approach has arrived.
+        gripper_event(cell, graph, seg, backend, true);
         let grasp_err = grasp_error(graph, &seg.to, backend).filter(|_| seg.to != seg.from);
         let aborted = !matches!(report.status, RunStatus::Completed);
         if let (Some(r), Some(c)) = (recorder.as_deref_mut(), &channels) {
@@ -646,6 +635,36 @@ pub fn execute(
     let _ = qd;
     report.duration = t;
     Ok(report)
+}
+
+/// Close (at the end of an approach, pre-grasp → grasp-while-placed) or open (at the start
+/// of the retreat) the gripper of the segment's grasp.
+fn gripper_event(
+    cell: &Cell,
+    graph: &Graph,
+    seg: &crate::plan::Segment,
+    backend: &mut dyn Backend,
+    close: bool,
+) {
+    let (Some(from), Some(to)) = (
+        graph.states.iter().find(|s| s.name == seg.from),
+        graph.states.iter().find(|s| s.name == seg.to),
+    ) else {
+        return;
+    };
+    let Some((gi, hi)) = to.grasp.or(from.grasp) else {
+        return;
+    };
+    let oq = cell
+        .object(&graph.handles[hi].object)
+        .ok()
+        .map(|o| o.q_index);
+    let link = graph.grippers[gi].link;
+    if close && from.kind == StateKind::Pregrasp && to.kind == StateKind::Intersec {
+        backend.grasp(link, oq, true);
+    } else if !close && from.kind == StateKind::Intersec && to.kind == StateKind::Pregrasp {
+        backend.grasp(link, oq, false);
+    }
 }
 
 /// A speed bound that also keeps a one-DoF coordinate inside its position limit within

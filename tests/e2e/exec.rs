@@ -1,0 +1,345 @@
+//! Execution: task Jacobians against finite differences, the synthesis rule (T7.4), the
+//! deburring scenario with a base localisation error, the watchdog, and MCAP recordings.
+
+use crate::file;
+use crate::planning::run_scenario;
+use nalgebra::{DVector, Isometry3, Translation3, UnitQuaternion, Vector3};
+use strata_core::control::task::{Measure, Task, TaskKind, Value};
+use strata_core::exec::{
+    compile, execute, ExecOptions, Faults, Rules, RunStatus, Sensors, Simulator,
+};
+use strata_core::graph::Anchor;
+use strata_core::model::{forward_kinematics, Data, Model};
+use strata_dsl::api::RunRef;
+
+fn pose(x: f64, y: f64, z: f64, r: f64, p: f64, w: f64) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(x, y, z),
+        UnitQuaternion::from_euler_angles(r, p, w),
+    )
+}
+
+/// Every task's Jacobian against central differences of its value on the mobile
+/// manipulator (planar base included), to 1e-6.
+#[test]
+fn task_jacobians_match_finite_differences() {
+    let model = Model::from_urdf(file("robots/mobile_manipulator.urdf")).unwrap();
+    let link = |n: &str| model.link_id(n).unwrap();
+    let tip = Anchor {
+        link: link("drill_tip"),
+        offset: pose(0.01, -0.02, 0.03, 0.3, -0.2, 0.1),
+    };
+    let q = DVector::from_vec(vec![
+        0.3, -0.2, 0.4, 0.1, 0.7, -0.5, -0.8, 1.2, -0.6, 0.4, 0.3, 0.02,
+    ]);
+    let mut data = Data::new(&model);
+    // A camera on the torso looking at the tool (z toward it), so the gaze is defined.
+    forward_kinematics(&model, &mut data, &q);
+    let t_torso = data.link_poses[link("torso_lift_link")];
+    let eye = Vector3::new(0.05, 0.0, 0.35);
+    let target =
+        t_torso.inverse() * (data.link_poses[link("drill_tip")] * nalgebra::Point3::origin());
+    let z = (target.coords - eye).normalize();
+    let x = z.cross(&Vector3::z()).normalize();
+    let rot = UnitQuaternion::from_basis_unchecked(&[x, z.cross(&x), z]);
+    // Look slightly past the tool, so the gaze error is not zero.
+    let rot = rot * UnitQuaternion::from_euler_angles(0.05, -0.03, 0.0);
+    let torso = Anchor {
+        link: link("torso_lift_link"),
+        offset: Isometry3::from_parts(Translation3::from(eye), rot),
+    };
+    let arm3 = Anchor {
+        link: link("arm_3_link"),
+        offset: pose(0.0, 0.02, -0.1, 0.0, 0.4, 0.0),
+    };
+    let tasks = [
+        TaskKind::Pose(tip),
+        TaskKind::Position(tip),
+        TaskKind::Relative { a: arm3, b: tip },
+        TaskKind::Gaze {
+            camera: torso,
+            point: tip,
+        },
+        TaskKind::Posture(vec![(1, 1), (4, 4), (7, 7)]),
+    ];
+    for kind in tasks {
+        let task = Task {
+            name: "t".into(),
+            kind,
+            gain: 1.0,
+            measure: Measure::Model,
+        };
+        forward_kinematics(&model, &mut data, &q);
+        let v0 = task.value(&data, &q);
+        let j = task.jacobian(&model, &mut data);
+        let h = 1e-6;
+        for c in 0..model.nv() {
+            let mut qp = q.clone();
+            let mut qm = q.clone();
+            qp[c] += h;
+            qm[c] -= h;
+            forward_kinematics(&model, &mut data, &qp);
+            let vp = task.value(&data, &qp);
+            forward_kinematics(&model, &mut data, &qm);
+            let vm = task.value(&data, &qm);
+            let fd: Vec<f64> = match (&v0, &vp, &vm) {
+                // Body twist: log(T⁻¹ T(q ± h)) / 2h, central.
+                (Value::Pose(t), Value::Pose(p), Value::Pose(m)) => {
+                    let a = strata_core::math::pose_error(t, p);
+                    let b = strata_core::math::pose_error(t, m);
+                    ((a - b) / (2.0 * h)).iter().copied().collect()
+                }
+                (_, Value::Vector(p), Value::Vector(m)) => {
+                    ((p - m) / (2.0 * h)).iter().copied().collect()
+                }
+                _ => unreachable!(),
+            };
+            for (r, x) in fd.iter().enumerate() {
+                assert!(
+                    (j[(r, c)] - x).abs() < 1e-6,
+                    "{:?}: J[{r},{c}] = {} vs {x}",
+                    task.kind,
+                    j[(r, c)]
+                );
+            }
+        }
+    }
+}
+
+/// Seed 002's rule (algorithms.md T7.4): the relative pose of the gripper in the handle on
+/// pre-grasp ↔ grasp edges, of the object on its surface on grasp ↔ pre-place edges, posture
+/// last, and the base first for a mobile manipulator.
+#[test]
+fn t7_4_controllers_follow_the_synthesis_rule() {
+    let (_, problem, plan) = run_scenario("scripts/pick_and_place.rhai");
+    let (problem, cell) = problem.reach().unwrap();
+    let (plan, _) = plan.parts();
+    let ctrl = compile(cell, &problem.graph, plan, &Rules::default()).unwrap();
+    let got: Vec<(String, String)> = ctrl
+        .iter()
+        .map(|c| (c.edge.clone(), c.describe()))
+        .collect();
+    for (edge, stack) in &got {
+        let expect = if edge.ends_with("_12") || edge.ends_with("_21") {
+            "gripper-rel-object | posture"
+        } else if edge.ends_with("_23") || edge.ends_with("_32") {
+            "object-rel-surface | posture"
+        } else {
+            "posture"
+        };
+        assert_eq!(stack, expect, "{edge}");
+    }
+    // The path of T7.4: free → pre-grasp → grasp-placement → pre-place → grasped and back.
+    assert_eq!(
+        got.iter().filter(|(_, s)| s != "posture").count(),
+        4,
+        "approach, lift, put down, retreat: {got:?}"
+    );
+    // Mobile: the base is level 1 everywhere.
+    let (_, tour, plan) = run_scenario("scripts/deburring.rhai");
+    let (tour, cell) = tour.tour().unwrap();
+    let (plan, _) = plan.parts();
+    let ctrl = compile(cell, &tour.graph, plan, &Rules::default()).unwrap();
+    for c in &ctrl {
+        let expect = if c.edge.ends_with("_12") || c.edge.ends_with("_21") {
+            "base | gripper-rel-object | posture"
+        } else {
+            "base | posture"
+        };
+        assert_eq!(c.describe(), expect, "{}", c.edge);
+    }
+    // Overrides by edge name, and bad names are errors that name the segment.
+    let rules = Rules {
+        overrides: vec![(ctrl[0].edge.clone(), vec!["posture".into()])],
+        ..Rules::default()
+    };
+    assert_eq!(
+        compile(cell, &tour.graph, plan, &rules).unwrap()[0].describe(),
+        "posture"
+    );
+    let rules = Rules {
+        overrides: vec![(ctrl[0].edge.clone(), vec!["object-rel-surface".into()])],
+        ..Rules::default()
+    };
+    let e = compile(cell, &tour.graph, plan, &rules)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("segment 0") && e.contains("on the environment"),
+        "{e}"
+    );
+}
+
+/// The scenario: 5 cm of base localisation error. Open loop misses each hole by
+/// about the base error; the camera-measured relative pose brings the tool within 2 mm.
+#[test]
+fn deburring_open_loop_misses_by_the_base_error_and_servoing_reaches_2_mm() {
+    let (s, _, _) = run_scenario("scripts/deburring.rhai");
+    let open = s.scope.get_value::<RunRef>("open_loop").unwrap();
+    let servo = s.scope.get_value::<RunRef>("servoed").unwrap();
+    assert_eq!(open.report.status, RunStatus::Completed);
+    assert_eq!(servo.report.status, RunStatus::Completed);
+    let (a, b) = (open.report.final_errors(), servo.report.final_errors());
+    assert_eq!(a.len(), 4);
+    assert_eq!(b.len(), 4);
+    // The base is off by |(0.05, −0.03)| = 5.8 cm and turned 0.02 rad, which moves a tool
+    // about 0.8–1 m ahead by up to 2 cm more.
+    for (h, p, _) in &a {
+        assert!(*p > 0.03 && *p < 0.08, "{h}: open loop {p}");
+    }
+    for (h, p, ang) in &b {
+        assert!(*p < 2e-3, "{h}: servoed {p}");
+        assert!(*ang < 0.02, "{h}: servoed angle {ang}");
+    }
+    assert!(servo.report.sightings > 1000, "{}", servo.report.sightings);
+    // Servoed segments wait for convergence; open-loop ones end on time.
+    for seg in &servo.report.segments {
+        if seg.edge.ends_with("_12") {
+            assert_eq!(seg.ended_by, "converged", "{}", seg.edge);
+        }
+    }
+    assert!(open.report.segments.iter().all(|s| s.ended_by == "time"));
+}
+
+/// A robot that stops answering is stopped: the run aborts at the segment running, the
+/// reason says why, and nothing panics.
+#[test]
+fn a_lost_link_aborts_the_run_safely() {
+    let (_, problem, plan) = run_scenario("scripts/pick_and_place.rhai");
+    let (problem, cell) = problem.reach().unwrap();
+    let (plan, _) = plan.parts();
+    let ctrl = compile(cell, &problem.graph, plan, &Rules::default()).unwrap();
+    let faults = Faults {
+        link_lost_at: Some(0.5),
+        ..Faults::default()
+    };
+    let q0 = plan.at(cell, 0.0);
+    let mut sim = Simulator::new(cell, Sensors::default(), faults, &q0, 1e-3).unwrap();
+    let r = execute(
+        cell,
+        &problem.graph,
+        plan,
+        &ctrl,
+        &Sensors::default(),
+        &mut sim,
+        &ExecOptions::default(),
+        None,
+    )
+    .unwrap();
+    match &r.status {
+        RunStatus::Aborted { segment, reason } => {
+            assert_eq!(*segment, 0);
+            assert!(reason.contains("link lost"), "{reason}");
+        }
+        s => panic!("{s:?}"),
+    }
+    assert!((r.duration - 0.5).abs() < 2e-3, "{}", r.duration);
+    // Without faults and cameras, the posture stack tracks the plan: the run ends where
+    // the plan does (camera tasks have nothing to see, so they are left out, and their
+    // segments wait the settle time before aborting: use an open-loop rule).
+    let rules = Rules {
+        servo: false,
+        ..Rules::default()
+    };
+    let ctrl = compile(cell, &problem.graph, plan, &rules).unwrap();
+    let mut sim = Simulator::new(cell, Sensors::default(), Faults::default(), &q0, 1e-3).unwrap();
+    let r = execute(
+        cell,
+        &problem.graph,
+        plan,
+        &ctrl,
+        &Sensors::default(),
+        &mut sim,
+        &ExecOptions::default(),
+        None,
+    )
+    .unwrap();
+    assert_eq!(r.status, RunStatus::Completed);
+    let (_, q) = strata_core::exec::Backend::truth(&sim)
+        .map(|(m, q)| (m.nq(), q))
+        .unwrap();
+    let end = plan.at(cell, plan.duration());
+    let robot = &cell.robot("ur5").unwrap().q_indices;
+    let off = robot
+        .iter()
+        .map(|&i| (q[i] - end[i]).abs())
+        .fold(0.0, f64::max);
+    assert!(off < 1e-3, "robot ends {off} rad off the plan");
+    // The box went where the plan put it, carried by the simulated gripper.
+    let b = cell.object_pose(&q, "box").unwrap();
+    let want = cell.object_pose(&end, "box").unwrap();
+    assert!(
+        (b.translation.vector - want.translation.vector).norm() < 2e-3,
+        "{b} vs {want}"
+    );
+}
+
+/// An MCAP recording of a run: channels with JSON schemas, one joint state, command and
+/// task error per tick, a start and an end per segment.
+#[test]
+fn runs_are_recorded_to_mcap() {
+    let (_, problem, plan) = run_scenario("scripts/pick_and_place.rhai");
+    let (problem, cell) = problem.reach().unwrap();
+    let (plan, _) = plan.parts();
+    let rules = Rules {
+        servo: false,
+        ..Rules::default()
+    };
+    let ctrl = compile(cell, &problem.graph, plan, &rules).unwrap();
+    let q0 = plan.at(cell, 0.0);
+    let mut sim = Simulator::new(cell, Sensors::default(), Faults::default(), &q0, 2e-3).unwrap();
+    let path = std::env::temp_dir().join(format!("strata-run-{}.mcap", std::process::id()));
+    let mut rec = strata_core::record::Recorder::create(&path).unwrap();
+    let r = execute(
+        cell,
+        &problem.graph,
+        plan,
+        &ctrl,
+        &Sensors::default(),
+        &mut sim,
+        &ExecOptions::default(),
+        Some(&mut rec),
+    )
+    .unwrap();
+    rec.finish().unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    let _ = std::fs::remove_file(&path);
+    let mut counts = std::collections::BTreeMap::<String, usize>::new();
+    let mut last = 0u64;
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        assert_eq!(m.channel.message_encoding, "json");
+        assert_eq!(m.channel.schema.as_ref().unwrap().encoding, "jsonschema");
+        assert!(m.log_time >= last || m.channel.topic == "/segment");
+        last = last.max(m.log_time);
+        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        assert!(v["t"].is_number());
+        *counts.entry(m.channel.topic.clone()).or_default() += 1;
+    }
+    assert_eq!(counts["/joint_state"], r.ticks);
+    assert_eq!(counts["/command"], r.ticks);
+    assert_eq!(counts["/task_error"], r.ticks);
+    assert_eq!(counts["/segment"], 2 * plan.segments.len());
+}
+
+/// Sim faults are validated: a base error for a cell without a mobile base is an error.
+#[test]
+fn bad_faults_are_errors() {
+    let (_, problem, plan) = run_scenario("scripts/pick_and_place.rhai");
+    let (_, cell) = problem.reach().unwrap();
+    let (plan, _) = plan.parts();
+    let q0 = plan.at(cell, 0.0);
+    let f = Faults {
+        base_error: [0.05, 0.0, 0.0],
+        ..Faults::default()
+    };
+    let e = Simulator::new(cell, Sensors::default(), f, &q0, 1e-3)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("no mobile base"), "{e}");
+    let e = Simulator::new(cell, Sensors::default(), Faults::default(), &q0, 0.0)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("time step"), "{e}");
+    let _ = Vector3::<f64>::zeros();
+}
