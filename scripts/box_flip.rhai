@@ -34,3 +34,33 @@ let plan = problem.solve(#{ seed: 1, timeout: 120.0 });
 print(plan);
 for s in plan.segments { print(`  ${s.edge}`); }
 print(`box at the end: ${cube.pose(plan.at(plan.duration))}`);
+
+// Execution with the box slipping in the gripper (seed 002, Fig. 6): each time the gripper
+// closes, the box ends up 1 cm off and turned 0.1 rad from where the plan holds it. A
+// camera above the table sees tags on every face of the box, on the table, beside the
+// pillar and on the gripper; the relative-pose tasks (gripper in handle on approaches,
+// box on its surface on lifts and put-downs) work from those measurements.
+cell.camera("overhead", at(0.45, 0.0, 0.9).rpy(PI, 0.0, -PI / 2), #{ fx: 2000.0, width: 1920, height: 1440 });
+let s = 0.04;
+cube.tag(1, s, at(0.0, 0.0, h));                           // top
+cube.tag(2, s, at(0.0, 0.0, -h).rpy(PI, 0.0, 0.0));        // bottom
+cube.tag(3, s, at(0.0, -h, 0.0).rpy(PI / 2, 0.0, 0.0));     // −y
+cube.tag(4, s, at(0.0, h, 0.0).rpy(-PI / 2, 0.0, 0.0));     // +y
+cube.tag(5, s, at(h, 0.0, 0.0).rpy(0.0, PI / 2, 0.0));      // +x
+cube.tag(6, s, at(-h, 0.0, 0.0).rpy(0.0, -PI / 2, 0.0));    // −x
+table.tag(10, 0.08, at(0.15, -0.35, 0.02));
+table.tag(12, 0.08, at(0.15, 0.35, 0.02));
+pillar.tag(11, 0.06, at(0.0, 0.06, 0.0));                  // on a bracket beside the pillar
+ur5.tag(20, "wrist_3_link", 0.05, at(0.0, 0.09, 0.0).rpy(PI / 2, 0.0, 0.0));    // gripper back
+ur5.tag(21, "wrist_3_link", 0.05, at(0.0, 0.09, -0.045).rpy(PI, 0.0, 0.0));    // gripper side
+let faults = #{ slip: [0.0, 0.01, 0.0, 0.0, 0.0, 0.1], camera_noise_px: 0.3, latency: 0.03, camera_rate: 30.0, seed: 1 };
+let open_loop = cell.execute(plan, rules(#{ servo: false }), sim(faults));
+// A box is placed to a few millimetres: segments end once the measured error is below 4 mm.
+let servoed = cell.execute(plan, rules(), sim(faults), #{ threshold: 4e-3 });
+print(open_loop);
+print(servoed);
+let goal = cube.pose(plan.at(plan.duration));
+for r in [["open loop", open_loop], ["servoed", servoed]] {
+    let p = cube.pose(r[1].final_q);
+    print(`${r[0]}: box ${(p.distance(goal) * 1000.0).to_string().sub_string(0, 5)} mm, ${p.angle(goal).to_string().sub_string(0, 6)} rad off the goal`);
+}

@@ -55,7 +55,11 @@ fn task_jacobians_match_finite_differences() {
     let tasks = [
         TaskKind::Pose(tip),
         TaskKind::Position(tip),
-        TaskKind::Relative { a: arm3, b: tip },
+        TaskKind::Relative {
+            a: arm3,
+            b: tip,
+            measured: None,
+        },
         TaskKind::Gaze {
             camera: torso,
             point: tip,
@@ -224,6 +228,7 @@ fn a_lost_link_aborts_the_run_safely() {
         &mut sim,
         &ExecOptions::default(),
         None,
+        None,
     )
     .unwrap();
     match &r.status {
@@ -251,6 +256,7 @@ fn a_lost_link_aborts_the_run_safely() {
         &Sensors::default(),
         &mut sim,
         &ExecOptions::default(),
+        None,
         None,
     )
     .unwrap();
@@ -299,6 +305,7 @@ fn runs_are_recorded_to_mcap() {
         &mut sim,
         &ExecOptions::default(),
         Some(&mut rec),
+        None,
     )
     .unwrap();
     rec.finish().unwrap();
@@ -342,4 +349,47 @@ fn bad_faults_are_errors() {
         .to_string();
     assert!(e.contains("time step"), "{e}");
     let _ = Vector3::<f64>::zeros();
+}
+
+/// Seed 002's Fig. 6: the box slips in the gripper at every grasp. Open loop, the errors
+/// add up over the four grasps; with the camera-measured relative poses the box still ends
+/// upside down where the plan puts it.
+#[test]
+fn box_flip_with_slip_ends_upright_when_servoed() {
+    let (s, _, plan) = run_scenario("scripts/box_flip.rhai");
+    let (plan, cell) = plan.parts();
+    let open = s.scope.get_value::<RunRef>("open_loop").unwrap();
+    let servo = s.scope.get_value::<RunRef>("servoed").unwrap();
+    assert_eq!(
+        servo.report.status,
+        RunStatus::Completed,
+        "{:?}",
+        servo.report.status
+    );
+    let goal = cell
+        .object_pose(&plan.at(cell, plan.duration()), "box")
+        .unwrap();
+    let off = |r: &RunRef| {
+        let q = DVector::from_column_slice(&r.report.final_q);
+        let p = cell.object_pose(&q, "box").unwrap();
+        (
+            (p.translation.vector - goal.translation.vector).norm(),
+            (p.rotation.inverse() * goal.rotation).angle(),
+        )
+    };
+    let (po, ao) = off(&open);
+    let (ps, as_) = off(&servo);
+    // Four grasps, each 0.1 rad of slip about the box's own axes.
+    assert!(po > 0.02 && ao > 0.3, "open loop {po} m, {ao} rad");
+    assert!(ps < 2e-3 && as_ < 0.02, "servoed {ps} m, {as_} rad");
+    // Upside down: the box's z axis points down.
+    let q = DVector::from_column_slice(&servo.report.final_q);
+    let p = cell.object_pose(&q, "box").unwrap();
+    assert!((p.rotation * Vector3::z()).z < -0.999, "{p}");
+    // Every approach into a grasp and every put-down waited for the cameras.
+    for seg in &servo.report.segments {
+        if seg.edge.ends_with("_12") || seg.edge.ends_with("_32") {
+            assert_eq!(seg.ended_by, "converged", "{}", seg.edge);
+        }
+    }
 }

@@ -25,6 +25,10 @@ pub enum TaskKind {
         a: Anchor,
         /// Controlled frame.
         b: Anchor,
+        /// The frame a camera measures in place of `b`, when the task moves `b` but sees
+        /// another body: a held object is moved through its gripper's link (`b`) and seen
+        /// by its own tags, so a slip in the grasp shows in the measurement.
+        measured: Option<Anchor>,
     },
     /// Coordinates tracking the plan: `(q index, v index)` pairs of one-DoF or planar
     /// coordinates.
@@ -36,6 +40,14 @@ pub enum TaskKind {
         camera: Anchor,
         /// The point looked at (its origin).
         point: Anchor,
+    },
+    /// A task defined by the user (e.g. a script closure): its value and Jacobian come from
+    /// the executor's callback for task `id`, `dim` rows.
+    Custom {
+        /// Which of the run's custom tasks.
+        id: usize,
+        /// Its dimension.
+        dim: usize,
     },
 }
 
@@ -106,7 +118,7 @@ impl Task {
             TaskKind::Position(a) => Value::Vector(DVector::from_column_slice(
                 a.pose(data).translation.vector.as_slice(),
             )),
-            TaskKind::Relative { a, b } => Value::Pose(a.pose(data).inverse() * b.pose(data)),
+            TaskKind::Relative { a, b, .. } => Value::Pose(a.pose(data).inverse() * b.pose(data)),
             TaskKind::Posture(c) => Value::Vector(DVector::from_iterator(
                 c.len(),
                 c.iter().map(|&(i, _)| q[i]),
@@ -118,6 +130,8 @@ impl Task {
                 let z = p.z.max(1e-6);
                 Value::Vector(DVector::from_vec(vec![p.x / z, p.y / z]))
             }
+            // Evaluated by the executor's callback.
+            TaskKind::Custom { dim, .. } => Value::Vector(DVector::zeros(*dim)),
         }
     }
 
@@ -127,7 +141,7 @@ impl Task {
         match &self.kind {
             TaskKind::Pose(a) => anchor_body_jacobian(model, data, a),
             TaskKind::Position(a) => anchor_point_jacobian(model, data, a),
-            TaskKind::Relative { a, b } => {
+            TaskKind::Relative { a, b, .. } => {
                 let jb = anchor_body_jacobian(model, data, b);
                 let ja = anchor_body_jacobian(model, data, a);
                 let ad = adjoint(&(b.pose(data).inverse() * a.pose(data)));
@@ -140,6 +154,7 @@ impl Task {
                 }
                 j
             }
+            TaskKind::Custom { dim, .. } => DMatrix::zeros(*dim, model.nv()),
             TaskKind::Gaze { camera, point } => {
                 let tc = camera.pose(data);
                 let pw = point.pose(data).translation.vector;

@@ -22,10 +22,10 @@ use crate::graph::{Graph, StateKind};
 use crate::model::{forward_kinematics, Data, Model};
 use crate::plan::Plan;
 use crate::record::{
-    Command, ExecutorChannels, JointState, Recorder, SegmentEvent, SegmentPhase, TaskError,
-    TaskLevel,
+    CameraMeasurement, Command, ExecutorChannels, JointState, Recorder, SegmentEvent, SegmentPhase,
+    TaskError, TaskLevel,
 };
-use crate::vision::{relative_body_pose, Camera, Tag};
+use crate::vision::{Camera, Tag};
 use nalgebra::{DMatrix, DVector, Isometry3};
 
 /// Cameras and fiducial tags of a cell.
@@ -37,7 +37,8 @@ pub struct Sensors {
     pub tags: Vec<Tag>,
 }
 
-/// A tag seen by a camera: its pose in the camera frame, estimated from its corners.
+/// A body seen by a camera: its link's pose in the camera frame, fitted to the corners of
+/// every tag on it in one image.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sighting {
     /// Exposure time (s).
@@ -46,9 +47,13 @@ pub struct Sighting {
     pub available: f64,
     /// Index of the camera in [`Sensors::cameras`].
     pub camera: usize,
-    /// The tag's id.
+    /// The body's link.
+    pub link: usize,
+    /// The smallest id of its tags seen (for recordings).
     pub tag: u32,
-    /// The tag's pose in the camera frame.
+    /// How many of its tags were seen.
+    pub tags: usize,
+    /// The link's pose in the camera frame.
     pub pose: Isometry3<f64>,
     /// Reprojection residual of the estimate (px).
     pub rms: f64,
@@ -93,6 +98,11 @@ pub trait Backend {
     /// The control period (s).
     fn dt(&self) -> f64;
 }
+
+/// Evaluates the run's custom tasks: `(task id, configuration) → (value, Jacobian)`, or a
+/// message that stops the run.
+pub type CustomTasks<'a> =
+    dyn FnMut(usize, &DVector<f64>) -> Result<(DVector<f64>, DMatrix<f64>), String> + 'a;
 
 /// Which stack solver a run uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -210,6 +220,8 @@ pub struct RunReport {
     pub ticks: usize,
     /// Camera measurements used.
     pub sightings: usize,
+    /// The robot's last reading (cell layout).
+    pub final_q: Vec<f64>,
 }
 
 impl RunReport {
@@ -225,48 +237,21 @@ impl RunReport {
 
 /// The latest relative pose of two bodies measured by one camera in one frame.
 fn measured_relative(
-    sensors: &Sensors,
     latest: &[Option<Sighting>],
     task: &Task,
     now: f64,
     max_age: f64,
 ) -> Option<Isometry3<f64>> {
-    let TaskKind::Relative { a, b } = &task.kind else {
+    let TaskKind::Relative { a, b, measured } = &task.kind else {
         return None;
     };
-    // A tag on each body, seen in the same exposure of the same camera; of those, the
-    // pair nearest the two frames (a tag's angular noise grows with its lever arm).
-    let mut best: Option<(f64, Isometry3<f64>)> = None;
-    for (ia, ta) in sensors
-        .tags
-        .iter()
-        .enumerate()
-        .filter(|(_, t)| t.link == a.link)
-    {
-        for (ib, tb) in sensors
-            .tags
-            .iter()
-            .enumerate()
-            .filter(|(_, t)| t.link == b.link)
-        {
-            let (Some(sa), Some(sb)) = (latest[ia], latest[ib]) else {
-                continue;
-            };
-            if sa.camera != sb.camera || (sa.time - sb.time).abs() > 1e-9 || now - sa.time > max_age
-            {
-                continue;
-            }
-            let lever = (ta.offset.translation.vector - a.offset.translation.vector).norm()
-                + (tb.offset.translation.vector - b.offset.translation.vector).norm();
-            if best.as_ref().is_some_and(|(l, _)| *l <= lever) {
-                continue;
-            }
-            // Pose of link b in link a, then of the anchors.
-            let links = relative_body_pose(&sa.pose, &ta.offset, &sb.pose, &tb.offset);
-            best = Some((lever, a.offset.inverse() * links * b.offset));
-        }
+    let b = measured.as_ref().unwrap_or(b);
+    // Both bodies seen in the same exposure of the same camera.
+    let (sa, sb) = (latest.get(a.link).copied()??, latest.get(b.link).copied()??);
+    if sa.camera != sb.camera || (sa.time - sb.time).abs() > 1e-9 || now - sa.time > max_age {
+        return None;
     }
-    best.map(|(_, p)| p)
+    Some(a.offset.inverse() * sa.pose.inverse() * sb.pose * b.offset)
 }
 
 fn stack(levels: &[(Level, usize)], nv: usize) -> Level {
@@ -318,6 +303,7 @@ pub fn execute(
     backend: &mut dyn Backend,
     options: &ExecOptions,
     mut recorder: Option<&mut Recorder>,
+    mut custom: Option<&mut CustomTasks<'_>>,
 ) -> crate::Result<RunReport> {
     if controllers.len() != plan.segments.len() {
         return Err(crate::Error::Invalid(format!(
@@ -339,7 +325,7 @@ pub fn execute(
     let mut data = Data::new(model);
     let mut ref_data = Data::new(model);
     let mut plan_data = Data::new(model);
-    let mut latest: Vec<Option<Sighting>> = vec![None; sensors.tags.len()];
+    let mut latest: Vec<Option<Sighting>> = vec![None; model.links().len()];
     let mut arrived = Vec::new();
     let mut report = RunReport {
         status: RunStatus::Completed,
@@ -347,6 +333,7 @@ pub fn execute(
         duration: 0.0,
         ticks: 0,
         sightings: 0,
+        final_q: Vec::new(),
     };
     let mut t = 0.0;
     let mut qd = DVector::zeros(nv);
@@ -404,9 +391,31 @@ pub fn execute(
             arrived.clear();
             backend.sightings(&mut arrived);
             for s in &arrived {
-                if let Some(i) = sensors.tags.iter().position(|x| x.id == s.tag) {
-                    latest[i] = Some(*s);
+                if let Some(l) = latest.get_mut(s.link) {
+                    *l = Some(*s);
                     report.sightings += 1;
+                }
+                // A body's pose in the camera frame (tag_a = tag_b: its first tag, one body).
+                if let (Some(r), Some(c)) = (recorder.as_deref_mut(), &channels) {
+                    let tr = s.pose.translation.vector;
+                    let qt = s.pose.rotation.coords;
+                    let camera = sensors
+                        .cameras
+                        .get(s.camera)
+                        .map_or("", |c| c.name.as_str());
+                    r.write(
+                        c.camera,
+                        ns(s.available),
+                        &CameraMeasurement {
+                            t: s.time,
+                            camera,
+                            tag_a: s.tag,
+                            tag_b: s.tag,
+                            position: [tr.x, tr.y, tr.z],
+                            quaternion: [qt.x, qt.y, qt.z, qt.w],
+                            residual_px: s.rms,
+                        },
+                    )?;
                 }
             }
             let tp = (seg.start() + (t - seg_start)).min(seg.end());
@@ -417,14 +426,49 @@ pub fn execute(
             let mut levels: Vec<Level> = Vec::new();
             let mut errs: Vec<(String, Vec<f64>, f64)> = Vec::new();
             let mut converged = true;
+            let mut custom_error: Option<String> = None;
             for level in &ctrl.levels {
                 let mut parts: Vec<(Level, usize)> = Vec::new();
                 for task in level {
+                    if let TaskKind::Custom { id, dim } = task.kind {
+                        let mut eval =
+                            |q: &DVector<f64>| -> Result<(DVector<f64>, DMatrix<f64>), String> {
+                                let f = custom
+                                    .as_deref_mut()
+                                    .ok_or("a custom task needs its evaluator")?;
+                                let (v, j) = f(id, q)?;
+                                if v.len() != dim || j.shape() != (dim, nv) {
+                                    return Err(format!("task `{}`: expected a value of {dim} and a {dim}×{nv} Jacobian, got {} and {}×{}", task.name, v.len(), j.nrows(), j.ncols()));
+                                }
+                                Ok((v, j))
+                            };
+                        let got = eval(&q)
+                            .and_then(|(v, j)| Ok((v, j, eval(&q_ref)?.0, eval(&q_next)?.0)));
+                        match got {
+                            Ok((v, j, r0, r1)) => {
+                                let e = &r0 - &v;
+                                let target = &e * task.gain + (&r1 - &r0) / dt;
+                                errs.push((
+                                    task.name.clone(),
+                                    e.iter().copied().collect(),
+                                    e.norm(),
+                                ));
+                                parts.push((
+                                    Level {
+                                        jacobian: j,
+                                        target,
+                                    },
+                                    0,
+                                ));
+                            }
+                            Err(why) => custom_error = Some(why),
+                        }
+                        continue;
+                    }
                     let current = match task.measure {
                         Measure::Model => Some(task.value(&data, &q)),
                         Measure::Camera => {
-                            measured_relative(sensors, &latest, task, t, options.max_age)
-                                .map(Value::Pose)
+                            measured_relative(&latest, task, t, options.max_age).map(Value::Pose)
                         }
                     };
                     let Some(current) = current else {
@@ -462,10 +506,19 @@ pub fn execute(
                     levels.push(stack(&parts, nv));
                 }
             }
+            if let Some(why) = custom_error.take() {
+                backend.stop();
+                report.status = RunStatus::Aborted {
+                    segment: k,
+                    reason: why,
+                };
+                ended_by = "task failed".to_string();
+                break;
+            }
             last_errors = errs.iter().map(|(n, _, x)| (n.clone(), *x)).collect();
             // End of the segment: its time elapsed and, with camera tasks, converged.
             if tp >= seg.end() - 1e-12 {
-                if !camera_tasks {
+                if !camera_tasks || !ctrl.converge {
                     ended_by = "time".to_string();
                     break;
                 }
@@ -634,6 +687,9 @@ pub fn execute(
     backend.stop();
     let _ = qd;
     report.duration = t;
+    if let Ok((_, q)) = backend.state() {
+        report.final_q = q.iter().copied().collect();
+    }
     Ok(report)
 }
 

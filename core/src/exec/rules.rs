@@ -23,6 +23,10 @@ pub struct SegmentController {
     pub edge: String,
     /// Levels of tasks.
     pub levels: Vec<Vec<Task>>,
+    /// Whether the segment ends only once its camera-measured tasks have converged: on
+    /// edges that make contact (the approach into a grasp, the descent onto a surface);
+    /// the others end on time.
+    pub converge: bool,
 }
 
 impl SegmentController {
@@ -57,6 +61,9 @@ pub struct Rules {
     /// Per edge or state name: the controller's levels by name, highest first (`base`,
     /// `gripper-rel-object`, `object-rel-surface`, `posture`).
     pub overrides: Vec<(String, Vec<String>)>,
+    /// User-defined tasks usable in overrides by name: `(name, dimension, gain)`; the
+    /// k-th is evaluated by the run's callback as task k.
+    pub custom: Vec<(String, usize, f64)>,
 }
 
 impl Default for Rules {
@@ -67,6 +74,7 @@ impl Default for Rules {
             posture_gain: 10.0,
             servo: true,
             overrides: Vec::new(),
+            custom: Vec::new(),
         }
     }
 }
@@ -178,10 +186,11 @@ pub fn compile(
                                     link: h.link,
                                     offset: h.frame,
                                 },
-                                b: Anchor {
+                                                                b: Anchor {
                                     link: g.link,
                                     offset: g.frame,
                                 },
+                                measured: None,
                             },
                             gain: rules.servo_gain,
                             measure: Measure::Camera,
@@ -212,23 +221,47 @@ pub fn compile(
                             },
                             0.0,
                         );
+                                                // Held: the gripper moves the face as the plan holds it; the camera
+                        // sees the object itself.
+                        let (b, measured) = match seg.carried {
+                            Some((_, glink, pose)) => {
+                                let held = nalgebra::Isometry3::from_parts(
+                                    nalgebra::Translation3::new(pose[0], pose[1], pose[2]),
+                                    nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(pose[6], pose[3], pose[4], pose[5])),
+                                );
+                                (Anchor { link: glink, offset: held * c.b.offset }, Some(c.b))
+                            }
+                            None => (c.b, None),
+                        };
                         Task {
                             name: name.clone(),
-                            kind: TaskKind::Relative { a: c.a, b: c.b },
+                            kind: TaskKind::Relative { a: c.a, b, measured },
                             gain: rules.servo_gain,
                             measure: Measure::Camera,
                         }
                     }
-                    _ => return Err(bad(
-                        "unknown level: use base, gripper-rel-object, object-rel-surface, posture",
-                    )),
+                    other => match rules.custom.iter().position(|(n, _, _)| n == other) {
+                        Some(id) => Task {
+                            name: name.clone(),
+                            kind: TaskKind::Custom { id, dim: rules.custom[id].1 },
+                            gain: rules.custom[id].2,
+                            measure: Measure::Model,
+                        },
+                        None => return Err(bad("unknown level: use base, gripper-rel-object, object-rel-surface, posture, or a task given to the rules")),
+                    },
                 };
             levels.push(vec![task]);
         }
+        use StateKind::*;
+        let converge = matches!(
+            (from.kind, to.kind),
+            (Pregrasp, Intersec) | (Preplace, Intersec)
+        ) || (fixed && from.kind == Pregrasp && to.kind == Grasped);
         out.push(SegmentController {
             segment: k,
             edge: seg.edge.clone(),
             levels,
+            converge,
         });
     }
     Ok(out)

@@ -6,7 +6,7 @@
 use super::{Backend, BackendError, Sensors, Sighting};
 use crate::cell::Cell;
 use crate::model::{forward_kinematics, space, Data, JointKind, Model};
-use crate::vision::{add_pixel_noise, estimate_tag_pose, project_tag, tag_visible};
+use crate::vision::{add_pixel_noise, estimate_body_pose, project_tag, tag_visible, BundleTag};
 use crate::{Error, Result};
 use nalgebra::{DVector, Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::{RngExt, SeedableRng};
@@ -86,8 +86,9 @@ pub struct Simulator {
     rng: ChaCha8Rng,
     next_frame: f64,
     pending: VecDeque<Sighting>,
-    /// Per camera × tag: the last estimate and its time.
+    /// Per camera × link: the last estimate of the body and its time.
     tracks: Vec<Option<(f64, Isometry3<f64>)>>,
+    n_links: usize,
 }
 
 /// A tag unseen for longer than this is detected afresh (s).
@@ -153,7 +154,8 @@ impl Simulator {
             robot_v.extend(r.q_indices.iter().copied().zip(r.v_indices.iter().copied()));
         }
         let vl = cell.model.velocity_limits();
-        let sensors_len = sensors.cameras.len() * sensors.tags.len();
+        let n_links = cell.model.links().len();
+        let sensors_len = sensors.cameras.len() * n_links;
         Ok(Simulator {
             data: Data::new(&truth),
             truth,
@@ -170,6 +172,7 @@ impl Simulator {
             next_frame: 0.0,
             pending: VecDeque::new(),
             tracks: vec![None; sensors_len],
+            n_links,
         })
     }
 
@@ -193,6 +196,8 @@ impl Simulator {
         for c in 0..self.sensors.cameras.len() {
             let cam = &self.sensors.cameras[c];
             let cam_pose = cam.pose(&self.data.link_poses[cam.link]);
+            // The detected corners of every visible tag, grouped by the body they are on.
+            let mut bodies: Vec<(usize, Vec<BundleTag>, u32)> = Vec::new();
             for t in 0..self.sensors.tags.len() {
                 let tag = self.sensors.tags[t];
                 let tag_pose = tag.pose(&self.data.link_poses[tag.link]);
@@ -206,22 +211,37 @@ impl Simulator {
                 if add_pixel_noise(&mut px, self.faults.camera_noise_px, &mut self.rng).is_err() {
                     continue;
                 }
-                // Track: start from this camera's last estimate of the tag, as a detector
-                // pipeline does; a fresh detection takes the better of the two planar
-                // solutions.
-                let key = c * self.sensors.tags.len() + t;
+                let seen = BundleTag {
+                    offset: tag.offset,
+                    size: tag.size,
+                    pixels: px,
+                };
+                match bodies.iter_mut().find(|(l, _, _)| *l == tag.link) {
+                    Some((_, v, id)) => {
+                        v.push(seen);
+                        *id = (*id).min(tag.id);
+                    }
+                    None => bodies.push((tag.link, vec![seen], tag.id)),
+                }
+            }
+            for (link, tags, id) in bodies {
+                // Track: start from this camera's last estimate of the body, as a detector
+                // pipeline does; a fresh detection starts from its largest tag.
+                let key = c * self.n_links + link;
                 let initial = self.tracks[key]
                     .filter(|(when, _)| self.time - when < TRACK_TIMEOUT)
                     .map(|(_, p)| p);
-                let est = estimate_tag_pose(&cam.intrinsics, tag.size, &px, initial)
-                    .or_else(|_| estimate_tag_pose(&cam.intrinsics, tag.size, &px, None));
+                let est = estimate_body_pose(&cam.intrinsics, &tags, initial)
+                    .or_else(|_| estimate_body_pose(&cam.intrinsics, &tags, None));
                 if let Ok(est) = est {
                     self.tracks[key] = Some((self.time, est.pose));
                     self.pending.push_back(Sighting {
                         time: self.time,
                         available: self.time + self.faults.camera_latency,
                         camera: c,
-                        tag: tag.id,
+                        link,
+                        tag: id,
+                        tags: tags.len(),
                         pose: est.pose,
                         rms: est.rms,
                     });

@@ -10,11 +10,13 @@
 //! Everything here is a pure function over fixed-size nalgebra types: nothing allocates,
 //! and everything random takes the caller's RNG so simulations replay exactly.
 
+mod bundle;
 mod camera;
 mod noise;
 mod pnp;
 mod tag;
 
+pub use bundle::{estimate_body_pose, BundleEstimate, BundleTag};
 pub use camera::{
     point_jacobian, pose_jacobian, project, project_world, visible, Camera, Pinhole, MIN_DEPTH,
 };

@@ -2,11 +2,11 @@
 
 use super::cell::{CameraSpec, CellRef, ObjectRef, ObstacleRef, RobotRef, TagSpec};
 use super::plan::{check_keys, opt_num, PlanRef};
-use super::values::Pose;
+use super::values::{Config, Matrix, Pose};
 use super::{number, numbers, script_error, Fallible};
 use crate::docs::Registry;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-use rhai::{Array, Dynamic, Map};
+use rhai::{Array, Dynamic, FnPtr, Map, NativeCallContext};
 use std::rc::Rc;
 use strata_core::cell::Cell;
 use strata_core::exec::{
@@ -15,9 +15,18 @@ use strata_core::exec::{
 };
 use strata_core::vision::{Camera, Pinhole, Tag};
 
-/// Rules that compile a plan into segment controllers.
+/// Rules that compile a plan into segment controllers, with the script's own tasks.
 #[derive(Clone)]
-pub struct RulesRef(pub(crate) Rc<Rules>);
+pub struct RulesRef(pub(crate) Rc<Rules>, pub(crate) Rc<Vec<UserTask>>);
+
+/// A task whose value and Jacobian a script closure computes: `|q| #{ value, jacobian }`.
+#[derive(Clone)]
+pub struct UserTask {
+    name: String,
+    dim: usize,
+    gain: f64,
+    f: FnPtr,
+}
 
 /// A simulator description: faults and rate.
 #[derive(Clone)]
@@ -35,6 +44,7 @@ pub struct RunRef {
     pub report: Rc<RunReport>,
     /// The recording written, if any.
     pub record: Option<String>,
+    names: Rc<Vec<String>>,
 }
 
 fn intrinsics(m: &Map) -> Fallible<Pinhole> {
@@ -125,8 +135,38 @@ fn rules(m: &Map) -> Fallible<RulesRef> {
             "posture_gain",
             "system_gain",
             "overrides",
+            "tasks",
         ],
     )?;
+    let mut tasks: Vec<UserTask> = Vec::new();
+    if let Some(t) = m.get("tasks") {
+        let a = t.read_lock::<Array>().ok_or_else(|| {
+            script_error("tasks: expected an array of tasks made with `task(...)`")
+        })?;
+        for (k, x) in a.iter().enumerate() {
+            let u = x.clone().try_cast::<UserTask>().ok_or_else(|| {
+                script_error(format!(
+                    "tasks[{k}]: expected a task made with `task(...)`, got {}",
+                    x.type_name()
+                ))
+            })?;
+            if tasks.iter().any(|o| o.name == u.name)
+                || [
+                    "base",
+                    "posture",
+                    "gripper-rel-object",
+                    "object-rel-surface",
+                ]
+                .contains(&u.name.as_str())
+            {
+                return Err(script_error(format!(
+                    "tasks[{k}]: the name `{}` is taken",
+                    u.name
+                )));
+            }
+            tasks.push(u);
+        }
+    }
     let d = Rules::default();
     let servo = match m.get("servo") {
         Some(v) => v
@@ -161,13 +201,100 @@ fn rules(m: &Map) -> Fallible<RulesRef> {
         }
         Ok(g)
     };
-    Ok(RulesRef(Rc::new(Rules {
-        system_gain: gain("system_gain", d.system_gain)?,
-        servo_gain: gain("servo_gain", d.servo_gain)?,
-        posture_gain: gain("posture_gain", d.posture_gain)?,
-        servo,
-        overrides,
-    })))
+    Ok(RulesRef(
+        Rc::new(Rules {
+            system_gain: gain("system_gain", d.system_gain)?,
+            servo_gain: gain("servo_gain", d.servo_gain)?,
+            posture_gain: gain("posture_gain", d.posture_gain)?,
+            servo,
+            overrides,
+            custom: tasks
+                .iter()
+                .map(|t| (t.name.clone(), t.dim, t.gain))
+                .collect(),
+        }),
+        Rc::new(tasks),
+    ))
+}
+
+fn user_task(name: &str, dim: i64, gain: Dynamic, f: FnPtr) -> Fallible<UserTask> {
+    if !(1..=64).contains(&dim) {
+        return Err(script_error(format!(
+            "task `{name}`: dimension must be 1..64, got {dim}"
+        )));
+    }
+    let gain = number(&gain, "gain")?;
+    if !(gain > 0.0 && gain.is_finite()) {
+        return Err(script_error(format!(
+            "task `{name}`: gain must be positive, got {gain}"
+        )));
+    }
+    Ok(UserTask {
+        name: name.into(),
+        dim: dim as usize,
+        gain,
+        f,
+    })
+}
+
+type Eval = Result<(nalgebra::DVector<f64>, nalgebra::DMatrix<f64>), String>;
+
+/// Call a user task's closure at `q` and read back `#{ value, jacobian }`.
+fn eval_user(
+    ctx: &NativeCallContext,
+    t: &UserTask,
+    q: &nalgebra::DVector<f64>,
+    names: &Rc<Vec<String>>,
+) -> Eval {
+    let cfg = Config {
+        q: q.clone(),
+        names: names.clone(),
+    };
+    let out: Dynamic =
+        t.f.call_within_context(ctx, (cfg,))
+            .map_err(|e| format!("task `{}`: {e}", t.name))?;
+    let shape = || {
+        format!(
+            "task `{}`: the closure must return #{{ value: [...], jacobian: Matrix or rows }}",
+            t.name
+        )
+    };
+    let m = out.read_lock::<Map>().ok_or_else(shape)?;
+    let value = match m
+        .get("value")
+        .and_then(|v| v.read_lock::<Array>().map(|a| numbers(&a, "value")))
+    {
+        Some(Ok(v)) => v,
+        Some(Err(e)) => return Err(format!("task `{}`: {e}", t.name)),
+        None => return Err(shape()),
+    };
+    let jac = match m.get("jacobian") {
+        Some(j) => {
+            if let Some(mx) = j.read_lock::<Matrix>() {
+                mx.0.clone()
+            } else if let Some(rows) = j.read_lock::<Array>() {
+                let mut out = Vec::new();
+                for r in rows.iter() {
+                    let a = r.read_lock::<Array>().ok_or_else(shape)?;
+                    out.push(
+                        numbers(&a, "jacobian").map_err(|e| format!("task `{}`: {e}", t.name))?,
+                    );
+                }
+                let c = out.first().map_or(0, Vec::len);
+                if out.iter().any(|r| r.len() != c) {
+                    return Err(format!(
+                        "task `{}`: jacobian rows of different lengths",
+                        t.name
+                    ));
+                }
+                nalgebra::DMatrix::from_fn(out.len(), c, |i, k| out[i][k])
+            } else {
+                return Err(shape());
+            }
+        }
+        None => return Err(shape()),
+    };
+    Ok((nalgebra::DVector::from_vec(value), jac))
 }
 
 fn sim(m: &Map) -> Fallible<SimRef> {
@@ -331,7 +458,14 @@ fn exec_options(m: &Map) -> Fallible<(ExecOptions, Option<String>)> {
     ))
 }
 
-fn run(c: &CellRef, p: &PlanRef, r: &RulesRef, s: &SimRef, m: &Map) -> Fallible<RunRef> {
+fn run(
+    ctx: &NativeCallContext,
+    c: &CellRef,
+    p: &PlanRef,
+    r: &RulesRef,
+    s: &SimRef,
+    m: &Map,
+) -> Fallible<RunRef> {
     let (options, record) = exec_options(m)?;
     let graph = p.graph.clone().ok_or_else(|| {
         script_error(
@@ -386,6 +520,25 @@ fn run(c: &CellRef, p: &PlanRef, r: &RulesRef, s: &SimRef, m: &Map) -> Fallible<
         None => None,
     };
     let record = path.map(|p| p.display().to_string());
+    let names = Rc::new(cell.model.q_names().to_vec());
+    let tasks = r.1.clone();
+    // With one robot, a Jacobian over its own coordinates (as `robot.jacobian` gives) is
+    // spread onto the cell's columns.
+    let nv = cell.model.nv();
+    let robot_cols = (cell.robots.len() == 1).then(|| cell.robots[0].v_indices.clone());
+    let mut custom = |id: usize, q: &nalgebra::DVector<f64>| {
+        let (v, j) = eval_user(ctx, &tasks[id], q, &names)?;
+        match &robot_cols {
+            Some(cols) if j.ncols() == cols.len() && j.ncols() != nv => {
+                let mut full = nalgebra::DMatrix::zeros(j.nrows(), nv);
+                for (k, &c) in cols.iter().enumerate() {
+                    full.set_column(c, &j.column(k));
+                }
+                Ok((v, full))
+            }
+            _ => Ok((v, j)),
+        }
+    };
     let report = execute(
         cell,
         &graph,
@@ -395,6 +548,7 @@ fn run(c: &CellRef, p: &PlanRef, r: &RulesRef, s: &SimRef, m: &Map) -> Fallible<
         &mut backend,
         &options,
         recorder.as_mut(),
+        Some(&mut custom),
     )
     .map_err(script_error)?;
     if let Some(r) = recorder {
@@ -403,6 +557,7 @@ fn run(c: &CellRef, p: &PlanRef, r: &RulesRef, s: &SimRef, m: &Map) -> Fallible<
     Ok(RunRef {
         report: Rc::new(report),
         record,
+        names: Rc::new(cell.model.q_names().to_vec()),
     })
 }
 
@@ -413,11 +568,135 @@ fn pose_of(v: &[f64; 6]) -> Isometry3<f64> {
     )
 }
 
+fn matrix_of(d: &Dynamic, what: &str) -> Fallible<nalgebra::DMatrix<f64>> {
+    if let Some(m) = d.read_lock::<Matrix>() {
+        return Ok(m.0.clone());
+    }
+    let rows = d
+        .read_lock::<Array>()
+        .ok_or_else(|| script_error(format!("{what}: expected a Matrix or an array of rows")))?;
+    let mut out = Vec::new();
+    for (i, r) in rows.iter().enumerate() {
+        let a = r
+            .read_lock::<Array>()
+            .ok_or_else(|| script_error(format!("{what}[{i}]: expected an array of numbers")))?;
+        out.push(numbers(&a, &format!("{what}[{i}]"))?);
+    }
+    let c = out.first().map_or(0, Vec::len);
+    if out.iter().any(|r| r.len() != c) {
+        return Err(script_error(format!("{what}: rows of different lengths")));
+    }
+    Ok(nalgebra::DMatrix::from_fn(out.len(), c, |i, k| out[i][k]))
+}
+
+/// `priority_solve(levels, options)`: the stack solvers on levels given in the script.
+fn priority_solve(levels: &Array, m: &Map) -> Fallible<Array> {
+    check_keys(
+        m,
+        "priority_solve",
+        &["solver", "lower", "upper", "mu0", "sigma0"],
+    )?;
+    let mut ls = Vec::new();
+    for (k, l) in levels.iter().enumerate() {
+        let l = l.read_lock::<Map>().ok_or_else(|| {
+            script_error(format!("levels[{k}]: expected #{{ jacobian, target }}"))
+        })?;
+        let j = matrix_of(
+            l.get("jacobian")
+                .ok_or_else(|| script_error(format!("levels[{k}]: no jacobian")))?,
+            &format!("levels[{k}].jacobian"),
+        )?;
+        let t = l
+            .get("target")
+            .and_then(|t| t.read_lock::<Array>().map(|a| numbers(&a, "target")))
+            .ok_or_else(|| script_error(format!("levels[{k}]: no target array")))??;
+        if t.len() != j.nrows()
+            || (k > 0
+                && j.ncols()
+                    != ls
+                        .first()
+                        .map_or(0, |x: &strata_core::control::Level| x.jacobian.ncols()))
+        {
+            return Err(script_error(format!(
+                "levels[{k}]: {} targets for a {}×{} Jacobian (all levels need the same columns)",
+                t.len(),
+                j.nrows(),
+                j.ncols()
+            )));
+        }
+        ls.push(strata_core::control::Level {
+            jacobian: j,
+            target: nalgebra::DVector::from_vec(t),
+        });
+    }
+    let n = ls.first().map_or(0, |l| l.jacobian.ncols());
+    let bound = |k: &str, dv: f64| -> Fallible<nalgebra::DVector<f64>> {
+        match m.get(k) {
+            Some(v) => {
+                let a = v
+                    .read_lock::<Array>()
+                    .ok_or_else(|| script_error(format!("{k}: expected an array")))?;
+                let x = numbers(&a, k)?;
+                if x.len() != n {
+                    return Err(script_error(format!(
+                        "{k}: expected {n} numbers, got {}",
+                        x.len()
+                    )));
+                }
+                Ok(nalgebra::DVector::from_vec(x))
+            }
+            None => Ok(nalgebra::DVector::from_element(n, dv)),
+        }
+    };
+    let qd = match m.get("solver").map(|v| v.clone().into_string()) {
+        None => strata_core::control::solve_nullspace(
+            &ls,
+            n,
+            strata_core::control::Damping {
+                mu0: opt_num(m, "mu0", 0.0)?,
+                sigma0: opt_num(m, "sigma0", 0.0)?,
+            },
+        ),
+        Some(Ok(s)) if s == "nullspace" => strata_core::control::solve_nullspace(
+            &ls,
+            n,
+            strata_core::control::Damping {
+                mu0: opt_num(m, "mu0", 0.0)?,
+                sigma0: opt_num(m, "sigma0", 0.0)?,
+            },
+        ),
+        Some(Ok(s)) if s == "qp" => {
+            strata_core::control::solve_cascade(&ls, &bound("lower", -1e9)?, &bound("upper", 1e9)?)
+                .map_err(script_error)?
+        }
+        Some(other) => {
+            return Err(script_error(format!(
+                "solver: expected \"nullspace\" or \"qp\", got {other:?}"
+            )))
+        }
+    };
+    Ok(qd.iter().map(|&x| Dynamic::from(x)).collect())
+}
+
 pub(super) fn register(reg: &mut Registry<'_>) {
     reg.engine()
         .register_type_with_name::<RulesRef>("Rules")
         .register_type_with_name::<SimRef>("Sim")
         .register_type_with_name::<RunRef>("Run");
+    reg.section("Control: priority stacks");
+    reg.doc("matrix(rows: array) -> Matrix", "A matrix from its rows.")
+        .register_fn("matrix", |rows: Array| -> Fallible<Matrix> {
+            Ok(Matrix(matrix_of(&Dynamic::from_array(rows), "matrix")?))
+        });
+    reg.doc("priority_solve(levels: array, options: map) -> array", "Velocities for levels `#{ jacobian, target }` in strict priority (first highest): by damped null-space projection (`mu0`, `sigma0`; default undamped), or with `solver: \"qp\"` as a cascade of QPs within `lower` ≤ q̇ ≤ `upper`.")
+        .register_fn("priority_solve", |levels: Array, m: Map| priority_solve(&levels, &m));
+    reg.doc(
+        "priority_solve(levels: array) -> array",
+        "The same, undamped null-space projection.",
+    )
+    .register_fn("priority_solve", |levels: Array| {
+        priority_solve(&levels, &Map::new())
+    });
     reg.section("Execution: cameras and tags");
     reg.doc("robot.camera(name: string, link: string, frame: Pose, intrinsics: map) -> string", "Mount a pinhole camera on a robot link (optical axis +z, x right, y down): `fx`, `fy`, `cx`, `cy` (px), `width`, `height`.")
         .register_fn("camera", |r: &mut RobotRef, name: &str, link: &str, f: Pose, m: Map| add_camera(&r.cell, name, format!("{}/{link}", r.name), &f, &m));
@@ -468,16 +747,19 @@ pub(super) fn register(reg: &mut Registry<'_>) {
     reg.section("Execution: rules, simulator, runs");
     reg.doc("rules() -> Rules", "Seed 002's default rule: base trajectory, camera-measured relative pose on approach and lift edges, posture.")
         .register_fn("rules", || rules(&Map::new()));
-    reg.doc("rules(options: map) -> Rules", "The default rule with `servo` (false: open loop), `servo_gain`, `posture_gain`, `system_gain` (1/s) and `overrides`: #{ edge or state: [level names] } from base, gripper-rel-object, object-rel-surface, posture.")
+    reg.doc("rules(options: map) -> Rules", "The default rule with `servo` (false: open loop), `servo_gain`, `posture_gain`, `system_gain` (1/s), `tasks` (your own, from `task(...)`) and `overrides`: #{ edge or state: [level names] } from base, gripper-rel-object, object-rel-surface, posture and your tasks' names.")
         .register_fn("rules", |m: Map| rules(&m));
+    reg.engine().register_type_with_name::<UserTask>("Task");
+    reg.doc("task(name: string, dim: int, gain: number, f: closure) -> Task", "A task of your own: `f(q)` returns `#{ value: [dim numbers], jacobian: Matrix or rows }` at a configuration (dim × the cell's velocity coordinates, or × the robot's own when the cell has one robot); its reference is `f` on the planned path. Give it to `rules(#{ tasks: [...] })` and name it in `overrides`. It runs three times per tick (current, reference, next reference).")
+        .register_fn("task", |name: &str, dim: i64, gain: Dynamic, f: FnPtr| user_task(name, dim, gain, f));
     reg.doc("sim(faults: map) -> Sim", "A simulator: `base_error` [dx, dy, dθ], `joint_offsets` #{coordinate: rad}, `origin_errors` #{joint: Pose}, `slip` [x, y, z, rx, ry, rz] at grasp, `camera_noise_px`, `latency` (s), `camera_rate` (Hz), `drop_rate`, `link_lost_at` (s), `seed`, `rate` (control Hz, default 1000).")
         .register_fn("sim", |m: Map| sim(&m));
     reg.doc("sim() -> Sim", "A perfect simulator at 1 kHz.")
         .register_fn("sim", || sim(&Map::new()));
     reg.doc("cell.execute(plan: Plan, rules: Rules, sim: Sim) -> Run", "Run the plan on the simulator, one controller per segment (compiled by the rules), with the cell's cameras and tags.")
-        .register_fn("execute", |c: &mut CellRef, p: PlanRef, r: RulesRef, s: SimRef| run(c, &p, &r, &s, &Map::new()));
+        .register_fn("execute", |ctx: NativeCallContext, c: &mut CellRef, p: PlanRef, r: RulesRef, s: SimRef| run(&ctx, c, &p, &r, &s, &Map::new()));
     reg.doc("cell.execute(plan: Plan, rules: Rules, sim: Sim, options: map) -> Run", "Options: `threshold` (m), `dwell`, `settle` (s), `solver` (\"nullspace\" or \"qp\"), `on_failure` (\"abort\" or \"hand_back\"), `watchdog` (s), `record` (MCAP file).")
-        .register_fn("execute", |c: &mut CellRef, p: PlanRef, r: RulesRef, s: SimRef, m: Map| run(c, &p, &r, &s, &m));
+        .register_fn("execute", |ctx: NativeCallContext, c: &mut CellRef, p: PlanRef, r: RulesRef, s: SimRef, m: Map| run(&ctx, c, &p, &r, &s, &m));
     reg.doc(
         "run.status: string",
         "`completed`, `aborted: reason` or `handed back: reason`.",
@@ -495,6 +777,14 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         .register_get("record", |r: &mut RunRef| {
             r.record.clone().unwrap_or_default()
         });
+    reg.doc(
+        "run.final_q: Config",
+        "The last state read: the robots' readings and the objects' poses.",
+    )
+    .register_get("final_q", |r: &mut RunRef| Config {
+        q: nalgebra::DVector::from_column_slice(&r.report.final_q),
+        names: r.names.clone(),
+    });
     reg.doc("run.final_errors() -> array", "At every grasp reached: #{handle, position (m), angle (rad)}, the real gripper-to-handle error.")
         .register_fn("final_errors", |r: &mut RunRef| -> Array {
             r.report.final_errors().into_iter().map(|(h, p, a)| {

@@ -382,11 +382,11 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         Ok(c.q[i])
     });
     reg.doc(
-        "q.with(name: string, value: number) -> Config",
-        "A copy with the coordinate `name` set to `value`.",
+        "q.set(name: string, value: number) -> Config",
+        "A copy with the coordinate `name` set to `value` (`with` is a Rhai keyword).",
     )
     .register_fn(
-        "with",
+        "set",
         |c: &mut Config, name: &str, v: Dynamic| -> Fallible<Config> {
             let i = c.names.iter().position(|n| n == name).ok_or_else(|| {
                 script_error(strata_core::Error::unknown(
