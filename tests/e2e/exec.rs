@@ -393,3 +393,19 @@ fn box_flip_with_slip_ends_upright_when_servoed() {
         }
     }
 }
+
+/// The book's deburring table is what the script prints.
+#[test]
+fn the_books_deburring_table_is_what_the_script_prints() {
+    let (s, _, _) = run_scenario("scripts/deburring.rhai");
+    let out = s.take_output();
+    let book = std::fs::read_to_string(file("book/src/execution.md")).unwrap();
+    let table: Vec<&String> = out
+        .iter()
+        .filter(|l| l.starts_with("hole ") || l.starts_with("part/hole_"))
+        .collect();
+    assert_eq!(table.len(), 5, "{out:?}");
+    for line in table {
+        assert!(book.contains(line.as_str()), "the book lacks `{line}`");
+    }
+}

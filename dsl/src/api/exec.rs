@@ -666,7 +666,7 @@ fn priority_solve(levels: &Array, m: &Map) -> Fallible<Array> {
             },
         ),
         Some(Ok(s)) if s == "qp" => {
-            strata_core::control::solve_cascade(&ls, &bound("lower", -1e9)?, &bound("upper", 1e9)?)
+            strata_core::control::solve_cascade(&ls, &bound("lower", -1e3)?, &bound("upper", 1e3)?)
                 .map_err(script_error)?
         }
         Some(other) => {
@@ -688,7 +688,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         .register_fn("matrix", |rows: Array| -> Fallible<Matrix> {
             Ok(Matrix(matrix_of(&Dynamic::from_array(rows), "matrix")?))
         });
-    reg.doc("priority_solve(levels: array, options: map) -> array", "Velocities for levels `#{ jacobian, target }` in strict priority (first highest): by damped null-space projection (`mu0`, `sigma0`; default undamped), or with `solver: \"qp\"` as a cascade of QPs within `lower` ≤ q̇ ≤ `upper`.")
+    reg.doc("priority_solve(levels: array, options: map) -> array", "Velocities for levels `#{ jacobian, target }` in strict priority (first highest): by damped null-space projection (`mu0`, `sigma0`; default undamped), or with `solver: \"qp\"` as a cascade of QPs within `lower` ≤ q̇ ≤ `upper` (default ±1000).")
         .register_fn("priority_solve", |levels: Array, m: Map| priority_solve(&levels, &m));
     reg.doc(
         "priority_solve(levels: array) -> array",
@@ -819,6 +819,11 @@ pub(super) fn register(reg: &mut Registry<'_>) {
             })
             .collect()
     });
+    reg.doc("to_string(rules: Rules) -> string", "A summary of the rule.")
+        .register_fn("to_string", |r: &mut RulesRef| {
+            let x = &r.0;
+            format!("Rules(servo: {}, gains: system {} / servo {} / posture {}, {} override(s), {} task(s) of your own)", x.servo, x.system_gain, x.servo_gain, x.posture_gain, x.overrides.len(), x.custom.len())
+        });
     reg.doc("to_string(run: Run) -> string", "A summary.")
         .register_fn("to_string", |r: &mut RunRef| {
             format!(
