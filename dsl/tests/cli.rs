@@ -145,3 +145,35 @@ fn repl_reads_piped_input() {
         "an input failed, so the exit code says so"
     );
 }
+
+#[test]
+fn run_records_every_execution_to_mcap() {
+    let dir = std::env::temp_dir().join(format!("strata-cli-record-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("run.mcap");
+    let (ok, out, err) = strata(&[
+        "run",
+        "scripts/deburring.rhai",
+        "--record",
+        file.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.contains("part/hole_4"), "{out}");
+    // Two runs in the script: run.mcap and run.mcap.2, both whole MCAP files.
+    for f in [file.clone(), dir.join("run.mcap.2")] {
+        let bytes = std::fs::read(&f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+        assert!(
+            bytes.len() > 100_000,
+            "{}: {} bytes",
+            f.display(),
+            bytes.len()
+        );
+        assert_eq!(&bytes[..8], b"\x89MCAP0\r\n");
+        assert_eq!(&bytes[bytes.len() - 8..], b"\x89MCAP0\r\n");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    // Rerun is not in this build: a clear refusal, before anything runs.
+    let (ok, out, err) = strata(&["run", "scripts/deburring.rhai", "--rerun", "x.rrd"]);
+    assert!(!ok && out.is_empty(), "{out}");
+    assert!(err.contains("no Rerun writer"), "{err}");
+}
