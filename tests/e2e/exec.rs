@@ -409,3 +409,77 @@ fn the_books_deburring_table_is_what_the_script_prints() {
         assert!(book.contains(line.as_str()), "the book lacks `{line}`");
     }
 }
+
+/// Other faults on the deburring cell: a miscalibrated shoulder, a drill held 1 cm off its
+/// nominal pose, and a third of the camera frames lost. Open loop misses; servoed reaches
+/// every hole within 2 mm.
+#[test]
+fn calibration_errors_and_dropped_frames_are_absorbed_by_servoing() {
+    let (mut s, _, _) = run_scenario("scripts/deburring.rhai");
+    let faults = r#"#{ joint_offsets: #{ "tiago/arm_2_joint": 0.01 }, origin_errors: #{ "tiago/drill_tip_joint": at(0.01, 0.0, 0.005) },
+                      camera_noise_px: 0.5, latency: 0.03, drop_rate: 0.3, seed: 3 }"#;
+    let _ = s.eval("faults", &format!("let f2 = {faults};")).unwrap();
+    let open = s
+        .eval(
+            "open",
+            "cell.execute(plan, rules(#{ servo: false }), sim(f2))",
+        )
+        .unwrap()
+        .cast::<RunRef>();
+    let servo = s
+        .eval("servo", "cell.execute(plan, rules(), sim(f2))")
+        .unwrap()
+        .cast::<RunRef>();
+    assert_eq!(
+        servo.report.status,
+        RunStatus::Completed,
+        "{:?}",
+        servo.report.status
+    );
+    for ((h, po, _), (_, ps, _)) in open
+        .report
+        .final_errors()
+        .iter()
+        .zip(servo.report.final_errors())
+    {
+        assert!(*po > 0.008, "{h}: open loop only {po}");
+        assert!(ps < 2e-3, "{h}: servoed {ps}");
+    }
+    // A third of the frames lost: fewer measurements than the 30 Hz of a full run.
+    let full = s
+        .eval(
+            "full",
+            "cell.execute(plan, rules(), sim(#{ camera_noise_px: 0.5, seed: 3 }))",
+        )
+        .unwrap()
+        .cast::<RunRef>();
+    let rate = |r: &RunRef| r.report.sightings as f64 / r.report.duration;
+    assert!(
+        rate(&servo) < 0.8 * rate(&full),
+        "{} vs {}",
+        rate(&servo),
+        rate(&full)
+    );
+    // Tasks of the built-in kinds, by name in an override: a camera-measured relative pose
+    // of the drill tip in hole 1 replaces the default on its approach.
+    let r = s
+        .eval(
+            "named",
+            r#"let t = relative_task("tip in hole", "part", at(-0.045, -0.5, -0.05), "tiago/drill_tip", identity(), #{ gain: 4.0, camera: true });
+               cell.execute(plan, rules(#{ tasks: [t], overrides: #{ "tiago/drill > part/hole_1 | f_12": ["base", "tip in hole", "posture"] } }), sim(#{ base_error: [0.05, -0.03, 0.02], camera_noise_px: 0.5, seed: 1 }))"#,
+        )
+        .unwrap()
+        .cast::<RunRef>();
+    let seg = r
+        .report
+        .segments
+        .iter()
+        .find(|s| s.edge.ends_with("hole_1 | f_12"))
+        .unwrap();
+    assert_eq!(seg.controller, "base | tip in hole | posture");
+    assert!(
+        r.report.final_errors()[0].1 < 2e-3,
+        "{:?}",
+        r.report.final_errors()
+    );
+}

@@ -64,6 +64,8 @@ pub struct Rules {
     /// User-defined tasks usable in overrides by name: `(name, dimension, gain)`; the
     /// k-th is evaluated by the run's callback as task k.
     pub custom: Vec<(String, usize, f64)>,
+    /// Tasks of the built-in kinds usable in overrides by name.
+    pub named: Vec<Task>,
 }
 
 impl Default for Rules {
@@ -75,6 +77,7 @@ impl Default for Rules {
             servo: true,
             overrides: Vec::new(),
             custom: Vec::new(),
+            named: Vec::new(),
         }
     }
 }
@@ -240,6 +243,12 @@ pub fn compile(
                             measure: Measure::Camera,
                         }
                     }
+                                        other if rules.named.iter().any(|t| t.name == other) => rules
+                        .named
+                        .iter()
+                        .find(|t| t.name == other)
+                        .cloned()
+                        .expect("just found"),
                     other => match rules.custom.iter().position(|(n, _, _)| n == other) {
                         Some(id) => Task {
                             name: name.clone(),

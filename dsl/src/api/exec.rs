@@ -15,9 +15,29 @@ use strata_core::exec::{
 };
 use strata_core::vision::{Camera, Pinhole, Tag};
 
-/// Rules that compile a plan into segment controllers, with the script's own tasks.
+/// Rules that compile a plan into segment controllers, with the script's own tasks:
+/// closures (evaluated through the script) and tasks of the built-in kinds.
 #[derive(Clone)]
-pub struct RulesRef(pub(crate) Rc<Rules>, pub(crate) Rc<Vec<UserTask>>);
+pub struct RulesRef(
+    pub(crate) Rc<Rules>,
+    pub(crate) Rc<Vec<UserTask>>,
+    pub(crate) Rc<Vec<UserTask>>,
+);
+
+/// What a script-declared task computes.
+#[derive(Clone)]
+enum UserKind {
+    /// `|q| #{ value, jacobian }`.
+    Closure(FnPtr),
+    /// The world pose of a frame on a link (full cell link name).
+    Pose(String, Isometry3<f64>),
+    /// The world position of a frame's origin.
+    Position(String, Isometry3<f64>),
+    /// Frame b in frame a, from the model or measured by the cameras.
+    Relative(String, Isometry3<f64>, String, Isometry3<f64>, bool),
+    /// A point on a camera frame's optical axis.
+    Gaze(String, Isometry3<f64>, String, Isometry3<f64>),
+}
 
 /// A task whose value and Jacobian a script closure computes: `|q| #{ value, jacobian }`.
 #[derive(Clone)]
@@ -25,7 +45,54 @@ pub struct UserTask {
     name: String,
     dim: usize,
     gain: f64,
-    f: FnPtr,
+    kind: UserKind,
+}
+
+impl UserTask {
+    /// The engine task of a built-in kind, its links resolved in `cell`.
+    fn resolve(&self, cell: &Cell) -> Fallible<Option<strata_core::control::task::Task>> {
+        use strata_core::control::task::{Measure, Task, TaskKind};
+        use strata_core::graph::Anchor;
+        let anchor = |l: &str, f: &Isometry3<f64>| -> Fallible<Anchor> {
+            Ok(Anchor {
+                link: cell
+                    .model
+                    .link_id(l)
+                    .map_err(|e| script_error(format!("task `{}`: {e}", self.name)))?,
+                offset: *f,
+            })
+        };
+        let (kind, measure) = match &self.kind {
+            UserKind::Closure(_) => return Ok(None),
+            UserKind::Pose(l, f) => (TaskKind::Pose(anchor(l, f)?), Measure::Model),
+            UserKind::Position(l, f) => (TaskKind::Position(anchor(l, f)?), Measure::Model),
+            UserKind::Relative(la, fa, lb, fb, cam) => (
+                TaskKind::Relative {
+                    a: anchor(la, fa)?,
+                    b: anchor(lb, fb)?,
+                    measured: None,
+                },
+                if *cam {
+                    Measure::Camera
+                } else {
+                    Measure::Model
+                },
+            ),
+            UserKind::Gaze(lc, fc, lp, fp) => (
+                TaskKind::Gaze {
+                    camera: anchor(lc, fc)?,
+                    point: anchor(lp, fp)?,
+                },
+                Measure::Model,
+            ),
+        };
+        Ok(Some(Task {
+            name: self.name.clone(),
+            kind,
+            gain: self.gain,
+            measure,
+        }))
+    }
 }
 
 /// A simulator description: faults and rate.
@@ -167,6 +234,9 @@ fn rules(m: &Map) -> Fallible<RulesRef> {
             tasks.push(u);
         }
     }
+    let (closures, builtins): (Vec<UserTask>, Vec<UserTask>) = tasks
+        .into_iter()
+        .partition(|t| matches!(t.kind, UserKind::Closure(_)));
     let d = Rules::default();
     let servo = match m.get("servo") {
         Some(v) => v
@@ -208,12 +278,14 @@ fn rules(m: &Map) -> Fallible<RulesRef> {
             posture_gain: gain("posture_gain", d.posture_gain)?,
             servo,
             overrides,
-            custom: tasks
+            named: Vec::new(),
+            custom: closures
                 .iter()
                 .map(|t| (t.name.clone(), t.dim, t.gain))
                 .collect(),
         }),
-        Rc::new(tasks),
+        Rc::new(closures),
+        Rc::new(builtins),
     ))
 }
 
@@ -233,7 +305,22 @@ fn user_task(name: &str, dim: i64, gain: Dynamic, f: FnPtr) -> Fallible<UserTask
         name: name.into(),
         dim: dim as usize,
         gain,
-        f,
+        kind: UserKind::Closure(f),
+    })
+}
+
+fn builtin_task(name: &str, gain: &Dynamic, dim: usize, kind: UserKind) -> Fallible<UserTask> {
+    let gain = number(gain, "gain")?;
+    if !(gain > 0.0 && gain.is_finite()) {
+        return Err(script_error(format!(
+            "task `{name}`: gain must be positive, got {gain}"
+        )));
+    }
+    Ok(UserTask {
+        name: name.into(),
+        dim,
+        gain,
+        kind,
     })
 }
 
@@ -250,9 +337,12 @@ fn eval_user(
         q: q.clone(),
         names: names.clone(),
     };
-    let out: Dynamic =
-        t.f.call_within_context(ctx, (cfg,))
-            .map_err(|e| format!("task `{}`: {e}", t.name))?;
+    let out: Dynamic = match &t.kind {
+        UserKind::Closure(f) => f,
+        _ => return Err(format!("task `{}` is not a closure", t.name)),
+    }
+    .call_within_context(ctx, (cfg,))
+    .map_err(|e| format!("task `{}`: {e}", t.name))?;
     let shape = || {
         format!(
             "task `{}`: the closure must return #{{ value: [...], jacobian: Matrix or rows }}",
@@ -494,7 +584,13 @@ fn run(
         let j = cell.model.joint_id(name).map_err(script_error)?;
         faults.origin_errors.push((j, *pose));
     }
-    let controllers = compile(cell, &graph, &p.plan, &r.0).map_err(script_error)?;
+    let mut rules = (*r.0).clone();
+    for t in r.2.iter() {
+        if let Some(task) = t.resolve(cell)? {
+            rules.named.push(task);
+        }
+    }
+    let controllers = compile(cell, &graph, &p.plan, &rules).map_err(script_error)?;
     let q0 = p.plan.at(cell, 0.0);
     let mut backend =
         Simulator::new(cell, sensors.clone(), faults, &q0, 1.0 / s.rate).map_err(script_error)?;
@@ -752,6 +848,30 @@ pub(super) fn register(reg: &mut Registry<'_>) {
     reg.engine().register_type_with_name::<UserTask>("Task");
     reg.doc("task(name: string, dim: int, gain: number, f: closure) -> Task", "A task of your own: `f(q)` returns `#{ value: [dim numbers], jacobian: Matrix or rows }` at a configuration (dim × the cell's velocity coordinates, or × the robot's own when the cell has one robot); its reference is `f` on the planned path. Give it to `rules(#{ tasks: [...] })` and name it in `overrides`. It runs three times per tick (current, reference, next reference).")
         .register_fn("task", |name: &str, dim: i64, gain: Dynamic, f: FnPtr| user_task(name, dim, gain, f));
+    reg.doc("pose_task(name: string, link: string, frame: Pose, gain: number) -> Task", "The world pose of `frame` on `link` (a full cell link name, e.g. `ur5/wrist_3_link`) tracking the plan.")
+        .register_fn("pose_task", |name: &str, link: &str, f: Pose, gain: Dynamic| builtin_task(name, &gain, 6, UserKind::Pose(link.into(), f.0)));
+    reg.doc(
+        "position_task(name: string, link: string, frame: Pose, gain: number) -> Task",
+        "The world position of `frame`'s origin on `link` tracking the plan.",
+    )
+    .register_fn(
+        "position_task",
+        |name: &str, link: &str, f: Pose, gain: Dynamic| {
+            builtin_task(name, &gain, 3, UserKind::Position(link.into(), f.0))
+        },
+    );
+    reg.doc("relative_task(name: string, link_a: string, frame_a: Pose, link_b: string, frame_b: Pose, options: map) -> Task", "The pose of frame b in frame a tracking the plan; options `gain` (1/s, default 4) and `camera` (true: measured by the cameras from tags on both bodies; default false, the model).")
+        .register_fn("relative_task", |name: &str, la: &str, fa: Pose, lb: &str, fb: Pose, m: Map| -> Fallible<UserTask> {
+            check_keys(&m, "relative_task", &["gain", "camera"])?;
+            let camera = match m.get("camera") {
+                Some(v) => v.as_bool().map_err(|t| script_error(format!("camera: expected true or false, got {t}")))?,
+                None => false,
+            };
+            let gain = m.get("gain").cloned().unwrap_or(Dynamic::from(4.0));
+            builtin_task(name, &gain, 6, UserKind::Relative(la.into(), fa.0, lb.into(), fb.0, camera))
+        });
+    reg.doc("gaze_task(name: string, camera_link: string, camera_frame: Pose, link: string, frame: Pose, gain: number) -> Task", "Keep the origin of `frame` on `link` on the optical axis (+z) of the camera frame.")
+        .register_fn("gaze_task", |name: &str, lc: &str, fc: Pose, lp: &str, fp: Pose, gain: Dynamic| builtin_task(name, &gain, 2, UserKind::Gaze(lc.into(), fc.0, lp.into(), fp.0)));
     reg.doc("sim(faults: map) -> Sim", "A simulator: `base_error` [dx, dy, dθ], `joint_offsets` #{coordinate: rad}, `origin_errors` #{joint: Pose}, `slip` [x, y, z, rx, ry, rz] at grasp, `camera_noise_px`, `latency` (s), `camera_rate` (Hz), `drop_rate`, `link_lost_at` (s), `seed`, `rate` (control Hz, default 1000).")
         .register_fn("sim", |m: Map| sim(&m));
     reg.doc("sim() -> Sim", "A perfect simulator at 1 kHz.")
