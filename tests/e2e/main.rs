@@ -6,6 +6,7 @@ mod dsl;
 mod exec;
 mod kinematics;
 mod planning;
+mod planning_by_hand;
 mod urdf;
 
 use std::alloc::{GlobalAlloc, Layout, System};

@@ -5,8 +5,10 @@
 //! states of a grasp (pre-grasp, grasp while placed, pre-place) keep the approach and
 //! the lift short and straight (seed 002, Fig. 4). Names follow HPP's factory.
 
+pub mod builder;
 pub mod constraint;
 
+pub use builder::GraphBuilder;
 pub use constraint::{Anchor, ConstraintSet, RelativePose};
 
 use crate::{Error, Result};
@@ -227,7 +229,7 @@ pub struct Graph {
 impl Graph {
     /// HPP's factory: for every allowed (gripper, handle), the chain
     /// free → pre-grasp → grasp-while-placed → pre-place → grasped, its reverse, and the
-    /// transit and transfer loops.
+    /// transit and transfer loops (the grasps of a [`GraphBuilder`], in gripper-major order).
     pub fn factory(
         grippers: Vec<Gripper>,
         handles: Vec<Handle>,
@@ -240,150 +242,23 @@ impl Graph {
                 "a graph needs at least one gripper and one handle".into(),
             ));
         }
-        for h in handles.iter().filter(|h| !h.fixed) {
-            if !object_surfaces.iter().any(|s| s.owner == h.object) {
-                return Err(Error::Invalid(format!(
-                    "object `{}` (handle `{}`) has no contact surface to rest on: give it one with `contact`",
-                    h.object, h.name
-                )));
+        let mut b = GraphBuilder::new(grippers, handles, env_surfaces, object_surfaces);
+        let n = b.handles().len();
+        for hi in 0..n {
+            b.check_faces(hi)?;
+        }
+        for hi in 0..n {
+            b.check_env(hi)?;
+        }
+        for gi in 0..b.grippers().len() {
+            for hi in 0..n {
+                let (g, h) = (&b.grippers()[gi].name, &b.handles()[hi].name);
+                if !rules.forbid.iter().any(|(a, c)| a == g && c == h) {
+                    b.chain(gi, hi);
+                }
             }
         }
-        if env_surfaces.is_empty() && handles.iter().any(|h| !h.fixed) {
-            return Err(Error::Invalid(
-                "no environment contact surface: objects have nowhere to be placed".into(),
-            ));
-        }
-        let mut states = vec![State {
-            name: "free".into(),
-            kind: StateKind::Free,
-            grasp: None,
-        }];
-        let mut edges: Vec<Edge> = Vec::new();
-        let add = |edges: &mut Vec<Edge>,
-                   name: String,
-                   rname: String,
-                   from: usize,
-                   to: usize,
-                   kind: EdgeKind,
-                   along: usize| {
-            let i = edges.len();
-            let reverse = if from == to { i } else { i + 1 };
-            edges.push(Edge {
-                name,
-                from,
-                to,
-                kind,
-                along,
-                reverse,
-            });
-            if from != to {
-                edges.push(Edge {
-                    name: rname,
-                    from: to,
-                    to: from,
-                    kind,
-                    along,
-                    reverse: i,
-                });
-            }
-        };
-        add(
-            &mut edges,
-            "Loop | f".into(),
-            String::new(),
-            0,
-            0,
-            EdgeKind::Transit,
-            0,
-        );
-        for (gi, g) in grippers.iter().enumerate() {
-            for (hi, h) in handles.iter().enumerate() {
-                if rules
-                    .forbid
-                    .iter()
-                    .any(|(a, b)| *a == g.name && *b == h.name)
-                {
-                    continue;
-                }
-                let base = format!("{} > {} | f", g.name, h.name);
-                let back = format!("{} < {} | {gi}-{hi}", g.name, h.name);
-                let s0 = states.len();
-                if h.fixed {
-                    states.push(State {
-                        name: format!("{base}_pregrasp"),
-                        kind: StateKind::Pregrasp,
-                        grasp: Some((gi, hi)),
-                    });
-                    states.push(State {
-                        name: format!("{} grasps {}", g.name, h.name),
-                        kind: StateKind::Grasped,
-                        grasp: Some((gi, hi)),
-                    });
-                    // Nothing is carried: every motion of the chain lies in free.
-                    let chain = [0, s0, s0 + 1];
-                    for k in 0..2 {
-                        add(
-                            &mut edges,
-                            format!("{base}_{k}{}", k + 1),
-                            format!("{back}_{}{k}", k + 1),
-                            chain[k],
-                            chain[k + 1],
-                            EdgeKind::Waypoint,
-                            0,
-                        );
-                    }
-                    continue;
-                }
-                for (kind, suffix) in [
-                    (StateKind::Pregrasp, "_pregrasp"),
-                    (StateKind::Intersec, "_intersec"),
-                    (StateKind::Preplace, "_preplace"),
-                ] {
-                    states.push(State {
-                        name: format!("{base}{suffix}"),
-                        kind,
-                        grasp: Some((gi, hi)),
-                    });
-                }
-                states.push(State {
-                    name: format!("{} grasps {}", g.name, h.name),
-                    kind: StateKind::Grasped,
-                    grasp: Some((gi, hi)),
-                });
-                let chain = [0, s0, s0 + 1, s0 + 2, s0 + 3];
-                // The approach happens with the object resting (along free-like states), the
-                // lift and what follows with the object held.
-                let along = [0, s0, s0 + 3, s0 + 3];
-                for k in 0..4 {
-                    add(
-                        &mut edges,
-                        format!("{base}_{k}{}", k + 1),
-                        format!("{back}_{}{k}", k + 1),
-                        chain[k],
-                        chain[k + 1],
-                        EdgeKind::Waypoint,
-                        along[k],
-                    );
-                }
-                add(
-                    &mut edges,
-                    format!("Loop | {gi}-{hi}"),
-                    String::new(),
-                    s0 + 3,
-                    s0 + 3,
-                    EdgeKind::Transfer,
-                    s0 + 3,
-                );
-            }
-        }
-        Ok(Graph {
-            grippers,
-            handles,
-            env_surfaces,
-            object_surfaces,
-            states,
-            edges,
-        })
+        b.build()
     }
 
     /// The state called `name`.

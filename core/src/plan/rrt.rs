@@ -291,11 +291,17 @@ impl<'a> Planner<'a> {
             return false;
         };
         let object = &self.graph.handles[h].object;
-        let handles = self
-            .graph
-            .handles
-            .iter()
-            .filter(|x| &x.object == object)
+        // Handles of the object that some state of the graph grasps (a graph built by hand,
+        // or with rules, need not grasp every declared handle).
+        let handles = (0..self.graph.handles.len())
+            .filter(|&x| {
+                &self.graph.handles[x].object == object
+                    && self
+                        .graph
+                        .states
+                        .iter()
+                        .any(|s| s.grasp.is_some_and(|(_, y)| y == x))
+            })
             .count();
         let faces = self
             .graph
@@ -798,11 +804,12 @@ impl<'a> Planner<'a> {
         }
     }
 
-    pub(super) fn loop_edge(&self, state: usize) -> usize {
+    /// The loop of `state`: the factory gives one to `free` and to every grasp of an
+    /// object, a graph built by hand may not have it.
+    pub(super) fn loop_edge(&self, state: usize) -> Option<usize> {
         self.graph
             .out_edges(state)
             .find(|&e| self.graph.edges[e].to == state)
-            .expect("free and grasped states have loops")
     }
 }
 
@@ -837,11 +844,12 @@ pub fn solve(cell: &Cell, problem: &Problem, options: &SolveOptions) -> Result<P
         }
     }
     // Start and goal on one leaf: try the direct motion first.
-    let transit = p.loop_edge(free);
-    if p.same_leaf(&trees[0][0], &trees[1][0])
-        && p.motion(transit, &problem.start, &problem.goal).is_ok()
-    {
-        return Ok(finish(&mut p, &trees, (0, 0), transit, options, started));
+    if let Some(transit) = p.loop_edge(free) {
+        if p.same_leaf(&trees[0][0], &trees[1][0])
+            && p.motion(transit, &problem.start, &problem.goal).is_ok()
+        {
+            return Ok(finish(&mut p, &trees, (0, 0), transit, options, started));
+        }
     }
     for iteration in 0..options.max_iterations {
         if started.elapsed().as_secs_f64() > options.timeout {
@@ -909,6 +917,10 @@ pub fn solve(cell: &Cell, problem: &Problem, options: &SolveOptions) -> Result<P
         let added = p.expand(&mut trees, tree, near, edge, &rand);
         // Connect each new node to the nearest nodes of the other tree on its leaf.
         for &n in &added {
+            // Nodes meet along the loop of their state: without one they cannot.
+            let Some(e) = p.loop_edge(trees[tree][n].state) else {
+                continue;
+            };
             let other = 1 - tree;
             let mut cands: Vec<usize> = (0..trees[other].len())
                 .filter(|&m| p.same_leaf(&trees[tree][n], &trees[other][m]))
@@ -918,7 +930,6 @@ pub fn solve(cell: &Cell, problem: &Problem, options: &SolveOptions) -> Result<P
                     .total_cmp(&p.robot_distance(&trees[other][b].q, &trees[tree][n].q))
             });
             for &m in cands.iter().take(3) {
-                let e = p.loop_edge(trees[tree][n].state);
                 let (qa, qb) = (trees[tree][n].q.clone(), trees[other][m].q.clone());
                 if p.motion(e, &qa, &qb).is_ok() {
                     let pair = if tree == 0 { (n, m) } else { (m, n) };

@@ -405,7 +405,15 @@ pub fn solve_tour(
             ));
         }
     }
-    let transit = p.loop_edge(0);
+    let Some(transit) = p.loop_edge(0) else {
+        return Err(fail(
+            &p,
+            format!(
+                "state `{}` has no loop: a tour moves between visits along it",
+                graph.states[0].name
+            ),
+        ));
+    };
     let mut raw: Vec<(usize, Vec<DVector<f64>>)> = Vec::new();
     let mut q = tour.start.clone();
     let mut leaving: Option<usize> = None;

@@ -7,7 +7,7 @@ mod values;
 
 pub use cell::{CellRef, ObjectRef, RobotRef};
 pub use exec::{RulesRef, RunRef};
-pub use plan::{bench, Goal, GraphRef, PlanRef, ProblemRef};
+pub use plan::{bench, Goal, GraphBuilderRef, GraphRef, PlanRef, ProblemRef};
 pub use values::{Config, Matrix, Pose, Shape};
 
 use crate::docs::{FnDoc, Registry};

@@ -11,7 +11,9 @@ use rhai::{Array, Dynamic, Map};
 use std::cell::RefCell;
 use std::rc::Rc;
 use strata_core::cell::Cell;
-use strata_core::graph::{ContactSurface, Graph, Gripper, Handle, Rules};
+use strata_core::graph::{
+    ContactSurface, Edge, Graph, GraphBuilder, Gripper, Handle, Rules, State,
+};
 use strata_core::plan::{solve, solve_tour, Plan, PlanFailure, Problem, SolveOptions, Tour};
 
 /// A gripper declared on a robot.
@@ -31,6 +33,24 @@ pub struct HandleRef {
 pub struct GraphRef {
     graph: Rc<Graph>,
     cell: Rc<Cell>,
+}
+
+/// A constraint graph being built by hand (shared: every copy is the same builder).
+#[derive(Clone)]
+pub struct GraphBuilderRef {
+    builder: Rc<RefCell<GraphBuilder>>,
+    cell: Rc<Cell>,
+}
+
+impl GraphBuilderRef {
+    /// Apply `f` to the builder and hand the builder back, for chained calls.
+    fn with(
+        &self,
+        f: impl FnOnce(&mut GraphBuilder) -> strata_core::Result<&mut GraphBuilder>,
+    ) -> Fallible<GraphBuilderRef> {
+        f(&mut self.builder.borrow_mut()).map_err(script_error)?;
+        Ok(self.clone())
+    }
 }
 
 /// A manipulation problem.
@@ -82,6 +102,13 @@ impl ProblemRef {
             Goal::Tour(t) => Some((t, &self.cell)),
             Goal::Reach(_) => None,
         }
+    }
+}
+
+impl GraphRef {
+    /// The graph (for embedding and tests).
+    pub fn graph(&self) -> &Graph {
+        &self.graph
     }
 }
 
@@ -192,58 +219,106 @@ fn build_graph(c: &CellRef, opts: &Map) -> Fallible<GraphRef> {
             rules.forbid.push((name(&p[0]), name(&p[1])));
         }
     }
+    let parts = parts(c, want_g.as_deref(), want_h.as_deref())?;
+    let graph = Graph::factory(
+        parts.grippers,
+        parts.handles,
+        parts.env,
+        parts.faces,
+        &rules,
+    )
+    .map_err(script_error)?;
+    Ok(GraphRef {
+        graph: Rc::new(graph),
+        cell: parts.cell,
+    })
+}
+
+/// The declared grippers, handles and contacts of a cell, resolved on its model.
+struct Parts {
+    cell: Rc<Cell>,
+    grippers: Vec<Gripper>,
+    handles: Vec<Handle>,
+    env: Vec<ContactSurface>,
+    faces: Vec<ContactSurface>,
+}
+
+/// The declared parts (all grippers and handles, or those named).
+fn parts(c: &CellRef, want_g: Option<&[String]>, want_h: Option<&[String]>) -> Fallible<Parts> {
     let (gs, hs, cs) = {
         let s = c.0.borrow();
         (s.grippers.clone(), s.handles.clone(), s.contacts.clone())
     };
     let cell = c.cell()?;
+    let model = &cell.model;
+    let link = |n: &str| model.link_id(n).map_err(script_error);
+    let mut grippers = Vec::new();
+    for g in gs
+        .iter()
+        .filter(|g| want_g.is_none_or(|w| w.contains(&g.name)))
     {
-        let model = &cell.model;
-        let link = |n: &str| model.link_id(n).map_err(script_error);
-        let mut grippers = Vec::new();
-        for g in gs
-            .iter()
-            .filter(|g| want_g.as_ref().is_none_or(|w| w.contains(&g.name)))
-        {
-            grippers.push(Gripper {
-                name: g.name.clone(),
-                link: link(&g.link)?,
-                frame: g.frame,
-                clearance: g.clearance,
-            });
-        }
-        let mut handles = Vec::new();
-        for h in hs
-            .iter()
-            .filter(|h| want_h.as_ref().is_none_or(|w| w.contains(&h.name)))
-        {
-            handles.push(Handle {
-                name: h.name.clone(),
-                object: h.object.clone(),
-                link: link(&h.object)?,
-                frame: h.frame,
-                clearance: h.clearance,
-                approach: h.approach,
-                mask: h.mask,
-                fixed: cell.object(&h.object).is_err(),
-            });
-        }
-        let (mut env, mut faces) = (Vec::new(), Vec::new());
-        for ct in &cs {
-            let s = ContactSurface::new(&ct.name, &ct.owner, link(&ct.link)?, &ct.corners)
-                .map_err(script_error)?;
-            if cell.object(&ct.owner).is_ok() {
-                faces.push(s);
-            } else {
-                env.push(s);
-            }
-        }
-        let graph = Graph::factory(grippers, handles, env, faces, &rules).map_err(script_error)?;
-        Ok(GraphRef {
-            graph: Rc::new(graph),
-            cell: cell.clone(),
-        })
+        grippers.push(Gripper {
+            name: g.name.clone(),
+            link: link(&g.link)?,
+            frame: g.frame,
+            clearance: g.clearance,
+        });
     }
+    let mut handles = Vec::new();
+    for h in hs
+        .iter()
+        .filter(|h| want_h.is_none_or(|w| w.contains(&h.name)))
+    {
+        handles.push(Handle {
+            name: h.name.clone(),
+            object: h.object.clone(),
+            link: link(&h.object)?,
+            frame: h.frame,
+            clearance: h.clearance,
+            approach: h.approach,
+            mask: h.mask,
+            fixed: cell.object(&h.object).is_err(),
+        });
+    }
+    let (mut env, mut faces) = (Vec::new(), Vec::new());
+    for ct in &cs {
+        let s = ContactSurface::new(&ct.name, &ct.owner, link(&ct.link)?, &ct.corners)
+            .map_err(script_error)?;
+        if cell.object(&ct.owner).is_ok() {
+            faces.push(s);
+        } else {
+            env.push(s);
+        }
+    }
+    Ok(Parts {
+        cell: cell.clone(),
+        grippers,
+        handles,
+        env,
+        faces,
+    })
+}
+
+/// A gripper or handle given by its full name.
+fn part_name(d: &Dynamic, what: &str) -> Fallible<String> {
+    d.clone()
+        .into_immutable_string()
+        .map(|s| s.to_string())
+        .map_err(|t| {
+            script_error(format!(
+                "grasp: expected a {what} or its full name, got {t}"
+            ))
+        })
+}
+
+/// An edge as a script map `#{name, from, to, kind}`.
+fn edge_map(states: &[State], e: &Edge) -> Map {
+    let mut m = Map::new();
+    m.insert("name".into(), e.name.clone().into());
+    m.insert("from".into(), states[e.from].name.clone().into());
+    m.insert("to".into(), states[e.to].name.clone().into());
+    m.insert("kind".into(), format!("{:?}", e.kind).to_lowercase().into());
+    m
 }
 
 fn tour(
@@ -436,6 +511,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         .register_type_with_name::<GripperRef>("Gripper")
         .register_type_with_name::<HandleRef>("Handle")
         .register_type_with_name::<GraphRef>("Graph")
+        .register_type_with_name::<GraphBuilderRef>("GraphBuilder")
         .register_type_with_name::<ProblemRef>("Problem")
         .register_type_with_name::<PlanRef>("Plan");
     reg.section("Manipulation: grippers, handles, contacts");
@@ -612,14 +688,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         g.graph
             .edges
             .iter()
-            .map(|e| {
-                let mut m = Map::new();
-                m.insert("name".into(), e.name.clone().into());
-                m.insert("from".into(), g.graph.states[e.from].name.clone().into());
-                m.insert("to".into(), g.graph.states[e.to].name.clone().into());
-                m.insert("kind".into(), format!("{:?}", e.kind).to_lowercase().into());
-                Dynamic::from_map(m)
-            })
+            .map(|e| Dynamic::from_map(edge_map(&g.graph.states, e)))
             .collect::<Array>()
     });
     reg.doc(
@@ -629,11 +698,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
     .register_fn("edge", |g: &mut GraphRef, name: &str| -> Fallible<Map> {
         let gr = &g.graph;
         let e = &gr.edges[gr.edge(name).map_err(script_error)?];
-        let mut m = Map::new();
-        m.insert("name".into(), e.name.clone().into());
-        m.insert("from".into(), gr.states[e.from].name.clone().into());
-        m.insert("to".into(), gr.states[e.to].name.clone().into());
-        m.insert("kind".into(), format!("{:?}", e.kind).to_lowercase().into());
+        let mut m = edge_map(&gr.states, e);
         m.insert("along".into(), gr.states[e.along].name.clone().into());
         m.insert(
             "constraints".into(),
@@ -655,6 +720,107 @@ pub(super) fn register(reg: &mut Registry<'_>) {
             "Graph: {} states, {} edges",
             g.graph.states.len(),
             g.graph.edges.len()
+        )
+    });
+
+    reg.section("Manipulation: building the graph by hand");
+    reg.doc(
+        "cell.graph_builder() -> GraphBuilder",
+        "Start a graph by hand (HPP's `ConstraintGraph`) over every declared gripper, handle and contact: it holds `free` and its transit loop; add grasps, then `build`.",
+    )
+    .register_fn("graph_builder", |c: &mut CellRef| -> Fallible<GraphBuilderRef> {
+        let p = parts(c, None, None)?;
+        Ok(GraphBuilderRef {
+            builder: Rc::new(RefCell::new(GraphBuilder::new(p.grippers, p.handles, p.env, p.faces))),
+            cell: p.cell,
+        })
+    });
+    reg.doc(
+        "builder.grasp(gripper: Gripper, handle: Handle) -> GraphBuilder",
+        "Add the chain of one grasp as the factory makes it, HPP's names included: pre-grasp, grasp while placed, pre-place and grasped states (pre-grasp and grasped for a handle on the environment), the edges both ways and the transfer loop.",
+    )
+    .register_fn(
+        "grasp",
+        |b: &mut GraphBuilderRef, g: Dynamic, h: Dynamic| -> Fallible<GraphBuilderRef> {
+            let g = match g.read_lock::<GripperRef>() {
+                Some(g) => g.name.clone(),
+                None => part_name(&g, "gripper")?,
+            };
+            let h = match h.read_lock::<HandleRef>() {
+                Some(h) => h.name.clone(),
+                None => part_name(&h, "handle")?,
+            };
+            b.with(|x| x.grasp(&g, &h))
+        },
+    );
+    // The function above also takes names (mixed with values): the same, documented.
+    reg.doc(
+        "builder.grasp(gripper: string, handle: string) -> GraphBuilder",
+        "The same by full names (`ur5/gripper`, `box/handle`); values and names mix.",
+    );
+    reg.doc(
+        "builder.forbid_edge(name: string) -> GraphBuilder",
+        "Remove an edge and its reverse: the planner never takes them (`build` refuses the graph if a state can then no longer be reached).",
+    )
+    .register_fn("forbid_edge", |b: &mut GraphBuilderRef, name: &str| {
+        b.with(|x| x.forbid_edge(name))
+    });
+    reg.doc(
+        "builder.rename_state(old: string, new: string) -> GraphBuilder",
+        "Rename a state (names stay unique; plans and reports use the new name).",
+    )
+    .register_fn(
+        "rename_state",
+        |b: &mut GraphBuilderRef, old: &str, new: &str| b.with(|x| x.rename_state(old, new)),
+    );
+    reg.doc(
+        "builder.rename_edge(old: string, new: string) -> GraphBuilder",
+        "Rename an edge (its reverse keeps its own name).",
+    )
+    .register_fn(
+        "rename_edge",
+        |b: &mut GraphBuilderRef, old: &str, new: &str| b.with(|x| x.rename_edge(old, new)),
+    );
+    reg.doc("builder.states() -> array", "Names of the states so far.")
+        .register_fn("states", |b: &mut GraphBuilderRef| {
+            b.builder
+                .borrow()
+                .states()
+                .iter()
+                .map(|s| Dynamic::from(s.name.clone()))
+                .collect::<Array>()
+        });
+    reg.doc(
+        "builder.edges() -> array",
+        "The edges so far as maps `#{name, from, to, kind}` (forbidden ones left out).",
+    )
+    .register_fn("edges", |b: &mut GraphBuilderRef| {
+        let b = b.builder.borrow();
+        b.edges()
+            .map(|e| Dynamic::from_map(edge_map(b.states(), e)))
+            .collect::<Array>()
+    });
+    reg.doc(
+        "builder.build() -> Graph",
+        "Check the graph and make it: names unique, every edge's reverse present, every state reachable from `free` and able to return; an error names the state or edge at fault.",
+    )
+    .register_fn("build", |b: &mut GraphBuilderRef| -> Fallible<GraphRef> {
+        let graph = b.builder.borrow().clone().build().map_err(script_error)?;
+        Ok(GraphRef {
+            graph: Rc::new(graph),
+            cell: b.cell.clone(),
+        })
+    });
+    reg.doc(
+        "to_string(builder: GraphBuilder) -> string",
+        "A summary: states and edges so far.",
+    )
+    .register_fn("to_string", |b: &mut GraphBuilderRef| {
+        let b = b.builder.borrow();
+        format!(
+            "GraphBuilder: {} states, {} edges",
+            b.states().len(),
+            b.edges().count()
         )
     });
 
