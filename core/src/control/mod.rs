@@ -1,16 +1,19 @@
 //! Prioritised task control (algorithms.md §6): each level is a task `J q̇ = ė*`; levels
 //! are solved in strict priority, each in the null space of the ones above.
 //!
-//! Two solvers: [`solve_nullspace`], the equality-only fast path (damped null-space
-//! projection), and [`solve_cascade`], the cascade of QPs with bounds; they agree on
-//! equality stacks.
+//! Three solvers: [`solve_nullspace`], the equality-only fast path (damped null-space
+//! projection); [`solve_cascade`], the cascade of QPs with bounds (Clarabel); and [`Hqp`],
+//! a dense active-set hierarchical QP with bounds and inequality rows at every level,
+//! fast enough for a controller tick. They agree on equality stacks.
 
+mod hqp;
 mod qp;
 pub mod task;
 
+pub use hqp::{Hqp, HqpError, HqpLevel};
 pub use qp::{solve_cascade, QpFailure};
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, Dyn, SymmetricEigen};
 
 /// One priority level: `jacobian · q̇ = target`.
 #[derive(Debug, Clone, PartialEq)]
@@ -52,28 +55,36 @@ pub fn damped_inverse(a: &DMatrix<f64>, damping: Damping) -> DMatrix<f64> {
     inverses(a, damping).0
 }
 
-/// The damped inverse and the undamped pseudo-inverse of `a` from one eigen-decomposition.
-fn inverses(a: &DMatrix<f64>, damping: Damping) -> (DMatrix<f64>, DMatrix<f64>) {
-    let (m, n) = a.shape();
-    if m == 0 || n == 0 {
-        return (DMatrix::zeros(n, m), DMatrix::zeros(n, m));
-    }
+/// The eigen-decomposition of `A Aᵀ`, the threshold above which an eigenpair is kept,
+/// and the damping `μ²`.
+fn spectrum(a: &DMatrix<f64>, damping: Damping) -> (SymmetricEigen<f64, Dyn>, f64, f64) {
     let eig = (a * a.transpose()).symmetric_eigen();
     let lmax = eig.eigenvalues.max().max(0.0);
-    let kept: Vec<usize> = (0..m)
-        .filter(|&i| eig.eigenvalues[i] > RANK_TOLERANCE * lmax)
-        .collect();
-    let smin = kept
+    let threshold = RANK_TOLERANCE * lmax;
+    let smin = eig
+        .eigenvalues
         .iter()
-        .map(|&i| eig.eigenvalues[i].sqrt())
+        .filter(|&&l| l > threshold)
+        .map(|l| l.sqrt())
         .fold(f64::INFINITY, f64::min);
     let mu2 = if damping.mu0 > 0.0 && smin < damping.sigma0 {
         damping.mu0 * damping.mu0 * (1.0 - (smin / damping.sigma0).powi(2))
     } else {
         0.0
     };
+    (eig, threshold, mu2)
+}
+
+/// The damped inverse and the undamped pseudo-inverse of `a` from one eigen-decomposition.
+fn inverses(a: &DMatrix<f64>, damping: Damping) -> (DMatrix<f64>, DMatrix<f64>) {
+    let (m, n) = a.shape();
+    if m == 0 || n == 0 {
+        return (DMatrix::zeros(n, m), DMatrix::zeros(n, m));
+    }
+    let (eig, threshold, mu2) = spectrum(a, damping);
+    let kept = (0..m).filter(|&i| eig.eigenvalues[i] > threshold);
     let (mut damped, mut plain) = (DMatrix::zeros(m, m), DMatrix::zeros(m, m));
-    for &i in &kept {
+    for i in kept {
         let w = eig.eigenvectors.column(i);
         let ww = w * w.transpose();
         damped += &ww / (eig.eigenvalues[i] + mu2);
@@ -85,20 +96,164 @@ fn inverses(a: &DMatrix<f64>, damping: Damping) -> (DMatrix<f64>, DMatrix<f64>) 
 
 /// Strict-priority velocities: `q̇_k = q̇_{k−1} + (J_k P_{k−1})^# (ė*_k − J_k q̇_{k−1})`,
 /// `P_k = P_{k−1} − (J_k P_{k−1})⁺ (J_k P_{k−1})` with the undamped, rank-truncated inverse.
+///
+/// Computed with an orthonormal basis `Z` of the remaining null space (`P = Z Zᵀ`) instead of
+/// `P`: with `B = J Z`, the inverses act through the smaller of the Gram matrices `B Bᵀ`
+/// and `Bᵀ B`, which have the same nonzero spectrum as `J P (J P)ᵀ`, so the rank
+/// truncation and the damping are the same as with `P`. A Gram matrix that a Cholesky
+/// factorisation shows to exceed the rank threshold (and, with damping on, `σ0²`) is
+/// inverted by Cholesky; otherwise by its eigen-decomposition. After each level but the
+/// last, `Z` shrinks to the null space of the kept directions.
 pub fn solve_nullspace(levels: &[Level], n: usize, damping: Damping) -> DVector<f64> {
     let mut qd = DVector::zeros(n);
-    let mut p = DMatrix::<f64>::identity(n, n);
+    // `None`: the identity (nothing frozen yet).
+    let mut z: Option<DMatrix<f64>> = None;
     for (k, level) in levels.iter().enumerate() {
-        let jp = &level.jacobian * &p;
-        let residual = &level.target - &level.jacobian * &qd;
-        let (damped, plain) = inverses(&jp, damping);
-        qd += damped * residual;
-        // Nothing below the last level needs its null space.
-        if k + 1 < levels.len() {
-            p -= plain * jp;
+        let m = level.jacobian.nrows();
+        let d = z.as_ref().map_or(n, |z| z.ncols());
+        if m == 0 || d == 0 {
+            continue;
+        }
+        let last = k + 1 == levels.len();
+        let b = match &z {
+            None => level.jacobian.clone(),
+            Some(z) => &level.jacobian * z,
+        };
+        let mut residual = level.target.clone();
+        residual.gemv(-1.0, &level.jacobian, &qd, 1.0);
+        let (step, null) = level_step(&b, &residual, damping, !last);
+        match &z {
+            None => qd += &step,
+            Some(z) => qd.gemv(1.0, z, &step, 1.0),
+        }
+        if let Some(null) = null {
+            z = Some(match &z {
+                None => null,
+                Some(z) => z * null,
+            });
         }
     }
     qd
+}
+
+/// One level in the coordinates of `Z`: the step `B^# r` (damped, rank-truncated) and, if
+/// asked, an orthonormal basis (`d × d'`) of what remains of `R^d` after the kept directions.
+fn level_step(
+    b: &DMatrix<f64>,
+    r: &DVector<f64>,
+    damping: Damping,
+    want_null: bool,
+) -> (DVector<f64>, Option<DMatrix<f64>>) {
+    let (m, d) = b.shape();
+    let wide = m <= d;
+    // The smaller Gram matrix: B Bᵀ (m × m) or Bᵀ B (d × d).
+    let gram = if wide { b * b.transpose() } else { b.tr_mul(b) };
+    let size = gram.nrows();
+    let mut tau = RANK_TOLERANCE * gram.trace();
+    if damping.mu0 > 0.0 {
+        tau = tau.max(damping.sigma0 * damping.sigma0);
+    }
+    let shifted = DMatrix::from_fn(size, size, |i, j| {
+        gram[(i, j)] - if i == j { tau } else { 0.0 }
+    });
+    if tau > 0.0 && shifted.cholesky().is_some() {
+        if let Some(chol) = gram.clone().cholesky() {
+            // Every direction kept, no damping.
+            return if wide {
+                let step = b.tr_mul(&chol.solve(r));
+                (step, want_null.then(|| complement(&b.transpose())))
+            } else {
+                let step = chol.solve(&b.tr_mul(r));
+                (step, want_null.then(|| DMatrix::zeros(d, 0)))
+            };
+        }
+    }
+    let eig = gram.symmetric_eigen();
+    let lmax = eig.eigenvalues.max().max(0.0);
+    let threshold = RANK_TOLERANCE * lmax;
+    let smin = eig
+        .eigenvalues
+        .iter()
+        .filter(|&&l| l > threshold)
+        .map(|l| l.sqrt())
+        .fold(f64::INFINITY, f64::min);
+    let mu2 = if damping.mu0 > 0.0 && smin < damping.sigma0 {
+        damping.mu0 * damping.mu0 * (1.0 - (smin / damping.sigma0).powi(2))
+    } else {
+        0.0
+    };
+    let kept: Vec<usize> = (0..size)
+        .filter(|&i| eig.eigenvalues[i] > threshold)
+        .collect();
+    if wide {
+        // Eigenvectors v of B Bᵀ: step Bᵀ Σ v (vᵀ r)/(λ + μ²); kept directions Bᵀ v/√λ.
+        let mut y = DVector::zeros(m);
+        for &i in &kept {
+            let v = eig.eigenvectors.column(i);
+            y.axpy(v.dot(r) / (eig.eigenvalues[i] + mu2), &v, 1.0);
+        }
+        let step = b.tr_mul(&y);
+        let null = want_null.then(|| {
+            let mut u = DMatrix::zeros(d, kept.len());
+            for (c, &i) in kept.iter().enumerate() {
+                let col = b.tr_mul(&eig.eigenvectors.column(i)) / eig.eigenvalues[i].sqrt();
+                u.set_column(c, &col);
+            }
+            complement(&u)
+        });
+        (step, null)
+    } else {
+        // Eigenvectors u of Bᵀ B: step Σ u (uᵀ Bᵀ r)/(λ + μ²); the others span the rest.
+        let g = b.tr_mul(r);
+        let mut step = DVector::zeros(d);
+        for &i in &kept {
+            let u = eig.eigenvectors.column(i);
+            step.axpy(u.dot(&g) / (eig.eigenvalues[i] + mu2), &u, 1.0);
+        }
+        let null = want_null.then(|| {
+            let rest: Vec<usize> = (0..d)
+                .filter(|&i| eig.eigenvalues[i] <= threshold)
+                .collect();
+            DMatrix::from_fn(d, rest.len(), |r, c| eig.eigenvectors[(r, rest[c])])
+        });
+        (step, null)
+    }
+}
+
+/// An orthonormal basis of the orthogonal complement of the columns of `u` (`d × r`, full
+/// column rank): the last `d − r` columns of the Householder `Q` of `u`.
+fn complement(u: &DMatrix<f64>) -> DMatrix<f64> {
+    let (d, r) = u.shape();
+    let mut a = u.clone();
+    let mut betas = Vec::with_capacity(r);
+    for j in 0..r.min(d) {
+        let norm = a.view((j, j), (d - j, 1)).norm();
+        if norm == 0.0 {
+            betas.push(0.0);
+            continue;
+        }
+        let alpha = if a[(j, j)] >= 0.0 { -norm } else { norm };
+        betas.push(1.0 / (norm * (norm + a[(j, j)].abs())));
+        a[(j, j)] -= alpha;
+        for c in j + 1..r {
+            let t = betas[j] * a.view((j, j), (d - j, 1)).dot(&a.view((j, c), (d - j, 1)));
+            for i in j..d {
+                a[(i, c)] -= t * a[(i, j)];
+            }
+        }
+    }
+    let k = r.min(d);
+    let mut q = DMatrix::zeros(d, d - k);
+    for c in 0..d - k {
+        q[(k + c, c)] = 1.0;
+        for j in (0..k).rev() {
+            let t = betas[j] * a.view((j, j), (d - j, 1)).dot(&q.view((j, c), (d - j, 1)));
+            for i in j..d {
+                q[(i, c)] -= t * a[(i, j)];
+            }
+        }
+    }
+    q
 }
 
 #[cfg(test)]
@@ -126,6 +281,142 @@ pub(crate) mod tests {
             }
         }
         (x, y, j)
+    }
+
+    /// The straightforward form of [`solve_nullspace`] (explicit inverses and the projector
+    /// `P`), as it was before the null-space-basis rewrite.
+    fn nullspace_by_inverses(levels: &[Level], n: usize, damping: Damping) -> DVector<f64> {
+        let mut qd = DVector::zeros(n);
+        let mut p = DMatrix::<f64>::identity(n, n);
+        for (k, level) in levels.iter().enumerate() {
+            let jp = &level.jacobian * &p;
+            let residual = &level.target - &level.jacobian * &qd;
+            let (damped, plain) = inverses(&jp, damping);
+            qd += damped * residual;
+            if k + 1 < levels.len() {
+                p -= plain * jp;
+            }
+        }
+        qd
+    }
+
+    /// The null-space-basis form equals the explicit inverses to rounding, damped or not,
+    /// on random stacks, including levels that repeat a row of a higher level. (A level lying wholly
+    /// in the span of the levels above has a projected Jacobian of pure rounding noise,
+    /// which both forms invert relative to its own size; such stacks are left out.)
+    #[test]
+    fn nullspace_rewrite_matches_explicit_inverses() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x5eed_0005);
+        let (mut worst, mut worst_ratio) = (0.0f64, 0.0f64);
+        for _ in 0..2000 {
+            let n = rng.random_range(1..=10usize);
+            let k = rng.random_range(1..=4usize);
+            let mut left = n;
+            let mut levels: Vec<Level> = Vec::new();
+            while levels.len() < k && left > 0 {
+                let m = rng.random_range(1..=left);
+                left -= m;
+                let mut jacobian = DMatrix::from_fn(m, n, |_, _| rng.random_range(-1.0..1.0));
+                if let Some(first) = levels.first().filter(|_| rng.random_range(0..3) == 0) {
+                    // Repeat a row of level 1 on top of the fresh ones.
+                    jacobian = jacobian.insert_row(0, 0.0);
+                    jacobian.row_mut(0).copy_from(&first.jacobian.row(0));
+                }
+                let rows = jacobian.nrows();
+                levels.push(Level {
+                    jacobian,
+                    target: DVector::from_fn(rows, |_, _| rng.random_range(-1.0..1.0)),
+                });
+            }
+            let damping = if rng.random_range(0..2) == 0 {
+                Damping::NONE
+            } else {
+                Damping {
+                    mu0: 0.05,
+                    sigma0: rng.random_range(0.0..0.5),
+                }
+            };
+            let a = solve_nullspace(&levels, n, damping);
+            let b = nullspace_by_inverses(&levels, n, damping);
+            let d = (&a - &b).amax() / (1.0 + b.amax());
+            // Rounding in either form grows with κ² of each projected Jacobian (the largest
+            // eigenvalue of J Jᵀ over the smallest kept one of J P (J P)ᵀ), compounded over
+            // the levels through P.
+            let mut p = DMatrix::<f64>::identity(n, n);
+            let mut kappa2 = 1.0f64;
+            for level in &levels {
+                let jp = &level.jacobian * &p;
+                let (eig, threshold, _) = spectrum(&jp, Damping::NONE);
+                let kept = eig.eigenvalues.iter().filter(|&&l| l > threshold);
+                let lo = kept.fold(f64::INFINITY, |a, &l| a.min(l));
+                let hi = (&level.jacobian * level.jacobian.transpose())
+                    .symmetric_eigen()
+                    .eigenvalues
+                    .max();
+                kappa2 *= (hi / lo).max(1.0);
+                p -= inverses(&jp, Damping::NONE).1 * jp;
+            }
+            assert!(d < 1e-15 * kappa2, "Πκ² {kappa2:.1e}: {a} vs {b}");
+            worst_ratio = worst_ratio.max(d / (f64::EPSILON * kappa2));
+            if kappa2 <= 100.0 {
+                worst = worst.max(d);
+            }
+        }
+        eprintln!(
+            "explicit inverses vs null-space basis: worst relative difference {worst:.1e} \
+             for Πκ ≤ 10, at most {worst_ratio:.2} ε·Πκ² overall"
+        );
+        assert!(worst < 1e-13);
+    }
+
+    /// The bench tick (Panda, three levels, damping μ0 = σ0 = 0.05): the two forms agree.
+    #[test]
+    fn nullspace_rewrite_matches_on_the_panda_tick() {
+        use crate::model::{forward_kinematics, frame_jacobian, Data, Frame, Model};
+        let model = Model::from_urdf(
+            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../robots/panda.urdf"),
+        )
+        .unwrap();
+        let mut data = Data::new(&model);
+        let q = DVector::from_vec(vec![0.1, -0.4, 0.2, -2.0, 0.1, 1.6, 0.7, 0.02]);
+        forward_kinematics(&model, &mut data, &q);
+        let nv = model.nv();
+        let mut jac = |link: &str| {
+            frame_jacobian(
+                &model,
+                &mut data,
+                model.link_id(link).unwrap(),
+                Frame::LocalWorldAligned,
+            );
+            DMatrix::from_fn(6, nv, |r, c| data.jacobian[(r, c)])
+        };
+        let levels = [
+            Level {
+                jacobian: jac("panda_hand_tcp"),
+                target: DVector::from_element(6, 0.05),
+            },
+            Level {
+                jacobian: jac("panda_link5"),
+                target: DVector::from_element(6, -0.02),
+            },
+            Level {
+                jacobian: DMatrix::identity(nv, nv),
+                target: -&q * 0.5,
+            },
+        ];
+        for damping in [
+            Damping::NONE,
+            Damping {
+                mu0: 0.05,
+                sigma0: 0.05,
+            },
+        ] {
+            let a = solve_nullspace(&levels, nv, damping);
+            let b = nullspace_by_inverses(&levels, nv, damping);
+            assert!((&a - &b).amax() < 1e-12, "{damping:?}: {a} vs {b}");
+            eprintln!("Panda tick {damping:?}: |Δ|∞ = {:.1e}", (&a - &b).amax());
+        }
     }
 
     #[test]
