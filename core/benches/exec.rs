@@ -12,7 +12,7 @@ use std::hint::black_box;
 use std::path::PathBuf;
 use strata_core::cell::{Base, CellBuilder};
 use strata_core::control::task::{Measure, Task, TaskKind};
-use strata_core::control::{solve_cascade, solve_nullspace, Damping, Level};
+use strata_core::control::{solve_cascade, solve_nullspace, Damping, Hqp, HqpLevel, Level};
 use strata_core::graph::Anchor;
 use strata_core::model::urdf::UrdfOptions;
 use strata_core::model::{forward_kinematics, Data, Model};
@@ -109,6 +109,46 @@ fn exec(c: &mut Criterion) {
             solve_nullspace(&l, model.nv(), damping)
         })
     });
+    let mut hqp = Hqp::new(model.nv());
+    c.bench_function(
+        "tiago/executor tick: hierarchical QP (3 levels, speed bounds)",
+        |b| {
+            b.iter(|| {
+                let l = levels(&model, &mut data, &mut refd, &t, black_box(&q), &qr, &qn);
+                let h: Vec<HqpLevel> = l.iter().map(HqpLevel::equality).collect();
+                hqp.solve(&h, &-&vmax, &vmax).unwrap().clone()
+            })
+        },
+    );
+    // With the joint-limit inequality first (every joint with limits, 5/s damper).
+    let (lo, hi) = (model.lower_limits(), model.upper_limits());
+    let limited: Vec<usize> = (0..model.nq())
+        .filter(|&i| lo[i].is_finite() && hi[i].is_finite())
+        .collect();
+    let mut hqp2 = Hqp::new(model.nv());
+    c.bench_function(
+        "tiago/executor tick: hierarchical QP (joint limits + 3 levels)",
+        |b| {
+            b.iter(|| {
+                let l = levels(&model, &mut data, &mut refd, &t, black_box(&q), &qr, &qn);
+                let mut jl = nalgebra::DMatrix::zeros(limited.len(), model.nv());
+                for (r, &i) in limited.iter().enumerate() {
+                    jl[(r, i)] = 1.0;
+                }
+                let l0 = DVector::from_iterator(
+                    limited.len(),
+                    limited.iter().map(|&i| (lo[i] - q[i]) * 5.0),
+                );
+                let u0 = DVector::from_iterator(
+                    limited.len(),
+                    limited.iter().map(|&i| (hi[i] - q[i]) * 5.0),
+                );
+                let mut h = vec![HqpLevel::inequality(jl, l0, u0)];
+                h.extend(l.iter().map(HqpLevel::equality));
+                hqp2.solve(&h, &-&vmax, &vmax).unwrap().clone()
+            })
+        },
+    );
     c.bench_function(
         "tiago/executor tick: QP cascade (3 levels, speed bounds)",
         |b| {

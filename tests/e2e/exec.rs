@@ -483,3 +483,58 @@ fn calibration_errors_and_dropped_frames_are_absorbed_by_servoing() {
         r.report.final_errors()
     );
 }
+
+/// The stack solvers on the deburring run: the hierarchical QP (default) and the damped
+/// null-space path both reach every hole (the HQP agrees with Clarabel's cascade, which is
+/// 100× slower, in the control module's tests); with the joint-limit inequality level
+/// first the holes are still reached and every joint stays inside its limits.
+#[test]
+fn solvers_agree_and_joint_limits_hold() {
+    let (mut s, _, _) = run_scenario("scripts/deburring.rhai");
+    let run =
+        |s: &mut strata_dsl::Session, code: &str| s.eval("run", code).unwrap().cast::<RunRef>();
+    let qp = run(
+        &mut s,
+        r#"cell.execute(plan, rules(), sim(faults), #{ solver: "qp" })"#,
+    );
+    let ns = run(
+        &mut s,
+        r#"cell.execute(plan, rules(), sim(faults), #{ solver: "nullspace" })"#,
+    );
+    for (a, c) in qp
+        .report
+        .final_errors()
+        .iter()
+        .zip(ns.report.final_errors())
+    {
+        assert!(a.1 < 2e-3 && c.1 < 2e-3, "{a:?} {c:?}");
+    }
+    // The undamped HQP converges faster than the damped null-space path.
+    assert!(
+        qp.report.duration < ns.report.duration,
+        "{} vs {}",
+        qp.report.duration,
+        ns.report.duration
+    );
+    let lim = run(
+        &mut s,
+        r#"cell.execute(plan, rules(#{ joint_limits: true }), sim(faults))"#,
+    );
+    assert!(lim.report.final_errors().iter().all(|e| e.1 < 2e-3));
+    let seg = &lim.report.segments[0];
+    assert!(
+        seg.controller.starts_with("joint-limits | base"),
+        "{}",
+        seg.controller
+    );
+    let (_, cell) = s
+        .scope
+        .get_value::<strata_dsl::api::ProblemRef>("problem")
+        .unwrap()
+        .tour()
+        .map(|(t, c)| (t.start.clone(), c.clone()))
+        .unwrap();
+    let q = DVector::from_column_slice(&lim.report.final_q);
+    let (lo, hi) = (cell.model.lower_limits(), cell.model.upper_limits());
+    assert!((0..q.len()).all(|i| q[i] >= lo[i] - 1e-9 && q[i] <= hi[i] + 1e-9));
+}

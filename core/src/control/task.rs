@@ -41,6 +41,10 @@ pub enum TaskKind {
         /// The point looked at (its origin).
         point: Anchor,
     },
+    /// Joint position limits as an inequality: for each `(q index, v index)`,
+    /// `gain·(q_min − q) ≤ q̇ ≤ gain·(q_max − q)`, so a joint slows down as it nears a
+    /// limit and never crosses it (a velocity damper). Solved by the hierarchical QP.
+    JointLimits(Vec<(usize, usize)>),
     /// A task defined by the user (e.g. a script closure): its value and Jacobian come from
     /// the executor's callback for task `id`, `dim` rows.
     Custom {
@@ -132,6 +136,10 @@ impl Task {
             }
             // Evaluated by the executor's callback.
             TaskKind::Custom { dim, .. } => Value::Vector(DVector::zeros(*dim)),
+            TaskKind::JointLimits(c) => Value::Vector(DVector::from_iterator(
+                c.len(),
+                c.iter().map(|&(i, _)| q[i]),
+            )),
         }
     }
 
@@ -147,7 +155,7 @@ impl Task {
                 let ad = adjoint(&(b.pose(data).inverse() * a.pose(data)));
                 jb - mul6(&ad, &ja)
             }
-            TaskKind::Posture(c) => {
+            TaskKind::Posture(c) | TaskKind::JointLimits(c) => {
                 let mut j = DMatrix::zeros(c.len(), model.nv());
                 for (r, &(_, v)) in c.iter().enumerate() {
                     j[(r, v)] = 1.0;

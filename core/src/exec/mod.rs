@@ -17,7 +17,7 @@ pub use sim::{Faults, Simulator};
 
 use crate::cell::Cell;
 use crate::control::task::{Measure, Task, TaskKind, Value};
-use crate::control::{solve_cascade, solve_nullspace, Damping, Level};
+use crate::control::{solve_cascade, solve_nullspace, Damping, Hqp, HqpLevel, Level};
 use crate::graph::{Graph, StateKind};
 use crate::model::{forward_kinematics, Data, Model};
 use crate::plan::Plan;
@@ -108,9 +108,14 @@ pub type CustomTasks<'a> =
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Solver {
     /// Damped null-space projection (equality levels), speeds scaled into their limits.
+    /// Inequality levels (joint limits) are left out.
     NullSpace,
-    /// Cascade of QPs with the speed and position limits as inequalities.
+    /// The hierarchical QP (active set, warm-started from the last tick): inequality
+    /// levels, and the speed and position limits as hard bounds.
     Qp,
+    /// The cascade of QPs with Clarabel (interior point): the reference implementation,
+    /// equality levels within the same bounds.
+    Cascade,
 }
 
 /// What to do when a segment does not converge.
@@ -151,7 +156,7 @@ impl Default for ExecOptions {
             settle: 5.0,
             max_age: 0.5,
             watchdog: 0.05,
-            solver: Solver::NullSpace,
+            solver: Solver::Qp,
             damping: Damping {
                 mu0: 0.02,
                 sigma0: 0.05,
@@ -323,6 +328,14 @@ pub fn execute(
     let vmax = model.velocity_limits();
     let (lower, upper) = (model.lower_limits(), model.upper_limits());
     let mut data = Data::new(model);
+    let mut hqp = Hqp::new(nv);
+    // Velocity coordinates the robots drive.
+    let mut actuated = vec![false; nv];
+    for r in &cell.robots {
+        for &v in &r.v_indices {
+            actuated[v] = true;
+        }
+    }
     let mut ref_data = Data::new(model);
     let mut plan_data = Data::new(model);
     let mut latest: Vec<Option<Sighting>> = vec![None; model.links().len()];
@@ -424,12 +437,32 @@ pub fn execute(
             let q_next = plan.at_with(cell, &mut plan_data, tn);
             forward_kinematics(model, &mut data, &q);
             let mut levels: Vec<Level> = Vec::new();
+            let mut hqp_levels: Vec<HqpLevel> = Vec::new();
             let mut errs: Vec<(String, Vec<f64>, f64)> = Vec::new();
             let mut converged = true;
             let mut custom_error: Option<String> = None;
             for level in &ctrl.levels {
                 let mut parts: Vec<(Level, usize)> = Vec::new();
                 for task in level {
+                    if let TaskKind::JointLimits(c) = &task.kind {
+                        // An inequality of its own: the QP keeps it, the null space skips it.
+                        let j = task.jacobian(model, &mut data);
+                        let lo = DVector::from_iterator(
+                            c.len(),
+                            c.iter().map(|&(qi, _)| (lower[qi] - q[qi]) * task.gain),
+                        );
+                        let hi = DVector::from_iterator(
+                            c.len(),
+                            c.iter().map(|&(qi, _)| (upper[qi] - q[qi]) * task.gain),
+                        );
+                        let margin = c
+                            .iter()
+                            .map(|&(qi, _)| (q[qi] - lower[qi]).min(upper[qi] - q[qi]))
+                            .fold(f64::INFINITY, f64::min);
+                        errs.push((task.name.clone(), vec![margin], margin));
+                        hqp_levels.push(HqpLevel::inequality(j, lo, hi));
+                        continue;
+                    }
                     if let TaskKind::Custom { id, dim } = task.kind {
                         let mut eval =
                             |q: &DVector<f64>| -> Result<(DVector<f64>, DMatrix<f64>), String> {
@@ -503,7 +536,15 @@ pub fn execute(
                     parts.push((lvl, 0));
                 }
                 if !parts.is_empty() {
-                    levels.push(stack(&parts, nv));
+                    let mut l = stack(&parts, nv);
+                    // Only robots move: objects and obstacles have no actuators.
+                    for c in 0..nv {
+                        if !actuated[c] {
+                            l.jacobian.column_mut(c).fill(0.0);
+                        }
+                    }
+                    hqp_levels.push(HqpLevel::equality(&l));
+                    levels.push(l);
                 }
             }
             if let Some(why) = custom_error.take() {
@@ -565,16 +606,40 @@ pub fn execute(
                     v /= s;
                     v
                 }
-                Solver::Qp => {
+                Solver::Qp | Solver::Cascade => {
                     let lo = DVector::from_fn(nv, |i, _| {
+                        if !actuated[i] {
+                            return 0.0;
+                        }
                         let l = if vmax[i].is_finite() { -vmax[i] } else { -1e3 };
                         qpos_bound(model, i, &q, &lower, dt, l, true)
                     });
                     let hi = DVector::from_fn(nv, |i, _| {
+                        if !actuated[i] {
+                            return 0.0;
+                        }
                         let u = if vmax[i].is_finite() { vmax[i] } else { 1e3 };
                         qpos_bound(model, i, &q, &upper, dt, u, false)
                     });
-                    solve_cascade(&levels, &lo, &hi).unwrap_or_else(|_| DVector::zeros(nv))
+                    let solved = if options.solver == Solver::Qp {
+                        hqp.solve(&hqp_levels, &lo, &hi)
+                            .map(|v| v.clone())
+                            .map_err(|e| e.to_string())
+                    } else {
+                        solve_cascade(&levels, &lo, &hi).map_err(|e| e.to_string())
+                    };
+                    match solved {
+                        Ok(v) => v,
+                        Err(why) => {
+                            backend.stop();
+                            report.status = RunStatus::Aborted {
+                                segment: k,
+                                reason: format!("stack solver: {why}"),
+                            };
+                            ended_by = "solver failed".to_string();
+                            break;
+                        }
+                    }
                 }
             };
             if let Err(e) = backend.command(&qd) {

@@ -58,6 +58,10 @@ pub struct Rules {
     pub posture_gain: f64,
     /// Use the relative-pose level at all (false: open loop, posture only).
     pub servo: bool,
+    /// Rate at which the `joint-limits` level lets a joint close on its limit (1/s).
+    pub limits_gain: f64,
+    /// Put the `joint-limits` inequality level first in every default controller.
+    pub joint_limits: bool,
     /// Per edge or state name: the controller's levels by name, highest first (`base`,
     /// `gripper-rel-object`, `object-rel-surface`, `posture`).
     pub overrides: Vec<(String, Vec<String>)>,
@@ -75,6 +79,8 @@ impl Default for Rules {
             servo_gain: 4.0,
             posture_gain: 10.0,
             servo: true,
+            limits_gain: 5.0,
+            joint_limits: false,
             overrides: Vec::new(),
             custom: Vec::new(),
             named: Vec::new(),
@@ -140,6 +146,9 @@ pub fn compile(
             Some((_, levels)) => levels.clone(),
             None => {
                 let mut n = Vec::new();
+                if rules.joint_limits {
+                    n.push("joint-limits".to_string());
+                }
                 if !base.is_empty() {
                     n.push("base".to_string());
                 }
@@ -168,7 +177,21 @@ pub fn compile(
                         measure: Measure::Model,
                     },
                     "base" => return Err(bad("the cell has no mobile base")),
-                    "posture" => Task {
+                                    "joint-limits" => Task {
+                    name: "joint-limits".into(),
+                    kind: TaskKind::JointLimits(
+                        base.iter()
+                            .chain(&rest)
+                            .copied()
+                            .filter(|&(qi, _)| {
+                                cell.model.lower_limits()[qi].is_finite() && cell.model.upper_limits()[qi].is_finite()
+                            })
+                            .collect(),
+                    ),
+                    gain: rules.limits_gain,
+                    measure: Measure::Model,
+                },
+                "posture" => Task {
                         name: "posture".into(),
                         // Without a base level the base follows the plan with the rest.
                         kind: TaskKind::Posture(if names.iter().any(|n| n == "base") {
@@ -256,7 +279,7 @@ pub fn compile(
                             gain: rules.custom[id].2,
                             measure: Measure::Model,
                         },
-                        None => return Err(bad("unknown level: use base, gripper-rel-object, object-rel-surface, posture, or a task given to the rules")),
+                        None => return Err(bad("unknown level: use joint-limits, base, gripper-rel-object, object-rel-surface, posture, or a task given to the rules")),
                     },
                 };
             levels.push(vec![task]);

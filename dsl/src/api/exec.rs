@@ -203,6 +203,8 @@ fn rules(m: &Map) -> Fallible<RulesRef> {
             "system_gain",
             "overrides",
             "tasks",
+            "joint_limits",
+            "limits_gain",
         ],
     )?;
     let mut tasks: Vec<UserTask> = Vec::new();
@@ -273,6 +275,13 @@ fn rules(m: &Map) -> Fallible<RulesRef> {
     };
     Ok(RulesRef(
         Rc::new(Rules {
+            joint_limits: match m.get("joint_limits") {
+                Some(v) => v.as_bool().map_err(|t| {
+                    script_error(format!("joint_limits: expected true or false, got {t}"))
+                })?,
+                None => d.joint_limits,
+            },
+            limits_gain: gain("limits_gain", d.limits_gain)?,
             system_gain: gain("system_gain", d.system_gain)?,
             servo_gain: gain("servo_gain", d.servo_gain)?,
             posture_gain: gain("posture_gain", d.posture_gain)?,
@@ -510,6 +519,7 @@ fn exec_options(m: &Map) -> Fallible<(ExecOptions, Option<String>)> {
         None => d.solver,
         Some(Ok(s)) if s == "nullspace" => Solver::NullSpace,
         Some(Ok(s)) if s == "qp" => Solver::Qp,
+        Some(Ok(s)) if s == "clarabel" => Solver::Cascade,
         Some(other) => {
             return Err(script_error(format!(
                 "solver: expected \"nullspace\" or \"qp\", got {other:?}"
@@ -686,46 +696,65 @@ fn matrix_of(d: &Dynamic, what: &str) -> Fallible<nalgebra::DMatrix<f64>> {
 }
 
 /// `priority_solve(levels, options)`: the stack solvers on levels given in the script.
+/// A level is `#{ jacobian, target }` (equality) or `#{ jacobian, lower, upper }`
+/// (inequality `lower ≤ J q̇ ≤ upper`, hierarchical QP only).
 fn priority_solve(levels: &Array, m: &Map) -> Fallible<Array> {
+    use strata_core::control::{solve_cascade, solve_nullspace, Damping, Hqp, HqpLevel, Level};
     check_keys(
         m,
         "priority_solve",
         &["solver", "lower", "upper", "mu0", "sigma0"],
     )?;
-    let mut ls = Vec::new();
+    let vector = |l: &Map, key: &str, k: usize| -> Fallible<Option<nalgebra::DVector<f64>>> {
+        match l.get(key) {
+            Some(v) => {
+                let a = v
+                    .read_lock::<Array>()
+                    .ok_or_else(|| script_error(format!("levels[{k}].{key}: expected an array")))?;
+                Ok(Some(nalgebra::DVector::from_vec(numbers(
+                    &a,
+                    &format!("levels[{k}].{key}"),
+                )?)))
+            }
+            None => Ok(None),
+        }
+    };
+    let mut eq: Vec<Level> = Vec::new();
+    let mut hl: Vec<HqpLevel> = Vec::new();
+    let mut n = None;
+    let mut any_ineq = false;
     for (k, l) in levels.iter().enumerate() {
         let l = l.read_lock::<Map>().ok_or_else(|| {
-            script_error(format!("levels[{k}]: expected #{{ jacobian, target }}"))
+            script_error(format!(
+                "levels[{k}]: expected #{{ jacobian, target }} or #{{ jacobian, lower, upper }}"
+            ))
         })?;
         let j = matrix_of(
             l.get("jacobian")
                 .ok_or_else(|| script_error(format!("levels[{k}]: no jacobian")))?,
             &format!("levels[{k}].jacobian"),
         )?;
-        let t = l
-            .get("target")
-            .and_then(|t| t.read_lock::<Array>().map(|a| numbers(&a, "target")))
-            .ok_or_else(|| script_error(format!("levels[{k}]: no target array")))??;
-        if t.len() != j.nrows()
-            || (k > 0
-                && j.ncols()
-                    != ls
-                        .first()
-                        .map_or(0, |x: &strata_core::control::Level| x.jacobian.ncols()))
-        {
+        if *n.get_or_insert(j.ncols()) != j.ncols() {
             return Err(script_error(format!(
-                "levels[{k}]: {} targets for a {}×{} Jacobian (all levels need the same columns)",
-                t.len(),
-                j.nrows(),
-                j.ncols()
+                "levels[{k}]: {} columns, the first level has {}",
+                j.ncols(),
+                n.unwrap_or(0)
             )));
         }
-        ls.push(strata_core::control::Level {
-            jacobian: j,
-            target: nalgebra::DVector::from_vec(t),
-        });
+        match (vector(&l, "target", k)?, vector(&l, "lower", k)?, vector(&l, "upper", k)?) {
+            (Some(t), None, None) if t.len() == j.nrows() => {
+                let level = Level { jacobian: j, target: t };
+                hl.push(HqpLevel::equality(&level));
+                eq.push(level);
+            }
+            (None, Some(lo), Some(hi)) if lo.len() == j.nrows() && hi.len() == j.nrows() => {
+                any_ineq = true;
+                hl.push(HqpLevel::inequality(j, lo, hi));
+            }
+            _ => return Err(script_error(format!("levels[{k}]: give `target` (equality) or `lower` and `upper` (inequality), one number per Jacobian row ({})", j.nrows()))),
+        }
     }
-    let n = ls.first().map_or(0, |l| l.jacobian.ncols());
+    let n = n.unwrap_or(0);
     let bound = |k: &str, dv: f64| -> Fallible<nalgebra::DVector<f64>> {
         match m.get(k) {
             Some(v) => {
@@ -744,30 +773,40 @@ fn priority_solve(levels: &Array, m: &Map) -> Fallible<Array> {
             None => Ok(nalgebra::DVector::from_element(n, dv)),
         }
     };
-    let qd = match m.get("solver").map(|v| v.clone().into_string()) {
-        None => strata_core::control::solve_nullspace(
-            &ls,
-            n,
-            strata_core::control::Damping {
-                mu0: opt_num(m, "mu0", 0.0)?,
-                sigma0: opt_num(m, "sigma0", 0.0)?,
-            },
-        ),
-        Some(Ok(s)) if s == "nullspace" => strata_core::control::solve_nullspace(
-            &ls,
-            n,
-            strata_core::control::Damping {
-                mu0: opt_num(m, "mu0", 0.0)?,
-                sigma0: opt_num(m, "sigma0", 0.0)?,
-            },
-        ),
-        Some(Ok(s)) if s == "qp" => {
-            strata_core::control::solve_cascade(&ls, &bound("lower", -1e3)?, &bound("upper", 1e3)?)
-                .map_err(script_error)?
+    let solver = match m.get("solver").map(|v| v.clone().into_string()) {
+        None => {
+            if any_ineq {
+                "qp".to_string()
+            } else {
+                "nullspace".to_string()
+            }
         }
-        Some(other) => {
+        Some(Ok(s)) => s,
+        Some(Err(t)) => return Err(script_error(format!("solver: expected a name, got {t}"))),
+    };
+    if any_ineq && solver != "qp" {
+        return Err(script_error(format!(
+            "inequality levels need solver \"qp\", not \"{solver}\""
+        )));
+    }
+    let qd = match solver.as_str() {
+        "nullspace" => solve_nullspace(
+            &eq,
+            n,
+            Damping {
+                mu0: opt_num(m, "mu0", 0.0)?,
+                sigma0: opt_num(m, "sigma0", 0.0)?,
+            },
+        ),
+        "qp" => Hqp::new(n)
+            .solve(&hl, &bound("lower", -1e3)?, &bound("upper", 1e3)?)
+            .map_err(script_error)?
+            .clone(),
+        "clarabel" => solve_cascade(&eq, &bound("lower", -1e3)?, &bound("upper", 1e3)?)
+            .map_err(script_error)?,
+        other => {
             return Err(script_error(format!(
-                "solver: expected \"nullspace\" or \"qp\", got {other:?}"
+                "solver: expected \"nullspace\", \"qp\" or \"clarabel\", got \"{other}\""
             )))
         }
     };
@@ -784,7 +823,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         .register_fn("matrix", |rows: Array| -> Fallible<Matrix> {
             Ok(Matrix(matrix_of(&Dynamic::from_array(rows), "matrix")?))
         });
-    reg.doc("priority_solve(levels: array, options: map) -> array", "Velocities for levels `#{ jacobian, target }` in strict priority (first highest): by damped null-space projection (`mu0`, `sigma0`; default undamped), or with `solver: \"qp\"` as a cascade of QPs within `lower` ≤ q̇ ≤ `upper` (default ±1000).")
+    reg.doc("priority_solve(levels: array, options: map) -> array", "Velocities for levels in strict priority (first highest): `#{ jacobian, target }` (equality) or `#{ jacobian, lower, upper }` (inequality). Solvers: damped null-space projection (`nullspace`, default for equality stacks; `mu0`, `sigma0`, default undamped), the hierarchical QP (`qp`, default with inequalities) or Clarabel's cascade (`clarabel`), within `lower` ≤ q̇ ≤ `upper` (default ±1000).")
         .register_fn("priority_solve", |levels: Array, m: Map| priority_solve(&levels, &m));
     reg.doc(
         "priority_solve(levels: array) -> array",
