@@ -327,6 +327,8 @@ fn runs_are_recorded_to_mcap() {
     assert_eq!(counts["/command"], r.ticks);
     assert_eq!(counts["/task_error"], r.ticks);
     assert_eq!(counts["/segment"], 2 * plan.segments.len());
+    // One event when the gripper closes on the box, one when it opens.
+    assert_eq!(counts["/event"], 2);
 }
 
 /// Sim faults are validated: a base error for a cell without a mobile base is an error.

@@ -22,8 +22,8 @@ use crate::graph::{Graph, StateKind};
 use crate::model::{forward_kinematics, Data, Model};
 use crate::plan::Plan;
 use crate::record::{
-    CameraMeasurement, Command, ExecutorChannels, JointState, Recorder, SegmentEvent, SegmentPhase,
-    TaskError, TaskLevel,
+    CameraMeasurement, Command, Event, EventLevel, ExecutorChannels, JointState, Recorder,
+    SegmentEvent, SegmentPhase, TaskError, TaskLevel,
 };
 use crate::vision::{Camera, Tag};
 use nalgebra::{DMatrix, DVector, Isometry3};
@@ -368,7 +368,18 @@ pub fn execute(
             )?;
         }
         // Open the gripper before retreating from a grasp.
-        gripper_event(cell, graph, seg, backend, false);
+        let opened = gripper_event(cell, graph, seg, backend, false);
+        if let (Some(r), Some(c), Some(text)) = (recorder.as_deref_mut(), &channels, opened) {
+            r.write(
+                c.event,
+                ns(t),
+                &Event {
+                    t,
+                    level: EventLevel::Info,
+                    text: &text,
+                },
+            )?;
+        }
         let camera_tasks = ctrl
             .levels
             .iter()
@@ -714,10 +725,39 @@ pub fn execute(
             report.ticks += 1;
         }
         // Close the gripper when the approach has arrived.
-        gripper_event(cell, graph, seg, backend, true);
+        let closed = gripper_event(cell, graph, seg, backend, true);
+        if let (Some(r), Some(c), Some(text)) = (recorder.as_deref_mut(), &channels, closed) {
+            r.write(
+                c.event,
+                ns(t),
+                &Event {
+                    t,
+                    level: EventLevel::Info,
+                    text: &text,
+                },
+            )?;
+        }
         let grasp_err = grasp_error(graph, &seg.to, backend).filter(|_| seg.to != seg.from);
         let aborted = !matches!(report.status, RunStatus::Completed);
         if let (Some(r), Some(c)) = (recorder.as_deref_mut(), &channels) {
+            let why = match &report.status {
+                RunStatus::Completed => None,
+                RunStatus::Aborted { reason, .. } => Some(format!("aborted: {reason}")),
+                RunStatus::HandedBack { reason, .. } => {
+                    Some(format!("handed back for replanning: {reason}"))
+                }
+            };
+            if let Some(text) = why {
+                r.write(
+                    c.event,
+                    ns(t),
+                    &Event {
+                        t,
+                        level: EventLevel::Error,
+                        text: &text,
+                    },
+                )?;
+            }
             let phase = if aborted {
                 SegmentPhase::Abort
             } else {
@@ -766,25 +806,28 @@ fn gripper_event(
     seg: &crate::plan::Segment,
     backend: &mut dyn Backend,
     close: bool,
-) {
+) -> Option<String> {
     let (Some(from), Some(to)) = (
         graph.states.iter().find(|s| s.name == seg.from),
         graph.states.iter().find(|s| s.name == seg.to),
     ) else {
-        return;
+        return None;
     };
-    let Some((gi, hi)) = to.grasp.or(from.grasp) else {
-        return;
-    };
+    let (gi, hi) = to.grasp.or(from.grasp)?;
     let oq = cell
         .object(&graph.handles[hi].object)
         .ok()
         .map(|o| o.q_index);
     let link = graph.grippers[gi].link;
+    let (g, h) = (&graph.grippers[gi].name, &graph.handles[hi].name);
     if close && from.kind == StateKind::Pregrasp && to.kind == StateKind::Intersec {
         backend.grasp(link, oq, true);
+        Some(format!("{g} closes on {h}"))
     } else if !close && from.kind == StateKind::Intersec && to.kind == StateKind::Pregrasp {
         backend.grasp(link, oq, false);
+        Some(format!("{g} opens, releasing {h}"))
+    } else {
+        None
     }
 }
 
