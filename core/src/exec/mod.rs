@@ -369,15 +369,13 @@ pub fn execute(
         }
         // Open the gripper before retreating from a grasp.
         let opened = gripper_event(cell, graph, seg, backend, false);
-        if let (Some(r), Some(c), Some(text)) = (recorder.as_deref_mut(), &channels, opened) {
-            r.write(
-                c.event,
-                ns(t),
-                &Event {
-                    t,
-                    level: EventLevel::Info,
-                    text: &text,
-                },
+        if let Some(text) = opened {
+            record_event(
+                recorder.as_deref_mut(),
+                &channels,
+                t,
+                EventLevel::Info,
+                &text,
             )?;
         }
         let camera_tasks = ctrl
@@ -726,15 +724,13 @@ pub fn execute(
         }
         // Close the gripper when the approach has arrived.
         let closed = gripper_event(cell, graph, seg, backend, true);
-        if let (Some(r), Some(c), Some(text)) = (recorder.as_deref_mut(), &channels, closed) {
-            r.write(
-                c.event,
-                ns(t),
-                &Event {
-                    t,
-                    level: EventLevel::Info,
-                    text: &text,
-                },
+        if let Some(text) = closed {
+            record_event(
+                recorder.as_deref_mut(),
+                &channels,
+                t,
+                EventLevel::Info,
+                &text,
             )?;
         }
         let grasp_err = grasp_error(graph, &seg.to, backend).filter(|_| seg.to != seg.from);
@@ -796,6 +792,24 @@ pub fn execute(
         report.final_q = q.iter().copied().collect();
     }
     Ok(report)
+}
+
+/// Write an event to the recording, if there is one.
+fn record_event(
+    recorder: Option<&mut Recorder>,
+    channels: &Option<ExecutorChannels>,
+    t: f64,
+    level: EventLevel,
+    text: &str,
+) -> crate::Result<()> {
+    if let (Some(r), Some(c)) = (recorder, channels) {
+        r.write(
+            c.event,
+            crate::record::seconds_to_ns(t),
+            &Event { t, level, text },
+        )?;
+    }
+    Ok(())
 }
 
 /// Close (at the end of an approach, pre-grasp → grasp-while-placed) or open (at the start
