@@ -261,6 +261,35 @@ impl Graph {
         b.build()
     }
 
+    /// The grasp of `grasp = (gripper, handle)` as a constraint: the gripper frame on the
+    /// handle frame (`pre`: backed off along the approach by both clearances), on the
+    /// handle's mask.
+    pub fn grasp_constraint(&self, grasp: (usize, usize), pre: bool) -> RelativePose {
+        let (g, h) = (&self.grippers[grasp.0], &self.handles[grasp.1]);
+        RelativePose {
+            name: format!(
+                "{} {} {}",
+                g.name,
+                if pre { "pregrasps" } else { "grasps" },
+                h.name
+            ),
+            a: Anchor {
+                link: h.link,
+                offset: h.frame,
+            },
+            b: Anchor {
+                link: g.link,
+                offset: g.frame,
+            },
+            target: if pre {
+                h.pregrasp(g)
+            } else {
+                Isometry3::identity()
+            },
+            mask: h.mask,
+        }
+    }
+
     /// The state called `name`.
     pub fn state(&self, name: &str) -> Result<usize> {
         self.states

@@ -416,31 +416,9 @@ impl<'a> Planner<'a> {
             }
             (StateKind::Free, StateKind::Pregrasp) | (StateKind::Pregrasp, StateKind::Intersec) => {
                 let (gi, hi) = to.grasp.expect("waypoints have a grasp");
-                let (g, h) = (&self.graph.grippers[gi], &self.graph.handles[hi]);
-                let obj = self.cell.object(&h.object).ok()?.link;
+                let h = &self.graph.handles[hi];
                 let pre = to.kind == StateKind::Pregrasp;
-                let mut c = RelativePose {
-                    name: format!(
-                        "{} {} {}",
-                        g.name,
-                        if pre { "pregrasps" } else { "grasps" },
-                        h.name
-                    ),
-                    a: Anchor {
-                        link: obj,
-                        offset: h.frame,
-                    },
-                    b: Anchor {
-                        link: g.link,
-                        offset: g.frame,
-                    },
-                    target: if pre {
-                        h.pregrasp(g)
-                    } else {
-                        Isometry3::identity()
-                    },
-                    mask: h.mask,
-                };
+                let mut c = self.graph.grasp_constraint((gi, hi), pre);
                 // Free components keep their value at `near` on the approach (same leaf).
                 let start = if pre {
                     with_rand(near, &self.robot_q)

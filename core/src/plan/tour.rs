@@ -10,9 +10,9 @@
 use super::rrt::{assemble, EdgeStats, PlanFailure, Planner, SolveOptions};
 use super::Plan;
 use crate::cell::Cell;
-use crate::graph::{Anchor, Graph, RelativePose, StateKind};
+use crate::graph::{Graph, RelativePose, StateKind};
 use crate::{Error, Result};
-use nalgebra::{DVector, Isometry3};
+use nalgebra::DVector;
 use rand::RngExt;
 use std::time::Instant;
 
@@ -117,35 +117,6 @@ const GRASP_ATTEMPTS: usize = 400;
 const GRASP_CANDIDATES: usize = 4;
 
 impl Planner<'_> {
-    fn grasp_constraint(&self, c: &Chain, pre: bool) -> RelativePose {
-        let (g, h) = (
-            &self.graph.grippers[c.grasp.0],
-            &self.graph.handles[c.grasp.1],
-        );
-        RelativePose {
-            name: format!(
-                "{} {} {}",
-                g.name,
-                if pre { "pregrasps" } else { "grasps" },
-                h.name
-            ),
-            a: Anchor {
-                link: h.link,
-                offset: h.frame,
-            },
-            b: Anchor {
-                link: g.link,
-                offset: g.frame,
-            },
-            target: if pre {
-                h.pregrasp(g)
-            } else {
-                Isometry3::identity()
-            },
-            mask: h.mask,
-        }
-    }
-
     fn with_robot_of(&self, base: &DVector<f64>, robot: &DVector<f64>) -> DVector<f64> {
         let mut q = base.clone();
         for &i in &self.robot_q {
@@ -163,8 +134,8 @@ impl Planner<'_> {
         deadline: f64,
         started: Instant,
     ) -> Option<Vec<DVector<f64>>> {
-        let grasp = self.grasp_constraint(c, false);
-        let pre = self.grasp_constraint(c, true);
+        let grasp = self.graph.grasp_constraint(c.grasp, false);
+        let pre = self.graph.grasp_constraint(c.grasp, true);
         let h = &self.graph.handles[c.grasp.1];
         // The approach keeps every constrained component but the one along the approach.
         let axis = (0..3).find(|&k| (h.approach[k].abs() - 1.0).abs() < 1e-9);
