@@ -205,6 +205,29 @@ fn deburring_open_loop_misses_by_the_base_error_and_servoing_reaches_2_mm() {
     assert!(open.report.segments.iter().all(|s| s.ended_by == "time"));
 }
 
+/// Run `ctrl` on `sim` without cameras, default options.
+fn run_sim(
+    cell: &strata_core::cell::Cell,
+    graph: &strata_core::graph::Graph,
+    plan: &strata_core::plan::Plan,
+    ctrl: &[strata_core::exec::SegmentController],
+    sim: &mut Simulator,
+    rec: Option<&mut strata_core::record::Recorder>,
+) -> strata_core::exec::RunReport {
+    execute(
+        cell,
+        graph,
+        plan,
+        ctrl,
+        &Sensors::default(),
+        sim,
+        &ExecOptions::default(),
+        rec,
+        None,
+    )
+    .unwrap()
+}
+
 /// A robot that stops answering is stopped: the run aborts at the segment running, the
 /// reason says why, and nothing panics.
 #[test]
@@ -219,18 +242,7 @@ fn a_lost_link_aborts_the_run_safely() {
     };
     let q0 = plan.at(cell, 0.0);
     let mut sim = Simulator::new(cell, Sensors::default(), faults, &q0, 1e-3).unwrap();
-    let r = execute(
-        cell,
-        &problem.graph,
-        plan,
-        &ctrl,
-        &Sensors::default(),
-        &mut sim,
-        &ExecOptions::default(),
-        None,
-        None,
-    )
-    .unwrap();
+    let r = run_sim(cell, &problem.graph, plan, &ctrl, &mut sim, None);
     match &r.status {
         RunStatus::Aborted { segment, reason } => {
             assert_eq!(*segment, 0);
@@ -248,18 +260,7 @@ fn a_lost_link_aborts_the_run_safely() {
     };
     let ctrl = compile(cell, &problem.graph, plan, &rules).unwrap();
     let mut sim = Simulator::new(cell, Sensors::default(), Faults::default(), &q0, 1e-3).unwrap();
-    let r = execute(
-        cell,
-        &problem.graph,
-        plan,
-        &ctrl,
-        &Sensors::default(),
-        &mut sim,
-        &ExecOptions::default(),
-        None,
-        None,
-    )
-    .unwrap();
+    let r = run_sim(cell, &problem.graph, plan, &ctrl, &mut sim, None);
     assert_eq!(r.status, RunStatus::Completed);
     let (_, q) = strata_core::exec::Backend::truth(&sim)
         .map(|(m, q)| (m.nq(), q))
@@ -296,18 +297,7 @@ fn runs_are_recorded_to_mcap() {
     let mut sim = Simulator::new(cell, Sensors::default(), Faults::default(), &q0, 2e-3).unwrap();
     let path = std::env::temp_dir().join(format!("strata-run-{}.mcap", std::process::id()));
     let mut rec = strata_core::record::Recorder::create(&path).unwrap();
-    let r = execute(
-        cell,
-        &problem.graph,
-        plan,
-        &ctrl,
-        &Sensors::default(),
-        &mut sim,
-        &ExecOptions::default(),
-        Some(&mut rec),
-        None,
-    )
-    .unwrap();
+    let r = run_sim(cell, &problem.graph, plan, &ctrl, &mut sim, Some(&mut rec));
     rec.finish().unwrap();
     let bytes = std::fs::read(&path).unwrap();
     let _ = std::fs::remove_file(&path);

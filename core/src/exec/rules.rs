@@ -204,20 +204,10 @@ pub fn compile(
                     },
                     "gripper-rel-object" => {
                         let (gi, hi) = grasp.ok_or_else(|| bad("the edge concerns no grasp"))?;
-                        let (g, h) = (&graph.grippers[gi], &graph.handles[hi]);
+                                                let c = graph.grasp_constraint((gi, hi), false);
                         Task {
                             name: name.clone(),
-                            kind: TaskKind::Relative {
-                                a: Anchor {
-                                    link: h.link,
-                                    offset: h.frame,
-                                },
-                                                                b: Anchor {
-                                    link: g.link,
-                                    offset: g.frame,
-                                },
-                                measured: None,
-                            },
+                            kind: TaskKind::Relative { a: c.a, b: c.b, measured: None },
                             gain: rules.servo_gain,
                             measure: Measure::Camera,
                         }

@@ -117,6 +117,34 @@ const GRASP_ATTEMPTS: usize = 400;
 const GRASP_CANDIDATES: usize = 4;
 
 impl Planner<'_> {
+    /// `q0` projected onto `constraint`, within limits and collision-free in `state`;
+    /// a failure is counted on `edge`.
+    fn feasible(
+        &mut self,
+        q0: &DVector<f64>,
+        constraint: &RelativePose,
+        state: usize,
+        edge: usize,
+    ) -> Option<DVector<f64>> {
+        let Some(mut q) = self.project(
+            q0,
+            vec![constraint.clone()],
+            DVector::zeros(constraint.dim()),
+        ) else {
+            self.stats[edge].projection_failures += 1;
+            return None;
+        };
+        if !self.within_limits(&mut q) {
+            self.stats[edge].out_of_bounds += 1;
+            return None;
+        }
+        if !self.config_free(&q, state) {
+            self.stats[edge].collisions += 1;
+            return None;
+        }
+        Some(q)
+    }
+
     fn with_robot_of(&self, base: &DVector<f64>, robot: &DVector<f64>) -> DVector<f64> {
         let mut q = base.clone();
         for &i in &self.robot_q {
@@ -167,32 +195,12 @@ impl Planner<'_> {
                 let r = self.sample();
                 self.with_robot_of(near, &r)
             };
-            let dim = grasp.dim();
-            let Some(mut qg) = self.project(&q0, vec![grasp.clone()], DVector::zeros(dim)) else {
-                self.stats[c.e12].projection_failures += 1;
+            let Some(qg) = self.feasible(&q0, &grasp, c.state, c.e12) else {
                 continue;
             };
-            if !self.within_limits(&mut qg) {
-                self.stats[c.e12].out_of_bounds += 1;
-                continue;
-            }
-            if !self.config_free(&qg, c.state) {
-                self.stats[c.e12].collisions += 1;
-                continue;
-            }
-            let Some(mut qp) = self.project(&qg, vec![pre.clone()], DVector::zeros(pre.dim()))
-            else {
-                self.stats[c.e12].projection_failures += 1;
+            let Some(qp) = self.feasible(&qg, &pre, c.pregrasp, c.e12) else {
                 continue;
             };
-            if !self.within_limits(&mut qp) {
-                self.stats[c.e12].out_of_bounds += 1;
-                continue;
-            }
-            if !self.config_free(&qp, c.pregrasp) {
-                self.stats[c.e12].collisions += 1;
-                continue;
-            }
             let Some(pts) = self.approach(&qp, &qg, line.as_ref()) else {
                 self.stats[c.e12].projection_failures += 1;
                 continue;
