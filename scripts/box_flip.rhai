@@ -30,7 +30,10 @@ let home = [0.0, -PI / 2, PI / 2, -PI / 2, -PI / 2, 0.0];
 let start = cell.config(#{ ur5: home, box: at(0.4, -0.25, 0.0251) });
 let goal = cell.config(#{ ur5: home, box: at(0.4, 0.25, 0.0251).rpy(PI, 0.0, 0.0) });
 let problem = cell.problem(graph, start, goal);
-let plan = problem.solve(#{ seed: 1, timeout: 120.0 });
+// Seed 11 (about 2 s): four grasps, so the open-loop run below shows the slip adding up.
+// Some plans' approach of the bottom handle on the pillar does not converge under the
+// camera (seed 1 of this planner, seeds 5 and 6 of the previous one).
+let plan = problem.solve(#{ seed: 11, timeout: 120.0 });
 print(plan);
 for s in plan.segments { print(`  ${s.edge}`); }
 print(`box at the end: ${cube.pose(plan.at(plan.duration))}`);

@@ -49,7 +49,7 @@ pub fn check_plan(cell: &Cell, problem: &Problem, plan: &Plan) {
     );
     let mut data = cell.data();
     let mut kin = Data::new(&cell.model);
-    let box_link = cell.model.link_id("box").unwrap();
+    let is_object = |name: &str| cell.objects.iter().any(|o| o.name == name);
     for (k, seg) in plan.segments.iter().enumerate() {
         let e = graph
             .edge(&seg.edge)
@@ -64,51 +64,64 @@ pub fn check_plan(cell: &Cell, problem: &Problem, plan: &Plan) {
                 k - 1
             );
         }
+        let edge = &graph.edges[e];
+        let grasp = graph.states[edge.along]
+            .grasp
+            .or(graph.states[edge.to].grasp)
+            .or(graph.states[edge.from].grasp);
+        let held = seg.carried.map(|_| {
+            let (_, hi) = grasp.expect("a carrying segment concerns a grasp");
+            graph.handles[hi].object.clone()
+        });
         // Dense re-check: 200 samples per segment.
         for i in 0..=200 {
             let t = seg.start() + (seg.end() - seg.start()) * i as f64 / 200.0;
             let q = plan.at_with(cell, &mut kin, t);
             forward_kinematics(&cell.model, &mut kin, &q);
-            let edge = &graph.edges[e];
-            let grasp = graph.states[edge.along]
-                .grasp
-                .or(graph.states[edge.to].grasp)
-                .or(graph.states[edge.from].grasp);
-            if seg.carried.is_some() {
-                // The held box keeps the grasp it was taken with: gripper frame on the handle.
-                let (gi, hi) = grasp.expect("a carrying segment concerns a grasp");
+            if let Some(object) = &held {
+                // The held object keeps the grasp it was taken with: the gripper frame on
+                // the handle, in every component the handle's mask constrains (a free
+                // rotation about the approach may take any value, but keeps it).
+                let (gi, hi) = grasp.unwrap();
+                let link = cell.model.link_id(object).unwrap();
                 let tool = kin.link_poses[graph.grippers[gi].link] * graph.grippers[gi].frame;
-                let handle = kin.link_poses[box_link] * graph.handles[hi].frame;
-                let err = strata_core::math::pose_error(&tool, &handle);
+                let handle = kin.link_poses[link] * graph.handles[hi].frame;
+                let rel = handle.inverse() * tool;
+                let (t_err, r_err) = (rel.translation.vector, rel.rotation.scaled_axis());
+                let err = (0..6)
+                    .filter(|&c| graph.handles[hi].mask[c])
+                    .map(|c| if c < 3 { t_err[c] } else { r_err[c - 3] })
+                    .fold(0.0f64, |m, x| m.max(x.abs()));
                 assert!(
-                    err.norm() < 1e-6,
-                    "segment {k} `{}`: grasp off by {:e} at t = {t}",
-                    seg.edge,
-                    err.norm()
-                );
-            } else {
-                // A resting box does not move (poses compared: q and −q are one rotation).
-                let first = cell
-                    .object_pose(&DVector::from_column_slice(&seg.waypoints[0]), "box")
-                    .unwrap();
-                let now = cell.object_pose(&q, "box").unwrap();
-                let moved = strata_core::math::pose_error(&first, &now).norm();
-                assert!(
-                    moved < 1e-6,
-                    "segment {k} `{}`: the resting box moved by {moved:e}",
+                    err < 1e-6,
+                    "segment {k} `{}`: grasp off by {err:e} at t = {t}",
                     seg.edge
                 );
             }
+            // A resting object does not move (poses compared: q and −q are one rotation).
+            for o in cell
+                .objects
+                .iter()
+                .filter(|o| Some(&o.name) != held.as_ref())
+            {
+                let first = cell
+                    .object_pose(&DVector::from_column_slice(&seg.waypoints[0]), &o.name)
+                    .unwrap();
+                let now = cell.object_pose(&q, &o.name).unwrap();
+                let moved = strata_core::math::pose_error(&first, &now).norm();
+                assert!(
+                    moved < 1e-6,
+                    "segment {k} `{}`: the resting `{}` moved by {moved:e}",
+                    seg.edge,
+                    o.name
+                );
+            }
             let hits = cell.checker.collisions(&cell.model, &mut data, &q, 0.0);
-            let allowed = |a: &str, b: &str| {
-                (a == "box" && b.starts_with("ur5/gripper"))
-                    || (b == "box" && a.starts_with("ur5/gripper"))
-                    || (a == "box" && b == "table")
-                    || (b == "box" && a == "table")
-            };
+            let allowed =
+                |a: &str, b: &str| is_object(a) && (b.starts_with("ur5/gripper") || b == "table");
             let bad: Vec<_> = hits
                 .iter()
-                .filter(|c| !allowed(&c.links.0, &c.links.1))
+                .filter(|c| !allowed(&c.links.0, &c.links.1) && !allowed(&c.links.1, &c.links.0))
                 .collect();
             assert!(
                 bad.is_empty(),
@@ -300,6 +313,108 @@ fn hpp_descriptions_load_unchanged_and_plan() {
         "{pa:?} vs {pb:?}"
     );
     check_plan(cell, hp, plan.parts().0);
+}
+
+/// The angle about the approach at which the gripper holds a symmetric handle along a
+/// carrying segment (read from the object's pose in the gripper's link).
+fn free_angle(problem: &Problem, seg: &strata_core::plan::Segment) -> f64 {
+    let graph = &problem.graph;
+    let (_, _, p) = seg.carried.expect("a carrying segment");
+    let held = Isometry3::from_parts(
+        nalgebra::Translation3::new(p[0], p[1], p[2]),
+        nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+            p[6], p[3], p[4], p[5],
+        )),
+    );
+    let e = graph.edge(&seg.edge).unwrap();
+    let edge = &graph.edges[e];
+    let (gi, hi) = graph.states[edge.along]
+        .grasp
+        .or(graph.states[edge.to].grasp)
+        .or(graph.states[edge.from].grasp)
+        .unwrap();
+    let (g, h) = (&graph.grippers[gi], &graph.handles[hi]);
+    let rel = (held * h.frame).inverse() * g.frame;
+    rel.rotation.scaled_axis().dot(&h.approach)
+}
+
+/// A symmetric part (HPP's pick and place with a cylinder whose handle leaves the rotation
+/// about its approach free): every angle is a leaf of the grasped state, a continuum of
+/// them. The trees used to meet only on one leaf, with probability zero (the script's seed
+/// timed out after 20 s, seeds 1 to 3 after 10 s and over 5000 iterations each); they now
+/// aim grasps and releases at the other tree's leaves.
+#[test]
+fn symmetric_handle_trees_meet_on_a_leaf() {
+    let (s, problem, plan) = run_scenario("scripts/pick_and_place_symmetric.rhai");
+    let (problem, cell) = problem.reach().expect("a reach problem");
+    assert_eq!(
+        problem.graph.handles[0].mask,
+        [true, true, true, false, true, true],
+        "free rotation about the approach (x)"
+    );
+    check_plan(cell, problem, plan.parts().0);
+    assert!(s
+        .take_output()
+        .join("\n")
+        .contains("part at the end: Pose(xyz: [0.450000, 0.250000, 0.025100]"));
+    let mut solved = 0;
+    let mut angles = Vec::new();
+    for seed in 1..=10 {
+        let options = SolveOptions {
+            seed,
+            max_iterations: 3000,
+            timeout: 120.0,
+            ..Default::default()
+        };
+        let Ok(plan) = solve(cell, problem, &options) else {
+            continue;
+        };
+        solved += 1;
+        check_plan(cell, problem, &plan);
+        // Each grasp keeps its angle from the lift to the put-down, across the place
+        // where the trees met.
+        let mut legs: Vec<Vec<f64>> = Vec::new();
+        let mut carrying = false;
+        for seg in &plan.segments {
+            match (seg.carried.is_some(), carrying) {
+                (true, false) => legs.push(vec![free_angle(problem, seg)]),
+                (true, true) => legs.last_mut().unwrap().push(free_angle(problem, seg)),
+                _ => {}
+            }
+            carrying = seg.carried.is_some();
+        }
+        assert!(!legs.is_empty(), "seed {seed}: the part is carried");
+        for leg in &legs {
+            // Angles compared modulo a turn (±π are one angle).
+            let apart = |a: f64, b: f64| {
+                let d = (a - b).rem_euclid(std::f64::consts::TAU);
+                d.min(std::f64::consts::TAU - d)
+            };
+            let drift = leg.iter().map(|&a| apart(a, leg[0])).fold(0.0, f64::max);
+            assert!(
+                drift < 1e-9,
+                "seed {seed}: the angle changes along a grasp: {leg:?}"
+            );
+            angles.push(leg[0]);
+        }
+        if seed == 1 {
+            assert_eq!(
+                plan.segments,
+                solve(cell, problem, &options).unwrap().segments
+            );
+        }
+    }
+    assert!(
+        solved >= 9,
+        "{solved}/10 seeds solved within 3000 iterations"
+    );
+    // The angle is the planner's choice, not the handle's nominal one.
+    let (lo, hi) = angles
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &a| {
+            (l.min(a), h.max(a))
+        });
+    assert!(hi - lo > 0.1, "grasp angles over the seeds: {angles:?}");
 }
 
 /// Seed 002's box flip: needs intermediate placements and regrasps (one gripper).

@@ -1,4 +1,19 @@
 //! The bidirectional manipulation RRT.
+//!
+//! Each iteration grows one tree from its node nearest to a random sample, along an edge
+//! drawn among its state's (loops and grasps, releases where regrasping can help), and
+//! tries to connect every new node to the other tree's nearest nodes on the same leaf.
+//! Targets are projections of the sample onto the edge's target state with the leaf of
+//! the node (algorithms.md §7.3); a grasp's or a release's waypoints are generated in one
+//! go. Two refinements make the trees meet where leaves form a continuum:
+//!
+//! * **Leaf-aware targets** ([`Hint`]): a grasp of a handle with free components, or a
+//!   release, may aim at a leaf only the other tree has — held as it holds the handle, or
+//!   resting where it rests the object — instead of one drawn at random, which two trees
+//!   would share with probability zero.
+//! * **Regrasps that use their resting place**: releases skip faces the gripper holds the
+//!   object from, end by retreating along the approach, and go on with up to
+//!   [`REGRASP_TRIES`] grasps by other handles from the new resting place.
 
 use super::path::{timing, Plan, Segment};
 use super::{carried, edge_carried, placement, resting, Problem};
@@ -109,6 +124,28 @@ struct Node {
     parent: Option<(usize, usize)>,
     /// In a carried state, the object's pose in its gripper's link (the leaf).
     held: Option<Isometry3<f64>>,
+    /// In a free or grasped state, the leaf it lies on (an index in `Planner::leaves`).
+    leaf: Option<usize>,
+}
+
+/// A leaf of the other tree that a target should land on, so that the two trees can meet
+/// there (HPP connects by projecting onto the other tree's leaf).
+#[derive(Debug, Clone, Copy)]
+enum Hint {
+    /// Take `grasp` held as the other tree holds it: `err` is the gripper-in-handle error
+    /// of the grasp constraint at one of its grasped nodes (its free components are the
+    /// leaf of a symmetric handle).
+    Grasp {
+        grasp: (usize, usize),
+        err: [f64; 6],
+    },
+    /// Put the object down where the other tree has it resting: face `face` on surface
+    /// `env`, `err` the placement error (at no lift) of that resting pose.
+    Place {
+        env: usize,
+        face: usize,
+        err: [f64; 6],
+    },
 }
 
 /// Whether the floating-joint blocks at `i` of two configurations are one pose: equal
@@ -121,9 +158,19 @@ fn same_pose(a: &DVector<f64>, b: &DVector<f64>, i: usize) -> bool {
     dot.abs() > 1.0 - 1e-12
 }
 
-/// Weight of a release edge against 1 for loops and grasps (box flip, seeds 1–3: 0.25 gave
-/// 30 / 15 / 8 s, 1.0 gives 9 / 14 / 5 s, 2.0 no faster with longer plans).
+/// Weight of a release edge against 1 for loops and grasps (box flip, seeds 1–3, measured
+/// before regrasps used their resting place: 0.25 gave 30 / 15 / 8 s, 1.0 gave 9 / 14 / 5 s,
+/// 2.0 no faster with longer plans).
 const RELEASE_WEIGHT: f64 = 1.0;
+
+/// Probability that a grasp of a handle with free components, or a release, aims at a
+/// leaf of the other tree when it has one (see [`Hint`]).
+const HINT_PROBABILITY: f64 = 0.5;
+
+/// Grasps tried from a new resting place a release reached before giving it up (box flip,
+/// 30 seeds: with 1 try planning takes a median of 3000 iterations, with 4 tries 1850, 8
+/// tries 1320, 16 tries 1570).
+const REGRASP_TRIES: usize = 8;
 
 /// How far above its surface the planner puts an object down (m): resting exactly on it
 /// would be a contact; HPP's problems use the same 0.1 mm.
@@ -162,6 +209,13 @@ pub(super) struct Planner<'a> {
     gripper_geoms: Vec<Vec<bool>>,
     pub(super) stats: Vec<EdgeStats>,
     projector: ProjectorOptions,
+    /// The leaf the grasp or release chain being generated aims at.
+    hint: Option<Hint>,
+    /// Leaves of free and grasped states met so far: the first node on each, as (tree,
+    /// index).
+    leaves: Vec<(usize, usize)>,
+    /// Per tree, per leaf, the nodes on it.
+    leaf_nodes: [Vec<Vec<usize>>; 2],
 }
 
 fn kind_rank(k: StateKind) -> usize {
@@ -233,6 +287,9 @@ impl<'a> Planner<'a> {
                 max_iterations: 30,
                 ..Default::default()
             },
+            hint: None,
+            leaves: Vec::new(),
+            leaf_nodes: [Vec::new(), Vec::new()],
         }
     }
 
@@ -283,6 +340,26 @@ impl<'a> Planner<'a> {
         }
     }
 
+    /// Whether the object held by `grasp` can be put down on `face` at all: not when the
+    /// gripper comes to the handle from that face's side (within 45° of its outward
+    /// normal), through the surface the face would rest on.
+    fn face_open(&self, grasp: (usize, usize), face: usize) -> bool {
+        let h = &self.graph.handles[grasp.1];
+        let gripper_side = -(h.frame.rotation * h.approach);
+        let normal = self.graph.object_surfaces[face].frame.rotation * nalgebra::Vector3::z();
+        gripper_side.dot(&normal) < std::f64::consts::FRAC_1_SQRT_2
+    }
+
+    /// Whether `grasp` can be taken with its object resting as at `q`: not from the side
+    /// of the face it rests on (see [`Self::face_open`]).
+    fn grasp_open(&mut self, grasp: (usize, usize), q: &DVector<f64>) -> bool {
+        let object = &self.graph.handles[grasp.1].object;
+        match resting(self.cell, self.graph, &mut self.kin, q, object) {
+            Ok(rest) => self.face_open(grasp, rest.face),
+            Err(_) => true,
+        }
+    }
+
     /// Whether putting the object of `state` down and taking it again can reach a leaf a
     /// direct transfer cannot: another handle, another face to rest on, or a handle with
     /// free components.
@@ -313,6 +390,7 @@ impl<'a> Planner<'a> {
             state,
             parent,
             held,
+            leaf: None,
         }
     }
 
@@ -385,6 +463,134 @@ impl<'a> Planner<'a> {
         .map(|p| p.q)
     }
 
+    /// [`Self::project`], then polished to 1e-12 where that converges: a target aimed at
+    /// a leaf of the other tree must land on it well within [`Self::same_leaf`]'s 1e-9.
+    fn project_precise(
+        &mut self,
+        q0: &DVector<f64>,
+        constraints: Vec<RelativePose>,
+        rhs: DVector<f64>,
+    ) -> Option<DVector<f64>> {
+        let q = self.project(q0, constraints.clone(), rhs.clone())?;
+        let coarse = self.projector;
+        self.projector.tolerance = 1e-12;
+        let fine = self.project(&q, constraints, rhs);
+        self.projector = coarse;
+        Some(fine.unwrap_or(q))
+    }
+
+    /// Whether every object but `except` (an index in `cell.objects`) rests at one pose
+    /// in `a` and `b`.
+    fn others_alike(&self, a: &DVector<f64>, b: &DVector<f64>, except: usize) -> bool {
+        self.cell
+            .objects
+            .iter()
+            .enumerate()
+            .all(|(i, o)| i == except || same_pose(a, b, o.q_index))
+    }
+
+    /// Leaf-aware target generation. When edge `e` from `near` (a node configuration of
+    /// `tree`) starts a grasp of a handle with free components, or a release, and the other
+    /// tree has leaves that chain can end on and this tree has not — grasped by that
+    /// handle, or the object resting where it can be put down held so, everything else as
+    /// at `near` — aim, with probability [`HINT_PROBABILITY`], at one of them drawn at
+    /// random. A free component is a continuum of leaves, as resting poses are: the trees
+    /// would otherwise meet there with probability zero.
+    fn choose_hint(
+        &mut self,
+        trees: &[Vec<Node>; 2],
+        tree: usize,
+        e: usize,
+        near: &DVector<f64>,
+    ) -> Option<Hint> {
+        let ed = &self.graph.edges[e];
+        let (from, to) = (&self.graph.states[ed.from], &self.graph.states[ed.to]);
+        let other = 1 - tree;
+        // The leaves of `kind` (and `grasp`) only the other tree has, by a node on each.
+        let theirs = |p: &Self, kind: StateKind, grasp: Option<(usize, usize)>, object: usize| {
+            (0..p.leaves.len())
+                .filter(|&l| p.leaf_nodes[tree][l].is_empty())
+                .filter_map(|l| p.leaf_nodes[other][l].first().copied())
+                .filter(|&m| {
+                    let n = &trees[other][m];
+                    let s = &p.graph.states[n.state];
+                    s.kind == kind
+                        && (kind == StateKind::Free || s.grasp == grasp)
+                        && p.others_alike(&n.q, near, object)
+                })
+                .collect::<Vec<usize>>()
+        };
+        match (from.kind, to.kind) {
+            (StateKind::Free, StateKind::Pregrasp) => {
+                let grasp = to.grasp?;
+                let h = &self.graph.handles[grasp.1];
+                if h.fixed || h.mask.iter().all(|&m| m) {
+                    return None;
+                }
+                let object = self.object_of_grasp(grasp);
+                let cands = theirs(self, StateKind::Grasped, Some(grasp), object);
+                if cands.is_empty() || !self.rng.random_bool(HINT_PROBABILITY) {
+                    return None;
+                }
+                let m = cands[self.rng.random_range(0..cands.len())];
+                let (g, h) = (&self.graph.grippers[grasp.0], &self.graph.handles[grasp.1]);
+                let c = RelativePose {
+                    name: String::new(),
+                    a: Anchor {
+                        link: h.link,
+                        offset: h.frame,
+                    },
+                    b: Anchor {
+                        link: g.link,
+                        offset: g.frame,
+                    },
+                    target: Isometry3::identity(),
+                    mask: [true; 6],
+                };
+                forward_kinematics(&self.cell.model, &mut self.kin, &trees[other][m].q);
+                Some(Hint::Grasp {
+                    grasp,
+                    err: c.error(&self.kin),
+                })
+            }
+            (StateKind::Grasped, StateKind::Preplace) => {
+                let grasp = from.grasp?;
+                let object = self.object_of_grasp(grasp);
+                let name = self.cell.objects[object].name.clone();
+                let cands: Vec<(usize, super::Resting)> =
+                    theirs(self, StateKind::Free, None, object)
+                        .into_iter()
+                        .filter_map(|m| {
+                            let q = &trees[other][m].q;
+                            let rest = resting(self.cell, self.graph, &mut self.kin, q, &name);
+                            let rest = rest.ok()?;
+                            self.face_open(grasp, rest.face).then_some((m, rest))
+                        })
+                        .collect();
+                if cands.is_empty() || !self.rng.random_bool(HINT_PROBABILITY) {
+                    return None;
+                }
+                let (m, rest) = cands[self.rng.random_range(0..cands.len())];
+                forward_kinematics(&self.cell.model, &mut self.kin, &trees[other][m].q);
+                let c = placement(
+                    &self.graph.env_surfaces[rest.env],
+                    &self.graph.object_surfaces[rest.face],
+                    Anchor {
+                        link: self.cell.objects[object].link,
+                        offset: Isometry3::identity(),
+                    },
+                    0.0,
+                );
+                Some(Hint::Place {
+                    env: rest.env,
+                    face: rest.face,
+                    err: c.error(&self.kin),
+                })
+            }
+            _ => None,
+        }
+    }
+
     /// A target on `edge` from node configuration `near` (see the module docs).
     fn target(
         &mut self,
@@ -451,13 +657,24 @@ impl<'a> Planner<'a> {
                         }
                     }
                 }
-                if pre {
-                    let dim = c.dim();
-                    rhs = DVector::zeros(dim);
-                } else {
-                    c.mask = [true; 6];
+                match self.hint {
+                    // Held as the other tree holds it: every component of its grasp error,
+                    // which at the pre-grasp (backed off along the approach) is the same
+                    // error relative to the pre-grasp target.
+                    Some(Hint::Grasp { grasp, err }) if to.grasp == Some(grasp) => {
+                        c.mask = [true; 6];
+                        self.project_precise(&start, vec![c], DVector::from_row_slice(&err))?
+                    }
+                    _ => {
+                        if pre {
+                            let dim = c.dim();
+                            rhs = DVector::zeros(dim);
+                        } else {
+                            c.mask = [true; 6];
+                        }
+                        self.project(&start, vec![c], rhs)?
+                    }
                 }
-                self.project(&start, vec![c], rhs)?
             }
             (StateKind::Intersec, StateKind::Preplace) => {
                 // Lift straight off the surface it rests on by the handle's clearance.
@@ -472,48 +689,70 @@ impl<'a> Planner<'a> {
                 // random, lifted by the clearance; x, y and yaw follow the sample.
                 let grasp = from.grasp.expect("grasped states have a grasp");
                 let h = &self.graph.handles[grasp.1];
-                let faces: Vec<usize> = (0..self.graph.object_surfaces.len())
-                    .filter(|&f| self.graph.object_surfaces[f].owner == h.object)
-                    .collect();
-                let face = faces[self.rng.random_range(0..faces.len())];
-                let env = self.rng.random_range(0..self.graph.env_surfaces.len());
-                let carrier = Anchor {
-                    link: self.graph.grippers[grasp.0].link,
-                    offset: self.held_offset(near, grasp),
-                };
-                let c = placement(
-                    &self.graph.env_surfaces[env],
-                    &self.graph.object_surfaces[face],
-                    carrier,
-                    h.clearance,
-                );
-                // The spot is drawn inside the polygon (a small surface is as likely as a
-                // large one) with a random yaw; the arm is solved for it from the sample.
-                let poly = &self.graph.env_surfaces[env].polygon;
-                let (lo, hi) = poly.iter().fold(
-                    (
-                        nalgebra::Vector2::repeat(f64::INFINITY),
-                        nalgebra::Vector2::repeat(f64::NEG_INFINITY),
-                    ),
-                    |(l, u), p| (l.inf(p), u.sup(p)),
-                );
-                let spot = loop {
-                    let p = nalgebra::Vector2::new(
-                        self.rng.random_range(lo.x..=hi.x),
-                        self.rng.random_range(lo.y..=hi.y),
+                if let Some(Hint::Place { env, face, err }) = self.hint {
+                    // Over the other tree's resting pose, lifted by the clearance.
+                    let carrier = Anchor {
+                        link: self.graph.grippers[grasp.0].link,
+                        offset: self.held_offset(near, grasp),
+                    };
+                    let c = placement(
+                        &self.graph.env_surfaces[env],
+                        &self.graph.object_surfaces[face],
+                        carrier,
+                        h.clearance,
                     );
-                    if self.graph.env_surfaces[env].contains(&p) {
-                        break p;
+                    let rhs = DVector::from_vec(vec![err[0], err[1], 0.0, err[3], err[4], err[5]]);
+                    let mut q =
+                        self.project_precise(&with_rand(near, &self.robot_q), vec![c], rhs)?;
+                    self.carry(&mut q, grasp, near);
+                    q
+                } else {
+                    let mut faces: Vec<usize> = (0..self.graph.object_surfaces.len())
+                        .filter(|&f| self.graph.object_surfaces[f].owner == h.object)
+                        .collect();
+                    if faces.iter().any(|&f| self.face_open(grasp, f)) {
+                        faces.retain(|&f| self.face_open(grasp, f));
                     }
-                };
-                let yaw = self
-                    .rng
-                    .random_range(-std::f64::consts::PI..std::f64::consts::PI);
-                // In the error's frame (the surface turned half a turn about x), y is mirrored.
-                let rhs = DVector::from_vec(vec![spot.x, -spot.y, 0.0, 0.0, 0.0, yaw]);
-                let mut q = self.project(&with_rand(near, &self.robot_q), vec![c], rhs)?;
-                self.carry(&mut q, grasp, near);
-                q
+                    let face = faces[self.rng.random_range(0..faces.len())];
+                    let env = self.rng.random_range(0..self.graph.env_surfaces.len());
+                    let carrier = Anchor {
+                        link: self.graph.grippers[grasp.0].link,
+                        offset: self.held_offset(near, grasp),
+                    };
+                    let c = placement(
+                        &self.graph.env_surfaces[env],
+                        &self.graph.object_surfaces[face],
+                        carrier,
+                        h.clearance,
+                    );
+                    // The spot is drawn inside the polygon (a small surface is as likely as a
+                    // large one) with a random yaw; the arm is solved for it from the sample.
+                    let poly = &self.graph.env_surfaces[env].polygon;
+                    let (lo, hi) = poly.iter().fold(
+                        (
+                            nalgebra::Vector2::repeat(f64::INFINITY),
+                            nalgebra::Vector2::repeat(f64::NEG_INFINITY),
+                        ),
+                        |(l, u), p| (l.inf(p), u.sup(p)),
+                    );
+                    let spot = loop {
+                        let p = nalgebra::Vector2::new(
+                            self.rng.random_range(lo.x..=hi.x),
+                            self.rng.random_range(lo.y..=hi.y),
+                        );
+                        if self.graph.env_surfaces[env].contains(&p) {
+                            break p;
+                        }
+                    };
+                    let yaw = self
+                        .rng
+                        .random_range(-std::f64::consts::PI..std::f64::consts::PI);
+                    // In the error's frame (the surface turned half a turn about x), y is mirrored.
+                    let rhs = DVector::from_vec(vec![spot.x, -spot.y, 0.0, 0.0, 0.0, yaw]);
+                    let mut q = self.project(&with_rand(near, &self.robot_q), vec![c], rhs)?;
+                    self.carry(&mut q, grasp, near);
+                    q
+                }
             }
             (StateKind::Preplace, StateKind::Intersec) => {
                 // Put it down straight along the normal, 0.1 mm short of contact.
@@ -522,34 +761,33 @@ impl<'a> Planner<'a> {
                     link: self.graph.grippers[grasp.0].link,
                     offset: self.held_offset(near, grasp),
                 };
-                let contact = self.lifted(near, grasp, carrier)?;
-                self.along_normal(near, grasp, contact, PLACE_GAP)?
+                if let Some(Hint::Place { env, face, err }) = self.hint {
+                    // Exactly at the other tree's resting pose.
+                    let c = placement(
+                        &self.graph.env_surfaces[env],
+                        &self.graph.object_surfaces[face],
+                        carrier,
+                        0.0,
+                    );
+                    let mut q =
+                        self.project_precise(near, vec![c], DVector::from_row_slice(&err))?;
+                    self.carry(&mut q, grasp, near);
+                    q
+                } else {
+                    let contact = self.lifted(near, grasp, carrier)?;
+                    self.along_normal(near, grasp, contact, PLACE_GAP)?
+                }
             }
             (StateKind::Intersec, StateKind::Pregrasp) => {
                 // Back off along the approach, the object resting where it was put.
-                let (gi, hi) = from.grasp.expect("waypoints have a grasp");
-                let (g, h) = (&self.graph.grippers[gi], &self.graph.handles[hi]);
-                let obj = self.cell.object(&h.object).ok()?.link;
-                let c = RelativePose {
-                    name: format!("{} backs off {}", g.name, h.name),
-                    a: Anchor {
-                        link: obj,
-                        offset: h.frame,
-                    },
-                    b: Anchor {
-                        link: g.link,
-                        offset: g.frame,
-                    },
-                    target: h.pregrasp(g),
-                    mask: [true; 6],
-                };
-                forward_kinematics(&self.cell.model, &mut self.kin, near);
-                let err = c.error(&self.kin);
-                let rhs =
-                    DVector::from_iterator(6, (0..6).map(|k| if h.mask[k] { 0.0 } else { err[k] }));
-                self.project(near, vec![c], rhs)?
+                self.back_off(near, from.grasp.expect("waypoints have a grasp"), 1.0)?
             }
-            (StateKind::Pregrasp, StateKind::Free) => with_rand(near, &self.robot_q),
+            (StateKind::Pregrasp, StateKind::Free) => {
+                // The end of a release: retreat as far again along the approach, a short
+                // motion that leaves the object where it was put (a motion to the sample
+                // would mostly collide, and the new resting place be lost).
+                self.back_off(near, from.grasp.expect("waypoints have a grasp"), 2.0)?
+            }
             _ => return None,
         };
         if !self.within_limits(&mut q) {
@@ -560,6 +798,37 @@ impl<'a> Planner<'a> {
             self.carry(&mut q, g, near);
         }
         Some(q)
+    }
+
+    /// The gripper backed off from the handle of `grasp` along its approach, `factor` times
+    /// the pre-grasp distance, free components (of a symmetric handle) as at `near`.
+    fn back_off(
+        &mut self,
+        near: &DVector<f64>,
+        grasp: (usize, usize),
+        factor: f64,
+    ) -> Option<DVector<f64>> {
+        let (g, h) = (&self.graph.grippers[grasp.0], &self.graph.handles[grasp.1]);
+        let obj = self.cell.object(&h.object).ok()?.link;
+        let mut target = h.pregrasp(g);
+        target.translation.vector *= factor;
+        let c = RelativePose {
+            name: format!("{} backs off {}", g.name, h.name),
+            a: Anchor {
+                link: obj,
+                offset: h.frame,
+            },
+            b: Anchor {
+                link: g.link,
+                offset: g.frame,
+            },
+            target,
+            mask: [true; 6],
+        };
+        forward_kinematics(&self.cell.model, &mut self.kin, near);
+        let err = c.error(&self.kin);
+        let rhs = DVector::from_iterator(6, (0..6).map(|k| if h.mask[k] { 0.0 } else { err[k] }));
+        self.project(near, vec![c], rhs)
     }
 
     /// Move the held object along the normal of `contact` (env surface, object face) to
@@ -670,46 +939,27 @@ impl<'a> Planner<'a> {
         let mut added = Vec::new();
         let mut from = near;
         let mut e = edge;
+        let mut rand = rand.clone();
+        // After a release: the new resting place, the grasps to go on with, tries left.
+        let mut regrasp: Option<(usize, Vec<usize>, usize)> = None;
         loop {
-            self.stats[e].attempts += 1;
-            let qn = trees[tree][from].q.clone();
-            let Some(target) = self.target(e, &qn, rand) else {
-                self.stats[e].projection_failures += 1;
-                break;
-            };
-            let to = self.graph.edges[e].to;
-            if !self.config_free(&target, to) {
-                self.stats[e].collisions += 1;
-                break;
-            }
-            match self.motion(e, &qn, &target) {
-                Ok(()) => {}
-                Err(s) => {
-                    self.stats[e].path_collisions += 1;
-                    // Keep the valid prefix of loops (everything before s is free).
-                    let kind = self.graph.edges[e].kind;
-                    if kind != EdgeKind::Waypoint && s > 0.2 {
-                        let mut q = self.cell.space.interpolate(&qn, &target, 0.8 * s);
-                        if let Some(g) = carried(self.graph, to) {
-                            self.carry(&mut q, g, &qn);
-                        }
-                        let node = self.node(q, to, Some((from, e)));
-                        trees[tree].push(node);
-                        added.push(trees[tree].len() - 1);
-                        self.stats[e].successes += 1;
-                        self.stats[e].goal_tree += tree;
+            let Some(n) = self.step(trees, tree, from, e, &rand, &mut added) else {
+                // A regrasp that failed is tried again from the same resting place, with
+                // another sample: reaching that place was the expensive part.
+                match &mut regrasp {
+                    Some((free, grasps, tries)) if *tries > 0 => {
+                        *tries -= 1;
+                        from = *free;
+                        e = grasps[self.rng.random_range(0..grasps.len())];
+                        rand = self.sample();
+                        continue;
                     }
-                    break;
+                    _ => break,
                 }
-            }
-            let node = self.node(target, to, Some((from, e)));
-            trees[tree].push(node);
-            let n = trees[tree].len() - 1;
-            added.push(n);
-            self.stats[e].successes += 1;
-            self.stats[e].goal_tree += tree;
+            };
             // A grasp's (or a release's) waypoints are generated in one go, as HPP's
             // waypoint edges are.
+            let to = self.graph.edges[e].to;
             let rising = |ed: &crate::graph::Edge| {
                 kind_rank(self.graph.states[ed.to].kind)
                     > kind_rank(self.graph.states[ed.from].kind)
@@ -723,37 +973,183 @@ impl<'a> Planner<'a> {
                     ed.kind == EdgeKind::Waypoint && rising(ed) == up && ed.from != ed.to
                 })
             };
+            if let Some(x) = next {
+                from = n;
+                e = x;
+                continue;
+            }
             // A release that reached a new resting place goes on with a grasp by another
-            // handle from there: regrasping is why it was released.
-            let next = next.or_else(|| {
-                let released = self.graph.edges[e].kind == EdgeKind::Waypoint
-                    && !up
-                    && self.graph.states[to].kind == StateKind::Free;
-                let old = self.graph.states[self.graph.edges[e].from].grasp;
-                if !released {
-                    return None;
+            // handle from there, one that can be taken with the object resting so:
+            // regrasping is why it was released.
+            let released = self.graph.edges[e].kind == EdgeKind::Waypoint
+                && !up
+                && self.graph.states[to].kind == StateKind::Free;
+            if !released || regrasp.is_some() {
+                break;
+            }
+            let old = self.graph.states[self.graph.edges[e].from].grasp;
+            let q = trees[tree][n].q.clone();
+            let grasps: Vec<usize> = self
+                .graph
+                .out_edges(to)
+                .filter(|&x| {
+                    let ed = &self.graph.edges[x];
+                    ed.kind == EdgeKind::Waypoint
+                        && rising(ed)
+                        && self.graph.states[ed.to].grasp != old
+                })
+                .collect::<Vec<_>>()
+                .into_iter()
+                .filter(|&x| {
+                    let g = self.graph.states[self.graph.edges[x].to].grasp;
+                    g.is_none_or(|g| self.grasp_open(g, &q))
+                })
+                .collect();
+            if grasps.is_empty() {
+                break;
+            }
+            from = n;
+            e = grasps[self.rng.random_range(0..grasps.len())];
+            regrasp = Some((n, grasps, REGRASP_TRIES - 1));
+        }
+        self.hint = None;
+        added
+    }
+
+    /// One motion along `e` from node `from` toward `rand`: the node it adds (also pushed
+    /// on `added`), or `None` if it failed (a blocked loop still keeps its valid prefix).
+    fn step(
+        &mut self,
+        trees: &mut [Vec<Node>; 2],
+        tree: usize,
+        from: usize,
+        e: usize,
+        rand: &DVector<f64>,
+        added: &mut Vec<usize>,
+    ) -> Option<usize> {
+        self.stats[e].attempts += 1;
+        let qn = trees[tree][from].q.clone();
+        // A chain that starts here (a grasp, a release) may aim at the other tree.
+        let ed = &self.graph.edges[e];
+        let to = ed.to;
+        if matches!(
+            (
+                self.graph.states[ed.from].kind,
+                self.graph.states[ed.to].kind
+            ),
+            (StateKind::Free, StateKind::Pregrasp) | (StateKind::Grasped, StateKind::Preplace)
+        ) {
+            self.hint = self.choose_hint(trees, tree, e, &qn);
+        }
+        let Some(target) = self.target(e, &qn, rand) else {
+            self.stats[e].projection_failures += 1;
+            return None;
+        };
+        if !self.config_free(&target, to) {
+            self.stats[e].collisions += 1;
+            return None;
+        }
+        if let Err(s) = self.motion(e, &qn, &target) {
+            self.stats[e].path_collisions += 1;
+            // Keep the valid prefix of loops (everything before s is free).
+            if self.graph.edges[e].kind != EdgeKind::Waypoint && s > 0.2 {
+                let mut q = self.cell.space.interpolate(&qn, &target, 0.8 * s);
+                if let Some(g) = carried(self.graph, to) {
+                    self.carry(&mut q, g, &qn);
                 }
-                let grasps: Vec<usize> = self
-                    .graph
-                    .out_edges(to)
-                    .filter(|&x| {
-                        let ed = &self.graph.edges[x];
-                        ed.kind == EdgeKind::Waypoint
-                            && rising(ed)
-                            && self.graph.states[ed.to].grasp != old
-                    })
-                    .collect();
-                (!grasps.is_empty()).then(|| grasps[self.rng.random_range(0..grasps.len())])
-            });
-            match next {
-                Some(x) => {
-                    from = n;
-                    e = x;
+                let node = self.node(q, to, Some((from, e)));
+                added.push(self.push(trees, tree, node));
+                self.stats[e].successes += 1;
+                self.stats[e].goal_tree += tree;
+            }
+            return None;
+        }
+        let node = self.node(target, to, Some((from, e)));
+        let n = self.push(trees, tree, node);
+        added.push(n);
+        self.stats[e].successes += 1;
+        self.stats[e].goal_tree += tree;
+        Some(n)
+    }
+
+    /// An edge out of `state` for a node at `q`, drawn at random: loops and grasps weigh
+    /// 1, releases (to regrasp elsewhere) [`RELEASE_WEIGHT`] and only where regrasping can
+    /// help; grasps that cannot be taken with the object resting as it does at `q` (from
+    /// the face it rests on) and grasps of fixed handles (goals of a tour, not steps of a
+    /// transfer) are left out.
+    fn choose_edge(&mut self, state: usize, q: &DVector<f64>) -> Option<usize> {
+        let graph = self.graph;
+        let mut choices: Vec<(usize, f64)> = Vec::new();
+        for e in graph.out_edges(state) {
+            let ed = &graph.edges[e];
+            let (rf, rt) = (
+                kind_rank(graph.states[ed.from].kind),
+                kind_rank(graph.states[ed.to].kind),
+            );
+            let target_grasp = graph.states[ed.to].grasp;
+            if target_grasp.is_some_and(|(_, h)| graph.handles[h].fixed) {
+                continue;
+            }
+            if ed.from == ed.to {
+                choices.push((e, 1.0));
+            } else if rt > rf {
+                let closed = graph.states[state].kind == StateKind::Free
+                    && target_grasp.is_some_and(|g| !self.grasp_open(g, q));
+                if !closed {
+                    choices.push((e, 1.0));
                 }
-                None => break,
+            } else if graph.states[ed.from].kind == StateKind::Grasped
+                && self.regrasp_helps(ed.from)
+            {
+                choices.push((e, RELEASE_WEIGHT));
             }
         }
-        added
+        if choices.is_empty() {
+            return None;
+        }
+        let total: f64 = choices.iter().map(|c| c.1).sum();
+        let mut pick = self.rng.random_range(0.0..total);
+        for &(e, w) in &choices {
+            if pick < w {
+                return Some(e);
+            }
+            pick -= w;
+        }
+        Some(choices[0].0)
+    }
+
+    /// Add `node` to `tree`, on its leaf: its parent's along a loop, else the leaf of an
+    /// earlier node it shares one with, else a new one. Its index.
+    fn push(&mut self, trees: &mut [Vec<Node>; 2], tree: usize, mut node: Node) -> usize {
+        let looped = node
+            .parent
+            .filter(|&(_, e)| self.graph.edges[e].from == self.graph.edges[e].to);
+        node.leaf = if !matches!(
+            self.graph.states[node.state].kind,
+            StateKind::Free | StateKind::Grasped
+        ) {
+            None
+        } else if let Some((pi, _)) = looped {
+            trees[tree][pi].leaf
+        } else {
+            let known = self
+                .leaves
+                .iter()
+                .position(|&(t, i)| self.same_leaf(&trees[t][i], &node));
+            Some(known.unwrap_or_else(|| {
+                self.leaves.push((tree, trees[tree].len()));
+                self.leaf_nodes[0].push(Vec::new());
+                self.leaf_nodes[1].push(Vec::new());
+                self.leaves.len() - 1
+            }))
+        };
+        let leaf = node.leaf;
+        trees[tree].push(node);
+        let n = trees[tree].len() - 1;
+        if let Some(l) = leaf {
+            self.leaf_nodes[tree][l].push(n);
+        }
+        n
     }
 
     /// Whether two nodes lie on one leaf of a state with a loop: the same free or grasped
@@ -812,12 +1208,11 @@ pub fn solve(cell: &Cell, problem: &Problem, options: &SolveOptions) -> Result<P
     let graph = &problem.graph;
     let mut p = Planner::new(cell, graph, options.seed);
     let free = 0;
-    let roots = [
-        p.node(problem.start.clone(), free, None),
-        p.node(problem.goal.clone(), free, None),
-    ];
-    let [a, b] = roots;
-    let mut trees = [vec![a], vec![b]];
+    let mut trees = [Vec::new(), Vec::new()];
+    for (tree, q) in [&problem.start, &problem.goal].into_iter().enumerate() {
+        let root = p.node(q.clone(), free, None);
+        p.push(&mut trees, tree, root);
+    }
     let fail =
         |p: &Planner<'_>, trees: &[Vec<Node>; 2], reason: String, iterations: usize| PlanFailure {
             reason,
@@ -858,6 +1253,7 @@ pub fn solve(cell: &Cell, problem: &Problem, options: &SolveOptions) -> Result<P
             }
         }
         let tree = iteration % 2;
+        let other = 1 - tree;
         let rand = p.sample();
         let near = (0..trees[tree].len())
             .min_by(|&a, &b| {
@@ -866,58 +1262,21 @@ pub fn solve(cell: &Cell, problem: &Problem, options: &SolveOptions) -> Result<P
             })
             .expect("trees have a root");
         let state = trees[tree][near].state;
-        // Loops and grasps weigh 1; releasing (to regrasp elsewhere) weighs less, as it is
-        // needed only when one grasp cannot do the whole task.
-        let choices: Vec<(usize, f64)> = graph
-            .out_edges(state)
-            .filter_map(|e| {
-                let ed = &graph.edges[e];
-                let (rf, rt) = (
-                    kind_rank(graph.states[ed.from].kind),
-                    kind_rank(graph.states[ed.to].kind),
-                );
-                // Grasps of fixed handles are goals of a tour, not steps of a transfer.
-                let fixed = graph.states[ed.to]
-                    .grasp
-                    .is_some_and(|(_, h)| graph.handles[h].fixed);
-                if fixed {
-                    None
-                } else if ed.from == ed.to || rt > rf {
-                    Some((e, 1.0))
-                } else if graph.states[ed.from].kind == StateKind::Grasped
-                    && p.regrasp_helps(ed.from)
-                {
-                    Some((e, RELEASE_WEIGHT))
-                } else {
-                    None
-                }
-            })
-            .collect();
-        if choices.is_empty() {
+        let Some(edge) = p.choose_edge(state, &trees[tree][near].q) else {
             continue;
-        }
-        let total: f64 = choices.iter().map(|c| c.1).sum();
-        let mut pick = p.rng.random_range(0.0..total);
-        let mut edge = choices[0].0;
-        for &(e, w) in &choices {
-            if pick < w {
-                edge = e;
-                break;
-            }
-            pick -= w;
-        }
+        };
         let added = p.expand(&mut trees, tree, near, edge, &rand);
         // Connect each new node to the nearest nodes of the other tree on its leaf.
         for &n in &added {
-            let other = 1 - tree;
-            let mut cands: Vec<usize> = (0..trees[other].len())
-                .filter(|&m| p.same_leaf(&trees[tree][n], &trees[other][m]))
+            let Some(l) = trees[tree][n].leaf else {
+                continue;
+            };
+            let mut cands: Vec<(f64, usize)> = p.leaf_nodes[other][l]
+                .iter()
+                .map(|&m| (p.robot_distance(&trees[other][m].q, &trees[tree][n].q), m))
                 .collect();
-            cands.sort_by(|&a, &b| {
-                p.robot_distance(&trees[other][a].q, &trees[tree][n].q)
-                    .total_cmp(&p.robot_distance(&trees[other][b].q, &trees[tree][n].q))
-            });
-            for &m in cands.iter().take(3) {
+            cands.sort_by(|a, b| a.0.total_cmp(&b.0));
+            for &(_, m) in cands.iter().take(3) {
                 let e = p.loop_edge(trees[tree][n].state);
                 let (qa, qb) = (trees[tree][n].q.clone(), trees[other][m].q.clone());
                 if p.motion(e, &qa, &qb).is_ok() {
