@@ -312,6 +312,40 @@ impl<'a> Planner<'a> {
         self.kin.link_poses[link].inverse() * space::pose_in(q, obj.q_index)
     }
 
+    /// The held object's link as the gripper of `grasp` carries it at `q` (an anchor for
+    /// placement constraints).
+    fn carrier(&mut self, q: &DVector<f64>, grasp: (usize, usize)) -> Anchor {
+        Anchor {
+            link: self.graph.grippers[grasp.0].link,
+            offset: self.held_offset(q, grasp),
+        }
+    }
+
+    /// The pose of the gripper frame of `grasp` in its handle frame, every component
+    /// constrained, against `target` (identity at the grasp, backed off along the approach
+    /// before it).
+    fn grasp_pose(
+        &self,
+        grasp: (usize, usize),
+        what: &str,
+        target: Isometry3<f64>,
+    ) -> RelativePose {
+        let (g, h) = (&self.graph.grippers[grasp.0], &self.graph.handles[grasp.1]);
+        RelativePose {
+            name: format!("{} {what} {}", g.name, h.name),
+            a: Anchor {
+                link: h.link,
+                offset: h.frame,
+            },
+            b: Anchor {
+                link: g.link,
+                offset: g.frame,
+            },
+            target,
+            mask: [true; 6],
+        }
+    }
+
     /// The held object carried by its gripper as it is held in `from`.
     fn attachment(&mut self, grasp: (usize, usize), from: &DVector<f64>) -> Attachment {
         let offset = self.held_offset(from, grasp);
@@ -533,20 +567,7 @@ impl<'a> Planner<'a> {
                     return None;
                 }
                 let m = cands[self.rng.random_range(0..cands.len())];
-                let (g, h) = (&self.graph.grippers[grasp.0], &self.graph.handles[grasp.1]);
-                let c = RelativePose {
-                    name: String::new(),
-                    a: Anchor {
-                        link: h.link,
-                        offset: h.frame,
-                    },
-                    b: Anchor {
-                        link: g.link,
-                        offset: g.frame,
-                    },
-                    target: Isometry3::identity(),
-                    mask: [true; 6],
-                };
+                let c = self.grasp_pose(grasp, "holds", Isometry3::identity());
                 forward_kinematics(&self.cell.model, &mut self.kin, &trees[other][m].q);
                 Some(Hint::Grasp {
                     grasp,
@@ -617,30 +638,17 @@ impl<'a> Planner<'a> {
             (StateKind::Free, StateKind::Pregrasp) | (StateKind::Pregrasp, StateKind::Intersec) => {
                 let (gi, hi) = to.grasp.expect("waypoints have a grasp");
                 let (g, h) = (&self.graph.grippers[gi], &self.graph.handles[hi]);
-                let obj = self.cell.object(&h.object).ok()?.link;
                 let pre = to.kind == StateKind::Pregrasp;
-                let mut c = RelativePose {
-                    name: format!(
-                        "{} {} {}",
-                        g.name,
-                        if pre { "pregrasps" } else { "grasps" },
-                        h.name
-                    ),
-                    a: Anchor {
-                        link: obj,
-                        offset: h.frame,
-                    },
-                    b: Anchor {
-                        link: g.link,
-                        offset: g.frame,
-                    },
-                    target: if pre {
+                let mut c = self.grasp_pose(
+                    (gi, hi),
+                    if pre { "pregrasps" } else { "grasps" },
+                    if pre {
                         h.pregrasp(g)
                     } else {
                         Isometry3::identity()
                     },
-                    mask: h.mask,
-                };
+                );
+                c.mask = h.mask;
                 // Free components keep their value at `near` on the approach (same leaf).
                 let start = if pre {
                     with_rand(near, &self.robot_q)
@@ -691,10 +699,7 @@ impl<'a> Planner<'a> {
                 let h = &self.graph.handles[grasp.1];
                 if let Some(Hint::Place { env, face, err }) = self.hint {
                     // Over the other tree's resting pose, lifted by the clearance.
-                    let carrier = Anchor {
-                        link: self.graph.grippers[grasp.0].link,
-                        offset: self.held_offset(near, grasp),
-                    };
+                    let carrier = self.carrier(near, grasp);
                     let c = placement(
                         &self.graph.env_surfaces[env],
                         &self.graph.object_surfaces[face],
@@ -715,10 +720,7 @@ impl<'a> Planner<'a> {
                     }
                     let face = faces[self.rng.random_range(0..faces.len())];
                     let env = self.rng.random_range(0..self.graph.env_surfaces.len());
-                    let carrier = Anchor {
-                        link: self.graph.grippers[grasp.0].link,
-                        offset: self.held_offset(near, grasp),
-                    };
+                    let carrier = self.carrier(near, grasp);
                     let c = placement(
                         &self.graph.env_surfaces[env],
                         &self.graph.object_surfaces[face],
@@ -757,10 +759,7 @@ impl<'a> Planner<'a> {
             (StateKind::Preplace, StateKind::Intersec) => {
                 // Put it down straight along the normal, 0.1 mm short of contact.
                 let grasp = from.grasp.expect("waypoints have a grasp");
-                let carrier = Anchor {
-                    link: self.graph.grippers[grasp.0].link,
-                    offset: self.held_offset(near, grasp),
-                };
+                let carrier = self.carrier(near, grasp);
                 if let Some(Hint::Place { env, face, err }) = self.hint {
                     // Exactly at the other tree's resting pose.
                     let c = placement(
@@ -809,25 +808,13 @@ impl<'a> Planner<'a> {
         factor: f64,
     ) -> Option<DVector<f64>> {
         let (g, h) = (&self.graph.grippers[grasp.0], &self.graph.handles[grasp.1]);
-        let obj = self.cell.object(&h.object).ok()?.link;
         let mut target = h.pregrasp(g);
         target.translation.vector *= factor;
-        let c = RelativePose {
-            name: format!("{} backs off {}", g.name, h.name),
-            a: Anchor {
-                link: obj,
-                offset: h.frame,
-            },
-            b: Anchor {
-                link: g.link,
-                offset: g.frame,
-            },
-            target,
-            mask: [true; 6],
-        };
+        let mask = h.mask;
+        let c = self.grasp_pose(grasp, "backs off", target);
         forward_kinematics(&self.cell.model, &mut self.kin, near);
         let err = c.error(&self.kin);
-        let rhs = DVector::from_iterator(6, (0..6).map(|k| if h.mask[k] { 0.0 } else { err[k] }));
+        let rhs = DVector::from_iterator(6, (0..6).map(|k| if mask[k] { 0.0 } else { err[k] }));
         self.project(near, vec![c], rhs)
     }
 
@@ -840,10 +827,7 @@ impl<'a> Planner<'a> {
         contact: (usize, usize),
         height: f64,
     ) -> Option<DVector<f64>> {
-        let carrier = Anchor {
-            link: self.graph.grippers[grasp.0].link,
-            offset: self.held_offset(near, grasp),
-        };
+        let carrier = self.carrier(near, grasp);
         let c = placement(
             &self.graph.env_surfaces[contact.0],
             &self.graph.object_surfaces[contact.1],
