@@ -174,7 +174,9 @@ fn check_reports_every_problem_with_its_place() {
         "hello_cell.rhai",
         "pick_and_place.rhai",
         "pick_and_place_hpp.rhai",
+        "pick_and_place_symmetric.rhai",
         "box_flip.rhai",
+        "deburring.rhai",
     ] {
         let src = std::fs::read_to_string(file(&format!("scripts/{script}"))).unwrap();
         assert!(

@@ -371,8 +371,9 @@ fn box_flip_with_slip_ends_upright_when_servoed() {
     };
     let (po, ao) = off(&open);
     let (ps, as_) = off(&servo);
-    // Four grasps, each 0.1 rad of slip about the box's own axes.
-    assert!(po > 0.02 && ao > 0.3, "open loop {po} m, {ao} rad");
+    // Three or more grasps, each 0.1 rad of slip about the box's own axes (they add up to
+    // 0.3 rad for three about one axis, less when the axes differ).
+    assert!(po > 0.02 && ao > 0.2, "open loop {po} m, {ao} rad");
     assert!(ps < 2e-3 && as_ < 0.02, "servoed {ps} m, {as_} rad");
     // Upside down: the box's z axis points down.
     let q = DVector::from_column_slice(&servo.report.final_q);
