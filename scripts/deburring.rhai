@@ -48,7 +48,9 @@ tiago.camera("head", "torso_lift_link", at(0.05, 0.0, 0.35).rpy(-PI / 2 - 0.6, 0
 for k in 0..spots.len() {
     part.tag(10 + k, 0.12, at(-0.05, spots[k][0], spots[k][1] + 0.11).rpy(0.0, -PI / 2, 0.0));
 }
-tiago.tag(1, "drill_tip", 0.08, at(-0.08, 0.0, 0.025).rpy(0.0, -0.8, 0.0));
+// The drill's tag stands on a mount 4.5 cm above the bit's axis, tilted back to the camera:
+// lower, the gripper's fingers would hide its back corners (the simulator models occlusion).
+tiago.tag(1, "drill_tip", 0.08, at(-0.06, 0.0, 0.045).rpy(0.0, -0.6, 0.0));
 let faults = #{ base_error: [0.05, -0.03, 0.02], camera_noise_px: 0.5, latency: 0.03, camera_rate: 30.0, seed: 1 };
 let open_loop = cell.execute(plan, rules(#{ servo: false }), sim(faults));
 let servoed = cell.execute(plan, rules(), sim(faults));

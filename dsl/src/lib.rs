@@ -17,6 +17,8 @@ pub mod diag;
 pub mod docs;
 pub mod inspect;
 pub mod repl;
+#[cfg(feature = "rerun")]
+pub mod rrd;
 pub mod sandbox;
 pub mod session;
 

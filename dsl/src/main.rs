@@ -101,10 +101,11 @@ fn main() -> ExitCode {
             record,
             rerun,
         } => {
-            if let Some(r) = rerun {
+            if let (Some(r), false) = (&rerun, cfg!(feature = "rerun")) {
                 eprintln!(
-                    "error: --rerun {}: this build of strata has no Rerun writer (the `rerun` feature is not built); record with --record FILE.mcap and open it in Foxglove or any MCAP reader",
-                    r.display()
+                    "error: --rerun {}: {}",
+                    r.display(),
+                    strata_dsl::api::NO_RERUN
                 );
                 return ExitCode::FAILURE;
             }
@@ -117,6 +118,7 @@ fn main() -> ExitCode {
                 paths,
                 limits: Some(limits),
                 record,
+                rerun,
                 ..Default::default()
             });
             match s.run_file(&script) {

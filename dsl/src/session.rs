@@ -25,6 +25,9 @@ pub struct SessionOptions {
     pub bench_seeds: Option<Vec<u64>>,
     /// Record every run to this MCAP file (`strata run --record`).
     pub record: Option<PathBuf>,
+    /// Record every run to this Rerun `.rrd` file (`strata run --rerun`; needs the `rerun`
+    /// feature).
+    pub rerun: Option<PathBuf>,
 }
 
 /// Imports read `.rhai` modules only from the folders scripts may read.
@@ -84,6 +87,7 @@ impl Session {
             files: FileAccess::for_script(&options.script_dir, &options.paths),
             bench_seeds: options.bench_seeds.clone(),
             record: options.record.clone(),
+            rerun: options.rerun.clone(),
             runs: 0,
         }));
         let mut engine = Engine::new();

@@ -172,8 +172,83 @@ fn run_records_every_execution_to_mcap() {
         assert_eq!(&bytes[bytes.len() - 8..], b"\x89MCAP0\r\n");
     }
     let _ = std::fs::remove_dir_all(&dir);
-    // Rerun is not in this build: a clear refusal, before anything runs.
+}
+
+/// Without the `rerun` feature: a clear refusal, before anything runs.
+#[cfg(not(feature = "rerun"))]
+#[test]
+fn rerun_is_refused_by_a_build_without_it() {
     let (ok, out, err) = strata(&["run", "scripts/deburring.rhai", "--rerun", "x.rrd"]);
     assert!(!ok && out.is_empty(), "{out}");
     assert!(err.contains("no Rerun writer"), "{err}");
+}
+
+/// The command, `--record run.mcap --rerun run.rrd`, read back with Rerun's own
+/// decoder: every scene frame, both tool paths, the error series and the log are there.
+#[cfg(feature = "rerun")]
+#[test]
+fn run_records_every_execution_to_rerun() {
+    let dir = std::env::temp_dir().join(format!("strata-cli-rerun-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (mcap, rrd) = (dir.join("run.mcap"), dir.join("run.rrd"));
+    let (ok, _, err) = strata(&[
+        "run",
+        "scripts/deburring.rhai",
+        "--record",
+        mcap.to_str().unwrap(),
+        "--rerun",
+        rrd.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    for (mcap, rrd) in [
+        (mcap.clone(), rrd.clone()),
+        (dir.join("run.mcap.2"), dir.join("run.rrd.2")),
+    ] {
+        // The frames the writer must have kept: joint states 1/50 s apart, from the MCAP.
+        let bytes = std::fs::read(&mcap).unwrap();
+        let (mut frames, mut next, mut errors, mut log) = (0, 0.0, 0, 0);
+        for m in mcap::MessageStream::new(&bytes).unwrap() {
+            let m = m.unwrap();
+            let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+            match m.channel.topic.as_str() {
+                "/joint_state" => {
+                    let t = v["t"].as_f64().unwrap();
+                    if t >= next {
+                        next = t + 1.0 / strata_dsl::rrd::SCENE_RATE;
+                        frames += 1;
+                    }
+                }
+                "/task_error" => errors += v["levels"].as_array().unwrap().len(),
+                "/segment" | "/event" => log += 1,
+                _ => {}
+            }
+        }
+        assert!(frames > 100, "{frames}");
+        let rows = strata_dsl::rrd::read_rows(&rrd).unwrap();
+        // The drill tip moves with the base and the arm: a pose in every frame.
+        let tip = rows
+            .iter()
+            .find(|(k, _)| k.starts_with("/world/") && k.ends_with("drill_tip"))
+            .unwrap_or_else(|| panic!("{rows:?}"));
+        assert_eq!(*tip.1, frames, "{rows:?}");
+        // A fixed obstacle: its pose once, its shapes once each.
+        let logged: usize = rows
+            .iter()
+            .filter(|(k, _)| k.starts_with("/errors/"))
+            .map(|(_, n)| n)
+            .sum();
+        assert_eq!(logged, errors);
+        assert_eq!(rows.get("/log"), Some(&log), "{rows:?}");
+        assert!(rows.keys().any(|k| k.starts_with("/plan/")), "{rows:?}");
+        assert!(rows.keys().any(|k| k.starts_with("/executed/")), "{rows:?}");
+        // No scratch MCAP left beside the `.rrd`.
+        assert!(!PathBuf::from(format!("{}.mcap", rrd.display())).exists());
+    }
+    // Bad input names the file.
+    let e = strata_dsl::rrd::read_rows(&mcap).unwrap_err().to_string();
+    assert!(
+        e.contains("run.mcap") && e.contains("not a Rerun recording"),
+        "{e}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }

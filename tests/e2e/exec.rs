@@ -349,6 +349,14 @@ fn bad_faults_are_errors() {
 #[test]
 fn box_flip_with_slip_ends_upright_when_servoed() {
     let (s, _, plan) = run_scenario("scripts/box_flip.rhai");
+    // The book shows what the script prints.
+    let book = std::fs::read_to_string(file("book/src/execution.md")).unwrap();
+    let out = s.take_output();
+    let lines: Vec<&String> = out.iter().filter(|l| l.contains("off the goal")).collect();
+    assert_eq!(lines.len(), 2, "{out:?}");
+    for line in lines {
+        assert!(book.contains(line.as_str()), "the book lacks `{line}`");
+    }
     let (plan, cell) = plan.parts();
     let open = s.scope.get_value::<RunRef>("open_loop").unwrap();
     let servo = s.scope.get_value::<RunRef>("servoed").unwrap();
@@ -419,8 +427,14 @@ fn calibration_errors_and_dropped_frames_are_absorbed_by_servoing() {
         )
         .unwrap()
         .cast::<RunRef>();
+    // Calibration errors leave the camera's estimate of the tip-in-hole pose about 1 mm
+    // off (the drill's tag is seen at a slant, part tags come and go behind the drill):
+    // segments end once the measured error is below 1 mm, not the default 2 mm.
     let servo = s
-        .eval("servo", "cell.execute(plan, rules(), sim(f2))")
+        .eval(
+            "servo",
+            "cell.execute(plan, rules(), sim(f2), #{ threshold: 1e-3 })",
+        )
         .unwrap()
         .cast::<RunRef>();
     assert_eq!(
@@ -486,13 +500,18 @@ fn solvers_agree_and_joint_limits_hold() {
     let (mut s, _, _) = run_scenario("scripts/deburring.rhai");
     let run =
         |s: &mut strata_dsl::Session, code: &str| s.eval("run", code).unwrap().cast::<RunRef>();
+    // Tags never hidden, so that the durations compare the solvers and not which frames
+    // the drill happened to block.
+    let _ = s
+        .eval("clear", "let clear = faults; clear.occlusion = false;")
+        .unwrap();
     let qp = run(
         &mut s,
-        r#"cell.execute(plan, rules(), sim(faults), #{ solver: "qp" })"#,
+        r#"cell.execute(plan, rules(), sim(clear), #{ solver: "qp" })"#,
     );
     let ns = run(
         &mut s,
-        r#"cell.execute(plan, rules(), sim(faults), #{ solver: "nullspace" })"#,
+        r#"cell.execute(plan, rules(), sim(clear), #{ solver: "nullspace" })"#,
     );
     for (a, c) in qp
         .report
@@ -530,4 +549,85 @@ fn solvers_agree_and_joint_limits_hold() {
     let q = DVector::from_column_slice(&lim.report.final_q);
     let (lo, hi) = (cell.model.lower_limits(), cell.model.upper_limits());
     assert!((0..q.len()).all(|i| q[i] >= lo[i] - 1e-9 && q[i] <= hi[i] + 1e-9));
+}
+
+/// Occlusion, on the pick-and-place cell: the wall (0.2 × 0.04 × 0.2 m at x = 0.45, y = 0)
+/// stands between a camera at y = +0.6 and a tag on the box's +y face (the line of sight
+/// crosses the wall's plane 4.7 cm above the table, inside it). A camera at y = −0.9 sees
+/// the box's −y face tag either way. With `occlusion: false` both cameras see the box.
+#[test]
+fn bodies_hide_tags_from_cameras() {
+    use strata_core::exec::Backend;
+    use strata_core::vision::{Camera, Pinhole, Tag};
+    let (_, problem, plan) = run_scenario("scripts/pick_and_place.rhai");
+    let (_, cell) = problem.reach().unwrap();
+    let q0 = plan.parts().0.at(cell, 0.0);
+    let body = cell.objects[0].link;
+    // Optical axis (z) from `eye` to the box's centre, x to the right, y down.
+    let target = Vector3::new(0.45, -0.25, 0.0251);
+    let look = |eye: Vector3<f64>| {
+        let z = (target - eye).normalize();
+        let x = z.cross(&Vector3::z()).normalize();
+        let r = nalgebra::Rotation3::from_basis_unchecked(&[x, z.cross(&x), z]);
+        Isometry3::from_parts(
+            Translation3::from(eye),
+            UnitQuaternion::from_rotation_matrix(&r),
+        )
+    };
+    let camera = |name: &str, eye| Camera {
+        name: name.into(),
+        intrinsics: Pinhole {
+            fx: 1000.0,
+            fy: 1000.0,
+            cx: 640.0,
+            cy: 480.0,
+            width: 1280,
+            height: 960,
+        },
+        link: 0,
+        offset: look(eye),
+    };
+    let tag = |id, y: f64, rx: f64| Tag {
+        id,
+        size: 0.04,
+        link: body,
+        offset: pose(0.0, y, 0.0, rx, 0.0, 0.0),
+    };
+    let sensors = Sensors {
+        cameras: vec![
+            camera("behind the wall", Vector3::new(0.45, 0.6, 0.1)),
+            camera("in front", Vector3::new(0.45, -0.9, 0.1)),
+        ],
+        // +y face: the tag's z turned onto +y (−90° about x); −y face: +90°.
+        tags: vec![
+            tag(1, 0.025, -std::f64::consts::FRAC_PI_2),
+            tag(2, -0.025, std::f64::consts::FRAC_PI_2),
+        ],
+    };
+    for occlusion in [true, false] {
+        let faults = Faults {
+            occlusion,
+            ..Faults::default()
+        };
+        let mut sim = Simulator::new(cell, sensors.clone(), faults, &q0, 1e-3).unwrap();
+        let mut seen = Vec::new();
+        let still = DVector::zeros(cell.model.nv());
+        for _ in 0..200 {
+            sim.command(&still).unwrap();
+            sim.step().unwrap();
+            sim.sightings(&mut seen);
+        }
+        let by = |c: usize| {
+            seen.iter()
+                .filter(|s| s.camera == c && s.link == body)
+                .count()
+        };
+        // 0.2 s at 30 frames/s: 6 or 7 exposures.
+        assert!((6..=7).contains(&by(1)), "in front: {}", by(1));
+        if occlusion {
+            assert_eq!(by(0), 0, "seen through the wall");
+        } else {
+            assert_eq!(by(0), by(1));
+        }
+    }
 }

@@ -176,6 +176,64 @@ impl Geometry {
     pub fn center(&self) -> Vector3<f64> {
         self.center
     }
+
+    /// Whether the straight segment `from → to` (world frame) passes through the shape when
+    /// its link is at `link_pose`: what blocks a camera's line of sight to a point. A
+    /// segment that starts inside the shape is blocked.
+    pub fn blocks(
+        &self,
+        link_pose: &Isometry3<f64>,
+        from: &nalgebra::Point3<f64>,
+        to: &nalgebra::Point3<f64>,
+    ) -> bool {
+        let d = to - from;
+        let len = d.norm();
+        if len < 1e-9 {
+            return false;
+        }
+        // The bounding sphere first: most shapes are nowhere near the line.
+        let c = link_pose * nalgebra::Point3::from(self.center);
+        let along = ((c - from).dot(&d) / (len * len)).clamp(0.0, 1.0);
+        if (c - (from + d * along)).norm() > self.radius {
+            return false;
+        }
+        let u = d / len;
+        let ray = parry3d_f64::query::Ray::new(
+            parry3d_f64::math::Vector::new(from.x, from.y, from.z),
+            parry3d_f64::math::Vector::new(u.x, u.y, u.z),
+        );
+        self.shape
+            .cast_ray(&to_parry(&(link_pose * self.placement)), &ray, len, true)
+            .is_some()
+    }
+
+    /// Whether the world point `p` is inside the shape or within `margin` of its surface,
+    /// its link being at `link_pose`.
+    pub fn touches(
+        &self,
+        link_pose: &Isometry3<f64>,
+        p: &nalgebra::Point3<f64>,
+        margin: f64,
+    ) -> bool {
+        let c = link_pose * nalgebra::Point3::from(self.center);
+        if (c - p).norm() > self.radius + margin {
+            return false;
+        }
+        self.shape.distance_to_point(
+            &to_parry(&(link_pose * self.placement)),
+            parry3d_f64::math::Vector::new(p.x, p.y, p.z),
+            true,
+        ) <= margin
+    }
+
+    /// For a mesh: the triangles of the convex hull that collision checking uses, in the
+    /// shape's frame (`origin`), as vertices and index triples — what a viewer should
+    /// draw to show what the checker sees. `None` for the primitive shapes.
+    pub fn hull_triangles(&self) -> Option<(Vec<[f64; 3]>, Vec<[u32; 3]>)> {
+        let hull = self.shape.as_convex_polyhedron()?;
+        let (points, triangles) = hull.to_trimesh();
+        Some((points.iter().map(|p| [p.x, p.y, p.z]).collect(), triangles))
+    }
 }
 
 /// Vertices of every mesh in the file, scaled.

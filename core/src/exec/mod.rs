@@ -240,9 +240,15 @@ impl RunReport {
     }
 }
 
-/// The latest relative pose of two bodies measured by one camera in one frame.
+/// The latest relative pose of two bodies measured in one exposure.
+/// `latest[camera * n_links + link]` is each camera's last sighting of each body. One
+/// camera that saw both is preferred (no calibration in the chain): the latest exposure,
+/// then the most tags. Otherwise two cameras fixed in the cell (`fixed[camera]`: their
+/// calibrated world pose) that saw one body each, triggered together.
 fn measured_relative(
     latest: &[Option<Sighting>],
+    n_links: usize,
+    fixed: &[Option<Isometry3<f64>>],
     task: &Task,
     now: f64,
     max_age: f64,
@@ -251,12 +257,53 @@ fn measured_relative(
         return None;
     };
     let b = measured.as_ref().unwrap_or(b);
-    // Both bodies seen in the same exposure of the same camera.
-    let (sa, sb) = (latest.get(a.link).copied()??, latest.get(b.link).copied()??);
-    if sa.camera != sb.camera || (sa.time - sb.time).abs() > 1e-9 || now - sa.time > max_age {
-        return None;
+    let n = n_links.max(1);
+    let seen = |camera: usize, link: usize| {
+        latest
+            .get(camera * n + link)
+            .copied()
+            .flatten()
+            .filter(|s| link < n && now - s.time <= max_age)
+    };
+    let cameras = latest.len() / n;
+    // (exposure, tags, a in the frame of the chain, b in it)
+    let mut best: Option<Pair> = None;
+    type Pair = (f64, usize, Isometry3<f64>, Isometry3<f64>);
+    fn consider(best: &mut Option<Pair>, candidate: Pair) {
+        let (time, tags) = (candidate.0, candidate.1);
+        let better = best.as_ref().is_none_or(|(bt, bn, _, _)| {
+            time > bt + 1e-9 || ((time - bt).abs() <= 1e-9 && tags > *bn)
+        });
+        if better {
+            *best = Some(candidate);
+        }
     }
-    Some(a.offset.inverse() * sa.pose.inverse() * sb.pose * b.offset)
+    for c in 0..cameras {
+        if let (Some(sa), Some(sb)) = (seen(c, a.link), seen(c, b.link)) {
+            if (sa.time - sb.time).abs() <= 1e-9 {
+                consider(&mut best, (sa.time, sa.tags + sb.tags, sa.pose, sb.pose));
+            }
+        }
+    }
+    if best.is_none() {
+        for ca in 0..cameras {
+            for cb in 0..cameras {
+                let (Some(Some(wa)), Some(Some(wb))) = (fixed.get(ca), fixed.get(cb)) else {
+                    continue;
+                };
+                if let (Some(sa), Some(sb)) = (seen(ca, a.link), seen(cb, b.link)) {
+                    if ca != cb && (sa.time - sb.time).abs() <= 1e-9 {
+                        consider(
+                            &mut best,
+                            (sa.time, sa.tags + sb.tags, wa * sa.pose, wb * sb.pose),
+                        );
+                    }
+                }
+            }
+        }
+    }
+    let (_, _, pa, pb) = best?;
+    Some(a.offset.inverse() * pa.inverse() * pb * b.offset)
 }
 
 fn stack(levels: &[(Level, usize)], nv: usize) -> Level {
@@ -338,7 +385,17 @@ pub fn execute(
     }
     let mut ref_data = Data::new(model);
     let mut plan_data = Data::new(model);
-    let mut latest: Vec<Option<Sighting>> = vec![None; model.links().len()];
+    let n_links = model.links().len();
+    // Cameras fixed in the cell, at their calibrated (model) pose.
+    let fixed: Vec<Option<Isometry3<f64>>> = {
+        forward_kinematics(model, &mut data, &plan.at(cell, 0.0));
+        sensors
+            .cameras
+            .iter()
+            .map(|c| (!model.link_moves(c.link)).then(|| c.pose(data.pose(c.link))))
+            .collect()
+    };
+    let mut latest: Vec<Option<Sighting>> = vec![None; sensors.cameras.len().max(1) * n_links];
     let mut arrived = Vec::new();
     let mut report = RunReport {
         status: RunStatus::Completed,
@@ -413,7 +470,8 @@ pub fn execute(
             arrived.clear();
             backend.sightings(&mut arrived);
             for s in &arrived {
-                if let Some(l) = latest.get_mut(s.link) {
+                let slot = (s.link < n_links).then_some(s.camera * n_links + s.link);
+                if let Some(l) = slot.and_then(|i| latest.get_mut(i)) {
                     *l = Some(*s);
                     report.sightings += 1;
                 }
@@ -510,7 +568,8 @@ pub fn execute(
                     let current = match task.measure {
                         Measure::Model => Some(task.value(&data, &q)),
                         Measure::Camera => {
-                            measured_relative(&latest, task, t, options.max_age).map(Value::Pose)
+                            measured_relative(&latest, n_links, &fixed, task, t, options.max_age)
+                                .map(Value::Pose)
                         }
                     };
                     let Some(current) = current else {
@@ -871,4 +930,89 @@ fn qpos_bound(
         }
     }
     speed
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::graph::constraint::Anchor;
+    use nalgebra::{Translation3, UnitQuaternion, Vector3};
+
+    fn pose(x: f64, y: f64, z: f64, rx: f64, ry: f64, rz: f64) -> Isometry3<f64> {
+        Isometry3::from_parts(
+            Translation3::new(x, y, z),
+            UnitQuaternion::from_scaled_axis(Vector3::new(rx, ry, rz)),
+        )
+    }
+
+    fn seen(camera: usize, link: usize, time: f64, tags: usize, pose: Isometry3<f64>) -> Sighting {
+        Sighting {
+            time,
+            available: time,
+            camera,
+            link,
+            tag: 0,
+            tags,
+            pose,
+            rms: 0.0,
+        }
+    }
+
+    /// Links 1 (a) and 2 (b) of a three-link cell, two fixed cameras and a relative task.
+    #[test]
+    fn relative_poses_come_from_one_camera_or_two_calibrated_ones() {
+        let n = 3;
+        let (wa, wb) = (
+            pose(0.4, -0.2, 0.1, 0.1, 0.0, 0.3),
+            pose(0.5, 0.1, 0.2, 0.0, 0.2, -0.1),
+        );
+        let cams = [
+            pose(0.5, 0.0, 1.0, 3.1, 0.0, 0.0),
+            pose(0.5, -1.0, 0.2, -1.4, 0.0, 0.0),
+        ];
+        let fixed: Vec<Option<Isometry3<f64>>> = cams.iter().map(|c| Some(*c)).collect();
+        let anchor = |link| Anchor {
+            link,
+            offset: Isometry3::identity(),
+        };
+        let task = Task {
+            name: "b in a".into(),
+            kind: TaskKind::Relative {
+                a: anchor(1),
+                b: anchor(2),
+                measured: None,
+            },
+            gain: 1.0,
+            measure: Measure::Camera,
+        };
+        let truth = wa.inverse() * wb;
+        let close = |m: Option<Isometry3<f64>>, want: &Isometry3<f64>| {
+            let m = m.expect("a measurement");
+            (m.translation.vector - want.translation.vector).norm() < 1e-12
+                && m.rotation.angle_to(&want.rotation) < 1e-12
+        };
+        // Camera 0 sees a, camera 1 sees b in the same exposure: through both calibrations.
+        let mut latest = vec![None; 2 * n];
+        latest[1] = Some(seen(0, 1, 0.5, 1, cams[0].inverse() * wa));
+        latest[n + 2] = Some(seen(1, 2, 0.5, 1, cams[1].inverse() * wb));
+        assert!(close(
+            measured_relative(&latest, n, &fixed, &task, 0.52, 0.1),
+            &truth
+        ));
+        // Not when one camera moves (no calibrated pose), nor across exposures, nor stale.
+        assert!(measured_relative(&latest, n, &[fixed[0], None], &task, 0.52, 0.1).is_none());
+        assert!(measured_relative(&latest, n, &fixed, &task, 0.7, 0.1).is_none());
+        latest[n + 2] = Some(seen(1, 2, 0.5 + 1.0 / 30.0, 1, cams[1].inverse() * wb));
+        assert!(measured_relative(&latest, n, &fixed, &task, 0.55, 0.1).is_none());
+        // One camera that sees both wins over the calibrated pair, even when it is off: its
+        // (here 1 cm wrong) relative pose is what comes out.
+        let off = pose(0.01, 0.0, 0.0, 0.0, 0.0, 0.0);
+        latest[n + 2] = Some(seen(1, 2, 0.5, 1, cams[1].inverse() * wb));
+        latest[1] = Some(seen(0, 1, 0.5, 1, cams[0].inverse() * wa));
+        latest[n + 1] = Some(seen(1, 1, 0.5, 1, cams[1].inverse() * wa * off));
+        assert!(close(
+            measured_relative(&latest, n, &fixed, &task, 0.52, 0.1),
+            &(off.inverse() * truth)
+        ));
+    }
 }

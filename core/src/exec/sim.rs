@@ -6,7 +6,9 @@
 use super::{Backend, BackendError, Sensors, Sighting};
 use crate::cell::Cell;
 use crate::model::{forward_kinematics, space, Data, JointKind, Model};
-use crate::vision::{add_pixel_noise, estimate_body_pose, project_tag, tag_visible, BundleTag};
+use crate::vision::{
+    add_pixel_noise, estimate_body_pose, project_tag, tag_corners, tag_visible, BundleTag,
+};
 use crate::{Error, Result};
 use nalgebra::{DVector, Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::{RngExt, SeedableRng};
@@ -38,6 +40,10 @@ pub struct Faults {
     pub drop_rate: f64,
     /// From this time on the robot stops answering (a lost link), if set.
     pub link_lost_at: Option<f64>,
+    /// Whether bodies hide tags: a tag is detected only when the lines of sight from the
+    /// camera to its four corners cross no collision shape (other than those of the
+    /// tag's own body and the camera's link), as a detector needs every corner.
+    pub occlusion: bool,
     /// Seed of the noise.
     pub seed: u64,
 }
@@ -54,6 +60,7 @@ impl Default for Faults {
             camera_rate: 30.0,
             drop_rate: 0.0,
             link_lost_at: None,
+            occlusion: true,
             seed: 1,
         }
     }
@@ -66,6 +73,10 @@ struct Held {
     link: usize,
     offset: Isometry3<f64>,
 }
+
+/// How far from a shape's surface a tag's centre may be and still count as stuck on it
+/// (m): tags are declared on faces to within a millimetre.
+const TAG_SURFACE: f64 = 2e-3;
 
 /// The simulator.
 #[derive(Debug, Clone)]
@@ -204,6 +215,9 @@ impl Simulator {
                 if !tag_visible(&cam_pose, &cam.intrinsics, &tag_pose, tag.size) {
                     continue;
                 }
+                if self.faults.occlusion && self.hidden(&cam_pose, &tag_pose, tag.size) {
+                    continue;
+                }
                 let Some(mut px) = project_tag(&cam_pose, &cam.intrinsics, &tag_pose, tag.size)
                 else {
                     continue;
@@ -248,6 +262,25 @@ impl Simulator {
                 }
             }
         }
+    }
+
+    /// Whether a shape hides some corner of the tag (at `tag_pose`) from the camera (at
+    /// `cam_pose`), with `self.data` at the true configuration. The shape the tag is
+    /// stuck on and one the camera sits in (its housing) do not count: a tag that faces
+    /// the camera on a convex shape is not hidden by that shape.
+    fn hidden(&self, cam_pose: &Isometry3<f64>, tag_pose: &Isometry3<f64>, size: f64) -> bool {
+        let eye = nalgebra::Point3::from(cam_pose.translation.vector);
+        let centre = nalgebra::Point3::from(tag_pose.translation.vector);
+        let poses = &self.data.link_poses;
+        tag_corners(size).iter().any(|c| {
+            let corner = tag_pose * c;
+            self.truth.geometries.iter().any(|g| {
+                let at = &poses[g.link];
+                g.blocks(at, &eye, &corner)
+                    && !g.touches(at, &centre, TAG_SURFACE)
+                    && !g.touches(at, &eye, 0.0)
+            })
+        })
     }
 
     fn carry(&mut self) {

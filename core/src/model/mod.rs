@@ -191,6 +191,22 @@ impl Model {
         m
     }
 
+    /// Whether link `l` moves with some configuration coordinate (a joint between it and
+    /// the root that is not fixed); `false` for links fixed in the world.
+    pub fn link_moves(&self, l: usize) -> bool {
+        let mut at = self.links.get(l);
+        while let Some(link) = at {
+            let Some(joint) = link.parent_joint.and_then(|j| self.joints.get(j)) else {
+                return false;
+            };
+            if joint.kind.nq() > 0 {
+                return true;
+            }
+            at = self.links.get(joint.parent);
+        }
+        false
+    }
+
     /// All links, root first.
     pub fn links(&self) -> &[Link] {
         &self.links

@@ -111,6 +111,8 @@ pub struct RunRef {
     pub report: Rc<RunReport>,
     /// The recording written, if any.
     pub record: Option<String>,
+    /// The Rerun recording written, if any.
+    pub rerun: Option<String>,
     names: Rc<Vec<String>>,
 }
 
@@ -410,6 +412,7 @@ fn sim(m: &Map) -> Fallible<SimRef> {
             "joint_offsets",
             "origin_errors",
             "link_lost_at",
+            "occlusion",
             "seed",
             "rate",
         ],
@@ -487,6 +490,12 @@ fn sim(m: &Map) -> Fallible<SimRef> {
         camera_rate: opt_num(m, "camera_rate", d.camera_rate)?,
         drop_rate: opt_num(m, "drop_rate", d.drop_rate)?,
         link_lost_at,
+        occlusion: match m.get("occlusion") {
+            Some(v) => v
+                .as_bool()
+                .map_err(|t| script_error(format!("occlusion: expected true or false, got {t}")))?,
+            None => d.occlusion,
+        },
         seed: seed as u64,
     };
     if !(faults.camera_noise_px >= 0.0) {
@@ -500,7 +509,13 @@ fn sim(m: &Map) -> Fallible<SimRef> {
     })
 }
 
-fn exec_options(m: &Map) -> Fallible<(ExecOptions, Option<String>)> {
+/// Files a run records to, as the script names them (inside its folders).
+struct RecordFiles {
+    mcap: Option<String>,
+    rrd: Option<String>,
+}
+
+fn exec_options(m: &Map) -> Fallible<(ExecOptions, RecordFiles)> {
     check_keys(
         m,
         "execute",
@@ -511,6 +526,7 @@ fn exec_options(m: &Map) -> Fallible<(ExecOptions, Option<String>)> {
             "solver",
             "on_failure",
             "record",
+            "rerun",
             "watchdog",
         ],
     )?;
@@ -536,14 +552,22 @@ fn exec_options(m: &Map) -> Fallible<(ExecOptions, Option<String>)> {
             )))
         }
     };
-    let record = match m.get("record") {
-        Some(v) => Some(
-            v.clone()
-                .into_string()
-                .map_err(|t| script_error(format!("record: expected a file name, got {t}")))?,
-        ),
-        None => None,
+    let file = |key: &str| -> Fallible<Option<String>> {
+        m.get(key)
+            .map(|v| {
+                v.clone()
+                    .into_string()
+                    .map_err(|t| script_error(format!("{key}: expected a file name, got {t}")))
+            })
+            .transpose()
     };
+    let record = RecordFiles {
+        mcap: file("record")?,
+        rrd: file("rerun")?,
+    };
+    if record.rrd.is_some() && !cfg!(feature = "rerun") {
+        return Err(script_error(NO_RERUN));
+    }
     Ok((
         ExecOptions {
             threshold: opt_num(m, "threshold", d.threshold)?,
@@ -556,6 +580,18 @@ fn exec_options(m: &Map) -> Fallible<(ExecOptions, Option<String>)> {
         },
         record,
     ))
+}
+
+/// Why a build without the `rerun` feature cannot write `.rrd` files.
+pub const NO_RERUN: &str = "this build of strata has no Rerun writer (build it with `cargo build --release --features rerun`); record to MCAP with `record` / `--record` and open that in Foxglove or any MCAP reader";
+
+/// `path` with the run number appended from the second run on (`run.mcap`, `run.mcap.2`).
+fn numbered(path: &std::path::Path, run: usize) -> std::path::PathBuf {
+    if run == 1 {
+        path.to_path_buf()
+    } else {
+        std::path::PathBuf::from(format!("{}.{run}", path.display()))
+    }
 }
 
 fn run(
@@ -604,28 +640,41 @@ fn run(
     let q0 = p.plan.at(cell, 0.0);
     let mut backend =
         Simulator::new(cell, sensors.clone(), faults, &q0, 1.0 / s.rate).map_err(script_error)?;
-    // A recording asked by the script (inside its folders), or by `strata run --record`
-    // for every run.
+    // Recordings asked by the script (inside its folders), or by `strata run --record` /
+    // `--rerun` for every run.
     let shared = p.shared.clone();
-    let path = match &record {
-        Some(file) => Some(shared.borrow().files.writable(file).map_err(script_error)?),
-        None => {
-            let mut sh = shared.borrow_mut();
-            sh.record.clone().map(|path| {
-                sh.runs += 1;
-                if sh.runs == 1 {
-                    path
-                } else {
-                    std::path::PathBuf::from(format!("{}.{}", path.display(), sh.runs))
-                }
-            })
+    let (path, rrd) = {
+        let mut sh = shared.borrow_mut();
+        let cli = record.mcap.is_none() && record.rrd.is_none();
+        if cli && (sh.record.is_some() || sh.rerun.is_some()) {
+            sh.runs += 1;
         }
+        let run = sh.runs;
+        let mcap = match &record.mcap {
+            Some(file) => Some(sh.files.writable(file).map_err(script_error)?),
+            None if cli => sh.record.as_deref().map(|p| numbered(p, run)),
+            None => None,
+        };
+        let rrd = match &record.rrd {
+            Some(file) => Some(sh.files.writable(file).map_err(script_error)?),
+            None if cli => sh.rerun.as_deref().map(|p| numbered(p, run)),
+            None => None,
+        };
+        (mcap, rrd)
     };
+    // A Rerun recording is written from the MCAP one: without one asked for, a file
+    // beside the `.rrd` that is removed afterwards.
+    let scratch = (path.is_none() && rrd.is_some())
+        .then(|| {
+            rrd.as_ref()
+                .map(|r| std::path::PathBuf::from(format!("{}.mcap", r.display())))
+        })
+        .flatten();
+    let path = path.or_else(|| scratch.clone());
     let mut recorder = match &path {
         Some(p) => Some(strata_core::record::Recorder::create(p).map_err(script_error)?),
         None => None,
     };
-    let record = path.map(|p| p.display().to_string());
     let names = Rc::new(cell.model.q_names().to_vec());
     let tasks = r.1.clone();
     // With one robot, a Jacobian over its own coordinates (as `robot.jacobian` gives) is
@@ -660,11 +709,51 @@ fn run(
     if let Some(r) = recorder {
         r.finish().map_err(script_error)?;
     }
+    let rerun = match (&rrd, &path) {
+        (Some(out), Some(mcap)) => {
+            let written = write_rrd(cell, &graph, &p.plan, mcap, out);
+            if let Some(s) = &scratch {
+                // The scratch file is ours; failing to remove it loses nothing.
+                let _ = std::fs::remove_file(s);
+            }
+            written?;
+            Some(out.display().to_string())
+        }
+        _ => None,
+    };
+    let record = path
+        .filter(|p| Some(p) != scratch.as_ref())
+        .map(|p| p.display().to_string());
     Ok(RunRef {
         report: Rc::new(report),
         record,
+        rerun,
         names: Rc::new(cell.model.q_names().to_vec()),
     })
+}
+
+#[cfg(feature = "rerun")]
+fn write_rrd(
+    cell: &strata_core::cell::Cell,
+    graph: &strata_core::graph::Graph,
+    plan: &strata_core::plan::Plan,
+    mcap: &std::path::Path,
+    out: &std::path::Path,
+) -> Fallible<()> {
+    crate::rrd::write(cell, graph, plan, mcap, out)
+        .map(|_| ())
+        .map_err(script_error)
+}
+
+#[cfg(not(feature = "rerun"))]
+fn write_rrd(
+    _: &strata_core::cell::Cell,
+    _: &strata_core::graph::Graph,
+    _: &strata_core::plan::Plan,
+    _: &std::path::Path,
+    _: &std::path::Path,
+) -> Fallible<()> {
+    Err(script_error(NO_RERUN))
 }
 
 fn pose_of(v: &[f64; 6]) -> Isometry3<f64> {
@@ -911,13 +1000,13 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         });
     reg.doc("gaze_task(name: string, camera_link: string, camera_frame: Pose, link: string, frame: Pose, gain: number) -> Task", "Keep the origin of `frame` on `link` on the optical axis (+z) of the camera frame.")
         .register_fn("gaze_task", |name: &str, lc: &str, fc: Pose, lp: &str, fp: Pose, gain: Dynamic| builtin_task(name, &gain, 2, UserKind::Gaze(lc.into(), fc.0, lp.into(), fp.0)));
-    reg.doc("sim(faults: map) -> Sim", "A simulator: `base_error` [dx, dy, dθ], `joint_offsets` #{coordinate: rad}, `origin_errors` #{joint: Pose}, `slip` [x, y, z, rx, ry, rz] at grasp, `camera_noise_px`, `latency` (s), `camera_rate` (Hz), `drop_rate`, `link_lost_at` (s), `seed`, `rate` (control Hz, default 1000).")
+    reg.doc("sim(faults: map) -> Sim", "A simulator: `base_error` [dx, dy, dθ], `joint_offsets` #{coordinate: rad}, `origin_errors` #{joint: Pose}, `slip` [x, y, z, rx, ry, rz] at grasp, `camera_noise_px`, `latency` (s), `camera_rate` (Hz), `drop_rate`, `link_lost_at` (s), `occlusion` (bodies hide tags, default true), `seed`, `rate` (control Hz, default 1000).")
         .register_fn("sim", |m: Map| sim(&m));
     reg.doc("sim() -> Sim", "A perfect simulator at 1 kHz.")
         .register_fn("sim", || sim(&Map::new()));
     reg.doc("cell.execute(plan: Plan, rules: Rules, sim: Sim) -> Run", "Run the plan on the simulator, one controller per segment (compiled by the rules), with the cell's cameras and tags.")
         .register_fn("execute", |ctx: NativeCallContext, c: &mut CellRef, p: PlanRef, r: RulesRef, s: SimRef| run(&ctx, c, &p, &r, &s, &Map::new()));
-    reg.doc("cell.execute(plan: Plan, rules: Rules, sim: Sim, options: map) -> Run", "Options: `threshold` (m), `dwell`, `settle` (s), `solver` (\"nullspace\" or \"qp\"), `on_failure` (\"abort\" or \"hand_back\"), `watchdog` (s), `record` (MCAP file).")
+    reg.doc("cell.execute(plan: Plan, rules: Rules, sim: Sim, options: map) -> Run", "Options: `threshold` (m), `dwell`, `settle` (s), `solver` (\"nullspace\" or \"qp\"), `on_failure` (\"abort\" or \"hand_back\"), `watchdog` (s), `record` (MCAP file), `rerun` (Rerun `.rrd` file; needs a build with the `rerun` feature).")
         .register_fn("execute", |ctx: NativeCallContext, c: &mut CellRef, p: PlanRef, r: RulesRef, s: SimRef, m: Map| run(&ctx, c, &p, &r, &s, &m));
     reg.doc(
         "run.status: string",
@@ -936,6 +1025,13 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         .register_get("record", |r: &mut RunRef| {
             r.record.clone().unwrap_or_default()
         });
+    reg.doc(
+        "run.rerun: string",
+        "The Rerun `.rrd` file written, or \"\" (needs a build with the `rerun` feature).",
+    )
+    .register_get("rerun", |r: &mut RunRef| {
+        r.rerun.clone().unwrap_or_default()
+    });
     reg.doc(
         "run.final_q: Config",
         "The last state read: the robots' readings and the objects' poses.",

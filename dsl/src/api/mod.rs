@@ -6,7 +6,7 @@ mod plan;
 mod values;
 
 pub use cell::{CellRef, ObjectRef, RobotRef};
-pub use exec::{RulesRef, RunRef};
+pub use exec::{RulesRef, RunRef, NO_RERUN};
 pub use plan::{bench, Goal, GraphBuilderRef, GraphRef, PlanRef, ProblemRef};
 pub use values::{Config, Matrix, Pose, Shape};
 
@@ -56,6 +56,8 @@ pub struct Shared {
     /// Record every run to this MCAP file (`strata run --record`, a path chosen by the
     /// user, not the script); later runs get `.2`, `.3`, ...
     pub record: Option<std::path::PathBuf>,
+    /// Record every run to this Rerun file too (`strata run --rerun`; same numbering).
+    pub rerun: Option<std::path::PathBuf>,
     /// Runs executed so far.
     pub runs: usize,
 }
