@@ -240,6 +240,27 @@ fn failures_are_reported_per_edge() {
     assert_eq!(f.iterations, 3);
     let tried: usize = f.edges.iter().map(|e| e.attempts).sum();
     assert!(tried >= 3, "{f}");
+    // Every state, in the graph's order, with the nodes of both trees.
+    let names: Vec<&str> = f.states.iter().map(|s| s.state.as_str()).collect();
+    let graph_names: Vec<&str> = problem
+        .graph
+        .states
+        .iter()
+        .map(|s| s.name.as_str())
+        .collect();
+    assert_eq!(names, graph_names);
+    for t in 0..2 {
+        assert_eq!(
+            f.states.iter().map(|s| s.nodes[t]).sum::<usize>(),
+            f.nodes[t],
+            "{f}"
+        );
+    }
+    // Both roots are in `free`.
+    assert!(
+        f.states[0].nodes[0] >= 1 && f.states[0].nodes[1] >= 1,
+        "{f}"
+    );
     let report = f.to_string();
     assert!(
         report.contains("Loop | f") || report.contains("f_01"),

@@ -11,7 +11,7 @@ mod rrt;
 mod tour;
 
 pub use path::{Plan, Segment};
-pub use rrt::{solve, EdgeStats, PlanFailure, SolveOptions};
+pub use rrt::{solve, EdgeStats, PlanFailure, SolveOptions, StateStats};
 pub use tour::{solve_tour, Tour};
 
 use crate::cell::Cell;

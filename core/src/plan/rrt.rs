@@ -82,7 +82,17 @@ pub struct EdgeStats {
     pub goal_tree: usize,
 }
 
-/// Why planning failed, with what each edge went through.
+/// How far the search got into one state.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct StateStats {
+    /// The state.
+    pub state: String,
+    /// Nodes in it, in the start and the goal tree.
+    pub nodes: [usize; 2],
+}
+
+/// Why planning failed, with what each edge went through and which states each tree
+/// reached.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct PlanFailure {
     /// What stopped the search.
@@ -95,6 +105,9 @@ pub struct PlanFailure {
     pub nodes: [usize; 2],
     /// Per edge statistics.
     pub edges: Vec<EdgeStats>,
+    /// Per state: nodes of each tree in it (every state of the graph, in its order; empty
+    /// for a tour, which grows no trees).
+    pub states: Vec<StateStats>,
 }
 
 impl std::fmt::Display for PlanFailure {
@@ -111,6 +124,23 @@ impl std::fmt::Display for PlanFailure {
                 e.edge, e.attempts, e.projection_failures, e.out_of_bounds, e.collisions, e.path_collisions, e.successes,
                 e.successes - e.goal_tree, e.goal_tree,
                 if e.successes == 0 { "  <- never succeeded" } else if e.goal_tree == 0 { "  <- never in the goal tree" } else if e.goal_tree == e.successes { "  <- never in the start tree" } else { "" }
+            )?;
+        }
+        if !self.states.is_empty() {
+            writeln!(f, "  states reached (nodes of the start / goal tree):")?;
+        }
+        for s in &self.states {
+            let [a, b] = s.nodes;
+            writeln!(
+                f,
+                "  {:<45} {a:>6} / {b:>6}{}",
+                s.state,
+                match (a, b) {
+                    (0, 0) => "  <- neither tree got here",
+                    (0, _) => "  <- the start tree never got here",
+                    (_, 0) => "  <- the goal tree never got here",
+                    _ => "",
+                }
             )?;
         }
         Ok(())
@@ -1177,6 +1207,7 @@ pub fn solve(cell: &Cell, problem: &Problem, options: &SolveOptions) -> Result<P
             elapsed: started.elapsed().as_secs_f64(),
             nodes: [trees[0].len(), trees[1].len()],
             edges: p.stats.clone(),
+            states: state_stats(graph, trees),
         };
     for (i, q) in [&problem.start, &problem.goal].into_iter().enumerate() {
         if !p.config_free(q, free) {
@@ -1253,6 +1284,26 @@ pub fn solve(cell: &Cell, problem: &Problem, options: &SolveOptions) -> Result<P
         format!("iteration budget of {} reached", options.max_iterations),
         options.max_iterations,
     ))
+}
+
+/// Nodes of each tree per state of `graph`.
+fn state_stats(graph: &Graph, trees: &[Vec<Node>; 2]) -> Vec<StateStats> {
+    let mut stats: Vec<StateStats> = graph
+        .states
+        .iter()
+        .map(|s| StateStats {
+            state: s.name.clone(),
+            nodes: [0, 0],
+        })
+        .collect();
+    for (t, tree) in trees.iter().enumerate() {
+        for n in tree {
+            if let Some(s) = stats.get_mut(n.state) {
+                s.nodes[t] += 1;
+            }
+        }
+    }
+    stats
 }
 
 /// Assemble the plan from the start tree's branch to `ends.0`, the connecting `edge`, and

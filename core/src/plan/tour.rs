@@ -369,6 +369,7 @@ pub fn solve_tour(
         elapsed: started.elapsed().as_secs_f64(),
         nodes: [0, 0],
         edges: p.stats.clone(),
+        states: Vec::new(),
     };
     let chains: Vec<Chain> = match tour.visits.iter().map(|&v| chain(graph, v)).collect() {
         Ok(c) => c,

@@ -872,7 +872,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
             let plan = solve_checked(p, &o).map_err(script_error)?;
             Ok(PlanRef { plan: Rc::new(plan), cell: p.cell.clone(), shared: p.shared.clone(), graph: Some(p.graph()) })
         });
-    reg.doc("problem.try_solve(options: map) -> map", "Plan without failing: `#{solved, plan, report, edges}` where `edges` holds each edge's statistics.")
+    reg.doc("problem.try_solve(options: map) -> map", "Plan without failing: `#{solved, plan, report, edges, states}` where `edges` holds each edge's statistics and `states` each state's nodes `#{state, start, goal}` (of the start and the goal tree).")
         .register_fn("try_solve", |p: &mut ProblemRef, m: Map| -> Fallible<Map> {
             let o = options(&m)?;
             let mut out = Map::new();
@@ -882,6 +882,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
                     out.insert("plan".into(), Dynamic::from(PlanRef { plan: Rc::new(plan), cell: p.cell.clone(), shared: p.shared.clone(), graph: Some(p.graph()) }));
                     out.insert("report".into(), "".into());
                     out.insert("edges".into(), Dynamic::from_array(Array::new()));
+                    out.insert("states".into(), Dynamic::from_array(Array::new()));
                 }
                 Err(f) => {
                     out.insert("solved".into(), false.into());
@@ -900,6 +901,18 @@ pub(super) fn register(reg: &mut Registry<'_>) {
                         })
                         .collect();
                     out.insert("edges".into(), Dynamic::from_array(edges));
+                    let states = f
+                        .states
+                        .iter()
+                        .map(|s| {
+                            let mut m = Map::new();
+                            m.insert("state".into(), s.state.clone().into());
+                            m.insert("start".into(), (s.nodes[0] as i64).into());
+                            m.insert("goal".into(), (s.nodes[1] as i64).into());
+                            Dynamic::from_map(m)
+                        })
+                        .collect();
+                    out.insert("states".into(), Dynamic::from_array(states));
                 }
             }
             Ok(out)
