@@ -311,9 +311,11 @@ fn log_shape(
                         .map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]),
                 )
                 .with_triangle_indices(triangles)
-                .with_albedo_factor(rerun::datatypes::Rgba32::from_unmultiplied_rgba(
-                    colour[0], colour[1], colour[2], colour[3],
-                )),
+                .with_albedo_factor(
+                    rerun::datatypes::Rgba32::from_unmultiplied_rgba(
+                        colour[0], colour[1], colour[2], colour[3],
+                    ),
+                ),
             ),
             None => Ok(()),
         },
