@@ -55,6 +55,7 @@ fn task_jacobians_match_finite_differences() {
     let tasks = [
         TaskKind::Pose(tip),
         TaskKind::Position(tip),
+        TaskKind::Orientation(tip),
         TaskKind::Relative {
             a: arm3,
             b: tip,
@@ -97,6 +98,11 @@ fn task_jacobians_match_finite_differences() {
                     ((p - m) / (2.0 * h)).iter().copied().collect()
                 }
                 _ => unreachable!(),
+            };
+            // An orientation is a pure rotation: its rows are the twist's angular ones.
+            let fd = match task.kind {
+                TaskKind::Orientation(_) => fd[3..].to_vec(),
+                _ => fd,
             };
             for (r, x) in fd.iter().enumerate() {
                 assert!(
@@ -629,5 +635,50 @@ fn bodies_hide_tags_from_cameras() {
         } else {
             assert_eq!(by(0), by(1));
         }
+    }
+}
+
+/// The built-in tasks of the DSL drive a real run: on pick-and-place, the transfer loop
+/// (`Loop | 0-0`) runs with the tool's world pose, position or orientation as level 2 over
+/// the posture (open loop: the cell has no camera). With the wrong
+/// sign or frame in a Jacobian the tool would leave the planned path and fight the
+/// posture; each run instead ends where the plan does and carries the box where it puts it.
+#[test]
+fn built_in_tasks_follow_the_plan() {
+    let (mut s, _, plan) = run_scenario("scripts/pick_and_place.rhai");
+    let (plan, cell) = plan.parts();
+    let end = plan.at(cell, plan.duration());
+    let robot = cell.robot("ur5").unwrap().q_indices.clone();
+    let goal = cell.object_pose(&end, "box").unwrap();
+    let tool = r#""ur5/wrist_3_link", at(0.0, 0.1373, 0.0)"#;
+    for task in [
+        format!(r#"pose_task("tool", {tool}, 10.0)"#),
+        format!(r#"position_task("tool", {tool}, 10.0)"#),
+        format!(r#"orientation_task("tool", {tool}, 10.0)"#),
+    ] {
+        let code = format!(
+            r#"let t = {task};
+               cell.execute(plan, rules(#{{ servo: false, tasks: [t], overrides: #{{ "Loop | 0-0": ["tool", "posture"] }} }}), sim(#{{}}))"#
+        );
+        let r = s.eval("run", &code).unwrap().cast::<RunRef>();
+        assert_eq!(r.report.status, RunStatus::Completed, "{task}");
+        let seg = r
+            .report
+            .segments
+            .iter()
+            .find(|g| g.edge == "Loop | 0-0")
+            .unwrap();
+        assert_eq!(seg.controller, "tool | posture", "{task}");
+        let q = DVector::from_column_slice(&r.report.final_q);
+        let off = robot
+            .iter()
+            .map(|&i| (q[i] - end[i]).abs())
+            .fold(0.0, f64::max);
+        assert!(off < 1e-3, "{task}: the robot ends {off} rad off the plan");
+        let p = cell.object_pose(&q, "box").unwrap();
+        assert!(
+            (p.translation.vector - goal.translation.vector).norm() < 1e-3,
+            "{task}: box at {p}"
+        );
     }
 }

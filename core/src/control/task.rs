@@ -19,6 +19,9 @@ pub enum TaskKind {
     Pose(Anchor),
     /// The world position of a frame's origin.
     Position(Anchor),
+    /// The world orientation of a frame (3 rows: the body rotation vector
+    /// `log(Rᵀ R*)`), its position free.
+    Orientation(Anchor),
     /// The pose of frame `b` in frame `a` (gripper in handle, object in surface).
     Relative {
         /// Reference frame.
@@ -122,6 +125,10 @@ impl Task {
             TaskKind::Position(a) => Value::Vector(DVector::from_column_slice(
                 a.pose(data).translation.vector.as_slice(),
             )),
+            TaskKind::Orientation(a) => Value::Pose(Isometry3::from_parts(
+                nalgebra::Translation3::identity(),
+                a.pose(data).rotation,
+            )),
             TaskKind::Relative { a, b, .. } => Value::Pose(a.pose(data).inverse() * b.pose(data)),
             TaskKind::Posture(c) => Value::Vector(DVector::from_iterator(
                 c.len(),
@@ -149,6 +156,7 @@ impl Task {
         match &self.kind {
             TaskKind::Pose(a) => anchor_body_jacobian(model, data, a),
             TaskKind::Position(a) => anchor_point_jacobian(model, data, a),
+            TaskKind::Orientation(a) => anchor_body_jacobian(model, data, a).rows(3, 3).into(),
             TaskKind::Relative { a, b, .. } => {
                 let jb = anchor_body_jacobian(model, data, b);
                 let ja = anchor_body_jacobian(model, data, a);
@@ -201,6 +209,9 @@ impl Task {
     pub fn error(&self, current: &Value, reference: &Value) -> DVector<f64> {
         match (current, reference, &self.kind) {
             (Value::Vector(x), _, TaskKind::Gaze { .. }) => -x,
+            (Value::Pose(t), Value::Pose(r), TaskKind::Orientation(_)) => {
+                DVector::from_column_slice(&pose_error(t, r).as_slice()[3..])
+            }
             (Value::Pose(t), Value::Pose(r), _) => {
                 DVector::from_column_slice(pose_error(t, r).as_slice())
             }
@@ -230,7 +241,14 @@ impl Task {
                 // The reference's body twist, carried into the current frame.
                 let v = pose_error(r0, r1) / dt;
                 let ad = adjoint(&(t.inverse() * r0));
-                DVector::from_column_slice((ad * v).as_slice())
+                let ff = ad * v;
+                // An orientation's values are pure rotations: its rows are the angular ones.
+                let rows = if matches!(self.kind, TaskKind::Orientation(_)) {
+                    3
+                } else {
+                    0
+                };
+                DVector::from_column_slice(&ff.as_slice()[rows..])
             }
             (_, Value::Vector(r0), Value::Vector(r1), _) => (r1 - r0) / dt,
             _ => DVector::zeros(e.len()),

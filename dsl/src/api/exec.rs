@@ -33,6 +33,8 @@ enum UserKind {
     Pose(String, Isometry3<f64>),
     /// The world position of a frame's origin.
     Position(String, Isometry3<f64>),
+    /// The world orientation of a frame.
+    Orientation(String, Isometry3<f64>),
     /// Frame b in frame a, from the model or measured by the cameras.
     Relative(String, Isometry3<f64>, String, Isometry3<f64>, bool),
     /// A point on a camera frame's optical axis.
@@ -66,6 +68,7 @@ impl UserTask {
             UserKind::Closure(_) => return Ok(None),
             UserKind::Pose(l, f) => (TaskKind::Pose(anchor(l, f)?), Measure::Model),
             UserKind::Position(l, f) => (TaskKind::Position(anchor(l, f)?), Measure::Model),
+            UserKind::Orientation(l, f) => (TaskKind::Orientation(anchor(l, f)?), Measure::Model),
             UserKind::Relative(la, fa, lb, fb, cam) => (
                 TaskKind::Relative {
                     a: anchor(la, fa)?,
@@ -986,6 +989,16 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         "position_task",
         |name: &str, link: &str, f: Pose, gain: Dynamic| {
             builtin_task(name, &gain, 3, UserKind::Position(link.into(), f.0))
+        },
+    );
+    reg.doc(
+        "orientation_task(name: string, link: string, frame: Pose, gain: number) -> Task",
+        "The world orientation of `frame` on `link` tracking the plan (3 rows: the body rotation vector), its position left free: keep a tool level, or a camera pointing one way.",
+    )
+    .register_fn(
+        "orientation_task",
+        |name: &str, link: &str, f: Pose, gain: Dynamic| {
+            builtin_task(name, &gain, 3, UserKind::Orientation(link.into(), f.0))
         },
     );
     reg.doc("relative_task(name: string, link_a: string, frame_a: Pose, link_b: string, frame_b: Pose, options: map) -> Task", "The pose of frame b in frame a tracking the plan; options `gain` (1/s, default 4) and `camera` (true: measured by the cameras from tags on both bodies; default false, the model).")
