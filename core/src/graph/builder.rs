@@ -40,6 +40,7 @@ impl GraphBuilder {
                 name: "free".into(),
                 kind: StateKind::Free,
                 grasp: None,
+                held: Vec::new(),
             }],
             edges: Vec::new(),
             forbidden: Vec::new(),
@@ -177,15 +178,49 @@ impl GraphBuilder {
         Ok(())
     }
 
-    /// The chain of grasp `(gi, hi)`: its states, its edges both ways and, for an object,
-    /// the transfer loop (HPP's names).
+    /// The chain of grasp `(gi, hi)` from `free`: its states, its edges both ways and, for
+    /// an object, the transfer loop (HPP's names).
     pub(super) fn chain(&mut self, gi: usize, hi: usize) {
+        self.chain_from(0, gi, hi, None);
+    }
+
+    /// HPP's id of a combination of grasps: `f` for none, else `gripper-handle` indices
+    /// joined by `:`.
+    fn grasps_id(grasps: &[(usize, usize)]) -> String {
+        if grasps.is_empty() {
+            return "f".into();
+        }
+        let ids: Vec<String> = grasps.iter().map(|(g, h)| format!("{g}-{h}")).collect();
+        ids.join(":")
+    }
+
+    /// The chain that adds grasp `(gi, hi)` to the grasps of state `base` (free or
+    /// grasped), into `target` when that state exists already (another chain made it);
+    /// the target's index. With the object resting: pre-grasp, grasp while placed,
+    /// pre-place; with the object held by another gripper (a handover) or the handle on
+    /// the environment: the pre-grasp only, nothing being placed or lifted.
+    pub(super) fn chain_from(
+        &mut self,
+        base: usize,
+        gi: usize,
+        hi: usize,
+        target: Option<usize>,
+    ) -> usize {
         let (g, h) = (&self.grippers[gi], &self.handles[hi]);
-        let base = format!("{} > {} | f", g.name, h.name);
-        let back = format!("{} < {} | {gi}-{hi}", g.name, h.name);
-        let grasped = format!("{} grasps {}", g.name, h.name);
+        let held = self.states[base].held.clone();
+        let mut set = held.clone();
+        set.push((gi, hi));
+        set.sort();
+        let base_id = Self::grasps_id(&held);
+        let target_id = Self::grasps_id(&set);
+        let from = format!("{} > {} | {base_id}", g.name, h.name);
+        let back = format!("{} < {} | {target_id}", g.name, h.name);
         let fixed = h.fixed;
-        let waypoints: &[(StateKind, &str)] = if fixed {
+        let handover = !fixed
+            && held
+                .iter()
+                .any(|&(_, x)| !self.handles[x].fixed && self.handles[x].object == h.object);
+        let waypoints: &[(StateKind, &str)] = if fixed || handover {
             &[(StateKind::Pregrasp, "_pregrasp")]
         } else {
             &[
@@ -197,29 +232,43 @@ impl GraphBuilder {
         let s0 = self.states.len();
         for &(kind, suffix) in waypoints {
             self.states.push(State {
-                name: format!("{base}{suffix}"),
+                name: format!("{from}{suffix}"),
                 kind,
                 grasp: Some((gi, hi)),
+                held: held.clone(),
             });
         }
-        self.states.push(State {
-            name: grasped,
-            kind: StateKind::Grasped,
-            grasp: Some((gi, hi)),
+        let made = target.is_none();
+        let target = target.unwrap_or_else(|| {
+            let names: Vec<String> = set
+                .iter()
+                .map(|&(a, b)| format!("{} grasps {}", self.grippers[a].name, self.handles[b].name))
+                .collect();
+            self.states.push(State {
+                name: names.join(" : "),
+                kind: StateKind::Grasped,
+                grasp: (set.len() == 1).then_some((gi, hi)),
+                held: set.clone(),
+            });
+            self.states.len() - 1
         });
         let n = waypoints.len() + 1;
-        let chain: Vec<usize> = std::iter::once(0).chain(s0..s0 + n).collect();
+        let chain: Vec<usize> = std::iter::once(base)
+            .chain(s0..s0 + waypoints.len())
+            .chain(std::iter::once(target))
+            .collect();
         for k in 0..n {
-            // Nothing is carried on a fixed handle's chain: every motion lies in free. On
-            // an object's, the approach happens with the object resting (along free-like
-            // states), the lift and what follows with the object held.
-            let along = match (fixed, k) {
-                (true, _) | (false, 0) => 0,
+            // On a fixed handle's or a handover's chain nothing is placed: every motion
+            // lies in the state it leaves (objects held there carried, the others at
+            // rest). On a placed object's, the approach happens with the object resting
+            // (along the base and the pre-grasp), the lift and what follows with it held.
+            let along = match (fixed || handover, k) {
+                (true, _) | (false, 0) => base,
                 (false, 1) => s0,
-                _ => s0 + 3,
+                _ => target,
             };
             self.add(
-                format!("{base}_{k}{}", k + 1),
+                format!("{from}_{k}{}", k + 1),
                 format!("{back}_{}{k}", k + 1),
                 chain[k],
                 chain[k + 1],
@@ -227,17 +276,25 @@ impl GraphBuilder {
                 along,
             );
         }
-        if !fixed {
-            let held = s0 + 3;
+        // A loop where the robots can move with what they hold: not with a handle on the
+        // environment held (the robot is on its task), nor with one object held by two
+        // grippers (a closed chain: its motions are the waypoint edges in and out).
+        let closed = set.iter().enumerate().any(|(i, &(_, a))| {
+            set[i + 1..]
+                .iter()
+                .any(|&(_, b)| self.handles[a].object == self.handles[b].object)
+        });
+        if made && !closed && set.iter().all(|&(_, x)| !self.handles[x].fixed) {
             self.add(
-                format!("Loop | {gi}-{hi}"),
+                format!("Loop | {target_id}"),
                 String::new(),
-                held,
-                held,
+                target,
+                target,
                 EdgeKind::Transfer,
-                held,
+                target,
             );
         }
+        target
     }
 
     /// Add an edge and, unless it is a loop (its own reverse), its reverse `rname`.

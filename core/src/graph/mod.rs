@@ -1,9 +1,12 @@
 //! Grippers, handles, contact surfaces and the constraint graph built from them.
 //!
-//! A state of the graph is a mode of the cell: which handle the gripper holds, or that
-//! every object rests on a surface. Edges are the motions between modes; the waypoint
-//! states of a grasp (pre-grasp, grasp while placed, pre-place) keep the approach and
-//! the lift short and straight (seed 002, Fig. 4). Names follow HPP's factory.
+//! A state of the graph is a mode of the cell: a combination of grasps (each gripper holds
+//! at most one handle, each handle is held by at most one gripper), every object no gripper
+//! holds resting on a surface. Edges are the motions between modes; the waypoint states of
+//! a grasp (pre-grasp, grasp while placed, pre-place) keep the approach and the lift short
+//! and straight (seed 002, Fig. 4). A grasp of an object another gripper already holds (a
+//! handover) has only the pre-grasp: nothing rests, so nothing is placed or lifted. Names
+//! follow HPP's factory.
 
 pub mod builder;
 pub mod constraint;
@@ -165,12 +168,33 @@ pub enum StateKind {
 /// A state (mode) of the graph.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct State {
-    /// HPP-style name: `free`, `ur5/gripper grasps box/handle`, `... | f_pregrasp`.
+    /// HPP-style name: `free`, `ur5/gripper grasps box/handle`, `... | f_pregrasp`, and
+    /// for several grasps `a/gripper grasps box/top : b/gripper grasps box/bottom`.
     pub name: String,
     /// What it means.
     pub kind: StateKind,
-    /// The grasp `(gripper, handle)` it concerns, by index.
+    /// The grasp `(gripper, handle)` it concerns, by index: for a waypoint state the one
+    /// its chain takes or releases, for a grasped state its only grasp (none when it has
+    /// several: see `held`).
     pub grasp: Option<(usize, usize)>,
+    /// The grasps held throughout, by gripper index: all of a grasped state's; for a
+    /// waypoint state, those of the state its chain starts from (`grasp` is not among them).
+    pub held: Vec<(usize, usize)>,
+}
+
+impl State {
+    /// The grasps whose constraints hold in the state: `held`, and `grasp` once the
+    /// gripper is on its handle (grasp while placed, pre-place).
+    pub fn grasps(&self) -> Vec<(usize, usize)> {
+        let mut out = self.held.clone();
+        if let Some(g) = self.grasp {
+            if matches!(self.kind, StateKind::Intersec | StateKind::Preplace) && !out.contains(&g) {
+                out.push(g);
+                out.sort();
+            }
+        }
+        out
+    }
 }
 
 /// How an edge moves the cell.
@@ -202,11 +226,14 @@ pub struct Edge {
     pub reverse: usize,
 }
 
-/// Which gripper may hold which handle.
+/// Which gripper may hold which handle, and which grasps may not be held together.
 #[derive(Debug, Clone, Default)]
 pub struct Rules {
     /// `(gripper name, handle name)` pairs that are forbidden.
     pub forbid: Vec<(String, String)>,
+    /// Combinations of `(gripper name, handle name)` grasps that are forbidden: the factory
+    /// makes no state that holds all the grasps of one of them (nor the chains into it).
+    pub forbid_together: Vec<Vec<(String, String)>>,
 }
 
 /// The constraint graph of a cell.
@@ -227,9 +254,14 @@ pub struct Graph {
 }
 
 impl Graph {
-    /// HPP's factory: for every allowed (gripper, handle), the chain
-    /// free → pre-grasp → grasp-while-placed → pre-place → grasped, its reverse, and the
-    /// transit and transfer loops (the grasps of a [`GraphBuilder`], in gripper-major order).
+    /// HPP's factory: the states are the combinations of allowed grasps (each gripper
+    /// holds at most one handle, each handle is held by at most one gripper); from each
+    /// combination, in the order they are found (`free` first, then by number of grasps),
+    /// every grasp that can be added has its chain: free → pre-grasp → grasp-while-placed
+    /// → pre-place → grasped when its object rests, pre-grasp → grasped when another
+    /// gripper holds the object (a handover) or the handle is on the environment; the
+    /// reverse edges, and the transit and transfer loops (grasps gripper-major). A cell
+    /// with one gripper gets exactly the chains of a [`GraphBuilder`] from `free`.
     pub fn factory(
         grippers: Vec<Gripper>,
         handles: Vec<Handle>,
@@ -250,11 +282,62 @@ impl Graph {
         for hi in 0..n {
             b.check_env(hi)?;
         }
+        let index = |what: &'static str, names: Vec<&str>, name: &str| {
+            names
+                .iter()
+                .position(|x| *x == name)
+                .ok_or_else(|| Error::unknown(what, name, names.iter().copied()))
+        };
+        let mut together: Vec<Vec<(usize, usize)>> = Vec::new();
+        for combo in &rules.forbid_together {
+            let gn: Vec<&str> = b.grippers().iter().map(|g| g.name.as_str()).collect();
+            let hn: Vec<&str> = b.handles().iter().map(|h| h.name.as_str()).collect();
+            let mut set = Vec::new();
+            for (g, h) in combo {
+                set.push((
+                    index("gripper", gn.clone(), g)?,
+                    index("handle", hn.clone(), h)?,
+                ));
+            }
+            together.push(set);
+        }
+        let mut allowed = Vec::new();
         for gi in 0..b.grippers().len() {
             for hi in 0..n {
                 let (g, h) = (&b.grippers()[gi].name, &b.handles()[hi].name);
                 if !rules.forbid.iter().any(|(a, c)| a == g && c == h) {
-                    b.chain(gi, hi);
+                    allowed.push((gi, hi));
+                }
+            }
+        }
+        // Combinations in the order they are found: a breadth-first walk from `free`, so
+        // the one-grasp chains come first and in the order one gripper alone gives them.
+        let mut todo = vec![0];
+        let mut k = 0;
+        while k < todo.len() {
+            let s = todo[k];
+            k += 1;
+            let held = b.states()[s].held.clone();
+            for &(gi, hi) in &allowed {
+                if held.iter().any(|&(g, h)| g == gi || h == hi) {
+                    continue;
+                }
+                let mut set = held.clone();
+                set.push((gi, hi));
+                set.sort();
+                if together
+                    .iter()
+                    .any(|c| !c.is_empty() && c.iter().all(|x| set.contains(x)))
+                {
+                    continue;
+                }
+                let known = b
+                    .states()
+                    .iter()
+                    .position(|x| x.kind == StateKind::Grasped && x.held == set);
+                let target = b.chain_from(s, gi, hi, known);
+                if known.is_none() {
+                    todo.push(target);
                 }
             }
         }
@@ -329,7 +412,20 @@ impl Graph {
                 out.push("path: the held object moves with its gripper".to_string())
             }
             EdgeKind::Waypoint => {
-                if let Some((gi, hi)) = target.grasp.or(self.states[e.from].grasp) {
+                let along = &self.states[e.along];
+                let carrier = along.held.iter().find(|&&(_, x)| !self.handles[x].fixed);
+                let handover = matches!(target.kind, StateKind::Pregrasp | StateKind::Grasped)
+                    && matches!(
+                        self.states[e.from].kind,
+                        StateKind::Pregrasp | StateKind::Grasped
+                    )
+                    && carrier.is_some();
+                if let (true, Some(&(ci, chi))) = (handover, carrier) {
+                    out.push(format!(
+                        "path: {} carried by {}",
+                        self.handles[chi].object, self.grippers[ci].name
+                    ));
+                } else if let Some((gi, hi)) = target.grasp.or(self.states[e.from].grasp) {
                     let (gr, h) = (&self.grippers[gi], &self.handles[hi]);
                     let placed = matches!(
                         self.states[e.along].kind,
@@ -371,6 +467,15 @@ impl Graph {
                 ),
                 _ => format!("target: {} holds {}", gr.name, h.name),
             });
+        } else if target.held.len() > 1 {
+            let all: Vec<String> = target
+                .held
+                .iter()
+                .map(|&(gi, hi)| {
+                    format!("{} holds {}", self.grippers[gi].name, self.handles[hi].name)
+                })
+                .collect();
+            out.push(format!("target: {}", all.join(" and ")));
         }
         out
     }

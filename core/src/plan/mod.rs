@@ -168,15 +168,30 @@ pub fn resting(
     )))
 }
 
-/// Whether `state` has its object carried by the gripper (held and off the surface).
+/// The grasp whose object is carried by its gripper in `state` (held and off the
+/// surface): a lifted object's grasp; in a waypoint state of a handover, the grasp that
+/// holds the object meanwhile; in a state where two grippers hold one object, the first
+/// gripper's (both are satisfied, one carries).
 pub fn carried(graph: &Graph, state: usize) -> Option<(usize, usize)> {
     let s = &graph.states[state];
+    let object = |&(_, h): &(usize, usize)| !graph.handles[h].fixed;
     match s.kind {
-        StateKind::Preplace | StateKind::Grasped => {
-            s.grasp.filter(|&(_, h)| !graph.handles[h].fixed)
-        }
-        _ => None,
+        StateKind::Preplace => s.grasp.filter(object),
+        StateKind::Grasped if s.grasp.is_some() => s.grasp.filter(object),
+        StateKind::Free => None,
+        _ => s.held.iter().copied().find(object),
     }
+}
+
+/// Whether two grippers hold one object in `state` (a closed chain: every configuration
+/// satisfies both grasps).
+pub fn closed(graph: &Graph, state: usize) -> bool {
+    let all = graph.states[state].grasps();
+    all.iter().enumerate().any(|(i, &(_, a))| {
+        all[i + 1..].iter().any(|&(_, b)| {
+            !graph.handles[a].fixed && graph.handles[a].object == graph.handles[b].object
+        })
+    })
 }
 
 /// The grasp whose object moves with its gripper along edge `e`: the one of the state the

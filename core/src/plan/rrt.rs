@@ -16,7 +16,7 @@
 //!   [`REGRASP_TRIES`] grasps by other handles from the new resting place.
 
 use super::path::{timing, Plan, Segment};
-use super::{carried, edge_carried, placement, resting, Problem};
+use super::{carried, closed, edge_carried, placement, resting, Problem};
 use crate::cell::Cell;
 use crate::collision::{Attachment, CollisionData, PathValidation};
 
@@ -176,19 +176,19 @@ const REGRASP_TRIES: usize = 8;
 /// would be a contact; HPP's problems use the same 0.1 mm.
 const PLACE_GAP: f64 = 1e-4;
 
-/// Pairs unchecked while a gripper approaches or holds a handle: gripper body × the
-/// handle's body (an object, or the obstacle a fixed handle is on).
+/// Pairs unchecked while grippers approach or hold handles: each gripper's body × its
+/// handle's body (an object, or the obstacle a fixed handle is on), `info` holding
+/// (gripper, handle link) pairs.
 fn skip_fn<'s>(
     geom_link: &'s [usize],
     gripper_geoms: &'s [Vec<bool>],
-    info: Option<(usize, usize)>,
+    info: Vec<(usize, usize)>,
 ) -> impl Fn(usize, usize) -> bool + 's {
-    move |a: usize, b: usize| match info {
-        Some((g, link)) => {
+    move |a: usize, b: usize| {
+        info.iter().any(|&(g, link)| {
             let gg = &gripper_geoms[g];
             (geom_link[a] == link && gg[b]) || (geom_link[b] == link && gg[a])
-        }
-        None => false,
+        })
     }
 }
 
@@ -207,6 +207,13 @@ pub(super) struct Planner<'a> {
     geom_link: Vec<usize>,
     /// Per gripper, per geometry: whether it is on the gripper's body.
     gripper_geoms: Vec<Vec<bool>>,
+    /// Per gripper, the robot coordinates that move it.
+    gripper_q: Vec<Vec<usize>>,
+    /// Per gripper, the velocity columns that move it.
+    gripper_v: Vec<Vec<usize>>,
+    /// While a handover's target is made: the gripper that carries the object, whose
+    /// coordinates projections leave as they are (moving them would move the object).
+    keep: Option<usize>,
     pub(super) stats: Vec<EdgeStats>,
     projector: ProjectorOptions,
     /// The leaf the grasp or release chain being generated aims at.
@@ -218,14 +225,32 @@ pub(super) struct Planner<'a> {
     leaf_nodes: [Vec<Vec<usize>>; 2],
 }
 
-fn kind_rank(k: StateKind) -> usize {
-    match k {
-        StateKind::Free => 0,
+/// How far along the grasps a state is: four steps per grasp held, and a waypoint state
+/// one to three steps past the state its chain starts from. An edge to a higher rank
+/// takes a grasp, to a lower one releases.
+fn rank(graph: &Graph, state: usize) -> usize {
+    let s = &graph.states[state];
+    let step = match s.kind {
+        StateKind::Free | StateKind::Grasped => 0,
         StateKind::Pregrasp => 1,
         StateKind::Intersec => 2,
         StateKind::Preplace => 3,
-        StateKind::Grasped => 4,
-    }
+    };
+    4 * s.held.len() + step
+}
+
+/// Whether the planner can move in `state`: its grasps (and the one its chain takes)
+/// concern at most one body, so at most one object is carried. States that combine
+/// grasps of two objects, or of an object and the environment, are left out.
+fn plannable(graph: &Graph, state: usize) -> bool {
+    let s = &graph.states[state];
+    let mut all = s.held.clone();
+    all.extend(s.grasp);
+    all.len() <= 1
+        || all.iter().all(|&(_, h)| {
+            let (a, b) = (&graph.handles[h], &graph.handles[all[0].1]);
+            !a.fixed && a.object == b.object
+        })
 }
 
 impl<'a> Planner<'a> {
@@ -258,6 +283,34 @@ impl<'a> Planner<'a> {
                     .collect()
             })
             .collect();
+        let gripper_q = graph
+            .grippers
+            .iter()
+            .map(|gr| {
+                let mut q: Vec<usize> = model
+                    .support(gr.link)
+                    .iter()
+                    .map(|&j| &model.joints()[j])
+                    .filter(|j| j.kind != JointKind::Floating)
+                    .flat_map(|j| j.q_index..j.q_index + j.nq())
+                    .collect();
+                q.sort();
+                q
+            })
+            .collect();
+        let gripper_v = graph
+            .grippers
+            .iter()
+            .map(|gr| {
+                model
+                    .support(gr.link)
+                    .iter()
+                    .map(|&j| &model.joints()[j])
+                    .filter(|j| j.kind != JointKind::Floating)
+                    .flat_map(|j| j.v_index..j.v_index + j.nv())
+                    .collect()
+            })
+            .collect();
         let vl = model.velocity_limits();
         let vmax = (0..model.nv())
             .map(|k| if vl[k].is_finite() { vl[k] } else { 1.0 })
@@ -274,6 +327,9 @@ impl<'a> Planner<'a> {
             object_of,
             geom_link: model.geometries.iter().map(|g| g.link).collect(),
             gripper_geoms,
+            gripper_q,
+            gripper_v,
+            keep: None,
             stats: graph
                 .edges
                 .iter()
@@ -334,19 +390,26 @@ impl<'a> Planner<'a> {
         }
     }
 
-    /// The gripper and handle body whose pairs go unchecked while `grasp` is approached
-    /// or held.
-    fn skip_info(&self, grasp: Option<(usize, usize)>) -> Option<(usize, usize)> {
-        grasp.map(|(g, h)| (g, self.graph.handles[h].link))
+    /// The grippers and handle bodies whose pairs go unchecked while `grasps` are
+    /// approached or held.
+    fn skip_info(&self, grasps: &[(usize, usize)]) -> Vec<(usize, usize)> {
+        grasps
+            .iter()
+            .map(|&(g, h)| (g, self.graph.handles[h].link))
+            .collect()
     }
 
-    /// The grasp whose gripper–object pairs are unchecked in `state`.
-    pub(super) fn contact_grasp(&self, state: usize) -> Option<(usize, usize)> {
+    /// The grasps whose gripper–object pairs are unchecked in `state`: those it holds,
+    /// with its chain's own once the gripper is on the handle.
+    pub(super) fn contact_grasps(&self, state: usize) -> Vec<(usize, usize)> {
         let s = &self.graph.states[state];
-        match s.kind {
-            StateKind::Intersec | StateKind::Preplace | StateKind::Grasped => s.grasp,
-            _ => None,
+        let mut out = s.held.clone();
+        if let Some(g) = s.grasp {
+            if s.kind != StateKind::Pregrasp && !out.contains(&g) {
+                out.push(g);
+            }
         }
+        out
     }
 
     /// Whether the object held by `grasp` can be put down on `face` at all: not when the
@@ -466,11 +529,23 @@ impl<'a> Planner<'a> {
     ) -> Option<DVector<f64>> {
         let space = &self.cell.space;
         let mut set = ConstraintSet::new(&self.cell.model, constraints);
+        let kept;
+        let cols = match self.keep {
+            None => &self.robot_cols,
+            Some(g) => {
+                let mut c = self.robot_cols.clone();
+                for &k in &self.gripper_v[g] {
+                    c[k] = false;
+                }
+                kept = c;
+                &kept
+            }
+        };
         project(
             &mut set,
             &rhs,
             q0,
-            &self.robot_cols,
+            cols,
             &|q, v| space.integrate(q, v),
             &self.projector,
         )
@@ -595,7 +670,9 @@ impl<'a> Planner<'a> {
         }
     }
 
-    /// A target on `edge` from node configuration `near` (see the module docs).
+    /// A target on `edge` from node configuration `near` (see the module docs). On a
+    /// handover's edges the gripper that carries the object stays where it is, so the
+    /// object does too and the other gripper is solved for against it.
     fn target(
         &mut self,
         edge: usize,
@@ -603,6 +680,30 @@ impl<'a> Planner<'a> {
         rand: &DVector<f64>,
     ) -> Option<DVector<f64>> {
         let e = &self.graph.edges[edge];
+        let handover = closed(self.graph, e.from) || closed(self.graph, e.to) || {
+            let (from, to) = (&self.graph.states[e.from], &self.graph.states[e.to]);
+            [from, to]
+                .iter()
+                .any(|s| s.kind == StateKind::Pregrasp && !s.held.is_empty())
+        };
+        self.keep = if handover {
+            edge_carried(self.graph, e).map(|g| g.0)
+        } else {
+            None
+        };
+        let q = self.target_on(edge, near, rand);
+        self.keep = None;
+        q
+    }
+
+    fn target_on(
+        &mut self,
+        edge: usize,
+        near: &DVector<f64>,
+        rand: &DVector<f64>,
+    ) -> Option<DVector<f64>> {
+        let e = &self.graph.edges[edge];
+        let rising = rank(self.graph, e.to) > rank(self.graph, e.from);
         let (from, to) = (&self.graph.states[e.from], &self.graph.states[e.to]);
         let with_rand = |near: &DVector<f64>, robot_q: &[usize]| {
             let mut q = near.clone();
@@ -761,13 +862,70 @@ impl<'a> Planner<'a> {
                 // would mostly collide, and the new resting place be lost).
                 self.back_off(near, from.grasp.expect("waypoints have a grasp"), 2.0)?
             }
+            (StateKind::Grasped, StateKind::Pregrasp) if rising && !from.held.is_empty() => {
+                // A handover: the other gripper goes to its pre-grasp of the carried object,
+                // its arm from the sample, the carrying arm (and the object) still.
+                let grasp = to.grasp.expect("waypoints have a grasp");
+                let c = self.graph.grasp_constraint(grasp, true);
+                let mut start = near.clone();
+                for &i in &self.gripper_q[grasp.0] {
+                    start[i] = rand[i];
+                }
+                if let Some(k) = self.keep {
+                    for &i in &self.gripper_q[k] {
+                        start[i] = near[i];
+                    }
+                }
+                let dim = c.dim();
+                self.project(&start, vec![c], DVector::zeros(dim))?
+            }
+            (StateKind::Pregrasp, StateKind::Grasped)
+                if rising
+                    && from
+                        .grasp
+                        .is_some_and(|(_, h)| !self.graph.handles[h].fixed) =>
+            {
+                // The handover's approach: onto the handle, free components as at `near`.
+                let grasp = from.grasp.expect("waypoints have a grasp");
+                let mask = self.graph.handles[grasp.1].mask;
+                let mut c = self.graph.grasp_constraint(grasp, false);
+                c.mask = [true; 6];
+                forward_kinematics(&self.cell.model, &mut self.kin, near);
+                let err = c.error(&self.kin);
+                let rhs =
+                    DVector::from_iterator(6, (0..6).map(|k| if mask[k] { 0.0 } else { err[k] }));
+                self.project(near, vec![c], rhs)?
+            }
+            (StateKind::Grasped, StateKind::Pregrasp)
+                if to.grasp.is_some_and(|(_, h)| !self.graph.handles[h].fixed) =>
+            {
+                // The release that ends a handover: back off along the approach, the other
+                // gripper holding the object.
+                self.back_off(near, to.grasp.expect("waypoints have a grasp"), 1.0)?
+            }
+            (StateKind::Pregrasp, StateKind::Grasped)
+                if from
+                    .grasp
+                    .is_some_and(|(_, h)| !self.graph.handles[h].fixed) =>
+            {
+                // And retreat as far again.
+                self.back_off(near, from.grasp.expect("waypoints have a grasp"), 2.0)?
+            }
             _ => return None,
         };
         if !self.within_limits(&mut q) {
             self.stats[edge].out_of_bounds += 1;
             return None;
         }
-        if let Some(g) = carried(self.graph, self.graph.edges[edge].to) {
+        // Into a state where two grippers hold the object, the one that carried it along
+        // the edge carries it on (the other has just been solved for against it).
+        let to = self.graph.edges[edge].to;
+        let carrier = if closed(self.graph, to) {
+            edge_carried(self.graph, &self.graph.edges[edge])
+        } else {
+            carried(self.graph, to)
+        };
+        if let Some(g) = carrier {
             self.carry(&mut q, g, near);
         }
         Some(q)
@@ -852,9 +1010,14 @@ impl<'a> Planner<'a> {
     ) -> Result<(), f64> {
         let e = &self.graph.edges[edge];
         let carry = edge_carried(self.graph, e);
-        let contact = self.contact_grasp(e.to).or(self.contact_grasp(e.from));
+        let mut contact = self.contact_grasps(e.to);
+        for g in self.contact_grasps(e.from) {
+            if !contact.contains(&g) {
+                contact.push(g);
+            }
+        }
         let attachment = carry.map(|g| self.attachment(g, a));
-        let info = self.skip_info(contact);
+        let info = self.skip_info(&contact);
         let cell = self.cell;
         let skip = skip_fn(&self.geom_link, &self.gripper_geoms, info);
         let mut at = |s: f64| cell.space.interpolate(a, b, s);
@@ -875,7 +1038,7 @@ impl<'a> Planner<'a> {
 
     pub(super) fn config_free(&mut self, q: &DVector<f64>, state: usize) -> bool {
         let attachment = carried(self.graph, state).map(|g| self.attachment(g, q));
-        let info = self.skip_info(self.contact_grasp(state));
+        let info = self.skip_info(&self.contact_grasps(state));
         let cell = self.cell;
         let skip = skip_fn(&self.geom_link, &self.gripper_geoms, info);
         cell.checker
@@ -916,10 +1079,8 @@ impl<'a> Planner<'a> {
             // A grasp's (or a release's) waypoints are generated in one go, as HPP's
             // waypoint edges are.
             let to = self.graph.edges[e].to;
-            let rising = |ed: &crate::graph::Edge| {
-                kind_rank(self.graph.states[ed.to].kind)
-                    > kind_rank(self.graph.states[ed.from].kind)
-            };
+            let rising =
+                |ed: &crate::graph::Edge| rank(self.graph, ed.to) > rank(self.graph, ed.from);
             let up = rising(&self.graph.edges[e]);
             let next = if self.graph.edges[e].kind != EdgeKind::Waypoint {
                 None
@@ -929,6 +1090,20 @@ impl<'a> Planner<'a> {
                     ed.kind == EdgeKind::Waypoint && rising(ed) == up && ed.from != ed.to
                 })
             };
+            // A handover goes on at once with the release of the grasp that carried the
+            // object: the closed chain of two grippers on it is only passed through.
+            let next = next.or_else(|| {
+                if !up || !closed(self.graph, to) {
+                    return None;
+                }
+                let taken = self.graph.states[self.graph.edges[e].from].grasp;
+                self.graph.out_edges(to).find(|&x| {
+                    let ed = &self.graph.edges[x];
+                    ed.kind == EdgeKind::Waypoint
+                        && !rising(ed)
+                        && self.graph.states[ed.to].grasp != taken
+                })
+            });
             if let Some(x) = next {
                 from = n;
                 e = x;
@@ -1038,12 +1213,10 @@ impl<'a> Planner<'a> {
         let mut choices: Vec<(usize, f64)> = Vec::new();
         for e in graph.out_edges(state) {
             let ed = &graph.edges[e];
-            let (rf, rt) = (
-                kind_rank(graph.states[ed.from].kind),
-                kind_rank(graph.states[ed.to].kind),
-            );
+            let (rf, rt) = (rank(graph, ed.from), rank(graph, ed.to));
             let target_grasp = graph.states[ed.to].grasp;
-            if target_grasp.is_some_and(|(_, h)| graph.handles[h].fixed) {
+            if target_grasp.is_some_and(|(_, h)| graph.handles[h].fixed) || !plannable(graph, ed.to)
+            {
                 continue;
             }
             if ed.from == ed.to {
@@ -1055,7 +1228,7 @@ impl<'a> Planner<'a> {
                     choices.push((e, 1.0));
                 }
             } else if graph.states[ed.from].kind == StateKind::Grasped
-                && self.regrasp_helps(ed.from)
+                && (closed(graph, ed.from) || self.regrasp_helps(ed.from))
             {
                 choices.push((e, RELEASE_WEIGHT));
             }
