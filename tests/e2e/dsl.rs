@@ -177,6 +177,7 @@ fn check_reports_every_problem_with_its_place() {
         "pick_and_place_symmetric.rhai",
         "box_flip.rhai",
         "deburring.rhai",
+        "handover.rhai",
     ] {
         let src = std::fs::read_to_string(file(&format!("scripts/{script}"))).unwrap();
         assert!(

@@ -4,6 +4,7 @@ mod book;
 mod collision;
 mod dsl;
 mod exec;
+mod handover;
 mod kinematics;
 mod planning;
 mod planning_by_hand;

@@ -173,7 +173,11 @@ fn add_contact(cell: &CellRef, owner: &str, name: &str, pts: &Array) -> Fallible
 
 /// Build the graph from the declared parts (all of them, or those named in `opts`).
 fn build_graph(c: &CellRef, opts: &Map) -> Fallible<GraphRef> {
-    check_keys(opts, "graph", &["grippers", "handles", "forbid"])?;
+    check_keys(
+        opts,
+        "graph",
+        &["grippers", "handles", "forbid", "forbid_together"],
+    )?;
     let names = |key: &str| -> Fallible<Option<Vec<String>>> {
         match opts.get(key) {
             None => Ok(None),
@@ -198,6 +202,12 @@ fn build_graph(c: &CellRef, opts: &Map) -> Fallible<GraphRef> {
         }
     };
     let (want_g, want_h) = (names("grippers")?, names("handles")?);
+    let name = |d: &Dynamic| {
+        d.read_lock::<GripperRef>()
+            .map(|g| g.name.clone())
+            .or_else(|| d.read_lock::<HandleRef>().map(|h| h.name.clone()))
+            .unwrap_or_else(|| d.to_string())
+    };
     let mut rules = Rules::default();
     if let Some(v) = opts.get("forbid") {
         let arr = v
@@ -207,16 +217,30 @@ fn build_graph(c: &CellRef, opts: &Map) -> Fallible<GraphRef> {
             let p = pair
                 .read_lock::<Array>()
                 .ok_or_else(|| script_error("forbid: expected [gripper, handle] pairs"))?;
-            let name = |d: &Dynamic| {
-                d.read_lock::<GripperRef>()
-                    .map(|g| g.name.clone())
-                    .or_else(|| d.read_lock::<HandleRef>().map(|h| h.name.clone()))
-                    .unwrap_or_else(|| d.to_string())
-            };
             if p.len() != 2 {
                 return Err(script_error("forbid: each entry is [gripper, handle]"));
             }
             rules.forbid.push((name(&p[0]), name(&p[1])));
+        }
+    }
+    if let Some(v) = opts.get("forbid_together") {
+        let bad = || {
+            script_error(
+                "forbid_together: expected an array of combinations, each an array of [gripper, handle] pairs",
+            )
+        };
+        let arr = v.read_lock::<Array>().ok_or_else(bad)?;
+        for combo in arr.iter() {
+            let c = combo.read_lock::<Array>().ok_or_else(bad)?;
+            let mut set = Vec::new();
+            for pair in c.iter() {
+                let p = pair.read_lock::<Array>().ok_or_else(bad)?;
+                if p.len() != 2 {
+                    return Err(bad());
+                }
+                set.push((name(&p[0]), name(&p[1])));
+            }
+            rules.forbid_together.push(set);
         }
     }
     let parts = parts(c, want_g.as_deref(), want_h.as_deref())?;
@@ -668,9 +692,9 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         });
 
     reg.section("Manipulation: the constraint graph");
-    reg.doc("cell.graph() -> Graph", "The constraint graph of every declared gripper, handle and contact (HPP's factory: pre-grasp, grasp-while-placed, pre-place waypoints).")
+    reg.doc("cell.graph() -> Graph", "The constraint graph of every declared gripper, handle and contact (HPP's factory: states are combinations of grasps; pre-grasp, grasp-while-placed, pre-place waypoints when the object rests, a pre-grasp only for a handover).")
         .register_fn("graph", |c: &mut CellRef| build_graph(c, &Map::new()));
-    reg.doc("cell.graph(options: map) -> Graph", "The graph of some grippers and handles (`grippers`, `handles`: arrays) with `forbid`: [[gripper, handle], ...].")
+    reg.doc("cell.graph(options: map) -> Graph", "The graph of some grippers and handles (`grippers`, `handles`: arrays) with `forbid`: [[gripper, handle], ...] (grasps never taken) and `forbid_together`: [[[gripper, handle], ...], ...] (combinations of grasps never held at once).")
         .register_fn("graph", |c: &mut CellRef, m: Map| build_graph(c, &m));
     reg.doc("graph.states() -> array", "Names of the graph's states.")
         .register_fn("states", |g: &mut GraphRef| {

@@ -1,0 +1,356 @@
+//! Two grippers: the states of the graph are grasp combinations, and the handover
+//! scenario's plan passes the box from one arm to the other through the state where both
+//! hold it. Checked as the planning tests check a plan: real edges, grasps held to 1e-6
+//! (both of them where both hold), collision-free on a dense re-check, start and goal.
+
+use crate::planning::run_scenario;
+use nalgebra::{DVector, Isometry3};
+use strata_core::cell::Cell;
+use strata_core::graph::{Graph, Rules, StateKind};
+use strata_core::model::{forward_kinematics, Data};
+use strata_core::plan::{solve, Plan, Problem, SolveOptions};
+
+/// The factory's graph of the scenario's parts under `rules`.
+fn factory(g: &Graph, rules: &Rules) -> Graph {
+    Graph::factory(
+        g.grippers.clone(),
+        g.handles.clone(),
+        g.env_surfaces.clone(),
+        g.object_surfaces.clone(),
+        rules,
+    )
+    .unwrap()
+}
+
+/// Largest masked error of grasp `(gi, hi)` at `q` (`pre`: at the pre-grasp), computed
+/// from the frames, not from the planner's constraint.
+fn grasp_error(
+    cell: &Cell,
+    graph: &Graph,
+    kin: &mut Data,
+    q: &DVector<f64>,
+    (gi, hi): (usize, usize),
+    pre: bool,
+) -> f64 {
+    forward_kinematics(&cell.model, kin, q);
+    let (g, h) = (&graph.grippers[gi], &graph.handles[hi]);
+    let tool = kin.link_poses[g.link] * g.frame;
+    let handle = kin.link_poses[h.link] * h.frame;
+    let want = if pre {
+        h.pregrasp(g)
+    } else {
+        Isometry3::identity()
+    };
+    let rel = want.inverse() * (handle.inverse() * tool);
+    let (t, r) = (rel.translation.vector, rel.rotation.scaled_axis());
+    (0..6)
+        .filter(|&c| h.mask[c])
+        .map(|c| if c < 3 { t[c] } else { r[c - 3] })
+        .fold(0.0f64, |m, x| m.max(x.abs()))
+}
+
+/// Every constraint of `state` at `q`: its grasps, and a pre-grasp's offset.
+fn state_error(cell: &Cell, graph: &Graph, kin: &mut Data, q: &DVector<f64>, state: usize) -> f64 {
+    let s = &graph.states[state];
+    let mut worst = s
+        .grasps()
+        .iter()
+        .map(|&g| grasp_error(cell, graph, kin, q, g, false))
+        .fold(0.0, f64::max);
+    if s.kind == StateKind::Pregrasp {
+        let g = s.grasp.unwrap();
+        worst = worst.max(grasp_error(cell, graph, kin, q, g, true));
+    }
+    worst
+}
+
+/// The checks of a plan with any number of grippers; the number of segments that end in a
+/// state where two grippers hold one object.
+fn check_two_gripper_plan(cell: &Cell, problem: &Problem, plan: &Plan) -> usize {
+    let graph = &problem.graph;
+    let near = |a: &DVector<f64>, b: &DVector<f64>| cell.space.distance(a, b) < 1e-9;
+    assert!(
+        near(&plan.at(cell, 0.0), &problem.start),
+        "not at the start"
+    );
+    assert!(
+        near(&plan.at(cell, plan.duration()), &problem.goal),
+        "not at the goal"
+    );
+    let mut kin = Data::new(&cell.model);
+    let mut data = cell.data();
+    let mut both = 0;
+    for (k, seg) in plan.segments.iter().enumerate() {
+        let e = graph
+            .edge(&seg.edge)
+            .unwrap_or_else(|_| panic!("segment {k}: `{}` is not an edge", seg.edge));
+        let edge = &graph.edges[e];
+        assert_eq!(graph.states[edge.from].name, seg.from);
+        assert_eq!(graph.states[edge.to].name, seg.to);
+        if k > 0 {
+            assert_eq!(
+                plan.segments[k - 1].to,
+                seg.from,
+                "segment {k} does not follow on"
+            );
+        }
+        let closed = |s: usize| graph.states[s].grasps().len() == 2;
+        assert!(
+            !(closed(edge.from) && closed(edge.to)),
+            "segment {k}: a motion inside the two-grasp state"
+        );
+        if closed(edge.to) {
+            both += 1;
+        }
+        // Both ends satisfy every constraint of their state (both grasps in the two-grasp
+        // state), to 1e-6.
+        let first = DVector::from_column_slice(&seg.waypoints[0]);
+        let last = DVector::from_column_slice(seg.waypoints.last().unwrap());
+        for (q, s) in [(&first, edge.from), (&last, edge.to)] {
+            let err = state_error(cell, graph, &mut kin, q, s);
+            assert!(
+                err < 1e-6,
+                "segment {k} `{}`: state `{}` off by {err:e}",
+                seg.edge,
+                graph.states[s].name
+            );
+        }
+        // Along the motion: the grasps of the state it lies in hold, every object they do
+        // not hold stays where it is.
+        let along: Vec<(usize, usize)> = graph.states[edge.along]
+            .grasps()
+            .into_iter()
+            .filter(|&(_, h)| !graph.handles[h].fixed)
+            .collect();
+        let held: Vec<&str> = along
+            .iter()
+            .map(|&(_, h)| graph.handles[h].object.as_str())
+            .collect();
+        assert_eq!(
+            seg.carried.is_some(),
+            !held.is_empty(),
+            "segment {k} `{}`: carried as its state holds",
+            seg.edge
+        );
+        for i in 0..=200 {
+            let t = seg.start() + (seg.end() - seg.start()) * i as f64 / 200.0;
+            let q = plan.at_with(cell, &mut kin, t);
+            for &g in &along {
+                let err = grasp_error(cell, graph, &mut kin, &q, g, false);
+                assert!(
+                    err < 1e-6,
+                    "segment {k} `{}`: grasp off by {err:e} at t = {t}",
+                    seg.edge
+                );
+            }
+            for o in cell
+                .objects
+                .iter()
+                .filter(|o| !held.contains(&o.name.as_str()))
+            {
+                let moved = strata_core::math::pose_error(
+                    &cell.object_pose(&first, &o.name).unwrap(),
+                    &cell.object_pose(&q, &o.name).unwrap(),
+                )
+                .norm();
+                assert!(
+                    moved < 1e-6,
+                    "segment {k}: the resting `{}` moved by {moved:e}",
+                    o.name
+                );
+            }
+            let hits = cell.checker.collisions(&cell.model, &mut data, &q, 0.0);
+            let allowed = |a: &str, b: &str| {
+                a == "box"
+                    && (b.starts_with("a/gripper") || b.starts_with("b/gripper") || b == "table")
+            };
+            let bad: Vec<_> = hits
+                .iter()
+                .filter(|c| !allowed(&c.links.0, &c.links.1) && !allowed(&c.links.1, &c.links.0))
+                .collect();
+            assert!(
+                bad.is_empty(),
+                "segment {k} `{}` collides at t = {t}: {bad:?}",
+                seg.edge
+            );
+        }
+    }
+    both
+}
+
+#[test]
+fn two_grippers_make_grasp_combinations() {
+    let (_, problem, _) = run_scenario("scripts/handover.rhai");
+    let (problem, _) = problem.reach().expect("a reach problem");
+    let g = &problem.graph;
+    // With `a` on the top handle only and `b` on the bottom one: free; each arm's chain
+    // from free (pre-grasp, grasp while placed, pre-place, grasped: 2 × 4); the two-grasp
+    // state and one pre-grasp into it from either one-grasp state (no placement waypoints:
+    // the other gripper holds the box). 1 + 8 + 1 + 2 = 12 states. Edges: the transit loop,
+    // per chain from free 4 edges both ways and a transfer loop (2 × 9), per handover 2
+    // edges both ways (2 × 4), no loop in the closed chain: 1 + 18 + 8 = 27.
+    assert_eq!(g.states.len(), 12);
+    assert_eq!(g.edges.len(), 27);
+    let names: Vec<&str> = g.states.iter().map(|s| s.name.as_str()).collect();
+    assert_eq!(
+        &names[8..],
+        [
+            "b/gripper grasps box/bottom",
+            "b/gripper > box/bottom | 0-0_pregrasp",
+            "a/gripper grasps box/top : b/gripper grasps box/bottom",
+            "a/gripper > box/top | 1-1_pregrasp",
+        ]
+    );
+    let both = g
+        .state("a/gripper grasps box/top : b/gripper grasps box/bottom")
+        .unwrap();
+    assert_eq!(g.states[both].held, [(0, 0), (1, 1)]);
+    assert_eq!(g.states[both].grasp, None);
+    let into: Vec<&str> = g
+        .edges
+        .iter()
+        .filter(|e| e.to == both)
+        .map(|e| e.name.as_str())
+        .collect();
+    assert_eq!(
+        into,
+        [
+            "b/gripper > box/bottom | 0-0_12",
+            "a/gripper > box/top | 1-1_12"
+        ]
+    );
+    let out: Vec<&str> = g
+        .edges
+        .iter()
+        .filter(|e| e.from == both)
+        .map(|e| e.name.as_str())
+        .collect();
+    assert_eq!(
+        out,
+        [
+            "b/gripper < box/bottom | 0-0:1-1_21",
+            "a/gripper < box/top | 0-0:1-1_21"
+        ]
+    );
+    // Every handover edge lies in a one-grasp state: the box is carried meanwhile.
+    for e in g.edges.iter().filter(|e| e.to == both || e.from == both) {
+        assert_eq!(g.states[e.along].held.len(), 1, "{}", e.name);
+    }
+    // No rules: each arm may take either handle. 4 chains from free (4 × 4 states, 4 × 9
+    // edges), 2 two-grasp states ({a top, b bottom} and {a bottom, b top}), each entered
+    // from 2 one-grasp states through a pre-grasp (4 × 1 states, 4 × 4 edges).
+    let all = factory(g, &Rules::default());
+    assert_eq!(all.states.len(), 1 + 16 + 2 + 4);
+    assert_eq!(all.edges.len(), 1 + 36 + 16);
+    // Forbidding the combination leaves two independent chains: 1 + 8 states, 1 + 18 edges.
+    let rules = Rules {
+        forbid: vec![
+            ("a/gripper".into(), "box/bottom".into()),
+            ("b/gripper".into(), "box/top".into()),
+        ],
+        forbid_together: vec![vec![
+            ("a/gripper".into(), "box/top".into()),
+            ("b/gripper".into(), "box/bottom".into()),
+        ]],
+    };
+    let apart = factory(g, &rules);
+    assert_eq!((apart.states.len(), apart.edges.len()), (9, 19));
+    assert!(apart.states.iter().all(|s| s.held.len() <= 1));
+    let bad = Rules {
+        forbid_together: vec![vec![("a/gripper".into(), "box/lid".into())]],
+        ..Default::default()
+    };
+    let err = Graph::factory(
+        g.grippers.clone(),
+        g.handles.clone(),
+        g.env_surfaces.clone(),
+        g.object_surfaces.clone(),
+        &bad,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("box/lid"), "{err}");
+}
+
+#[test]
+fn handover_plan_passes_through_both_grasps_and_is_checked() {
+    let (s, problem, plan) = run_scenario("scripts/handover.rhai");
+    let (problem, cell) = problem.reach().expect("a reach problem");
+    let (plan, _) = plan.parts();
+    let both = check_two_gripper_plan(cell, problem, plan);
+    assert!(both >= 1, "the plan never has both grippers on the box");
+    let names: Vec<&str> = plan.segments.iter().map(|s| s.edge.as_str()).collect();
+    // a takes the box from the table, hands it to b, which puts it down.
+    let pos = |n: &str| names.iter().position(|x| *x == n);
+    let take = pos("a/gripper > box/top | f_01").expect("a takes the box");
+    let hand = pos("b/gripper > box/bottom | 0-0_12").expect("b takes it from a");
+    let release = pos("a/gripper < box/top | 0-0:1-1_21").expect("a lets go");
+    let put = pos("b/gripper < box/bottom | 1-1_43").expect("b puts it down");
+    assert!(take < hand && hand < release && release < put, "{names:?}");
+    assert_eq!(
+        release,
+        hand + 1,
+        "the handover goes straight on: {names:?}"
+    );
+    let end = cell
+        .object_pose(&plan.at(cell, plan.duration()), "box")
+        .unwrap();
+    assert!((end.translation.vector - nalgebra::Vector3::new(0.35, 0.65, 0.0251)).norm() < 1e-9);
+    assert!(
+        (end.rotation * nalgebra::Vector3::z()).z < -1.0 + 1e-9,
+        "upside down: {end}"
+    );
+    assert!(s
+        .take_output()
+        .join("\n")
+        .contains("box at the end: Pose(xyz: [0.350000, 0.650000, 0.025100]"));
+    // Deterministic per seed, to the bit.
+    let options = SolveOptions {
+        seed: 1,
+        timeout: 30.0,
+        ..Default::default()
+    };
+    assert_eq!(
+        solve(cell, problem, &options).unwrap().segments,
+        plan.segments
+    );
+    // Failure statistics: one entry per edge, in the graph's order, every attempt counted.
+    let f = solve(
+        cell,
+        problem,
+        &SolveOptions {
+            max_iterations: 30,
+            ..options
+        },
+    )
+    .unwrap_err();
+    assert_eq!(f.iterations, 30, "{}", f.reason);
+    let edges: Vec<&str> = problem.graph.edges.iter().map(|e| e.name.as_str()).collect();
+    let stats: Vec<&str> = f.edges.iter().map(|e| e.edge.as_str()).collect();
+    assert_eq!(stats, edges);
+    let tried: usize = f.edges.iter().map(|e| e.attempts).sum();
+    let added: usize = f.edges.iter().map(|e| e.successes).sum();
+    assert!(tried >= 30 && added > 0, "{f}");
+}
+
+#[test]
+fn handover_solves_over_seeds() {
+    let (_, problem, _) = run_scenario("scripts/handover.rhai");
+    let (problem, cell) = problem.reach().expect("a reach problem");
+    let mut solved = 0;
+    for seed in 2..=5 {
+        let options = SolveOptions {
+            seed,
+            timeout: 60.0,
+            ..Default::default()
+        };
+        if let Ok(plan) = solve(cell, problem, &options) {
+            solved += 1;
+            assert!(
+                check_two_gripper_plan(cell, problem, &plan) >= 1,
+                "seed {seed}"
+            );
+        }
+    }
+    assert_eq!(solved, 4, "seeds 2 to 5");
+}
