@@ -325,7 +325,12 @@ fn handover_plan_passes_through_both_grasps_and_is_checked() {
     )
     .unwrap_err();
     assert_eq!(f.iterations, 30, "{}", f.reason);
-    let edges: Vec<&str> = problem.graph.edges.iter().map(|e| e.name.as_str()).collect();
+    let edges: Vec<&str> = problem
+        .graph
+        .edges
+        .iter()
+        .map(|e| e.name.as_str())
+        .collect();
     let stats: Vec<&str> = f.edges.iter().map(|e| e.edge.as_str()).collect();
     assert_eq!(stats, edges);
     let tried: usize = f.edges.iter().map(|e| e.attempts).sum();

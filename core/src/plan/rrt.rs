@@ -704,6 +704,7 @@ impl<'a> Planner<'a> {
     ) -> Option<DVector<f64>> {
         let e = &self.graph.edges[edge];
         let rising = rank(self.graph, e.to) > rank(self.graph, e.from);
+        let moving = self.moving(edge);
         let (from, to) = (&self.graph.states[e.from], &self.graph.states[e.to]);
         let with_rand = |near: &DVector<f64>, robot_q: &[usize]| {
             let mut q = near.clone();
@@ -713,9 +714,9 @@ impl<'a> Planner<'a> {
             q
         };
         let mut q = match (from.kind, to.kind) {
-            (StateKind::Free, StateKind::Free) => with_rand(near, &self.robot_q),
+            (StateKind::Free, StateKind::Free) => with_rand(near, &moving),
             (StateKind::Preplace | StateKind::Grasped, StateKind::Grasped) => {
-                let mut q = with_rand(near, &self.robot_q);
+                let mut q = with_rand(near, &moving);
                 self.carry(&mut q, to.grasp.expect("grasped states have a grasp"), near);
                 q
             }
@@ -726,7 +727,7 @@ impl<'a> Planner<'a> {
                 let mut c = self.graph.grasp_constraint((gi, hi), pre);
                 // Free components keep their value at `near` on the approach (same leaf).
                 let start = if pre {
-                    with_rand(near, &self.robot_q)
+                    with_rand(near, &moving)
                 } else {
                     near.clone()
                 };
@@ -782,8 +783,7 @@ impl<'a> Planner<'a> {
                         h.clearance,
                     );
                     let rhs = DVector::from_vec(vec![err[0], err[1], 0.0, err[3], err[4], err[5]]);
-                    let mut q =
-                        self.project_precise(&with_rand(near, &self.robot_q), vec![c], rhs)?;
+                    let mut q = self.project_precise(&with_rand(near, &moving), vec![c], rhs)?;
                     self.carry(&mut q, grasp, near);
                     q
                 } else {
@@ -826,7 +826,7 @@ impl<'a> Planner<'a> {
                         .random_range(-std::f64::consts::PI..std::f64::consts::PI);
                     // In the error's frame (the surface turned half a turn about x), y is mirrored.
                     let rhs = DVector::from_vec(vec![spot.x, -spot.y, 0.0, 0.0, 0.0, yaw]);
-                    let mut q = self.project(&with_rand(near, &self.robot_q), vec![c], rhs)?;
+                    let mut q = self.project(&with_rand(near, &moving), vec![c], rhs)?;
                     self.carry(&mut q, grasp, near);
                     q
                 }
@@ -877,7 +877,12 @@ impl<'a> Planner<'a> {
                     }
                 }
                 let dim = c.dim();
-                self.project(&start, vec![c], DVector::zeros(dim))?
+                // Inverse kinematics from a random arm often does not converge in the
+                // projector's iterations; from where the arm is, it mostly does.
+                match self.project(&start, vec![c.clone()], DVector::zeros(dim)) {
+                    Some(q) => q,
+                    None => self.project(near, vec![c], DVector::zeros(dim))?,
+                }
             }
             (StateKind::Pregrasp, StateKind::Grasped)
                 if rising
@@ -929,6 +934,35 @@ impl<'a> Planner<'a> {
             self.carry(&mut q, g, near);
         }
         Some(q)
+    }
+
+    /// The robot coordinates a target on `edge` takes from the sample: every robot's with
+    /// one gripper; with several, those of the gripper whose grasp the edge's chain takes
+    /// or releases, of the grippers that carry along a transfer, or of one gripper drawn
+    /// at random on a transit (two arms drawn at once collide far more often than one, and
+    /// an arm left where it is stays out of the other's way).
+    fn moving(&mut self, edge: usize) -> Vec<usize> {
+        if self.graph.grippers.len() < 2 {
+            return self.robot_q.clone();
+        }
+        let e = &self.graph.edges[edge];
+        let (from, to) = (&self.graph.states[e.from], &self.graph.states[e.to]);
+        let grippers: Vec<usize> = match (from.kind, to.kind) {
+            (StateKind::Free, StateKind::Free) => {
+                vec![self.rng.random_range(0..self.graph.grippers.len())]
+            }
+            (StateKind::Grasped, StateKind::Grasped) if e.from == e.to => {
+                from.held.iter().map(|g| g.0).collect()
+            }
+            _ => to.grasp.or(from.grasp).map(|g| g.0).into_iter().collect(),
+        };
+        let mut q: Vec<usize> = grippers
+            .iter()
+            .flat_map(|&g| self.gripper_q[g].iter().copied())
+            .collect();
+        q.sort();
+        q.dedup();
+        q
     }
 
     /// The gripper backed off from the handle of `grasp` along its approach, `factor` times
