@@ -359,3 +359,29 @@ fn handover_solves_over_seeds() {
     }
     assert_eq!(solved, 4, "seeds 2 to 5");
 }
+
+/// The simulator runs the handover: `b` closes on the box `a` holds, `a` opens, and the
+/// box ends where the plan puts it (it stays with `b` when `a` lets go).
+#[test]
+fn handover_plan_runs_on_the_simulator() {
+    let (mut s, _, _) = run_scenario("scripts/handover.rhai");
+    s.take_output();
+    let src = r#"
+        let run = cell.execute(plan, rules(#{ servo: false }), sim(#{}));
+        print(run);
+        let p = cube.pose(run.final_q);
+        print(`off by ${p.distance(cube.pose(plan.at(plan.duration)))}`);
+        p.distance(cube.pose(plan.at(plan.duration)))
+    "#;
+    let off = s
+        .eval("run.rhai", src)
+        .unwrap_or_else(|d| panic!("{}", d.render(src)))
+        .as_float()
+        .unwrap();
+    let out = s.take_output().join("\n");
+    assert!(out.contains("completed"), "{out}");
+    assert!(
+        off < 1e-3,
+        "the box ends {off} m from the plan's goal: {out}"
+    );
+}

@@ -812,8 +812,8 @@ fn record_event(
     Ok(())
 }
 
-/// Close (at the end of an approach, pre-grasp → grasp-while-placed) or open (at the start
-/// of the retreat) the gripper of the segment's grasp.
+/// Close (at the end of an approach, pre-grasp → grasp-while-placed, or → grasped on a
+/// handover) or open (at the start of the retreat) the gripper of the segment's grasp.
 fn gripper_event(
     cell: &Cell,
     graph: &Graph,
@@ -834,10 +834,15 @@ fn gripper_event(
         .map(|o| o.q_index);
     let link = graph.grippers[gi].link;
     let (g, h) = (&graph.grippers[gi].name, &graph.handles[hi].name);
-    if close && from.kind == StateKind::Pregrasp && to.kind == StateKind::Intersec {
+    // On a handover the gripper closes on (or opens from) an object another gripper holds:
+    // pre-grasp ↔ grasped with no placement waypoint between.
+    let on = |k: StateKind| {
+        k == StateKind::Intersec || (k == StateKind::Grasped && !graph.handles[hi].fixed)
+    };
+    if close && from.kind == StateKind::Pregrasp && on(to.kind) {
         backend.grasp(link, oq, true);
         Some(format!("{g} closes on {h}"))
-    } else if !close && from.kind == StateKind::Intersec && to.kind == StateKind::Pregrasp {
+    } else if !close && on(from.kind) && to.kind == StateKind::Pregrasp {
         backend.grasp(link, oq, false);
         Some(format!("{g} opens, releasing {h}"))
     } else {

@@ -95,11 +95,13 @@ enum Level2 {
     None,
 }
 
-fn level2(from: StateKind, to: StateKind, fixed: bool) -> Level2 {
+fn level2(from: StateKind, to: StateKind) -> Level2 {
     use StateKind::*;
     match (from, to) {
         (Pregrasp, Intersec) | (Intersec, Pregrasp) => Level2::GripperRelObject,
-        (Pregrasp, Grasped) | (Grasped, Pregrasp) if fixed => Level2::GripperRelObject,
+        // A fixed handle's approach, or a handover's (the object held by another gripper):
+        // the only chains with no placement waypoint.
+        (Pregrasp, Grasped) | (Grasped, Pregrasp) => Level2::GripperRelObject,
         (Intersec, Preplace) | (Preplace, Intersec) => Level2::ObjectRelSurface,
         _ => Level2::None,
     }
@@ -137,7 +139,6 @@ pub fn compile(
         let edge = &graph.edges[e];
         let (from, to) = (&graph.states[edge.from], &graph.states[edge.to]);
         let grasp = to.grasp.or(from.grasp);
-        let fixed = grasp.is_some_and(|(_, h)| graph.handles[h].fixed);
         let names: Vec<String> = match rules
             .overrides
             .iter()
@@ -153,7 +154,7 @@ pub fn compile(
                     n.push("base".to_string());
                 }
                 if rules.servo {
-                    match level2(from.kind, to.kind, fixed) {
+                    match level2(from.kind, to.kind) {
                         Level2::GripperRelObject => n.push("gripper-rel-object".into()),
                         Level2::ObjectRelSurface => n.push("object-rel-surface".into()),
                         Level2::None => {}
@@ -278,7 +279,7 @@ pub fn compile(
         let converge = matches!(
             (from.kind, to.kind),
             (Pregrasp, Intersec) | (Preplace, Intersec)
-        ) || (fixed && from.kind == Pregrasp && to.kind == Grasped);
+        ) || (from.kind == Pregrasp && to.kind == Grasped);
         out.push(SegmentController {
             segment: k,
             edge: seg.edge.clone(),

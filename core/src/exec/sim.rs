@@ -331,7 +331,8 @@ impl Backend for Simulator {
             });
             self.carry();
         } else {
-            self.held.retain(|h| h.object_q != oq);
+            // Only this gripper lets go: after a handover the other one holds the object.
+            self.held.retain(|h| h.object_q != oq || h.link != link);
         }
     }
 
