@@ -385,3 +385,59 @@ fn handover_plan_runs_on_the_simulator() {
         "the box ends {off} m from the plan's goal: {out}"
     );
 }
+
+/// Two arms and two boxes, one handle each: the combinations where each arm holds a box
+/// are states too, and a grasp of the resting box while the other is held has the whole
+/// placement chain. Sets: {}, 4 single grasps, {a box1, b box2}, {a box2, b box1}. From
+/// free 4 chains (16 states, 36 edges); from each single grasp one chain into a pair, the
+/// first into each pair making it (4 + 4 states, 9 + 9 edges with its transfer loop), the
+/// second finding it (3 + 3 states, 8 + 8 edges): 31 states, 71 edges.
+#[test]
+fn two_arms_two_boxes_make_every_combination() {
+    let mut s = strata_dsl::Session::new(strata_dsl::SessionOptions {
+        script_dir: crate::file("scripts"),
+        capture_output: true,
+        ..Default::default()
+    });
+    let src = r#"
+        let cell = cell("two boxes");
+        let a = cell.robot("a", "robots/ur5_gripper.urdf", #{ base: at(0.0, -0.45, 0.0) });
+        let b = cell.robot("b", "robots/ur5_gripper.urdf", #{ base: at(0.0, 0.45, 0.0) });
+        let table = cell.obstacle("table", box(0.6, 1.8, 0.04), at(0.45, 0.0, -0.02));
+        let frame = at(0.0, 0.1373, 0.0).rpy(PI, 0.0, PI / 2);
+        a.gripper("gripper", "wrist_3_link", frame, #{ clearance: 0.03 });
+        b.gripper("gripper", "wrist_3_link", frame, #{ clearance: 0.03 });
+        let h = 0.025;
+        for name in ["box1", "box2"] {
+            let y = if name == "box1" { -0.2 } else { 0.2 };
+            let o = cell.object(name, box(0.05, 0.05, 0.05), at(0.35, y, 0.0251));
+            o.handle("handle", identity().rpy(0.0, PI / 2, 0.0), #{ clearance: 0.025 });
+            o.contact("bottom", [[-h, -h, -h], [-h, h, -h], [h, h, -h], [h, -h, -h]]);
+        }
+        table.contact("top", [[-0.3, -0.9, 0.02], [0.3, -0.9, 0.02], [0.3, 0.9, 0.02], [-0.3, 0.9, 0.02]]);
+        let g = cell.graph();
+        [g.states().len(), g.edges().len(), g.states()]
+    "#;
+    let out = s
+        .eval("two_boxes.rhai", src)
+        .unwrap_or_else(|d| panic!("{}", d.render(src)))
+        .into_array()
+        .unwrap();
+    assert_eq!(out[0].as_int().unwrap(), 31);
+    assert_eq!(out[1].as_int().unwrap(), 71);
+    let states: Vec<String> = out[2]
+        .clone()
+        .into_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.to_string())
+        .collect();
+    for name in [
+        "b/gripper > box2/handle | 0-0_intersec",
+        "a/gripper grasps box1/handle : b/gripper grasps box2/handle",
+        "a/gripper > box2/handle | 1-0_preplace",
+        "a/gripper grasps box2/handle : b/gripper grasps box1/handle",
+    ] {
+        assert!(states.iter().any(|s| s == name), "{name} not in {states:?}");
+    }
+}
