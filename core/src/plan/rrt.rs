@@ -14,6 +14,14 @@
 //! * **Regrasps that use their resting place**: releases skip faces the gripper holds the
 //!   object from, end by retreating along the approach, and go on with up to
 //!   [`REGRASP_TRIES`] grasps by other handles from the new resting place.
+//!
+//! With several grippers a target moves only the arm the edge concerns (see
+//! `Planner::moving`). A **handover** (a grasp of an object another gripper carries) is
+//! generated in one go too: the taking arm to its pre-grasp and onto the handle with the
+//! carrying arm and the object still, then at once the release of the carrying grasp. The
+//! state where both hold the object is a closed chain; it is only passed through (its
+//! configurations satisfy both grasps; every motion in and out lies in a one-grasp state,
+//! the object carried by the gripper that keeps it).
 
 use super::path::{timing, Plan, Segment};
 use super::{carried, closed, edge_carried, placement, resting, Problem};
@@ -716,8 +724,10 @@ impl<'a> Planner<'a> {
         let mut q = match (from.kind, to.kind) {
             (StateKind::Free, StateKind::Free) => with_rand(near, &moving),
             (StateKind::Preplace | StateKind::Grasped, StateKind::Grasped) => {
+                // One grasp (several are not planned in: see `plannable`).
+                let grasp = to.grasp?;
                 let mut q = with_rand(near, &moving);
-                self.carry(&mut q, to.grasp.expect("grasped states have a grasp"), near);
+                self.carry(&mut q, grasp, near);
                 q
             }
             (StateKind::Free, StateKind::Pregrasp) | (StateKind::Pregrasp, StateKind::Intersec) => {
