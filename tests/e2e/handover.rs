@@ -441,3 +441,70 @@ fn two_arms_two_boxes_make_every_combination() {
         assert!(states.iter().any(|s| s == name), "{name} not in {states:?}");
     }
 }
+
+/// The handover is needed: arm `a` cannot put its gripper frame on the box centre at the
+/// goal in any orientation, nor `b` at the start (100 random starts of the projector each,
+/// collisions ignored), while each reaches its own end (the goal is 1.16 m from `a`'s
+/// shoulder, beyond a UR5's 1.06 m with this gripper).
+#[test]
+fn each_arm_reaches_only_its_own_end_of_the_table() {
+    use rand::{RngExt, SeedableRng};
+    use strata_core::graph::{Anchor, ConstraintSet, RelativePose};
+    use strata_core::solve::{project, ProjectorOptions};
+    let (_, problem, _) = run_scenario("scripts/handover.rhai");
+    let (problem, cell) = problem.reach().expect("a reach problem");
+    let g = &problem.graph;
+    let hits = |robot: &str, gripper: usize, q: &DVector<f64>| -> usize {
+        let c = RelativePose {
+            name: "gripper on the box centre".into(),
+            a: Anchor {
+                link: cell.model.link_id("box").unwrap(),
+                offset: Isometry3::identity(),
+            },
+            b: Anchor {
+                link: g.grippers[gripper].link,
+                offset: g.grippers[gripper].frame,
+            },
+            target: Isometry3::identity(),
+            mask: [true, true, true, false, false, false],
+        };
+        let info = cell.robot(robot).unwrap();
+        let mut free = vec![false; cell.model.nv()];
+        for &v in &info.v_indices {
+            free[v] = true;
+        }
+        let options = ProjectorOptions {
+            tolerance: 1e-6,
+            max_iterations: 100,
+            ..Default::default()
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        (0..100)
+            .filter(|_| {
+                let mut q0 = q.clone();
+                for &i in &info.q_indices {
+                    q0[i] = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
+                }
+                let mut set = ConstraintSet::new(&cell.model, vec![c.clone()]);
+                let integrate = |q: &DVector<f64>, v: &DVector<f64>| cell.space.integrate(q, v);
+                project(
+                    &mut set,
+                    &DVector::zeros(3),
+                    &q0,
+                    &free,
+                    &integrate,
+                    &options,
+                )
+                .is_ok()
+            })
+            .count()
+    };
+    let index = |n: &str| g.grippers.iter().position(|x| x.name == n).unwrap();
+    let (a, b) = (index("a/gripper"), index("b/gripper"));
+    let (start, goal) = (&problem.start, &problem.goal);
+    let (a_start, a_goal) = (hits("a", a, start), hits("a", a, goal));
+    let (b_start, b_goal) = (hits("b", b, start), hits("b", b, goal));
+    println!("reached: a at the start {a_start}/100, b at the goal {b_goal}/100");
+    assert!(a_start > 50 && b_goal > 50, "{a_start} {b_goal}");
+    assert_eq!((a_goal, b_start), (0, 0));
+}
