@@ -303,14 +303,14 @@ fn log_shape(
                 .with_fill_mode(rerun::FillMode::Solid),
         ),
         ShapeSpec::Mesh { .. } => match g.hull_triangles() {
-            Some((points, triangles)) => rec.log_static(
+            Some(mesh) => rec.log_static(
                 path,
                 &rerun::Mesh3D::new(
-                    points
+                    mesh.vertices
                         .iter()
                         .map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]),
                 )
-                .with_triangle_indices(triangles)
+                .with_triangle_indices(mesh.triangles)
                 .with_albedo_factor(
                     rerun::datatypes::Rgba32::from_unmultiplied_rgba(
                         colour[0], colour[1], colour[2], colour[3],

@@ -278,3 +278,79 @@ fn a_full_arm_check_sees_self_collisions() {
         "{hits:?}"
     );
 }
+
+/// A mesh's hull as a viewer draws it: a cube's 8 corners and 12 triangles, at ±side/2.
+/// Primitive shapes have none.
+#[test]
+fn mesh_hulls_are_their_cubes_triangles() {
+    use strata_core::collision::Geometry;
+    for (name, scale, side) in [("cube.stl", 1.0, 0.1), ("cube.dae", 2.0, 0.2)] {
+        let g = Geometry::new(
+            "m",
+            Isometry3::identity(),
+            ShapeSpec::Mesh {
+                path: file(&format!("tests/fixtures/{name}")),
+                scale: [scale; 3],
+            },
+        )
+        .unwrap();
+        let mesh = g.hull_triangles().unwrap();
+        assert_eq!(mesh.vertices.len(), 8, "{name}");
+        assert_eq!(mesh.triangles.len(), 12, "{name}");
+        for v in &mesh.vertices {
+            assert!(
+                v.iter().all(|c| (c.abs() - side / 2.0).abs() < 1e-6),
+                "{name}: {v:?}"
+            );
+        }
+        assert!(mesh.triangles.iter().flatten().all(|&i| i < 8));
+    }
+    let ball = Geometry::new(
+        "b",
+        Isometry3::identity(),
+        ShapeSpec::Sphere { radius: 0.1 },
+    )
+    .unwrap();
+    assert!(ball.hull_triangles().is_none());
+}
+
+/// Lines of sight against a shape (what hides a tag from a camera): a 0.2 m box at
+/// (1, 0, 0) on a link that is itself moved 1 m up.
+#[test]
+fn segments_are_blocked_only_by_what_they_cross() {
+    use nalgebra::Point3;
+    use strata_core::collision::Geometry;
+    let g = Geometry::new(
+        "box",
+        Isometry3::translation(1.0, 0.0, 0.0),
+        boxed(0.2, 0.2, 0.2),
+    )
+    .unwrap();
+    let link = Isometry3::translation(0.0, 0.0, 1.0);
+    let p = |x: f64, y: f64, z: f64| Point3::new(x, y, z);
+    assert!(
+        g.blocks(&link, &p(0.0, 0.0, 1.0), &p(2.0, 0.0, 1.0)),
+        "straight through"
+    );
+    assert!(
+        !g.blocks(&link, &p(0.0, 0.2, 1.0), &p(2.0, 0.2, 1.0)),
+        "0.1 m beside it"
+    );
+    assert!(
+        !g.blocks(&link, &p(0.0, 0.0, 1.0), &p(0.85, 0.0, 1.0)),
+        "stops 5 cm short"
+    );
+    assert!(
+        g.blocks(&link, &p(1.0, 0.0, 1.0), &p(3.0, 0.0, 1.0)),
+        "starts inside"
+    );
+    assert!(
+        !g.blocks(&link, &p(1.0, 0.0, 0.0), &p(1.0, 0.0, 0.85)),
+        "below, the link moved it up"
+    );
+    // A point on its face counts as touching it, 1 mm off within a 2 mm margin, 3 mm not.
+    assert!(g.touches(&link, &p(1.1, 0.0, 1.0), 1e-9));
+    assert!(g.touches(&link, &p(1.0, 0.0, 1.0), 0.0), "inside");
+    assert!(g.touches(&link, &p(1.101, 0.05, 1.0), 2e-3));
+    assert!(!g.touches(&link, &p(1.103, 0.05, 1.0), 2e-3));
+}

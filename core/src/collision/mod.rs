@@ -47,6 +47,15 @@ pub enum ShapeSpec {
     },
 }
 
+/// Triangles over shared vertices.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TriangleMesh {
+    /// Vertices (m).
+    pub vertices: Vec<[f64; 3]>,
+    /// Vertex indices of each triangle.
+    pub triangles: Vec<[u32; 3]>,
+}
+
 /// One collision shape attached to a link.
 #[derive(Clone)]
 pub struct Geometry {
@@ -226,13 +235,16 @@ impl Geometry {
         ) <= margin
     }
 
-    /// For a mesh: the triangles of the convex hull that collision checking uses, in the
-    /// shape's frame (`origin`), as vertices and index triples — what a viewer should
-    /// draw to show what the checker sees. `None` for the primitive shapes.
-    pub fn hull_triangles(&self) -> Option<(Vec<[f64; 3]>, Vec<[u32; 3]>)> {
+    /// For a mesh: the convex hull that collision checking uses, in the shape's frame
+    /// (`origin`) — what a viewer should draw to show what the checker sees. `None` for
+    /// the primitive shapes.
+    pub fn hull_triangles(&self) -> Option<TriangleMesh> {
         let hull = self.shape.as_convex_polyhedron()?;
         let (points, triangles) = hull.to_trimesh();
-        Some((points.iter().map(|p| [p.x, p.y, p.z]).collect(), triangles))
+        Some(TriangleMesh {
+            vertices: points.iter().map(|p| [p.x, p.y, p.z]).collect(),
+            triangles,
+        })
     }
 }
 
