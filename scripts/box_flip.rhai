@@ -59,8 +59,8 @@ ur5.tag(21, "wrist_3_link", 0.05, at(0.0, 0.09, -0.045).rpy(PI, 0.0, 0.0));    /
 // The cameras see through the arm here (`occlusion: false`). With occlusion on, no layout
 // tried sees the box and the gripper in one frame through the approaches: this UR5
 // model's gripper body reaches 1 cm into a 5 cm box at a grasp and covers the top of
-// every side face, and the arm hides the gripper's tags from above (see the book's
-// "Running on the simulator").
+// every side face, and the arm hides the gripper's tags from above (see the book's section
+// "Seed 002's box flip with a slipping grasp").
 let faults = #{ slip: [0.0, 0.01, 0.0, 0.0, 0.0, 0.1], camera_noise_px: 0.3, latency: 0.03, camera_rate: 30.0, occlusion: false, seed: 1 };
 let open_loop = cell.execute(plan, rules(#{ servo: false }), sim(faults));
 // A box is placed to a few millimetres: segments end once the measured error is below 4 mm.

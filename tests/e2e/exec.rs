@@ -330,7 +330,23 @@ fn runs_are_recorded_to_mcap() {
 /// Sim faults are validated: a base error for a cell without a mobile base is an error.
 #[test]
 fn bad_faults_are_errors() {
-    let (_, problem, plan) = run_scenario("scripts/pick_and_place.rhai");
+    let (mut s, problem, plan) = run_scenario("scripts/pick_and_place.rhai");
+    // In the script: a bad option value, and a Rerun file from a build without Rerun, are
+    // refused before anything runs, at the call's position.
+    for (options, want) in [
+        ("#{ occlusion: 1 }", "occlusion: expected true or false"),
+        ("#{ rerun: \"x.rrd\" }", "no Rerun writer"),
+    ] {
+        let (sim, exec) = if options.contains("occlusion") {
+            (options, "#{}")
+        } else {
+            ("#{}", options)
+        };
+        let code = format!("cell.execute(plan, rules(#{{ servo: false }}), sim({sim}), {exec})");
+        let e = s.eval("bad", &code).map(|_| ()).unwrap_err().to_string();
+        assert!(e.contains(want) && e.contains("bad:1:"), "{e}");
+    }
+    assert!(!file("x.rrd").exists() && !file("scripts/x.rrd").exists());
     let (_, cell) = problem.reach().unwrap();
     let (plan, _) = plan.parts();
     let q0 = plan.at(cell, 0.0);
