@@ -127,7 +127,7 @@ fn check_two_gripper_plan(cell: &Cell, problem: &Problem, plan: &Plan) -> usize 
             .map(|&(_, h)| graph.handles[h].object.as_str())
             .collect();
         assert_eq!(
-            seg.carried.is_some(),
+            !seg.carried.is_empty(),
             !held.is_empty(),
             "segment {k} `{}`: carried as its state holds",
             seg.edge

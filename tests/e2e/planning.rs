@@ -69,7 +69,7 @@ pub fn check_plan(cell: &Cell, problem: &Problem, plan: &Plan) {
             .grasp
             .or(graph.states[edge.to].grasp)
             .or(graph.states[edge.from].grasp);
-        let held = seg.carried.map(|_| {
+        let held = seg.carried.first().map(|_| {
             let (_, hi) = grasp.expect("a carrying segment concerns a grasp");
             graph.handles[hi].object.clone()
         });
@@ -340,7 +340,7 @@ fn hpp_descriptions_load_unchanged_and_plan() {
 /// carrying segment (read from the object's pose in the gripper's link).
 fn free_angle(problem: &Problem, seg: &strata_core::plan::Segment) -> f64 {
     let graph = &problem.graph;
-    let (_, _, p) = seg.carried.expect("a carrying segment");
+    let (_, _, p) = seg.carried.first().copied().expect("a carrying segment");
     let held = Isometry3::from_parts(
         nalgebra::Translation3::new(p[0], p[1], p[2]),
         nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
@@ -397,12 +397,12 @@ fn symmetric_handle_trees_meet_on_a_leaf() {
         let mut legs: Vec<Vec<f64>> = Vec::new();
         let mut carrying = false;
         for seg in &plan.segments {
-            match (seg.carried.is_some(), carrying) {
+            match (!seg.carried.is_empty(), carrying) {
                 (true, false) => legs.push(vec![free_angle(problem, seg)]),
                 (true, true) => legs.last_mut().unwrap().push(free_angle(problem, seg)),
                 _ => {}
             }
-            carrying = seg.carried.is_some();
+            carrying = !seg.carried.is_empty();
         }
         assert!(!legs.is_empty(), "seed {seed}: the part is carried");
         for leg in &legs {

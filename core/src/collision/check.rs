@@ -232,18 +232,18 @@ impl CollisionChecker {
         Self::pair_hit(model, data, a, b, 0.0)
     }
 
-    /// World poses of all geometry for `q`, with the geometries in `moved` placed at
-    /// `link pose × offset × their own placement` instead of on their own link (an
-    /// object held by a gripper).
+    /// World poses of all geometry for `q`, with the geometries of each attachment placed
+    /// at `link pose × offset × their own placement` instead of on their own link
+    /// (objects held by grippers).
     pub fn update_attached(
         &self,
         model: &Model,
         data: &mut CollisionData,
         q: &DVector<f64>,
-        attached: Option<&Attachment>,
+        attached: &[Attachment],
     ) {
         self.update(model, data, q);
-        if let Some(at) = attached {
+        for at in attached {
             let base = data.kinematics.link_poses[at.link] * at.offset;
             for &g in &at.geometries {
                 let geo = &model.geometries[g];

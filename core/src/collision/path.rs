@@ -92,7 +92,7 @@ impl PathCheck for CollisionChecker {
             a,
             b,
             &mut |s| space.interpolate(a, b, s),
-            None,
+            &[],
             &|_, _| false,
         )
     }
@@ -101,7 +101,7 @@ impl PathCheck for CollisionChecker {
 impl CollisionChecker {
     /// Validate a motion whose configuration at `s ∈ [0, 1]` is `at(s)`, with joint
     /// coordinates moving linearly from `a` to `b` (their rates bound the speeds), an
-    /// optional held object carried by a link, and pairs `skip` leaves unchecked.
+    /// the held objects carried by links, and pairs `skip` leaves unchecked.
     pub fn validate_motion(
         &self,
         model: &Model,
@@ -109,7 +109,7 @@ impl CollisionChecker {
         a: &DVector<f64>,
         b: &DVector<f64>,
         at: &mut dyn FnMut(f64) -> DVector<f64>,
-        attached: Option<&Attachment>,
+        attached: &[Attachment],
         skip: &dyn Fn(usize, usize) -> bool,
     ) -> PathValidation {
         let mut rates = std::mem::take(&mut data.rates);
@@ -121,7 +121,7 @@ impl CollisionChecker {
                 .sum()
         };
         let mut speeds: Vec<f64> = self.levers.iter().map(|l| speed(l)).collect();
-        if let Some(att) = attached {
+        for att in attached {
             for &g in &att.geometries {
                 let geo = &model.geometries[g];
                 let c = att.offset * nalgebra::Point3::from(geo.center());
@@ -183,13 +183,13 @@ impl CollisionChecker {
         result
     }
 
-    /// The first colliding pair at `q` with a held object and skipped pairs, if any.
+    /// The first colliding pair at `q` with held objects and skipped pairs, if any.
     pub fn first_collision_with(
         &self,
         model: &Model,
         data: &mut CollisionData,
         q: &DVector<f64>,
-        attached: Option<&Attachment>,
+        attached: &[Attachment],
         skip: &dyn Fn(usize, usize) -> bool,
     ) -> Option<(usize, usize)> {
         self.update_attached(model, data, q, attached);

@@ -240,8 +240,9 @@ pub fn compile(
                         );
                                                 // Held: the gripper moves the face as the plan holds it; the camera
                         // sees the object itself.
-                        let (b, measured) = match seg.carried {
-                            Some((_, glink, pose)) => {
+                        let oq = cell.object(&h.object)?.q_index;
+                        let (b, measured) = match seg.carried.iter().find(|c| c.0 == oq) {
+                            Some(&(_, glink, pose)) => {
                                 let held = nalgebra::Isometry3::from_parts(
                                     nalgebra::Translation3::new(pose[0], pose[1], pose[2]),
                                     nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(pose[6], pose[3], pose[4], pose[5])),

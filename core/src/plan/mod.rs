@@ -27,8 +27,11 @@ pub struct Problem {
     pub graph: Graph,
     /// Start configuration (every object resting on a surface).
     pub start: DVector<f64>,
-    /// Goal configuration (every object resting on a surface).
+    /// Goal configuration: every object resting on a surface, or, in a grasped goal
+    /// state, held as that state's grasps say.
     pub goal: DVector<f64>,
+    /// The state the goal lies in: `free` (index 0), or a grasped state.
+    pub goal_state: usize,
 }
 
 /// The resting contact of an object: which object face lies on which surface.
@@ -98,10 +101,71 @@ impl Problem {
                 )));
             }
         }
-        let p = Problem { graph, start, goal };
+        Self::checked(cell, graph, start, goal, 0)
+    }
+
+    /// A problem whose goal lies in the grasped state `state`: the robots as in `goal`,
+    /// every object the state holds put in its gripper exactly as the grasp says, the
+    /// others resting as in `goal` (a goal where grippers carry their objects).
+    pub fn in_state(
+        cell: &Cell,
+        graph: Graph,
+        start: DVector<f64>,
+        goal: DVector<f64>,
+        state: &str,
+    ) -> Result<Problem> {
+        cell.model.check_configuration(&goal)?;
+        let si = graph.state(state)?;
+        let s = &graph.states[si];
+        if s.kind != StateKind::Grasped || closed(&graph, si) {
+            return Err(Error::Invalid(format!(
+                "goal state `{state}`: a goal lies in `free` or in a grasped state where each gripper holds its own object"
+            )));
+        }
+        if s.held.iter().any(|&(_, h)| graph.handles[h].fixed) {
+            return Err(Error::Invalid(format!(
+                "goal state `{state}` holds a handle on the environment (a tour's goal, not a problem's)"
+            )));
+        }
+        let mut goal = goal;
+        let mut data = Data::new(&cell.model);
+        forward_kinematics(&cell.model, &mut data, &goal);
+        for &(g, h) in &s.held {
+            let (gr, ha) = (&graph.grippers[g], &graph.handles[h]);
+            let o = cell
+                .object(&ha.object)
+                .map_err(|e| Error::Invalid(format!("handle `{}`: {e}", ha.name)))?;
+            // The grasp puts the handle frame on the gripper frame (grasp_constraint).
+            let pose = data.link_poses[gr.link] * gr.frame * ha.frame.inverse();
+            crate::model::space::set_pose_in(&mut goal, o.q_index, &pose);
+        }
+        Self::checked(cell, graph, start, goal, si)
+    }
+
+    fn checked(
+        cell: &Cell,
+        graph: Graph,
+        start: DVector<f64>,
+        goal: DVector<f64>,
+        goal_state: usize,
+    ) -> Result<Problem> {
+        let held: Vec<String> = graph.states[goal_state]
+            .held
+            .iter()
+            .map(|&(_, h)| graph.handles[h].object.clone())
+            .collect();
+        let p = Problem {
+            graph,
+            start,
+            goal,
+            goal_state,
+        };
         let mut data = Data::new(&cell.model);
         for (which, q) in [("start", &p.start), ("goal", &p.goal)] {
             for o in &cell.objects {
+                if which == "goal" && held.contains(&o.name) {
+                    continue;
+                }
                 if p.graph.object_surfaces.iter().any(|s| s.owner == o.name) {
                     resting(cell, &p.graph, &mut data, q, &o.name)
                         .map_err(|e| Error::Invalid(format!("{which}: {e}")))?;
@@ -168,19 +232,37 @@ pub fn resting(
     )))
 }
 
-/// The grasp whose object is carried by its gripper in `state` (held and off the
-/// surface): a lifted object's grasp; in a waypoint state of a handover, the grasp that
-/// holds the object meanwhile; in a state where two grippers hold one object, the first
-/// gripper's (both are satisfied, one carries).
-pub fn carried(graph: &Graph, state: usize) -> Option<(usize, usize)> {
+/// The grasps whose objects are carried by their grippers in `state` (held and off the
+/// surface), one per object: a lifted object's grasp first, then the grasps held
+/// throughout; where two grippers hold one object, the first gripper's (both are
+/// satisfied, one carries).
+pub fn carried_all(graph: &Graph, state: usize) -> Vec<(usize, usize)> {
     let s = &graph.states[state];
     let object = |&(_, h): &(usize, usize)| !graph.handles[h].fixed;
+    let mut out: Vec<(usize, usize)> = Vec::new();
+    let mut push = |g: (usize, usize)| {
+        let o = &graph.handles[g.1].object;
+        if !out.iter().any(|&(_, x)| &graph.handles[x].object == o) {
+            out.push(g);
+        }
+    };
     match s.kind {
-        StateKind::Preplace => s.grasp.filter(object),
-        StateKind::Grasped if s.grasp.is_some() => s.grasp.filter(object),
-        StateKind::Free => None,
-        _ => s.held.iter().copied().find(object),
+        StateKind::Free => {}
+        StateKind::Preplace => {
+            s.grasp.filter(object).into_iter().for_each(&mut push);
+            s.held.iter().copied().filter(object).for_each(&mut push);
+        }
+        StateKind::Grasped if s.grasp.is_some() => {
+            s.grasp.filter(object).into_iter().for_each(&mut push)
+        }
+        _ => s.held.iter().copied().filter(object).for_each(&mut push),
     }
+    out
+}
+
+/// The first of [`carried_all`]: the carried grasp of a state that carries one object.
+pub fn carried(graph: &Graph, state: usize) -> Option<(usize, usize)> {
+    carried_all(graph, state).first().copied()
 }
 
 /// Whether two grippers hold one object in `state` (a closed chain: every configuration
@@ -194,9 +276,18 @@ pub fn closed(graph: &Graph, state: usize) -> bool {
     })
 }
 
-/// The grasp whose object moves with its gripper along edge `e`: the one of the state the
-/// edge lies in, or of its target when that carries (the last step of a grasp's chain).
+/// The grasps whose objects move with their grippers along edge `e`: those of the state
+/// the edge lies in, or of its target when that carries (the last step of a grasp's
+/// chain).
+pub fn edge_carried_all(graph: &Graph, e: &crate::graph::Edge) -> Vec<(usize, usize)> {
+    let along = carried_all(graph, e.along);
+    if !along.is_empty() || e.kind == crate::graph::EdgeKind::Transit {
+        return along;
+    }
+    carried_all(graph, e.to)
+}
+
+/// The first of [`edge_carried_all`].
 pub fn edge_carried(graph: &Graph, e: &crate::graph::Edge) -> Option<(usize, usize)> {
-    carried(graph, e.along)
-        .or(carried(graph, e.to).filter(|_| e.kind != crate::graph::EdgeKind::Transit))
+    edge_carried_all(graph, e).first().copied()
 }

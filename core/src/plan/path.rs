@@ -25,9 +25,27 @@ pub struct Segment {
     pub times: Vec<f64>,
     /// Acceleration fraction of each piece.
     pub fractions: Vec<f64>,
-    /// When an object is carried: its first coordinate, the gripper's link, and the
-    /// object's pose in that link (`x y z qx qy qz qw`).
-    pub carried: Option<(usize, usize, [f64; 7])>,
+    /// Each carried object: its first coordinate, the gripper's link, and the object's
+    /// pose in that link (`x y z qx qy qz qw`). Plans saved when a segment carried at most
+    /// one object (`null` or one triple) read back too.
+    #[serde(deserialize_with = "carried_compat")]
+    pub carried: Vec<(usize, usize, [f64; 7])>,
+}
+
+/// One carried object of a segment: first coordinate, gripper link, pose in the link.
+type Carried = (usize, usize, [f64; 7]);
+
+fn carried_compat<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<Carried>, D::Error> {
+    #[derive(serde::Deserialize)]
+    #[serde(untagged)]
+    enum Repr {
+        One(Option<Carried>),
+        Many(Vec<Carried>),
+    }
+    Ok(match serde::Deserialize::deserialize(d)? {
+        Repr::One(c) => c.into_iter().collect(),
+        Repr::Many(v) => v,
+    })
 }
 
 impl Segment {
@@ -130,8 +148,10 @@ impl Plan {
         let u = if t1 > t0 { (t - t0) / (t1 - t0) } else { 1.0 };
         let s = profile(u, seg.fractions.get(k).copied().unwrap_or(0.5));
         let mut q = cell.space.interpolate(&a, &b, s);
-        if let Some((qi, link, pose)) = seg.carried {
+        if !seg.carried.is_empty() {
             forward_kinematics(&cell.model, data, &q);
+        }
+        for &(qi, link, pose) in &seg.carried {
             space::set_pose_in(&mut q, qi, &(data.link_poses[link] * pose_from(&pose)));
         }
         q

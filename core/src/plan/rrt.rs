@@ -24,7 +24,7 @@
 //! the object carried by the gripper that keeps it).
 
 use super::path::{timing, Plan, Segment};
-use super::{carried, closed, edge_carried, placement, resting, Problem};
+use super::{carried_all, closed, edge_carried, edge_carried_all, placement, resting, Problem};
 use crate::cell::Cell;
 use crate::collision::{Attachment, CollisionData, PathValidation};
 
@@ -160,8 +160,9 @@ struct Node {
     q: DVector<f64>,
     state: usize,
     parent: Option<(usize, usize)>,
-    /// In a carried state, the object's pose in its gripper's link (the leaf).
-    held: Option<Isometry3<f64>>,
+    /// In a carried state, each carried object's pose in its gripper's link (the leaf),
+    /// in the order of `carried_all`.
+    held: Vec<Isometry3<f64>>,
     /// In a free or grasped state, the leaf it lies on (an index in `Planner::leaves`).
     leaf: Option<usize>,
 }
@@ -277,18 +278,24 @@ fn rank(graph: &Graph, state: usize) -> usize {
     4 * s.held.len() + step
 }
 
-/// Whether the planner can move in `state`: its grasps (and the one its chain takes)
-/// concern at most one body, so at most one object is carried. States that combine
-/// grasps of two objects, or of an object and the environment, are left out.
+/// Whether the planner can move in `state`: its grasps (and the one its chain takes) are
+/// of objects, either all of one (a handover) or each of its own (every gripper carries
+/// its object). States that combine a grasp of the environment with another, or a closed
+/// chain with a second object, are left out.
 fn plannable(graph: &Graph, state: usize) -> bool {
     let s = &graph.states[state];
     let mut all = s.held.clone();
     all.extend(s.grasp);
-    all.len() <= 1
-        || all.iter().all(|&(_, h)| {
-            let (a, b) = (&graph.handles[h], &graph.handles[all[0].1]);
-            !a.fixed && a.object == b.object
-        })
+    if all.len() <= 1 {
+        return true;
+    }
+    let objects: Vec<&str> = all
+        .iter()
+        .map(|&(_, h)| graph.handles[h].object.as_str())
+        .collect();
+    let one = objects.iter().all(|o| *o == objects[0]);
+    let distinct = (0..objects.len()).all(|i| !objects[i + 1..].contains(&objects[i]));
+    all.iter().all(|&(_, h)| !graph.handles[h].fixed) && (one || distinct)
 }
 
 impl<'a> Planner<'a> {
@@ -415,6 +422,11 @@ impl<'a> Planner<'a> {
         }
     }
 
+    /// The objects of `grasps` carried by their grippers as they are held in `from`.
+    fn attachments(&mut self, grasps: &[(usize, usize)], from: &DVector<f64>) -> Vec<Attachment> {
+        grasps.iter().map(|&g| self.attachment(g, from)).collect()
+    }
+
     /// The held object carried by its gripper as it is held in `from`.
     fn attachment(&mut self, grasp: (usize, usize), from: &DVector<f64>) -> Attachment {
         let offset = self.held_offset(from, grasp);
@@ -500,7 +512,10 @@ impl<'a> Planner<'a> {
     }
 
     fn node(&mut self, q: DVector<f64>, state: usize, parent: Option<(usize, usize)>) -> Node {
-        let held = carried(self.graph, state).map(|g| self.held_offset(&q, g));
+        let held = carried_all(self.graph, state)
+            .into_iter()
+            .map(|g| self.held_offset(&q, g))
+            .collect();
         Node {
             q,
             state,
@@ -517,6 +532,13 @@ impl<'a> Planner<'a> {
         let obj = &self.cell.objects[self.object_of_grasp(grasp)];
         let pose = self.kin.link_poses[self.graph.grippers[grasp.0].link] * offset;
         space::set_pose_in(q, obj.q_index, &pose);
+    }
+
+    /// Put every object of `grasps` where its gripper holds it, held as in `from`.
+    fn carry_all(&mut self, q: &mut DVector<f64>, grasps: &[(usize, usize)], from: &DVector<f64>) {
+        for &g in grasps {
+            self.carry(q, g, from);
+        }
     }
 
     pub(super) fn sample(&mut self) -> DVector<f64> {
@@ -605,6 +627,20 @@ impl<'a> Planner<'a> {
         let fine = self.project(&q, constraints, rhs);
         self.projector = coarse;
         Some(fine.unwrap_or(q))
+    }
+
+    /// Whether the grasp `state`'s chain takes is of an object none of its held grasps holds
+    /// while it holds some: the grasp of a second object, not a handover.
+    fn other_object(&self, state: usize) -> bool {
+        let s = &self.graph.states[state];
+        let Some((_, h)) = s.grasp else {
+            return false;
+        };
+        let object = &self.graph.handles[h].object;
+        !s.held.is_empty()
+            && s.held
+                .iter()
+                .all(|&(_, x)| &self.graph.handles[x].object != object)
     }
 
     /// Whether every object but `except` (an index in `cell.objects`) rests at one pose
@@ -754,13 +790,22 @@ impl<'a> Planner<'a> {
         let mut q = match (from.kind, to.kind) {
             (StateKind::Free, StateKind::Free) => with_rand(near, &moving),
             (StateKind::Preplace | StateKind::Grasped, StateKind::Grasped) => {
-                // One grasp (several are not planned in: see `plannable`).
-                let grasp = to.grasp?;
+                // Every object the state carries goes with its gripper.
+                let grasps = carried_all(self.graph, e.to);
+                if grasps.is_empty() {
+                    return None;
+                }
                 let mut q = with_rand(near, &moving);
-                self.carry(&mut q, grasp, near);
+                self.carry_all(&mut q, &grasps, near);
                 q
             }
-            (StateKind::Free, StateKind::Pregrasp) | (StateKind::Pregrasp, StateKind::Intersec) => {
+            // The grasp of a resting object while other grippers carry theirs: as from
+            // `free`, the carrying arms still (`moving`, and `keep` in the projection).
+            (StateKind::Free, StateKind::Pregrasp)
+            | (StateKind::Pregrasp, StateKind::Intersec)
+            | (StateKind::Grasped, StateKind::Pregrasp)
+                if from.kind != StateKind::Grasped || (rising && self.other_object(e.to)) =>
+            {
                 let (gi, hi) = to.grasp.expect("waypoints have a grasp");
                 let h = &self.graph.handles[hi];
                 let pre = to.kind == StateKind::Pregrasp;
@@ -810,8 +855,9 @@ impl<'a> Planner<'a> {
             }
             (StateKind::Grasped, StateKind::Preplace) => {
                 // Release somewhere new: a face of the object over a surface, chosen at
-                // random, lifted by the clearance; x, y and yaw follow the sample.
-                let grasp = from.grasp.expect("grasped states have a grasp");
+                // random, lifted by the clearance; x, y and yaw follow the sample. The
+                // released grasp is the pre-place's (a state holding several has none).
+                let grasp = to.grasp.or(from.grasp)?;
                 let h = &self.graph.handles[grasp.1];
                 if let Some(Hint::Place { env, face, err }) = self.hint {
                     // Over the other tree's resting pose, lifted by the clearance.
@@ -902,7 +948,9 @@ impl<'a> Planner<'a> {
                 // would mostly collide, and the new resting place be lost).
                 self.back_off(near, from.grasp.expect("waypoints have a grasp"), 2.0)?
             }
-            (StateKind::Grasped, StateKind::Pregrasp) if rising && !from.held.is_empty() => {
+            (StateKind::Grasped, StateKind::Pregrasp)
+                if rising && !from.held.is_empty() && !self.other_object(e.to) =>
+            {
                 // A handover: the other gripper goes to its pre-grasp of the carried object,
                 // its arm from the sample, the carrying arm (and the object) still.
                 let grasp = to.grasp.expect("waypoints have a grasp");
@@ -965,14 +1013,14 @@ impl<'a> Planner<'a> {
         // Into a state where two grippers hold the object, the one that carried it along
         // the edge carries it on (the other has just been solved for against it).
         let to = self.graph.edges[edge].to;
-        let carrier = if closed(self.graph, to) {
+        let carriers: Vec<(usize, usize)> = if closed(self.graph, to) {
             edge_carried(self.graph, &self.graph.edges[edge])
+                .into_iter()
+                .collect()
         } else {
-            carried(self.graph, to)
+            carried_all(self.graph, to)
         };
-        if let Some(g) = carrier {
-            self.carry(&mut q, g, near);
-        }
+        self.carry_all(&mut q, &carriers, near);
         Some(q)
     }
 
@@ -1083,14 +1131,14 @@ impl<'a> Planner<'a> {
         b: &DVector<f64>,
     ) -> Result<(), f64> {
         let e = &self.graph.edges[edge];
-        let carry = edge_carried(self.graph, e);
+        let carry = edge_carried_all(self.graph, e);
         let mut contact = self.contact_grasps(e.to);
         for g in self.contact_grasps(e.from) {
             if !contact.contains(&g) {
                 contact.push(g);
             }
         }
-        let attachment = carry.map(|g| self.attachment(g, a));
+        let attachments = self.attachments(&carry, a);
         let info = self.skip_info(&contact);
         let cell = self.cell;
         let skip = skip_fn(&self.geom_link, &self.gripper_geoms, info);
@@ -1101,7 +1149,7 @@ impl<'a> Planner<'a> {
             a,
             b,
             &mut at,
-            attachment.as_ref(),
+            &attachments,
             &skip,
         );
         match v {
@@ -1111,12 +1159,13 @@ impl<'a> Planner<'a> {
     }
 
     pub(super) fn config_free(&mut self, q: &DVector<f64>, state: usize) -> bool {
-        let attachment = carried(self.graph, state).map(|g| self.attachment(g, q));
+        let grasps = carried_all(self.graph, state);
+        let attachments = self.attachments(&grasps, q);
         let info = self.skip_info(&self.contact_grasps(state));
         let cell = self.cell;
         let skip = skip_fn(&self.geom_link, &self.gripper_geoms, info);
         cell.checker
-            .first_collision_with(&cell.model, &mut self.data, q, attachment.as_ref(), &skip)
+            .first_collision_with(&cell.model, &mut self.data, q, &attachments, &skip)
             .is_none()
     }
 
@@ -1259,9 +1308,8 @@ impl<'a> Planner<'a> {
             // Keep the valid prefix of loops (everything before s is free).
             if self.graph.edges[e].kind != EdgeKind::Waypoint && s > 0.2 {
                 let mut q = self.cell.space.interpolate(&qn, &target, 0.8 * s);
-                if let Some(g) = carried(self.graph, to) {
-                    self.carry(&mut q, g, &qn);
-                }
+                let grasps = carried_all(self.graph, to);
+                self.carry_all(&mut q, &grasps, &qn);
                 let node = self.node(q, to, Some((from, e)));
                 added.push(self.push(trees, tree, node));
                 self.stats[e].successes += 1;
@@ -1296,13 +1344,16 @@ impl<'a> Planner<'a> {
             if ed.from == ed.to {
                 choices.push((e, 1.0));
             } else if rt > rf {
-                let closed = graph.states[state].kind == StateKind::Free
+                let closed = (graph.states[state].kind == StateKind::Free
+                    || self.other_object(ed.to))
                     && target_grasp.is_some_and(|g| !self.grasp_open(g, q));
                 if !closed {
                     choices.push((e, 1.0));
                 }
             } else if graph.states[ed.from].kind == StateKind::Grasped
-                && (closed(graph, ed.from) || self.regrasp_helps(ed.from))
+                && (closed(graph, ed.from)
+                    || self.regrasp_helps(ed.from)
+                    || carried_all(graph, ed.from).len() > 1)
             {
                 choices.push((e, RELEASE_WEIGHT));
             }
@@ -1366,18 +1417,22 @@ impl<'a> Planner<'a> {
         {
             return false;
         }
-        let held = carried(self.graph, a.state);
-        if let (Some(oa), Some(ob)) = (&a.held, &b.held) {
-            // One leaf per way of holding: the object's pose in the gripper must agree.
-            if (oa.to_homogeneous() - ob.to_homogeneous()).abs().max() > 1e-9 {
-                return false;
-            }
+        // One leaf per way of holding: each object's pose in its gripper must agree.
+        if a.held
+            .iter()
+            .zip(&b.held)
+            .any(|(oa, ob)| (oa.to_homogeneous() - ob.to_homogeneous()).abs().max() > 1e-9)
+        {
+            return false;
         }
-        let held = held.map(|(_, h)| self.graph.handles[h].object.clone());
+        let held: Vec<&str> = carried_all(self.graph, a.state)
+            .into_iter()
+            .map(|(_, h)| self.graph.handles[h].object.as_str())
+            .collect();
         self.cell
             .objects
             .iter()
-            .filter(|o| Some(&o.name) != held.as_ref())
+            .filter(|o| !held.contains(&o.name.as_str()))
             // Poses, not coordinates: q and −q are one rotation.
             .all(|o| same_pose(&a.q, &b.q, o.q_index))
     }
@@ -1412,9 +1467,10 @@ pub fn solve(cell: &Cell, problem: &Problem, options: &SolveOptions) -> Result<P
     let graph = &problem.graph;
     let mut p = Planner::new(cell, graph, options.seed);
     let free = 0;
+    let roots = [free, problem.goal_state];
     let mut trees = [Vec::new(), Vec::new()];
     for (tree, q) in [&problem.start, &problem.goal].into_iter().enumerate() {
-        let root = p.node(q.clone(), free, None);
+        let root = p.node(q.clone(), roots[tree], None);
         p.push(&mut trees, tree, root);
     }
     let fail =
@@ -1427,7 +1483,7 @@ pub fn solve(cell: &Cell, problem: &Problem, options: &SolveOptions) -> Result<P
             states: state_stats(graph, trees),
         };
     for (i, q) in [&problem.start, &problem.goal].into_iter().enumerate() {
-        if !p.config_free(q, free) {
+        if !p.config_free(q, roots[i]) {
             return Err(fail(
                 &p,
                 &trees,
@@ -1588,7 +1644,7 @@ pub(super) fn assemble(
     let mut segments = Vec::new();
     for (e, pts) in raw {
         let ed = &graph.edges[e];
-        let carry = edge_carried(graph, ed);
+        let carry = edge_carried_all(graph, ed);
         let mut times = vec![t];
         let mut fractions = Vec::new();
         for w in pts.windows(2) {
@@ -1606,15 +1662,18 @@ pub(super) fn assemble(
             times.push(t);
             fractions.push(r);
         }
-        let carried_info = carry.map(|g| {
-            let at = p.attachment(g, &pts[0]);
-            let obj = &p.cell.objects[p.object_of[at.geometries[0]].expect("object")];
-            let mut v = DVector::zeros(7);
-            space::set_pose_in(&mut v, 0, &at.offset);
-            let mut arr = [0.0; 7];
-            arr.copy_from_slice(v.as_slice());
-            (obj.q_index, at.link, arr)
-        });
+        let carried_info = carry
+            .iter()
+            .map(|&g| {
+                let at = p.attachment(g, &pts[0]);
+                let obj = &p.cell.objects[p.object_of[at.geometries[0]].expect("object")];
+                let mut v = DVector::zeros(7);
+                space::set_pose_in(&mut v, 0, &at.offset);
+                let mut arr = [0.0; 7];
+                arr.copy_from_slice(v.as_slice());
+                (obj.q_index, at.link, arr)
+            })
+            .collect();
         segments.push(Segment {
             edge: ed.name.clone(),
             from: graph.states[ed.from].name.clone(),

@@ -868,6 +868,34 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         },
     );
     reg.doc(
+        "cell.problem(graph: Graph, start: Config, goal: Config, goal_state: string) -> Problem",
+        "A problem whose goal lies in a grasped state (each gripper holding its own object): the robots as in `goal`, every object the state holds put in its gripper as the grasp says, the others resting as in `goal`.",
+    )
+    .register_fn(
+        "problem",
+        |c: &mut CellRef,
+         g: GraphRef,
+         start: Config,
+         goal: Config,
+         goal_state: &str|
+         -> Fallible<ProblemRef> {
+            let shared = c.0.borrow().shared.clone();
+            let problem = Problem::in_state(
+                &g.cell,
+                (*g.graph).clone(),
+                start.q.clone(),
+                goal.q.clone(),
+                goal_state,
+            )
+            .map_err(script_error)?;
+            Ok(ProblemRef {
+                problem: Rc::new(Goal::Reach(problem)),
+                cell: g.cell.clone(),
+                shared,
+            })
+        },
+    );
+    reg.doc(
         "cell.problem(graph: Graph, start: Config, visits: array) -> Problem",
         "A tour: from start, reach each state of `visits` in order (state names, or handles on the environment), going in and out along each handle's approach; ends at the last pre-grasp.",
     )
