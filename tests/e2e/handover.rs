@@ -24,7 +24,7 @@ fn factory(g: &Graph, rules: &Rules) -> Graph {
 
 /// Largest masked error of grasp `(gi, hi)` at `q` (`pre`: at the pre-grasp), computed
 /// from the frames, not from the planner's constraint.
-fn grasp_error(
+pub(crate) fn grasp_error(
     cell: &Cell,
     graph: &Graph,
     kin: &mut Data,
@@ -50,7 +50,13 @@ fn grasp_error(
 }
 
 /// Every constraint of `state` at `q`: its grasps, and a pre-grasp's offset.
-fn state_error(cell: &Cell, graph: &Graph, kin: &mut Data, q: &DVector<f64>, state: usize) -> f64 {
+pub(crate) fn state_error(
+    cell: &Cell,
+    graph: &Graph,
+    kin: &mut Data,
+    q: &DVector<f64>,
+    state: usize,
+) -> f64 {
     let s = &graph.states[state];
     let mut worst = s
         .grasps()

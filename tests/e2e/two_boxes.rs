@@ -1,0 +1,283 @@
+//! Two grippers, each carrying its own object: `scripts/two_boxes.rhai` asks for both
+//! boxes held at once (its goal lies in the state where each arm holds its box), so the
+//! plan must go through states that hold grasps of two different objects, carry both
+//! along one segment, and check every collision of them (the boxes against each other
+//! included). Checked as the other planning tests check a plan.
+
+use crate::handover::{grasp_error, state_error};
+use crate::planning::run_scenario;
+use nalgebra::DVector;
+use strata_core::cell::Cell;
+use strata_core::graph::Graph;
+use strata_core::model::Data;
+use strata_core::plan::{solve, Plan, Problem, SolveOptions};
+
+/// The objects whose handles the grasps hold (handles on the environment left out).
+fn objects_of<'g>(graph: &'g Graph, grasps: &[(usize, usize)]) -> Vec<&'g str> {
+    let mut out: Vec<&str> = grasps
+        .iter()
+        .filter(|&&(_, h)| !graph.handles[h].fixed)
+        .map(|&(_, h)| graph.handles[h].object.as_str())
+        .collect();
+    out.sort();
+    out.dedup();
+    out
+}
+
+/// The checks of a plan where grippers may carry different objects at once: real edges
+/// that follow on, every constraint of a segment's states at its ends and of the state
+/// it lies in along it (200 samples), resting objects still, the carried objects the
+/// ones its state holds, no collision but of an object with the table or with a gripper
+/// that takes or holds it. The number of segments that carry two objects.
+fn check_multi_carry_plan(cell: &Cell, problem: &Problem, plan: &Plan) -> usize {
+    let graph = &problem.graph;
+    let near = |a: &DVector<f64>, b: &DVector<f64>| cell.space.distance(a, b) < 1e-9;
+    assert!(
+        near(&plan.at(cell, 0.0), &problem.start),
+        "not at the start"
+    );
+    assert!(
+        near(&plan.at(cell, plan.duration()), &problem.goal),
+        "not at the goal"
+    );
+    let mut kin = Data::new(&cell.model);
+    let mut data = cell.data();
+    let mut both = 0;
+    for (k, seg) in plan.segments.iter().enumerate() {
+        let e = graph
+            .edge(&seg.edge)
+            .unwrap_or_else(|_| panic!("segment {k}: `{}` is not an edge", seg.edge));
+        let edge = &graph.edges[e];
+        assert_eq!(graph.states[edge.from].name, seg.from);
+        assert_eq!(graph.states[edge.to].name, seg.to);
+        if k > 0 {
+            assert_eq!(
+                plan.segments[k - 1].to,
+                seg.from,
+                "segment {k} does not follow on"
+            );
+        }
+        let first = DVector::from_column_slice(&seg.waypoints[0]);
+        let last = DVector::from_column_slice(seg.waypoints.last().unwrap());
+        for (q, s) in [(&first, edge.from), (&last, edge.to)] {
+            let err = state_error(cell, graph, &mut kin, q, s);
+            assert!(
+                err < 1e-6,
+                "segment {k} `{}`: state `{}` off by {err:e}",
+                seg.edge,
+                graph.states[s].name
+            );
+        }
+        let along = graph.states[edge.along].grasps();
+        let held = objects_of(graph, &along);
+        let mut carried: Vec<&str> = seg
+            .carried
+            .iter()
+            .map(|c| {
+                let o = cell.objects.iter().find(|o| o.q_index == c.0);
+                o.expect("a carried object of the cell").name.as_str()
+            })
+            .collect();
+        carried.sort();
+        assert_eq!(
+            carried, held,
+            "segment {k} `{}`: carried as its state holds",
+            seg.edge
+        );
+        if carried.len() == 2 {
+            both += 1;
+        }
+        // A gripper may touch an object it takes, holds or lets go of on this segment.
+        let mut touching: Vec<(String, &str)> = Vec::new();
+        for s in [edge.from, edge.to, edge.along] {
+            let st = &graph.states[s];
+            for &(g, h) in st.grasps().iter().chain(st.grasp.iter()) {
+                let robot = graph.grippers[g].name.split('/').next().unwrap();
+                touching.push((format!("{robot}/gripper"), graph.handles[h].object.as_str()));
+            }
+        }
+        let allowed = |a: &str, b: &str| {
+            (held.contains(&a) || cell.objects.iter().any(|o| o.name == a))
+                && (b == "table"
+                    || touching
+                        .iter()
+                        .any(|(prefix, o)| *o == a && b.starts_with(prefix.as_str())))
+        };
+        for i in 0..=200 {
+            let t = seg.start() + (seg.end() - seg.start()) * i as f64 / 200.0;
+            let q = plan.at_with(cell, &mut kin, t);
+            for &g in along.iter().filter(|&&(_, h)| !graph.handles[h].fixed) {
+                let err = grasp_error(cell, graph, &mut kin, &q, g, false);
+                assert!(
+                    err < 1e-6,
+                    "segment {k} `{}`: grasp off by {err:e} at t = {t}",
+                    seg.edge
+                );
+            }
+            for o in cell
+                .objects
+                .iter()
+                .filter(|o| !held.contains(&o.name.as_str()))
+            {
+                let moved = strata_core::math::pose_error(
+                    &cell.object_pose(&first, &o.name).unwrap(),
+                    &cell.object_pose(&q, &o.name).unwrap(),
+                )
+                .norm();
+                assert!(
+                    moved < 1e-6,
+                    "segment {k}: the resting `{}` moved by {moved:e}",
+                    o.name
+                );
+            }
+            let hits = cell.checker.collisions(&cell.model, &mut data, &q, 0.0);
+            let bad: Vec<_> = hits
+                .iter()
+                .filter(|c| !allowed(&c.links.0, &c.links.1) && !allowed(&c.links.1, &c.links.0))
+                .collect();
+            assert!(
+                bad.is_empty(),
+                "segment {k} `{}` collides at t = {t}: {bad:?}",
+                seg.edge
+            );
+        }
+    }
+    both
+}
+
+/// Whether `state` holds grasps of two different objects.
+fn two_objects(graph: &Graph, state: usize) -> bool {
+    objects_of(graph, &graph.states[state].grasps()).len() == 2
+}
+
+#[test]
+fn two_boxes_plan_carries_both_and_is_checked() {
+    let (s, problem, plan) = run_scenario("scripts/two_boxes.rhai");
+    let (problem, cell) = problem.reach().expect("a reach problem");
+    let (plan, _) = plan.parts();
+    let g = &problem.graph;
+    // free; each arm's chain from free (2 × 4); the pair state; the chain into it from
+    // either one-grasp state (2 × 3). Edges: the transit loop, 2 × (4 both ways + a
+    // transfer loop), the first chain into the pair (4 both ways + its loop), the second (4
+    // both ways).
+    assert_eq!((g.states.len(), g.edges.len()), (16, 36));
+    let pair = g
+        .state("a/gripper grasps left/top : b/gripper grasps right/top")
+        .unwrap();
+    assert_eq!(problem.goal_state, pair);
+    let both = check_multi_carry_plan(cell, problem, plan);
+    assert!(both >= 1, "no segment carries both boxes");
+    let visits = plan
+        .segments
+        .iter()
+        .filter(|s| two_objects(g, g.state(&s.to).unwrap()))
+        .count();
+    assert!(visits >= 1, "the plan never holds both boxes");
+    assert_eq!(plan.segments.last().unwrap().to, g.states[pair].name);
+    // At the goal each box hangs in its gripper, well above the table (it starts with
+    // its centre 2.51 cm up), and the boxes are apart.
+    let end = plan.at(cell, plan.duration());
+    let (l, r) = (
+        cell.object_pose(&end, "left").unwrap(),
+        cell.object_pose(&end, "right").unwrap(),
+    );
+    assert!(l.translation.z > 0.3 && r.translation.z > 0.3, "{l} {r}");
+    assert!((l.translation.vector - r.translation.vector).norm() > 0.5);
+    let out = s.take_output().join("\n");
+    assert!(out.contains("Graph: 16 states, 36 edges"), "{out}");
+    // Deterministic per seed, to the bit.
+    let options = SolveOptions {
+        seed: 1,
+        timeout: 30.0,
+        ..Default::default()
+    };
+    assert_eq!(
+        solve(cell, problem, &options).unwrap().segments,
+        plan.segments
+    );
+}
+
+#[test]
+fn two_boxes_solves_over_seeds() {
+    let (_, problem, _) = run_scenario("scripts/two_boxes.rhai");
+    let (problem, cell) = problem.reach().expect("a reach problem");
+    for seed in 2..=6 {
+        let options = SolveOptions {
+            seed,
+            timeout: 60.0,
+            ..Default::default()
+        };
+        let plan = solve(cell, problem, &options).unwrap_or_else(|f| panic!("seed {seed}: {f}"));
+        assert!(
+            check_multi_carry_plan(cell, problem, &plan) >= 1,
+            "seed {seed}"
+        );
+    }
+}
+
+/// The simulator carries both boxes with their grippers: each ends where the plan puts
+/// it, in the air.
+#[test]
+fn two_boxes_plan_runs_on_the_simulator() {
+    let (mut s, _, _) = run_scenario("scripts/two_boxes.rhai");
+    s.take_output();
+    let src = r#"
+        let run = cell.execute(plan, rules(#{ servo: false }), sim(#{}));
+        print(run);
+        let end = plan.at(plan.duration);
+        [left.pose(run.final_q).distance(left.pose(end)),
+         right.pose(run.final_q).distance(right.pose(end)),
+         left.pose(run.final_q).z, right.pose(run.final_q).z]
+    "#;
+    let v: Vec<f64> = s
+        .eval("run.rhai", src)
+        .unwrap_or_else(|d| panic!("{}", d.render(src)))
+        .into_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_float().unwrap())
+        .collect();
+    let out = s.take_output().join("\n");
+    assert!(out.contains("completed"), "{out}");
+    assert!(
+        v[0] < 1e-3 && v[1] < 1e-3,
+        "boxes off the plan by {} and {} m: {out}",
+        v[0],
+        v[1]
+    );
+    assert!(
+        v[2] > 0.3 && v[3] > 0.3,
+        "a box was dropped: z {} {}",
+        v[2],
+        v[3]
+    );
+}
+
+/// A goal state must be a grasped state where each gripper holds its own object.
+#[test]
+fn a_goal_state_is_checked() {
+    let (_, problem, _) = run_scenario("scripts/two_boxes.rhai");
+    let (problem, cell) = problem.reach().expect("a reach problem");
+    let (g, start, goal) = (&problem.graph, &problem.start, &problem.goal);
+    let bad = |state: &str| {
+        Problem::in_state(cell, g.clone(), start.clone(), goal.clone(), state)
+            .unwrap_err()
+            .to_string()
+    };
+    assert!(bad("free").contains("goal state `free`"), "{}", bad("free"));
+    assert!(bad("a/gripper > left/top | f_pregrasp").contains("grasped state"));
+    assert!(bad("nowhere").contains("nowhere"));
+    // One box held, the other resting where the goal has it: accepted, and the held box
+    // is put in its gripper.
+    let one = Problem::in_state(
+        cell,
+        g.clone(),
+        start.clone(),
+        start.clone(),
+        "a/gripper grasps left/top",
+    )
+    .unwrap();
+    let q = &one.goal;
+    let err = state_error(cell, g, &mut Data::new(&cell.model), q, one.goal_state);
+    assert!(err < 1e-9, "{err:e}");
+}
