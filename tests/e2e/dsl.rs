@@ -178,6 +178,7 @@ fn check_reports_every_problem_with_its_place() {
         "box_flip.rhai",
         "deburring.rhai",
         "handover.rhai",
+        "two_boxes.rhai",
     ] {
         let src = std::fs::read_to_string(file(&format!("scripts/{script}"))).unwrap();
         assert!(

@@ -22,6 +22,11 @@
 //! state where both hold the object is a closed chain; it is only passed through (its
 //! configurations satisfy both grasps; every motion in and out lies in a one-grasp state,
 //! the object carried by the gripper that keeps it).
+//!
+//! Grippers may also each carry an object of their own: a node's leaf is then the pose of
+//! every carried object in its gripper, a grasp of a resting object leaves the carrying
+//! arms still, and every motion carries each object with its gripper (collisions checked
+//! for all of them, between themselves too).
 
 use super::path::{timing, Plan, Segment};
 use super::{carried_all, closed, edge_carried, edge_carried_all, placement, resting, Problem};

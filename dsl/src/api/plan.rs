@@ -997,7 +997,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         .register_get("planning_time", |p: &mut PlanRef| p.plan.planning_time);
     reg.doc(
         "plan.at(t: number) -> Config",
-        "The whole cell at time t: robots on their profile, a carried object with its gripper.",
+        "The whole cell at time t: robots on their profile, carried objects with their grippers.",
     )
     .register_fn("at", |p: &mut PlanRef, t: Dynamic| -> Fallible<Config> {
         let t = number(&t, "t")?;
