@@ -267,6 +267,12 @@ pub(super) struct Planner<'a> {
     leaves: Vec<(usize, usize)>,
     /// Per tree, per leaf, the nodes on it.
     leaf_nodes: [Vec<Vec<usize>>; 2],
+    /// Per state, `carried_all` (asked on every collision check and leaf comparison).
+    carried: Vec<Vec<(usize, usize)>>,
+    /// Per state, the objects it carries, by index in `cell.objects`.
+    carried_objects: Vec<Vec<usize>>,
+    /// Per edge, `edge_carried_all`.
+    edge_carried: Vec<Vec<(usize, usize)>>,
 }
 
 /// How far along the grasps a state is: four steps per grasp held, and a waypoint state
@@ -396,6 +402,28 @@ impl<'a> Planner<'a> {
             hint: None,
             leaves: Vec::new(),
             leaf_nodes: [Vec::new(), Vec::new()],
+            carried: (0..graph.states.len())
+                .map(|s| carried_all(graph, s))
+                .collect(),
+            carried_objects: (0..graph.states.len())
+                .map(|s| {
+                    carried_all(graph, s)
+                        .iter()
+                        .map(|&(_, h)| {
+                            let name = &graph.handles[h].object;
+                            cell.objects
+                                .iter()
+                                .position(|o| &o.name == name)
+                                .expect("handles name objects of the cell")
+                        })
+                        .collect()
+                })
+                .collect(),
+            edge_carried: graph
+                .edges
+                .iter()
+                .map(|e| edge_carried_all(graph, e))
+                .collect(),
         }
     }
 
@@ -517,7 +545,8 @@ impl<'a> Planner<'a> {
     }
 
     fn node(&mut self, q: DVector<f64>, state: usize, parent: Option<(usize, usize)>) -> Node {
-        let held = carried_all(self.graph, state)
+        let held = self.carried[state]
+            .clone()
             .into_iter()
             .map(|g| self.held_offset(&q, g))
             .collect();
@@ -796,7 +825,7 @@ impl<'a> Planner<'a> {
             (StateKind::Free, StateKind::Free) => with_rand(near, &moving),
             (StateKind::Preplace | StateKind::Grasped, StateKind::Grasped) => {
                 // Every object the state carries goes with its gripper.
-                let grasps = carried_all(self.graph, e.to);
+                let grasps = self.carried[e.to].clone();
                 if grasps.is_empty() {
                     return None;
                 }
@@ -1023,7 +1052,7 @@ impl<'a> Planner<'a> {
                 .into_iter()
                 .collect()
         } else {
-            carried_all(self.graph, to)
+            self.carried[to].clone()
         };
         self.carry_all(&mut q, &carriers, near);
         Some(q)
@@ -1136,7 +1165,7 @@ impl<'a> Planner<'a> {
         b: &DVector<f64>,
     ) -> Result<(), f64> {
         let e = &self.graph.edges[edge];
-        let carry = edge_carried_all(self.graph, e);
+        let carry = self.edge_carried[edge].clone();
         let mut contact = self.contact_grasps(e.to);
         for g in self.contact_grasps(e.from) {
             if !contact.contains(&g) {
@@ -1164,7 +1193,7 @@ impl<'a> Planner<'a> {
     }
 
     pub(super) fn config_free(&mut self, q: &DVector<f64>, state: usize) -> bool {
-        let grasps = carried_all(self.graph, state);
+        let grasps = self.carried[state].clone();
         let attachments = self.attachments(&grasps, q);
         let info = self.skip_info(&self.contact_grasps(state));
         let cell = self.cell;
@@ -1313,7 +1342,7 @@ impl<'a> Planner<'a> {
             // Keep the valid prefix of loops (everything before s is free).
             if self.graph.edges[e].kind != EdgeKind::Waypoint && s > 0.2 {
                 let mut q = self.cell.space.interpolate(&qn, &target, 0.8 * s);
-                let grasps = carried_all(self.graph, to);
+                let grasps = self.carried[to].clone();
                 self.carry_all(&mut q, &grasps, &qn);
                 let node = self.node(q, to, Some((from, e)));
                 added.push(self.push(trees, tree, node));
@@ -1358,7 +1387,7 @@ impl<'a> Planner<'a> {
             } else if graph.states[ed.from].kind == StateKind::Grasped
                 && (closed(graph, ed.from)
                     || self.regrasp_helps(ed.from)
-                    || carried_all(graph, ed.from).len() > 1)
+                    || self.carried[ed.from].len() > 1)
             {
                 choices.push((e, RELEASE_WEIGHT));
             }
@@ -1430,14 +1459,13 @@ impl<'a> Planner<'a> {
         {
             return false;
         }
-        let held: Vec<&str> = carried_all(self.graph, a.state)
-            .into_iter()
-            .map(|(_, h)| self.graph.handles[h].object.as_str())
-            .collect();
+        let held = &self.carried_objects[a.state];
         self.cell
             .objects
             .iter()
-            .filter(|o| !held.contains(&o.name.as_str()))
+            .enumerate()
+            .filter(|(i, _)| !held.contains(i))
+            .map(|(_, o)| o)
             // Poses, not coordinates: q and −q are one rotation.
             .all(|o| same_pose(&a.q, &b.q, o.q_index))
     }
@@ -1649,7 +1677,7 @@ pub(super) fn assemble(
     let mut segments = Vec::new();
     for (e, pts) in raw {
         let ed = &graph.edges[e];
-        let carry = edge_carried_all(graph, ed);
+        let carry = p.edge_carried[e].clone();
         let mut times = vec![t];
         let mut fractions = Vec::new();
         for w in pts.windows(2) {
