@@ -281,3 +281,70 @@ fn a_goal_state_is_checked() {
     let err = state_error(cell, g, &mut Data::new(&cell.model), q, one.goal_state);
     assert!(err < 1e-9, "{err:e}");
 }
+
+/// With both boxes to be moved apart and put down (a goal in `free`), the plan takes
+/// each box with its own arm, carries both at once, and puts one down while the other
+/// stays held (a release of one of two grasps) — the grasp chain of a second box goes on
+/// from the first, so every seed passes through the two-object state. The simulator puts
+/// both boxes where the plan does.
+#[test]
+fn two_boxes_moved_apart_release_one_of_two() {
+    let (mut s, _, _) = run_scenario("scripts/two_boxes.rhai");
+    s.take_output();
+    let src = r#"
+        let goal = cell.config(#{ a: home, b: home, left: at(0.3, -0.55, 0.0251), right: at(0.3, 0.55, 0.0251) });
+        let apart = cell.problem(graph, start, goal);
+        let plan = apart.solve(#{ seed: 1, timeout: 30.0 });
+        let run = cell.execute(plan, rules(#{ servo: false }), sim(#{}));
+        print(run);
+        [apart, plan, left.pose(run.final_q).distance(at(0.3, -0.55, 0.0251)),
+         right.pose(run.final_q).distance(at(0.3, 0.55, 0.0251))]
+    "#;
+    let out = s
+        .eval("apart.rhai", src)
+        .unwrap_or_else(|d| panic!("{}", d.render(src)))
+        .into_array()
+        .unwrap();
+    let text = s.take_output().join("\n");
+    assert!(text.contains("completed"), "{text}");
+    let problem = out[0].clone().cast::<strata_dsl::api::ProblemRef>();
+    let plan = out[1].clone().cast::<strata_dsl::api::PlanRef>();
+    let (problem, cell) = problem.reach().expect("a reach problem");
+    let (plan, _) = plan.parts();
+    let (l, r) = (out[2].as_float().unwrap(), out[3].as_float().unwrap());
+    assert!(
+        l < 1e-3 && r < 1e-3,
+        "boxes off the goal by {l} and {r} m: {text}"
+    );
+    let g = &problem.graph;
+    assert_eq!(problem.goal_state, 0);
+    let check = |plan: &Plan, seed: u64| {
+        assert!(
+            check_multi_carry_plan(cell, problem, plan) >= 1,
+            "seed {seed}: never carries both"
+        );
+        // Out of the two-object state by a release: one box put down, the other held.
+        let release = plan.segments.iter().find(|s| {
+            let (from, to) = (g.state(&s.from).unwrap(), g.state(&s.to).unwrap());
+            two_objects(g, from)
+                && g.states[from].kind == strata_core::graph::StateKind::Grasped
+                && g.states[to].kind == strata_core::graph::StateKind::Preplace
+        });
+        let release = release.unwrap_or_else(|| panic!("seed {seed}: no release of one of two"));
+        assert_eq!(
+            release.carried.len(),
+            2,
+            "seed {seed}: both carried while one is lowered"
+        );
+    };
+    check(plan, 1);
+    for seed in 2..=4 {
+        let options = SolveOptions {
+            seed,
+            timeout: 60.0,
+            ..Default::default()
+        };
+        let plan = solve(cell, problem, &options).unwrap_or_else(|f| panic!("seed {seed}: {f}"));
+        check(&plan, seed);
+    }
+}

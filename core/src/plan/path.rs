@@ -199,6 +199,29 @@ mod tests {
     use super::*;
 
     #[test]
+    fn carried_objects_read_back_in_both_formats() {
+        let seg = |carried: &str| {
+            format!(
+                r#"{{"segments": [{{"edge": "e", "from": "a", "to": "b", "waypoints": [[0.0], [1.0]],
+                "times": [0.0, 1.0], "fractions": [0.5], "carried": {carried}}}],
+                "q_names": ["x"], "planning_time": 0.0, "optimization_time": 0.0, "seed": 1}}"#
+            )
+        };
+        let pose = [0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 1.0];
+        // Before several objects could be carried: none, or one triple.
+        let none = Plan::from_json(&seg("null")).unwrap();
+        assert!(none.segments[0].carried.is_empty());
+        let one = Plan::from_json(&seg("[7, 3, [0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 1.0]]")).unwrap();
+        assert_eq!(one.segments[0].carried, vec![(7, 3, pose)]);
+        // Now: a list, written and read back unchanged.
+        let mut two = one.clone();
+        two.segments[0].carried.push((14, 9, pose));
+        let back = Plan::from_json(&two.to_json()).unwrap();
+        assert_eq!(back.segments[0].carried, vec![(7, 3, pose), (14, 9, pose)]);
+        assert!(Plan::from_json(&seg("[1, 2]")).is_err());
+    }
+
+    #[test]
     fn profile_is_monotone_and_respects_limits() {
         // One joint, 1 rad, 1 rad/s, 2 rad/s²: the optimum trapezoid takes d/v + v/a = 1.5 s;
         // the grid of fractions gets within 3 %.
