@@ -348,3 +348,95 @@ fn two_boxes_moved_apart_release_one_of_two() {
         check(&plan, seed);
     }
 }
+
+/// Collision checks carry every held object with its gripper and check the carried
+/// objects against each other: `left` carried by `a` over the table, `right` carried by
+/// `b` onto it.
+#[test]
+fn carried_objects_are_checked_against_each_other() {
+    use strata_core::collision::{Attachment, PathValidation};
+    use strata_core::model::forward_kinematics;
+    let (_, problem, _) = run_scenario("scripts/two_boxes.rhai");
+    let (problem, cell) = problem.reach().expect("a reach problem");
+    let g = &problem.graph;
+    let q0 = problem.start.clone();
+    let link = |gripper: &str| g.grippers.iter().find(|x| x.name == gripper).unwrap().link;
+    let (la, lb) = (link("a/gripper"), link("b/gripper"));
+    let geoms = |object: &str| -> Vec<usize> {
+        let l = cell.object(object).unwrap().link;
+        (0..cell.model.geometries.len())
+            .filter(|&i| cell.model.geometries[i].link == l)
+            .collect()
+    };
+    // Arm `b` turned at the shoulder towards `a`'s side.
+    let b_pan = cell
+        .model
+        .q_names()
+        .iter()
+        .position(|n| n.starts_with("b/"))
+        .unwrap();
+    let mut q1 = q0.clone();
+    q1[b_pan] -= 0.6;
+    let mut kin = Data::new(&cell.model);
+    forward_kinematics(&cell.model, &mut kin, &q0);
+    let over = nalgebra::Isometry3::translation(0.45, 0.0, 0.4);
+    let left = Attachment {
+        link: la,
+        offset: kin.link_poses[la].inverse() * over,
+        geometries: geoms("left"),
+    };
+    // `right` in `b`'s gripper ends 2 cm from `left` when `b` has turned.
+    forward_kinematics(&cell.model, &mut kin, &q1);
+    let right = Attachment {
+        link: lb,
+        offset: kin.link_poses[lb].inverse() * nalgebra::Isometry3::translation(0.45, 0.02, 0.4),
+        geometries: geoms("right"),
+    };
+    let mut data = cell.data();
+    let none = |_: usize, _: usize| false;
+    let pair_of = |(x, y): (usize, usize)| {
+        let mut names = [cell.model.geometries[x].link, cell.model.geometries[y].link]
+            .map(|l| cell.model.links()[l].name.clone());
+        names.sort();
+        names
+    };
+    let boxes = ["left".to_string(), "right".to_string()];
+    let both = [left.clone(), right.clone()];
+    let hit = cell
+        .checker
+        .first_collision_with(&cell.model, &mut data, &q1, &both, &none)
+        .expect("the boxes overlap at the end");
+    assert_eq!(pair_of(hit), boxes);
+    // Either box alone: nothing in collision (the other rests far away on the table).
+    for one in [&left, &right] {
+        let alone = cell.checker.first_collision_with(
+            &cell.model,
+            &mut data,
+            &q1,
+            std::slice::from_ref(one),
+            &none,
+        );
+        assert!(alone.is_none(), "{:?}", alone.map(pair_of));
+    }
+    // Along `b`'s turn: free at the start, blocked by the boxes before the end.
+    assert!(cell
+        .checker
+        .first_collision_with(&cell.model, &mut data, &q0, &both, &none)
+        .is_none());
+    let v = cell.checker.validate_motion(
+        &cell.model,
+        &mut data,
+        &q0,
+        &q1,
+        &mut |s| cell.space.interpolate(&q0, &q1, s),
+        &both,
+        &none,
+    );
+    match v {
+        PathValidation::Collision { s, pair, .. } => {
+            assert_eq!(pair_of(pair), boxes);
+            assert!(s > 0.5 && s < 1.0, "{s}");
+        }
+        other => panic!("the turn should be blocked: {other:?}"),
+    }
+}
