@@ -677,14 +677,21 @@ impl<'a> Planner<'a> {
                 .all(|&(_, x)| &self.graph.handles[x].object != object)
     }
 
-    /// Whether every object but `except` (an index in `cell.objects`) rests at one pose
-    /// in `a` and `b`.
-    fn others_alike(&self, a: &DVector<f64>, b: &DVector<f64>, except: usize) -> bool {
+    /// Whether every object but `except` (an index in `cell.objects`) and those `state`
+    /// carries (they move with their grippers) rests at one pose in `a` and `b`.
+    fn others_alike(
+        &self,
+        a: &DVector<f64>,
+        b: &DVector<f64>,
+        except: usize,
+        state: usize,
+    ) -> bool {
+        let carried = &self.carried_objects[state];
         self.cell
             .objects
             .iter()
             .enumerate()
-            .all(|(i, o)| i == except || same_pose(a, b, o.q_index))
+            .all(|(i, o)| i == except || carried.contains(&i) || same_pose(a, b, o.q_index))
     }
 
     /// Leaf-aware target generation. When edge `e` from `near` (a node configuration of
@@ -714,7 +721,7 @@ impl<'a> Planner<'a> {
                     let s = &p.graph.states[n.state];
                     s.kind == kind
                         && (kind == StateKind::Free || s.grasp == grasp)
-                        && p.others_alike(&n.q, near, object)
+                        && p.others_alike(&n.q, near, object, n.state)
                 })
                 .collect::<Vec<usize>>()
         };
@@ -741,19 +748,26 @@ impl<'a> Planner<'a> {
                 })
             }
             (StateKind::Grasped, StateKind::Preplace) => {
-                let grasp = from.grasp?;
+                // The released grasp is the pre-place's; the release ends in `free`, or,
+                // out of a state where each gripper holds its own object, in the state
+                // of the grasp that stays (one kept: see `plannable`).
+                let grasp = to.grasp.or(from.grasp)?;
                 let object = self.object_of_grasp(grasp);
                 let name = self.cell.objects[object].name.clone();
-                let cands: Vec<(usize, super::Resting)> =
-                    theirs(self, StateKind::Free, None, object)
-                        .into_iter()
-                        .filter_map(|m| {
-                            let q = &trees[other][m].q;
-                            let rest = resting(self.cell, self.graph, &mut self.kin, q, &name);
-                            let rest = rest.ok()?;
-                            self.face_open(grasp, rest.face).then_some((m, rest))
-                        })
-                        .collect();
+                let (kind, kept) = match to.held.as_slice() {
+                    [] => (StateKind::Free, None),
+                    [g] => (StateKind::Grasped, Some(*g)),
+                    _ => return None,
+                };
+                let cands: Vec<(usize, super::Resting)> = theirs(self, kind, kept, object)
+                    .into_iter()
+                    .filter_map(|m| {
+                        let q = &trees[other][m].q;
+                        let rest = resting(self.cell, self.graph, &mut self.kin, q, &name);
+                        let rest = rest.ok()?;
+                        self.face_open(grasp, rest.face).then_some((m, rest))
+                    })
+                    .collect();
                 if cands.is_empty() || !self.rng.random_bool(HINT_PROBABILITY) {
                     return None;
                 }
