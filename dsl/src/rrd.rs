@@ -126,6 +126,12 @@ pub fn write(
 
     // The scene: which link is what, and its shapes, once.
     let object_links: Vec<usize> = cell.objects.iter().map(|o| o.link).collect();
+    // Robot links are named `robot/link` in the cell.
+    let robot_links: Vec<String> = cell
+        .robots
+        .iter()
+        .flat_map(|r| r.links.iter().map(move |l| format!("{}/{l}", r.name)))
+        .collect();
     let moving: Vec<bool> = (0..model.links().len())
         .map(|l| model.link_moves(l))
         .collect();
@@ -134,7 +140,7 @@ pub fn write(
     for (l, link) in model.links().iter().enumerate() {
         let colour = if object_links.contains(&l) {
             OBJECT
-        } else if moving[l] {
+        } else if robot_links.contains(&link.name) {
             ROBOT
         } else {
             ENVIRONMENT

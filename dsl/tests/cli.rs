@@ -231,7 +231,6 @@ fn run_records_every_execution_to_rerun() {
             .find(|(k, _)| k.starts_with("/world/") && k.ends_with("drill_tip"))
             .unwrap_or_else(|| panic!("{rows:?}"));
         assert_eq!(*tip.1, frames, "{rows:?}");
-        // A fixed obstacle: its pose once, its shapes once each.
         let logged: usize = rows
             .iter()
             .filter(|(k, _)| k.starts_with("/errors/"))
@@ -244,6 +243,25 @@ fn run_records_every_execution_to_rerun() {
         // No scratch MCAP left beside the `.rrd`.
         assert!(!PathBuf::from(format!("{}.mcap", rrd.display())).exists());
     }
+    // Without --record the MCAP it is written from is a scratch file, gone afterwards.
+    let only = dir.join("only.rrd");
+    let (ok, _, err) = strata(&[
+        "run",
+        "scripts/deburring.rhai",
+        "--rerun",
+        only.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(strata_dsl::rrd::read_rows(&only)
+        .unwrap()
+        .contains_key("/log"));
+    let left: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().to_string())
+        .filter(|n| n.contains("scratch"))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
     // Bad input names the file.
     let e = strata_dsl::rrd::read_rows(&mcap).unwrap_err().to_string();
     assert!(

@@ -286,10 +286,30 @@ fn plans_are_saved_and_loaded_back() {
     let d = s.eval("other.rhai", &other).unwrap_err();
     assert!(
         d.message
-            .contains("the plan is for a cell with coordinates"),
+            .contains("the plan does not fit this cell: it has coordinates"),
         "{}",
         d.message
     );
+    // A plan file whose carried object sits on a link the cell does not have is refused,
+    // before anything samples it.
+    let mut json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let seg = json["segments"]
+        .as_array_mut()
+        .unwrap()
+        .iter_mut()
+        .find(|s| s["carried"].as_array().is_some_and(|c| !c.is_empty()))
+        .expect("a segment carries the box");
+    seg["carried"][0][1] = serde_json::json!(999);
+    let bad = dir.join("bad_plan.json");
+    std::fs::write(&bad, json.to_string()).unwrap();
+    let d = s
+        .eval(
+            "bad.rhai",
+            &format!("cell.load_plan({:?})", bad.display().to_string()),
+        )
+        .unwrap_err();
+    assert!(d.message.contains("on link 999"), "{}", d.message);
     // Writing outside the allowed folders is refused.
     let d = s
         .eval("w.rhai", "plan.save(\"/etc/strata-plan.json\")")

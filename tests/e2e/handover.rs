@@ -374,6 +374,7 @@ fn handover_plan_runs_on_the_simulator() {
     s.take_output();
     let src = r#"
         let run = cell.execute(plan, rules(#{ servo: false }), sim(#{}));
+        for e in run.events { print(`event: ${e.text}`); }
         print(run);
         let p = cube.pose(run.final_q);
         print(`off by ${p.distance(cube.pose(plan.at(plan.duration)))}`);
@@ -384,8 +385,25 @@ fn handover_plan_runs_on_the_simulator() {
         .unwrap_or_else(|d| panic!("{}", d.render(src)))
         .as_float()
         .unwrap();
-    let out = s.take_output().join("\n");
+    let lines = s.take_output();
+    let out = lines.join("\n");
     assert!(out.contains("completed"), "{out}");
+    // Each gripper closes once and opens once, and the holder is never touched while the
+    // other approaches or backs off: a takes the box, b closes on it, then a lets go.
+    let events: Vec<&str> = lines
+        .iter()
+        .filter_map(|l| l.strip_prefix("event: "))
+        .collect();
+    assert_eq!(
+        events,
+        [
+            "a/gripper closes on box/top",
+            "b/gripper closes on box/bottom",
+            "a/gripper opens, releasing box/top",
+            "b/gripper opens, releasing box/bottom",
+        ],
+        "{out}"
+    );
     assert!(
         off < 1e-3,
         "the box ends {off} m from the plan's goal: {out}"

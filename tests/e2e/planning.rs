@@ -266,6 +266,11 @@ fn failures_are_reported_per_edge() {
         report.contains("Loop | f") || report.contains("f_01"),
         "{report}"
     );
+    // A goal state set by hand that is not a state of the graph is refused, not indexed.
+    let mut odd = problem.clone();
+    odd.goal_state = 999;
+    let f = solve(cell, &odd, &SolveOptions::default()).unwrap_err();
+    assert!(f.reason.contains("goal state 999"), "{}", f.reason);
     // A goal in collision is refused before searching.
     let mut goal = problem.goal.clone();
     cell.set_object_pose(&mut goal, "box", &Isometry3::translation(0.45, 0.0, 0.0251))

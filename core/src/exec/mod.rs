@@ -227,6 +227,9 @@ pub struct RunReport {
     pub sightings: usize,
     /// The robot's last reading (cell layout).
     pub final_q: Vec<f64>,
+    /// Gripper events `(time s, text)` in order, as the recording's `/event` channel has
+    /// them: "a/gripper closes on box/top", "... opens, releasing ...".
+    pub events: Vec<(f64, String)>,
 }
 
 impl RunReport {
@@ -404,6 +407,7 @@ pub fn execute(
         ticks: 0,
         sightings: 0,
         final_q: Vec::new(),
+        events: Vec::new(),
     };
     let mut t = 0.0;
     let mut qd = DVector::zeros(nv);
@@ -434,6 +438,7 @@ pub fn execute(
                 EventLevel::Info,
                 &text,
             )?;
+            report.events.push((t, text));
         }
         let camera_tasks = ctrl
             .levels
@@ -791,6 +796,7 @@ pub fn execute(
                 EventLevel::Info,
                 &text,
             )?;
+            report.events.push((t, text));
         }
         let grasp_err = grasp_error(graph, &seg.to, backend).filter(|_| seg.to != seg.from);
         let aborted = !matches!(report.status, RunStatus::Completed);
@@ -871,8 +877,11 @@ fn record_event(
     Ok(())
 }
 
-/// Close (at the end of an approach, pre-grasp → grasp-while-placed, or → grasped on a
-/// handover) or open (at the start of the retreat) the gripper of the segment's grasp.
+/// Close the grippers whose grasps the segment's end state holds and its start state does
+/// not (at the end of an approach), or open those it lets go (at the start of a retreat).
+/// By the states' grasps, not their kinds: on a handover or with a second object, one
+/// gripper keeps holding while another approaches or retreats, and must not be touched.
+/// Grasps of fixed handles (a tool in a hole) close nothing.
 fn gripper_event(
     cell: &Cell,
     graph: &Graph,
@@ -886,27 +895,29 @@ fn gripper_event(
     ) else {
         return None;
     };
-    let (gi, hi) = to.grasp.or(from.grasp)?;
-    let oq = cell
-        .object(&graph.handles[hi].object)
-        .ok()
-        .map(|o| o.q_index);
-    let link = graph.grippers[gi].link;
-    let (g, h) = (&graph.grippers[gi].name, &graph.handles[hi].name);
-    // On a handover the gripper closes on (or opens from) an object another gripper holds:
-    // pre-grasp ↔ grasped with no placement waypoint between.
-    let on = |k: StateKind| {
-        k == StateKind::Intersec || (k == StateKind::Grasped && !graph.handles[hi].fixed)
-    };
-    if close && from.kind == StateKind::Pregrasp && on(to.kind) {
-        backend.grasp(link, oq, true);
-        Some(format!("{g} closes on {h}"))
-    } else if !close && on(from.kind) && to.kind == StateKind::Pregrasp {
-        backend.grasp(link, oq, false);
-        Some(format!("{g} opens, releasing {h}"))
+    let (before, after) = (from.grasps(), to.grasps());
+    let (gained, kept) = if close {
+        (&after, &before)
     } else {
-        None
+        (&before, &after)
+    };
+    let mut texts = Vec::new();
+    for &(gi, hi) in gained.iter().filter(|g| !kept.contains(g)) {
+        let (Some(gripper), Some(handle)) = (graph.grippers.get(gi), graph.handles.get(hi)) else {
+            continue;
+        };
+        if handle.fixed {
+            continue;
+        }
+        let oq = cell.object(&handle.object).ok().map(|o| o.q_index);
+        backend.grasp(gripper.link, oq, close);
+        texts.push(if close {
+            format!("{} closes on {}", gripper.name, handle.name)
+        } else {
+            format!("{} opens, releasing {}", gripper.name, handle.name)
+        });
     }
+    (!texts.is_empty()).then(|| texts.join("; "))
 }
 
 /// A speed bound that also keeps a one-DoF coordinate inside its position limit within

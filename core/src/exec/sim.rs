@@ -41,8 +41,10 @@ pub struct Faults {
     /// From this time on the robot stops answering (a lost link), if set.
     pub link_lost_at: Option<f64>,
     /// Whether bodies hide tags: a tag is detected only when the lines of sight from the
-    /// camera to its four corners cross no collision shape (other than those of the
-    /// tag's own body and the camera's link), as a detector needs every corner.
+    /// camera to its four corners cross no collision shape, as a detector needs every
+    /// corner. The shapes the tag is stuck on (its centre within 2 mm of them) and those
+    /// the camera sits in do not count: a convex face that faces the camera does not hide
+    /// its own tag. Another shape of the tag's body does.
     pub occlusion: bool,
     /// Seed of the noise.
     pub seed: u64,

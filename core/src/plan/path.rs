@@ -28,7 +28,7 @@ pub struct Segment {
     /// Each carried object: its first coordinate, the gripper's link, and the object's
     /// pose in that link (`x y z qx qy qz qw`). Plans saved when a segment carried at most
     /// one object (`null` or one triple) read back too.
-    #[serde(deserialize_with = "carried_compat")]
+    #[serde(default, deserialize_with = "carried_compat")]
     pub carried: Vec<(usize, usize, [f64; 7])>,
 }
 
@@ -191,6 +191,46 @@ impl Plan {
             }
         }
         Ok(plan)
+    }
+
+    /// Whether this plan (read from a file, say) fits `cell`: the same coordinates, and
+    /// every carried object an object of the cell, held by one of its links at a finite
+    /// pose with a non-zero quaternion. Sampling a plan that does not fit would index
+    /// past the cell's links and coordinates.
+    pub fn check(&self, cell: &Cell) -> crate::Result<()> {
+        let bad =
+            |m: String| crate::Error::Invalid(format!("the plan does not fit this cell: {m}"));
+        if self.q_names != cell.model.q_names() {
+            return Err(bad(format!(
+                "it has coordinates {:?}, the cell {:?}",
+                self.q_names,
+                cell.model.q_names()
+            )));
+        }
+        for (k, s) in self.segments.iter().enumerate() {
+            for &(qi, link, pose) in &s.carried {
+                if !cell.objects.iter().any(|o| o.q_index == qi) {
+                    return Err(bad(format!(
+                        "segment {k} carries an object at coordinate {qi}, where the cell has none"
+                    )));
+                }
+                if link >= cell.model.links().len() {
+                    return Err(bad(format!(
+                        "segment {k} carries an object on link {link}, the cell has {} links",
+                        cell.model.links().len()
+                    )));
+                }
+                let q = &pose[3..];
+                if pose.iter().any(|v| !v.is_finite())
+                    || q.iter().map(|v| v * v).sum::<f64>() < 1e-12
+                {
+                    return Err(bad(format!(
+                        "segment {k} holds an object at {pose:?}: not a pose (finite, quaternion not zero)"
+                    )));
+                }
+            }
+        }
+        Ok(())
     }
 }
 

@@ -1515,6 +1515,25 @@ pub fn solve(cell: &Cell, problem: &Problem, options: &SolveOptions) -> Result<P
     let mut p = Planner::new(cell, graph, options.seed);
     let free = 0;
     let roots = [free, problem.goal_state];
+    // `Problem`'s fields are public: a goal state set by hand is checked here too.
+    let plannable = graph
+        .states
+        .get(problem.goal_state)
+        .is_some_and(|s| matches!(s.kind, StateKind::Free | StateKind::Grasped));
+    if !plannable {
+        return Err(PlanFailure {
+            reason: format!(
+                "goal state {} is not a free or grasped state of the graph ({} states)",
+                problem.goal_state,
+                graph.states.len()
+            ),
+            iterations: 0,
+            elapsed: started.elapsed().as_secs_f64(),
+            nodes: [0, 0],
+            edges: p.stats.clone(),
+            states: Vec::new(),
+        });
+    }
     let mut trees = [Vec::new(), Vec::new()];
     for (tree, q) in [&problem.start, &problem.goal].into_iter().enumerate() {
         let root = p.node(q.clone(), roots[tree], None);

@@ -588,6 +588,16 @@ fn exec_options(m: &Map) -> Fallible<(ExecOptions, RecordFiles)> {
 /// Why a build without the `rerun` feature cannot write `.rrd` files.
 pub const NO_RERUN: &str = "this build of strata has no Rerun writer (build it with `cargo build --release --features rerun`); record to MCAP with `record` / `--record` and open that in Foxglove or any MCAP reader";
 
+/// A scratch recording, removed when dropped (the run ended, or failed half-way).
+struct Scratch(std::path::PathBuf);
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        // The file is ours; failing to remove it loses nothing.
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
 /// `path` with the run number appended from the second run on (`run.mcap`, `run.mcap.2`).
 fn numbered(path: &std::path::Path, run: usize) -> std::path::PathBuf {
     if run == 1 {
@@ -648,32 +658,39 @@ fn run(
     let shared = p.shared.clone();
     let (path, rrd) = {
         let mut sh = shared.borrow_mut();
-        let cli = record.mcap.is_none() && record.rrd.is_none();
-        if cli && (sh.record.is_some() || sh.rerun.is_some()) {
+        // Each kind from the script's option, else from the command line's for every run.
+        let cli_mcap = record.mcap.is_none() && sh.record.is_some();
+        let cli_rrd = record.rrd.is_none() && sh.rerun.is_some();
+        if cli_mcap || cli_rrd {
             sh.runs += 1;
         }
         let run = sh.runs;
         let mcap = match &record.mcap {
             Some(file) => Some(sh.files.writable(file).map_err(script_error)?),
-            None if cli => sh.record.as_deref().map(|p| numbered(p, run)),
-            None => None,
+            None => sh.record.as_deref().map(|p| numbered(p, run)),
         };
         let rrd = match &record.rrd {
             Some(file) => Some(sh.files.writable(file).map_err(script_error)?),
-            None if cli => sh.rerun.as_deref().map(|p| numbered(p, run)),
-            None => None,
+            None => sh.rerun.as_deref().map(|p| numbered(p, run)),
         };
         (mcap, rrd)
     };
-    // A Rerun recording is written from the MCAP one: without one asked for, a file
-    // beside the `.rrd` that is removed afterwards.
+    // A Rerun recording is written from the MCAP one: without one asked for, a scratch
+    // file beside the `.rrd` (named so as not to meet a user's file), removed when the run
+    // ends however it ends.
     let scratch = (path.is_none() && rrd.is_some())
         .then(|| {
-            rrd.as_ref()
-                .map(|r| std::path::PathBuf::from(format!("{}.mcap", r.display())))
+            rrd.as_ref().map(|r| {
+                std::path::PathBuf::from(format!(
+                    "{}.{}.scratch.mcap",
+                    r.display(),
+                    std::process::id()
+                ))
+            })
         })
-        .flatten();
-    let path = path.or_else(|| scratch.clone());
+        .flatten()
+        .map(Scratch);
+    let path = path.or_else(|| scratch.as_ref().map(|s| s.0.clone()));
     let mut recorder = match &path {
         Some(p) => Some(strata_core::record::Recorder::create(p).map_err(script_error)?),
         None => None,
@@ -714,18 +731,13 @@ fn run(
     }
     let rerun = match (&rrd, &path) {
         (Some(out), Some(mcap)) => {
-            let written = write_rrd(cell, &graph, &p.plan, mcap, out);
-            if let Some(s) = &scratch {
-                // The scratch file is ours; failing to remove it loses nothing.
-                let _ = std::fs::remove_file(s);
-            }
-            written?;
+            write_rrd(cell, &graph, &p.plan, mcap, out)?;
             Some(out.display().to_string())
         }
         _ => None,
     };
     let record = path
-        .filter(|p| Some(p) != scratch.as_ref())
+        .filter(|p| Some(p) != scratch.as_ref().map(|s| &s.0))
         .map(|p| p.display().to_string());
     Ok(RunRef {
         report: Rc::new(report),
@@ -1038,6 +1050,22 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         .register_get("record", |r: &mut RunRef| {
             r.record.clone().unwrap_or_default()
         });
+    reg.doc(
+        "run.events: array",
+        "The gripper events in order, as maps `#{t, text}` (t in s): `a/gripper closes on box/top`, `... opens, releasing ...`.",
+    )
+    .register_get("events", |r: &mut RunRef| {
+        r.report
+            .events
+            .iter()
+            .map(|(t, text)| {
+                let mut m = Map::new();
+                m.insert("t".into(), (*t).into());
+                m.insert("text".into(), text.clone().into());
+                Dynamic::from_map(m)
+            })
+            .collect::<Array>()
+    });
     reg.doc(
         "run.rerun: string",
         "The Rerun `.rrd` file written, or \"\" (needs a build with the `rerun` feature).",

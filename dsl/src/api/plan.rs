@@ -1025,14 +1025,8 @@ pub(super) fn register(reg: &mut Registry<'_>) {
             let plan = Plan::from_json(&text)
                 .map_err(|e| script_error(format!("{}: {e}", path.display())))?;
             let cell = c.cell()?;
-            if plan.q_names != cell.model.q_names() {
-                return Err(script_error(format!(
-                    "{}: the plan is for a cell with coordinates {:?}, this cell has {:?}",
-                    path.display(),
-                    plan.q_names,
-                    cell.model.q_names()
-                )));
-            }
+            plan.check(&cell)
+                .map_err(|e| script_error(format!("{}: {e}", path.display())))?;
             Ok(PlanRef {
                 plan: Rc::new(plan),
                 cell,
