@@ -70,36 +70,79 @@ pub(crate) fn state_error(
     worst
 }
 
+/// Both ends of segment `k` satisfy every constraint of their state, to 1e-6; its first
+/// configuration.
+pub(crate) fn check_segment_ends(
+    cell: &Cell,
+    graph: &Graph,
+    kin: &mut Data,
+    k: usize,
+    seg: &strata_core::plan::Segment,
+    edge: &strata_core::graph::Edge,
+) -> DVector<f64> {
+    let first = DVector::from_column_slice(&seg.waypoints[0]);
+    let last = DVector::from_column_slice(seg.waypoints.last().unwrap());
+    for (q, s) in [(&first, edge.from), (&last, edge.to)] {
+        let err = state_error(cell, graph, kin, q, s);
+        assert!(
+            err < 1e-6,
+            "segment {k} `{}`: state `{}` off by {err:e}",
+            seg.edge,
+            graph.states[s].name
+        );
+    }
+    first
+}
+
+/// At time `t` of segment `k`, configuration `q`: the grasps `along` hold to 1e-6 and
+/// every object not `held` is where it was at the segment's `first` configuration.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn check_sample(
+    cell: &Cell,
+    graph: &Graph,
+    kin: &mut Data,
+    (k, seg, t): (usize, &strata_core::plan::Segment, f64),
+    q: &DVector<f64>,
+    along: &[(usize, usize)],
+    held: &[&str],
+    first: &DVector<f64>,
+) {
+    for &g in along {
+        let err = grasp_error(cell, graph, kin, q, g, false);
+        assert!(
+            err < 1e-6,
+            "segment {k} `{}`: grasp off by {err:e} at t = {t}",
+            seg.edge
+        );
+    }
+    for o in cell
+        .objects
+        .iter()
+        .filter(|o| !held.contains(&o.name.as_str()))
+    {
+        let moved = strata_core::math::pose_error(
+            &cell.object_pose(first, &o.name).unwrap(),
+            &cell.object_pose(q, &o.name).unwrap(),
+        )
+        .norm();
+        assert!(
+            moved < 1e-6,
+            "segment {k}: the resting `{}` moved by {moved:e}",
+            o.name
+        );
+    }
+}
+
 /// The checks of a plan with any number of grippers; the number of segments that end in a
 /// state where two grippers hold one object.
 fn check_two_gripper_plan(cell: &Cell, problem: &Problem, plan: &Plan) -> usize {
     let graph = &problem.graph;
-    let near = |a: &DVector<f64>, b: &DVector<f64>| cell.space.distance(a, b) < 1e-9;
-    assert!(
-        near(&plan.at(cell, 0.0), &problem.start),
-        "not at the start"
-    );
-    assert!(
-        near(&plan.at(cell, plan.duration()), &problem.goal),
-        "not at the goal"
-    );
+    let edges = crate::planning::check_edges(cell, problem, plan);
     let mut kin = Data::new(&cell.model);
     let mut data = cell.data();
     let mut both = 0;
-    for (k, seg) in plan.segments.iter().enumerate() {
-        let e = graph
-            .edge(&seg.edge)
-            .unwrap_or_else(|_| panic!("segment {k}: `{}` is not an edge", seg.edge));
+    for (k, (seg, &e)) in plan.segments.iter().zip(&edges).enumerate() {
         let edge = &graph.edges[e];
-        assert_eq!(graph.states[edge.from].name, seg.from);
-        assert_eq!(graph.states[edge.to].name, seg.to);
-        if k > 0 {
-            assert_eq!(
-                plan.segments[k - 1].to,
-                seg.from,
-                "segment {k} does not follow on"
-            );
-        }
         let closed = |s: usize| graph.states[s].grasps().len() == 2;
         assert!(
             !(closed(edge.from) && closed(edge.to)),
@@ -110,17 +153,7 @@ fn check_two_gripper_plan(cell: &Cell, problem: &Problem, plan: &Plan) -> usize 
         }
         // Both ends satisfy every constraint of their state (both grasps in the two-grasp
         // state), to 1e-6.
-        let first = DVector::from_column_slice(&seg.waypoints[0]);
-        let last = DVector::from_column_slice(seg.waypoints.last().unwrap());
-        for (q, s) in [(&first, edge.from), (&last, edge.to)] {
-            let err = state_error(cell, graph, &mut kin, q, s);
-            assert!(
-                err < 1e-6,
-                "segment {k} `{}`: state `{}` off by {err:e}",
-                seg.edge,
-                graph.states[s].name
-            );
-        }
+        let first = check_segment_ends(cell, graph, &mut kin, k, seg, edge);
         // Along the motion: the grasps of the state it lies in hold, every object they do
         // not hold stays where it is.
         let along: Vec<(usize, usize)> = graph.states[edge.along]
@@ -141,30 +174,16 @@ fn check_two_gripper_plan(cell: &Cell, problem: &Problem, plan: &Plan) -> usize 
         for i in 0..=200 {
             let t = seg.start() + (seg.end() - seg.start()) * i as f64 / 200.0;
             let q = plan.at_with(cell, &mut kin, t);
-            for &g in &along {
-                let err = grasp_error(cell, graph, &mut kin, &q, g, false);
-                assert!(
-                    err < 1e-6,
-                    "segment {k} `{}`: grasp off by {err:e} at t = {t}",
-                    seg.edge
-                );
-            }
-            for o in cell
-                .objects
-                .iter()
-                .filter(|o| !held.contains(&o.name.as_str()))
-            {
-                let moved = strata_core::math::pose_error(
-                    &cell.object_pose(&first, &o.name).unwrap(),
-                    &cell.object_pose(&q, &o.name).unwrap(),
-                )
-                .norm();
-                assert!(
-                    moved < 1e-6,
-                    "segment {k}: the resting `{}` moved by {moved:e}",
-                    o.name
-                );
-            }
+            check_sample(
+                cell,
+                graph,
+                &mut kin,
+                (k, seg, t),
+                &q,
+                &along,
+                &held,
+                &first,
+            );
             let hits = cell.checker.collisions(&cell.model, &mut data, &q, 0.0);
             let allowed = |a: &str, b: &str| {
                 a == "box"

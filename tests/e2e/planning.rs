@@ -35,8 +35,10 @@ pub fn run_scenario(script: &str) -> (Session, ProblemRef, PlanRef) {
     (s, problem, plan)
 }
 
-/// The checks every plan must pass.
-pub fn check_plan(cell: &Cell, problem: &Problem, plan: &Plan) {
+/// The plan starts and ends where the problem asks, and its segments are real edges of
+/// the graph, from and to the states they name, each starting where the last one ended:
+/// each segment's edge.
+pub fn check_edges(cell: &Cell, problem: &Problem, plan: &Plan) -> Vec<usize> {
     let graph = &problem.graph;
     let near = |a: &DVector<f64>, b: &DVector<f64>| cell.space.distance(a, b) < 1e-9;
     assert!(
@@ -47,9 +49,7 @@ pub fn check_plan(cell: &Cell, problem: &Problem, plan: &Plan) {
         near(&plan.at(cell, plan.duration()), &problem.goal),
         "the plan does not end at the goal"
     );
-    let mut data = cell.data();
-    let mut kin = Data::new(&cell.model);
-    let is_object = |name: &str| cell.objects.iter().any(|o| o.name == name);
+    let mut edges = Vec::new();
     for (k, seg) in plan.segments.iter().enumerate() {
         let e = graph
             .edge(&seg.edge)
@@ -64,6 +64,19 @@ pub fn check_plan(cell: &Cell, problem: &Problem, plan: &Plan) {
                 k - 1
             );
         }
+        edges.push(e);
+    }
+    edges
+}
+
+/// The checks every plan must pass.
+pub fn check_plan(cell: &Cell, problem: &Problem, plan: &Plan) {
+    let graph = &problem.graph;
+    let edges = check_edges(cell, problem, plan);
+    let mut data = cell.data();
+    let mut kin = Data::new(&cell.model);
+    let is_object = |name: &str| cell.objects.iter().any(|o| o.name == name);
+    for (k, (seg, &e)) in plan.segments.iter().zip(&edges).enumerate() {
         let edge = &graph.edges[e];
         let grasp = graph.states[edge.along]
             .grasp
@@ -73,49 +86,26 @@ pub fn check_plan(cell: &Cell, problem: &Problem, plan: &Plan) {
             let (_, hi) = grasp.expect("a carrying segment concerns a grasp");
             graph.handles[hi].object.clone()
         });
-        // Dense re-check: 200 samples per segment.
+        // Dense re-check: 200 samples per segment. The held object keeps the grasp it was
+        // taken with: the gripper frame on the handle, in every component the handle's mask
+        // constrains (a free rotation about the approach may take any value, but keeps
+        // it); a resting object does not move (poses compared: q and −q are one rotation).
+        let along: Vec<(usize, usize)> = held.iter().filter_map(|_| grasp).collect();
+        let held: Vec<&str> = held.iter().map(String::as_str).collect();
+        let first = DVector::from_column_slice(&seg.waypoints[0]);
         for i in 0..=200 {
             let t = seg.start() + (seg.end() - seg.start()) * i as f64 / 200.0;
             let q = plan.at_with(cell, &mut kin, t);
-            forward_kinematics(&cell.model, &mut kin, &q);
-            if let Some(object) = &held {
-                // The held object keeps the grasp it was taken with: the gripper frame on
-                // the handle, in every component the handle's mask constrains (a free
-                // rotation about the approach may take any value, but keeps it).
-                let (gi, hi) = grasp.unwrap();
-                let link = cell.model.link_id(object).unwrap();
-                let tool = kin.link_poses[graph.grippers[gi].link] * graph.grippers[gi].frame;
-                let handle = kin.link_poses[link] * graph.handles[hi].frame;
-                let rel = handle.inverse() * tool;
-                let (t_err, r_err) = (rel.translation.vector, rel.rotation.scaled_axis());
-                let err = (0..6)
-                    .filter(|&c| graph.handles[hi].mask[c])
-                    .map(|c| if c < 3 { t_err[c] } else { r_err[c - 3] })
-                    .fold(0.0f64, |m, x| m.max(x.abs()));
-                assert!(
-                    err < 1e-6,
-                    "segment {k} `{}`: grasp off by {err:e} at t = {t}",
-                    seg.edge
-                );
-            }
-            // A resting object does not move (poses compared: q and −q are one rotation).
-            for o in cell
-                .objects
-                .iter()
-                .filter(|o| Some(&o.name) != held.as_ref())
-            {
-                let first = cell
-                    .object_pose(&DVector::from_column_slice(&seg.waypoints[0]), &o.name)
-                    .unwrap();
-                let now = cell.object_pose(&q, &o.name).unwrap();
-                let moved = strata_core::math::pose_error(&first, &now).norm();
-                assert!(
-                    moved < 1e-6,
-                    "segment {k} `{}`: the resting `{}` moved by {moved:e}",
-                    seg.edge,
-                    o.name
-                );
-            }
+            crate::handover::check_sample(
+                cell,
+                graph,
+                &mut kin,
+                (k, seg, t),
+                &q,
+                &along,
+                &held,
+                &first,
+            );
             let hits = cell.checker.collisions(&cell.model, &mut data, &q, 0.0);
             let allowed =
                 |a: &str, b: &str| is_object(a) && (b.starts_with("ur5/gripper") || b == "table");

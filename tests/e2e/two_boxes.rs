@@ -4,9 +4,8 @@
 //! along one segment, and check every collision of them (the boxes against each other
 //! included). Checked as the other planning tests check a plan.
 
-use crate::handover::{grasp_error, state_error};
+use crate::handover::{check_sample, check_segment_ends, state_error};
 use crate::planning::run_scenario;
-use nalgebra::DVector;
 use strata_core::cell::Cell;
 use strata_core::graph::Graph;
 use strata_core::model::Data;
@@ -31,45 +30,20 @@ fn objects_of<'g>(graph: &'g Graph, grasps: &[(usize, usize)]) -> Vec<&'g str> {
 /// that takes or holds it. The number of segments that carry two objects.
 fn check_multi_carry_plan(cell: &Cell, problem: &Problem, plan: &Plan) -> usize {
     let graph = &problem.graph;
-    let near = |a: &DVector<f64>, b: &DVector<f64>| cell.space.distance(a, b) < 1e-9;
-    assert!(
-        near(&plan.at(cell, 0.0), &problem.start),
-        "not at the start"
-    );
-    assert!(
-        near(&plan.at(cell, plan.duration()), &problem.goal),
-        "not at the goal"
-    );
+    let edges = crate::planning::check_edges(cell, problem, plan);
     let mut kin = Data::new(&cell.model);
     let mut data = cell.data();
     let mut both = 0;
-    for (k, seg) in plan.segments.iter().enumerate() {
-        let e = graph
-            .edge(&seg.edge)
-            .unwrap_or_else(|_| panic!("segment {k}: `{}` is not an edge", seg.edge));
+    for (k, (seg, &e)) in plan.segments.iter().zip(&edges).enumerate() {
         let edge = &graph.edges[e];
-        assert_eq!(graph.states[edge.from].name, seg.from);
-        assert_eq!(graph.states[edge.to].name, seg.to);
-        if k > 0 {
-            assert_eq!(
-                plan.segments[k - 1].to,
-                seg.from,
-                "segment {k} does not follow on"
-            );
-        }
-        let first = DVector::from_column_slice(&seg.waypoints[0]);
-        let last = DVector::from_column_slice(seg.waypoints.last().unwrap());
-        for (q, s) in [(&first, edge.from), (&last, edge.to)] {
-            let err = state_error(cell, graph, &mut kin, q, s);
-            assert!(
-                err < 1e-6,
-                "segment {k} `{}`: state `{}` off by {err:e}",
-                seg.edge,
-                graph.states[s].name
-            );
-        }
+        let first = check_segment_ends(cell, graph, &mut kin, k, seg, edge);
         let along = graph.states[edge.along].grasps();
         let held = objects_of(graph, &along);
+        let movable: Vec<(usize, usize)> = along
+            .iter()
+            .copied()
+            .filter(|&(_, h)| !graph.handles[h].fixed)
+            .collect();
         let mut carried: Vec<&str> = seg
             .carried
             .iter()
@@ -106,30 +80,16 @@ fn check_multi_carry_plan(cell: &Cell, problem: &Problem, plan: &Plan) -> usize 
         for i in 0..=200 {
             let t = seg.start() + (seg.end() - seg.start()) * i as f64 / 200.0;
             let q = plan.at_with(cell, &mut kin, t);
-            for &g in along.iter().filter(|&&(_, h)| !graph.handles[h].fixed) {
-                let err = grasp_error(cell, graph, &mut kin, &q, g, false);
-                assert!(
-                    err < 1e-6,
-                    "segment {k} `{}`: grasp off by {err:e} at t = {t}",
-                    seg.edge
-                );
-            }
-            for o in cell
-                .objects
-                .iter()
-                .filter(|o| !held.contains(&o.name.as_str()))
-            {
-                let moved = strata_core::math::pose_error(
-                    &cell.object_pose(&first, &o.name).unwrap(),
-                    &cell.object_pose(&q, &o.name).unwrap(),
-                )
-                .norm();
-                assert!(
-                    moved < 1e-6,
-                    "segment {k}: the resting `{}` moved by {moved:e}",
-                    o.name
-                );
-            }
+            check_sample(
+                cell,
+                graph,
+                &mut kin,
+                (k, seg, t),
+                &q,
+                &movable,
+                &held,
+                &first,
+            );
             let hits = cell.checker.collisions(&cell.model, &mut data, &q, 0.0);
             let bad: Vec<_> = hits
                 .iter()
