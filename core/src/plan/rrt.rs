@@ -1732,7 +1732,9 @@ pub(super) fn assemble(
             .iter()
             .map(|&g| {
                 let at = p.attachment(g, &pts[0]);
-                let obj = &p.cell.objects[p.object_of[at.geometries[0]].expect("object")];
+                // By the grasp's handle, not the attachment's shapes: an object read from a
+                // URDF may have none.
+                let obj = &p.cell.objects[p.object_of_grasp(g)];
                 let mut v = DVector::zeros(7);
                 space::set_pose_in(&mut v, 0, &at.offset);
                 let mut arr = [0.0; 7];
