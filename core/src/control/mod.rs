@@ -58,7 +58,13 @@ pub fn damped_inverse(a: &DMatrix<f64>, damping: Damping) -> DMatrix<f64> {
 /// The eigen-decomposition of `A Aᵀ`, the threshold above which an eigenpair is kept,
 /// and the damping `μ²`.
 fn spectrum(a: &DMatrix<f64>, damping: Damping) -> (SymmetricEigen<f64, Dyn>, f64, f64) {
-    let eig = (a * a.transpose()).symmetric_eigen();
+    gram_spectrum(a * a.transpose(), damping)
+}
+
+/// The eigen-decomposition of a Gram matrix (`A Aᵀ` or `Aᵀ A`), the threshold above which
+/// an eigenpair is kept, and the damping `μ²` from its smallest kept singular value.
+fn gram_spectrum(gram: DMatrix<f64>, damping: Damping) -> (SymmetricEigen<f64, Dyn>, f64, f64) {
+    let eig = gram.symmetric_eigen();
     let lmax = eig.eigenvalues.max().max(0.0);
     let threshold = RANK_TOLERANCE * lmax;
     let smin = eig
@@ -168,20 +174,7 @@ fn level_step(
             };
         }
     }
-    let eig = gram.symmetric_eigen();
-    let lmax = eig.eigenvalues.max().max(0.0);
-    let threshold = RANK_TOLERANCE * lmax;
-    let smin = eig
-        .eigenvalues
-        .iter()
-        .filter(|&&l| l > threshold)
-        .map(|l| l.sqrt())
-        .fold(f64::INFINITY, f64::min);
-    let mu2 = if damping.mu0 > 0.0 && smin < damping.sigma0 {
-        damping.mu0 * damping.mu0 * (1.0 - (smin / damping.sigma0).powi(2))
-    } else {
-        0.0
-    };
+    let (eig, threshold, mu2) = gram_spectrum(gram, damping);
     let kept: Vec<usize> = (0..size)
         .filter(|&i| eig.eigenvalues[i] > threshold)
         .collect();
