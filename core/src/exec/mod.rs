@@ -434,11 +434,11 @@ pub fn execute(
             record_event(
                 recorder.as_deref_mut(),
                 &channels,
+                &mut report.events,
                 t,
                 EventLevel::Info,
-                &text,
+                text,
             )?;
-            report.events.push((t, text));
         }
         let camera_tasks = ctrl
             .levels
@@ -792,11 +792,11 @@ pub fn execute(
             record_event(
                 recorder.as_deref_mut(),
                 &channels,
+                &mut report.events,
                 t,
                 EventLevel::Info,
-                &text,
+                text,
             )?;
-            report.events.push((t, text));
         }
         let grasp_err = grasp_error(graph, &seg.to, backend).filter(|_| seg.to != seg.from);
         let aborted = !matches!(report.status, RunStatus::Completed);
@@ -859,21 +859,27 @@ pub fn execute(
     Ok(report)
 }
 
-/// Write an event to the recording, if there is one.
+/// An event: into the report's list, and to the recording when there is one.
 fn record_event(
     recorder: Option<&mut Recorder>,
     channels: &Option<ExecutorChannels>,
+    events: &mut Vec<(f64, String)>,
     t: f64,
     level: EventLevel,
-    text: &str,
+    text: String,
 ) -> crate::Result<()> {
     if let (Some(r), Some(c)) = (recorder, channels) {
         r.write(
             c.event,
             crate::record::seconds_to_ns(t),
-            &Event { t, level, text },
+            &Event {
+                t,
+                level,
+                text: &text,
+            },
         )?;
     }
+    events.push((t, text));
     Ok(())
 }
 
