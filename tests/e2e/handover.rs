@@ -6,9 +6,10 @@
 use crate::planning::run_scenario;
 use nalgebra::{DVector, Isometry3};
 use strata_core::cell::Cell;
+use strata_core::collision::CollisionData;
 use strata_core::graph::{Graph, Rules, StateKind};
 use strata_core::model::{forward_kinematics, Data};
-use strata_core::plan::{solve, Plan, Problem, SolveOptions};
+use strata_core::plan::{solve, Plan, Problem, Segment, SolveOptions};
 
 /// The factory's graph of the scenario's parts under `rules`.
 fn factory(g: &Graph, rules: &Rules) -> Graph {
@@ -77,7 +78,7 @@ pub(crate) fn check_segment_ends(
     graph: &Graph,
     kin: &mut Data,
     k: usize,
-    seg: &strata_core::plan::Segment,
+    seg: &Segment,
     edge: &strata_core::graph::Edge,
 ) -> DVector<f64> {
     let first = DVector::from_column_slice(&seg.waypoints[0]);
@@ -94,14 +95,42 @@ pub(crate) fn check_segment_ends(
     first
 }
 
+/// 200 samples along segment `k` of `plan`: at each, [`check_sample`] with the grasps
+/// `along`, the objects `held` and the segment's `first` configuration, and no collision
+/// but of a pair `allowed` (in either order).
+pub(crate) fn check_dense(
+    cell: &Cell,
+    graph: &Graph,
+    plan: &Plan,
+    (kin, data): (&mut Data, &mut CollisionData),
+    (k, seg): (usize, &Segment),
+    (along, held, first): (&[(usize, usize)], &[&str], &DVector<f64>),
+    allowed: &dyn Fn(&str, &str) -> bool,
+) {
+    for i in 0..=200 {
+        let t = seg.start() + (seg.end() - seg.start()) * i as f64 / 200.0;
+        let q = plan.at_with(cell, kin, t);
+        check_sample(cell, graph, kin, (k, seg, t), &q, along, held, first);
+        let hits = cell.checker.collisions(&cell.model, data, &q, 0.0);
+        let bad: Vec<_> = hits
+            .iter()
+            .filter(|c| !allowed(&c.links.0, &c.links.1) && !allowed(&c.links.1, &c.links.0))
+            .collect();
+        assert!(
+            bad.is_empty(),
+            "segment {k} `{}` collides at t = {t}: {bad:?}",
+            seg.edge
+        );
+    }
+}
+
 /// At time `t` of segment `k`, configuration `q`: the grasps `along` hold to 1e-6 and
 /// every object not `held` is where it was at the segment's `first` configuration.
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn check_sample(
+fn check_sample(
     cell: &Cell,
     graph: &Graph,
     kin: &mut Data,
-    (k, seg, t): (usize, &strata_core::plan::Segment, f64),
+    (k, seg, t): (usize, &Segment, f64),
     q: &DVector<f64>,
     along: &[(usize, usize)],
     held: &[&str],
@@ -171,34 +200,18 @@ fn check_two_gripper_plan(cell: &Cell, problem: &Problem, plan: &Plan) -> usize 
             "segment {k} `{}`: carried as its state holds",
             seg.edge
         );
-        for i in 0..=200 {
-            let t = seg.start() + (seg.end() - seg.start()) * i as f64 / 200.0;
-            let q = plan.at_with(cell, &mut kin, t);
-            check_sample(
-                cell,
-                graph,
-                &mut kin,
-                (k, seg, t),
-                &q,
-                &along,
-                &held,
-                &first,
-            );
-            let hits = cell.checker.collisions(&cell.model, &mut data, &q, 0.0);
-            let allowed = |a: &str, b: &str| {
-                a == "box"
-                    && (b.starts_with("a/gripper") || b.starts_with("b/gripper") || b == "table")
-            };
-            let bad: Vec<_> = hits
-                .iter()
-                .filter(|c| !allowed(&c.links.0, &c.links.1) && !allowed(&c.links.1, &c.links.0))
-                .collect();
-            assert!(
-                bad.is_empty(),
-                "segment {k} `{}` collides at t = {t}: {bad:?}",
-                seg.edge
-            );
-        }
+        let allowed = |a: &str, b: &str| {
+            a == "box" && (b.starts_with("a/gripper") || b.starts_with("b/gripper") || b == "table")
+        };
+        check_dense(
+            cell,
+            graph,
+            plan,
+            (&mut kin, &mut data),
+            (k, seg),
+            (&along, &held, &first),
+            &allowed,
+        );
     }
     both
 }

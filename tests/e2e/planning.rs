@@ -93,32 +93,17 @@ pub fn check_plan(cell: &Cell, problem: &Problem, plan: &Plan) {
         let along: Vec<(usize, usize)> = held.iter().filter_map(|_| grasp).collect();
         let held: Vec<&str> = held.iter().map(String::as_str).collect();
         let first = DVector::from_column_slice(&seg.waypoints[0]);
-        for i in 0..=200 {
-            let t = seg.start() + (seg.end() - seg.start()) * i as f64 / 200.0;
-            let q = plan.at_with(cell, &mut kin, t);
-            crate::handover::check_sample(
-                cell,
-                graph,
-                &mut kin,
-                (k, seg, t),
-                &q,
-                &along,
-                &held,
-                &first,
-            );
-            let hits = cell.checker.collisions(&cell.model, &mut data, &q, 0.0);
-            let allowed =
-                |a: &str, b: &str| is_object(a) && (b.starts_with("ur5/gripper") || b == "table");
-            let bad: Vec<_> = hits
-                .iter()
-                .filter(|c| !allowed(&c.links.0, &c.links.1) && !allowed(&c.links.1, &c.links.0))
-                .collect();
-            assert!(
-                bad.is_empty(),
-                "segment {k} `{}` collides at t = {t}: {bad:?}",
-                seg.edge
-            );
-        }
+        let allowed =
+            |a: &str, b: &str| is_object(a) && (b.starts_with("ur5/gripper") || b == "table");
+        crate::handover::check_dense(
+            cell,
+            graph,
+            plan,
+            (&mut kin, &mut data),
+            (k, seg),
+            (&along, &held, &first),
+            &allowed,
+        );
     }
 }
 

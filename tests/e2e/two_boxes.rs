@@ -4,7 +4,7 @@
 //! along one segment, and check every collision of them (the boxes against each other
 //! included). Checked as the other planning tests check a plan.
 
-use crate::handover::{check_sample, check_segment_ends, state_error};
+use crate::handover::{check_dense, check_segment_ends, state_error};
 use crate::planning::run_scenario;
 use strata_core::cell::Cell;
 use strata_core::graph::Graph;
@@ -77,30 +77,15 @@ fn check_multi_carry_plan(cell: &Cell, problem: &Problem, plan: &Plan) -> usize 
                         .iter()
                         .any(|(prefix, o)| *o == a && b.starts_with(prefix.as_str())))
         };
-        for i in 0..=200 {
-            let t = seg.start() + (seg.end() - seg.start()) * i as f64 / 200.0;
-            let q = plan.at_with(cell, &mut kin, t);
-            check_sample(
-                cell,
-                graph,
-                &mut kin,
-                (k, seg, t),
-                &q,
-                &movable,
-                &held,
-                &first,
-            );
-            let hits = cell.checker.collisions(&cell.model, &mut data, &q, 0.0);
-            let bad: Vec<_> = hits
-                .iter()
-                .filter(|c| !allowed(&c.links.0, &c.links.1) && !allowed(&c.links.1, &c.links.0))
-                .collect();
-            assert!(
-                bad.is_empty(),
-                "segment {k} `{}` collides at t = {t}: {bad:?}",
-                seg.edge
-            );
-        }
+        check_dense(
+            cell,
+            graph,
+            plan,
+            (&mut kin, &mut data),
+            (k, seg),
+            (&movable, &held, &first),
+            &allowed,
+        );
     }
     both
 }
