@@ -415,6 +415,13 @@ const RELEASE_WEIGHT: f64 = 1.0;
 /// leaf of the other tree when it has one (see [`Hint`]).
 const HINT_PROBABILITY: f64 = 0.5;
 
+/// Probability that a pre-grasp target is solved for from the node's arm rather than from
+/// the sample's. From the sample, the UR5 of the pick-and-place problem grasped with its
+/// shoulder turned back (2.85 rad) on every seed and carried the box 2.7 m around its
+/// back; from the node, on the branch nearest the arm, 0.7 m over the wall (seeds 1–20,
+/// 0.75 keeps the median at 0.8 m; 1.0 gains little and leaves a blocked branch untried).
+const LOCAL_IK_PROBABILITY: f64 = 0.75;
+
 /// Grasps tried from a new resting place a release reached before giving it up (box flip,
 /// 30 seeds: with 1 try planning takes a median of 3000 iterations, with 4 tries 1850, 8
 /// tries 1320, 16 tries 1570).
@@ -423,6 +430,10 @@ const REGRASP_TRIES: usize = 8;
 /// How far above its surface the planner puts an object down (m): resting exactly on it
 /// would be a contact; HPP's problems use the same 0.1 mm.
 const PLACE_GAP: f64 = 1e-4;
+
+/// The points of a motion [`Planner::motion_free`] looks at before validating it whole,
+/// in bisection order.
+const PROBES: [f64; 3] = [0.5, 0.25, 0.75];
 
 /// Pairs unchecked while grippers approach or hold handles: each gripper's body × its
 /// handle's body (an object, or the obstacle a fixed handle is on), `info` holding
@@ -1106,8 +1117,16 @@ impl<'a> Planner<'a> {
                 let pre = to.kind == StateKind::Pregrasp;
                 let mut c = self.graph.grasp_constraint((gi, hi), pre);
                 // Free components keep their value at `near` on the approach (same leaf).
-                let start = if pre {
+                // Mostly from the node's own arm: the projection then ends on the IK
+                // solution nearest it (the arm's branch), so the grasp and the release
+                // reached from the start and the goal are on the same branch and the
+                // object is carried the short way between them; from a random arm
+                // sometimes, so that a branch that is blocked near one node is not the
+                // only one tried.
+                let start = if pre && !self.rng.random_bool(LOCAL_IK_PROBABILITY) {
                     with_rand(near, &moving)
+                } else if pre {
+                    near.clone()
                 } else {
                     near.clone()
                 };
@@ -1454,6 +1473,47 @@ impl<'a> Planner<'a> {
         drop(skip);
         self.upright_along(edge, a, b, &attachments)
             .map_err(|s| (s, upright::TILTED))
+    }
+
+    /// Whether the motion from `a` to `b` along `edge` is valid, as [`Planner::motion`]
+    /// says, but first looking at a few points inside it: most of the motions the
+    /// shortening and the blends try are blocked somewhere in their middle, and the march
+    /// of [`Planner::motion`] from `a` would measure every step up to there. A point in
+    /// collision there is one the march would find too (its steps keep every pair's
+    /// distance above half the tolerance), so the answer is the same, only sooner.
+    pub(super) fn motion_free(
+        &mut self,
+        edge: usize,
+        a: &DVector<f64>,
+        b: &DVector<f64>,
+    ) -> bool {
+        let e = &self.graph.edges[edge];
+        let carry = self.edge_carried[edge].clone();
+        let mut contact = self.contact_grasps(e.to);
+        for g in self.contact_grasps(e.from) {
+            if !contact.contains(&g) {
+                contact.push(g);
+            }
+        }
+        let attachments = self.attachments(&carry, a);
+        let info = self.skip_info(&contact);
+        let cell = self.cell;
+        let skip = skip_fn(&self.geom_link, &self.gripper_geoms, info);
+        for s in PROBES {
+            let q = cell.space.interpolate(a, b, s);
+            let hit = cell.checker.first_collision_with(
+                &cell.model,
+                &mut self.data,
+                &q,
+                &attachments,
+                &skip,
+            );
+            if hit.is_some() {
+                return false;
+            }
+        }
+        drop(skip);
+        self.motion(edge, a, b).is_ok()
     }
 
     pub(super) fn config_free(&mut self, q: &DVector<f64>, state: usize) -> bool {
@@ -2331,7 +2391,7 @@ impl Planner<'_> {
             topp::arc_point(&cell.space, &cell.model, w, j, c, theta, q.as_mut_slice());
             self.carry_all(&mut q, carry, &pts[0]);
             if let Some(a) = &prev {
-                if self.motion(edge, a, &q).is_err() {
+                if !self.motion_free(edge, a, &q) {
                     return false;
                 }
             }

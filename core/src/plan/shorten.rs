@@ -67,7 +67,7 @@ impl Planner<'_> {
         }
         // The straight motion, when valid, is the shortest: one check.
         let (a, b) = (pts[0].clone(), pts[pts.len() - 1].clone());
-        if self.motion(edge, &a, &b).is_ok() {
+        if self.motion_free(edge, &a, &b) {
             pts.drain(1..pts.len() - 1);
             return;
         }
@@ -189,7 +189,7 @@ impl Planner<'_> {
         let (i, q1) = self.point_at(edge, pts, &arc, u1);
         let (j, q2) = self.point_at(edge, pts, &arc, u2);
         // On one straight piece there is nothing to cut.
-        if i == j || self.motion(edge, &q1, &q2).is_err() {
+        if i == j || !self.motion_free(edge, &q1, &q2) {
             return false;
         }
         let mut out: Vec<DVector<f64>> = pts[..=i].to_vec();
@@ -270,7 +270,7 @@ impl Planner<'_> {
         // The pieces from the path's waypoint before q1 and to the one after q2 lie on the
         // old pieces; the new ones are checked.
         for w in stretch.windows(2) {
-            if self.motion(edge, &w[0], &w[1]).is_err() {
+            if !self.motion_free(edge, &w[0], &w[1]) {
                 return;
             }
         }
@@ -291,7 +291,7 @@ impl Planner<'_> {
         let mut k = 1;
         while k + 1 < pts.len() && Instant::now() < deadline {
             let (a, b) = (pts[k - 1].clone(), pts[k + 1].clone());
-            if self.motion(edge, &a, &b).is_ok() {
+            if self.motion_free(edge, &a, &b) {
                 pts.remove(k);
             } else {
                 k += 1;
