@@ -46,6 +46,28 @@ fn text_after(md: &str, line: usize) -> Option<String> {
     Some(body.join("\n"))
 }
 
+/// `md` with the body of the first ```text block after line `line` replaced by `body`.
+fn with_text_after(md: &str, line: usize, body: &str) -> String {
+    let lines: Vec<&str> = md.lines().collect();
+    let mut i = line;
+    while i < lines.len() && !lines[i].trim_start().starts_with("```") {
+        i += 1;
+    }
+    i += 1;
+    while i < lines.len() && lines[i].trim() != "```text" {
+        i += 1;
+    }
+    let start = i + 1;
+    let mut end = start;
+    while end < lines.len() && !lines[end].trim_start().starts_with("```") {
+        end += 1;
+    }
+    let mut out: Vec<&str> = lines[..start.min(lines.len())].to_vec();
+    out.extend(body.lines());
+    out.extend_from_slice(&lines[end.min(lines.len())..]);
+    out.join("\n") + "\n"
+}
+
 /// Every page of the book: its path and its text.
 fn pages() -> Vec<(std::path::PathBuf, String)> {
     let mut out: Vec<_> = std::fs::read_dir(root().join("book/src"))
@@ -64,7 +86,12 @@ fn pages() -> Vec<(std::path::PathBuf, String)> {
 #[test]
 fn every_rhai_block_in_the_book_runs() {
     let mut count = 0;
+    // With STRATA_BLESS_BOOK set, a `rhai,output` block whose output changed has its
+    // ```text block rewritten instead of failing (for a developer who changed the plans on
+    // purpose: the diff then shows every output that moved).
+    let bless = std::env::var_os("STRATA_BLESS_BOOK").is_some();
     for (path, md) in pages() {
+        let mut blessed = md.clone();
         for (line, info, body) in blocks(&md) {
             count += 1;
             let name = format!("{}:{line}", path.display());
@@ -108,11 +135,16 @@ fn every_rhai_block_in_the_book_runs() {
                     if info == "output" {
                         let shown = text_after(&md, line)
                             .unwrap_or_else(|| panic!("{name}: no ```text block after it"));
-                        assert_eq!(
-                            s.take_output().join("\n"),
-                            shown.trim_end(),
-                            "{name}: the book shows another output"
-                        );
+                        let printed = s.take_output().join("\n");
+                        if bless && printed != shown.trim_end() {
+                            blessed = with_text_after(&blessed, line, &printed);
+                        } else {
+                            assert_eq!(
+                                printed,
+                                shown.trim_end(),
+                                "{name}: the book shows another output"
+                            );
+                        }
                     }
                     // A block that runs has nothing for `check` to find: no false alarms.
                     let s = Session::new(SessionOptions {
@@ -123,6 +155,9 @@ fn every_rhai_block_in_the_book_runs() {
                     assert!(found.is_empty(), "{name}: check finds {found:?}");
                 }
             }
+        }
+        if blessed != md {
+            std::fs::write(&path, blessed).unwrap();
         }
     }
     assert!(count >= 5, "the book has only {count} rhai blocks");

@@ -281,7 +281,7 @@ fn plans_are_saved_and_loaded_back() {
     let n = s
         .eval("more.rhai", &more)
         .unwrap_or_else(|d| panic!("{}", d.render(&more)));
-    assert_eq!(n.as_int().unwrap(), 11);
+    assert_eq!(n.as_int().unwrap(), 10);
     // A plan for another cell is refused with the reason.
     let other = format!("let c2 = cell(\"other\");\nc2.robot(\"ur5\", \"robots/ur5_gripper.urdf\");\nc2.load_plan({:?})", out.display().to_string());
     let d = s.eval("other.rhai", &other).unwrap_err();

@@ -61,11 +61,11 @@ fn plan_and_execute_from_rust_puts_the_box_on_its_goal() {
     assert_eq!(out.plan.segments, script_plan.parts().0.segments);
     let (problem, cell) = problem.reach().unwrap();
     check_plan(cell, problem, &out.plan);
-    assert_eq!(out.plan.segments.len(), 11);
+    assert_eq!(out.plan.segments.len(), 10);
     // The run: every segment, open loop, ends on time; the box within 1 mm of its goal.
     let r = &out.report;
     assert_eq!(r.status, RunStatus::Completed);
-    assert_eq!(r.segments.len(), 11);
+    assert_eq!(r.segments.len(), 10);
     assert!(r
         .segments
         .iter()
@@ -73,7 +73,7 @@ fn plan_and_execute_from_rust_puts_the_box_on_its_goal() {
     assert!(out.box_error < 1e-3, "the box ends {} m off", out.box_error);
     let texts: Vec<&str> = r.events.iter().map(|(_, t)| t.as_str()).collect();
     assert_eq!(texts, GRIPPER_EVENTS);
-    // 1 kHz for the plan's 14.8 s.
+    // 1 kHz over the whole plan.
     assert!(
         (r.duration - out.plan.duration()).abs() < 0.05,
         "{}",
@@ -86,8 +86,8 @@ fn plan_and_execute_from_rust_puts_the_box_on_its_goal() {
 fn a_custom_backend_receives_every_command_and_carries_the_box() {
     let (report, driver, box_error) = custom_backend::run_on_driver(&file("robots")).unwrap();
     assert_eq!(report.status, RunStatus::Completed);
-    // One velocity command per tick, at 500 Hz over the plan.
-    assert!(report.ticks > 5000, "{} ticks", report.ticks);
+    // One velocity command per tick, at 500 Hz over the plan (8 s or more).
+    assert!(report.ticks > 4000, "{} ticks", report.ticks);
     assert_eq!(driver.commands, report.ticks);
     assert!((report.duration - report.ticks as f64 * 2e-3).abs() < 1e-6);
     // Within the UR5's speed limits (3.15 rad/s), and it did move.
@@ -115,7 +115,7 @@ fn a_script_run_from_rust_hands_back_its_plan() {
         .printed
         .iter()
         .any(|l| l.starts_with("box at the end: ")));
-    assert_eq!(out.edges.len(), 11);
+    assert_eq!(out.edges.len(), 10);
     assert_eq!(out.edges[0], "Loop | f");
     assert!(
         out.duration > 5.0 && out.duration < 60.0,

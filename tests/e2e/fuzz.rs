@@ -2422,11 +2422,13 @@ fn fuzz_found_plan_files_that_sampled_to_nan_or_infinity() {
     let _ = s.eval("save.rhai", "plan.save(\"plan.json\")").unwrap();
     let mut json: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("plan.json")).unwrap()).unwrap();
-    // Segment 0 as saved before blends: its pieces timed by their trapezoids, whose
-    // fractions the file gives.
-    let seg0 = json["segments"][0].as_object_mut().unwrap();
-    seg0.remove("knots");
-    seg0.remove("blends");
+    // The plan as saved before blends: its pieces timed by their trapezoids, whose
+    // fractions the file gives, every segment from rest to rest.
+    for seg in json["segments"].as_array_mut().unwrap() {
+        let seg = seg.as_object_mut().unwrap();
+        seg.remove("knots");
+        seg.remove("blends");
+    }
     json["segments"][0]["fractions"][0] = serde_json::json!(1e-320);
     std::fs::write(dir.join("plan.json"), json.to_string()).unwrap();
     let q = s

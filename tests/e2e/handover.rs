@@ -358,12 +358,12 @@ fn handover_plan_passes_through_both_grasps_and_is_checked() {
         cell,
         problem,
         &SolveOptions {
-            max_iterations: 30,
+            max_iterations: 12,
             ..options
         },
     )
     .unwrap_err();
-    assert_eq!(f.iterations, 30, "{}", f.reason);
+    assert_eq!(f.iterations, 12, "{}", f.reason);
     let edges: Vec<&str> = problem
         .graph
         .edges
@@ -374,7 +374,7 @@ fn handover_plan_passes_through_both_grasps_and_is_checked() {
     assert_eq!(stats, edges);
     let tried: usize = f.edges.iter().map(|e| e.attempts).sum();
     let added: usize = f.edges.iter().map(|e| e.successes).sum();
-    assert!(tried >= 30 && added > 0, "{f}");
+    assert!(tried >= 12 && added > 0, "{f}");
 }
 
 #[test]

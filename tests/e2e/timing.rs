@@ -402,3 +402,162 @@ fn pick_and_place_plans_of_seeds_1_to_5_execute_as_planned() {
     }
     assert!(blended >= 3, "{blended} blended corners");
 }
+
+/// Pick and place, seeds 1–5: the robot stops only where a grasp's chain needs it (at a
+/// pre-grasp, on the handle, lifted, put down, retreated) and at the plan's ends. Where a
+/// transit passes into a grasp's first step, or a transfer into a release, it goes on
+/// moving: the segment ends at a path speed above zero, the next starts at that speed,
+/// and the arm's velocity is the same on both sides (finite differences of `Plan::at`),
+/// within the limits over the whole plan (3.15 rad/s, 3 rad/s²).
+#[test]
+fn pick_and_place_passes_from_transit_into_a_grasp_without_stopping() {
+    use strata_core::graph::StateKind;
+    use strata_core::plan::{solve, SolveOptions};
+    let (_, problem, _) = crate::planning::run_scenario("scripts/pick_and_place.rhai");
+    let (problem, cell) = problem.reach().unwrap();
+    let robot = cell.robot("ur5").unwrap().q_indices.clone();
+    let arm = |q: &DVector<f64>| DVector::from_iterator(robot.len(), robot.iter().map(|&i| q[i]));
+    let kind = |name: &str| problem.graph.states[problem.graph.state(name).unwrap()].kind;
+    let mut passed = 0;
+    for seed in 1..=5 {
+        let o = SolveOptions {
+            seed,
+            ..Default::default()
+        };
+        let plan = solve(cell, problem, &o).unwrap();
+        plan.check(cell).unwrap();
+        for (k, w) in plan.segments.windows(2).enumerate() {
+            let (a, b) = (&w[0], &w[1]);
+            assert!(
+                (a.end_speed() - b.start_speed()).abs() < 1e-9,
+                "seed {seed}, segment {k}"
+            );
+            let at = kind(&a.to);
+            let h = 1e-4;
+            let t = a.end();
+            let left = (arm(&plan.at(cell, t)) - arm(&plan.at(cell, t - h))) / h;
+            let right = (arm(&plan.at(cell, t + h)) - arm(&plan.at(cell, t))) / h;
+            if matches!(at, StateKind::Free | StateKind::Grasped) && a.end_speed() > 0.0 {
+                passed += 1;
+                // q̇ changes by at most a h on either side of the instant.
+                assert!(
+                    (&left - &right).amax() < 2.0 * 3.0 * h + 1e-6,
+                    "seed {seed}: q̇ jumps at the end of segment {k} `{}`: {left} vs {right}",
+                    a.edge
+                );
+                assert!(
+                    left.amax() > 0.05,
+                    "seed {seed}: at rest at the end of segment {k}: {left}"
+                );
+            } else {
+                assert_eq!(a.end_speed(), 0.0, "seed {seed}, segment {k} `{}`", a.edge);
+                // At rest: the arm moves at most ½ a h² in h on either side.
+                assert!(
+                    left.amax() < 3.0 * h && right.amax() < 3.0 * h,
+                    "seed {seed}, segment {k}: {left} {right}"
+                );
+                if !matches!(at, StateKind::Free | StateKind::Grasped) {
+                    assert!(
+                        matches!(
+                            at,
+                            StateKind::Pregrasp | StateKind::Intersec | StateKind::Preplace
+                        ),
+                        "{at:?}"
+                    );
+                }
+            }
+        }
+        // Speeds and accelerations of the arm over the whole plan.
+        let (n, h) = (20_000, 1e-4);
+        let (mut pv, mut pa) = (0.0f64, 0.0f64);
+        for i in 0..=n {
+            let t = (plan.duration() * i as f64 / n as f64).clamp(h, plan.duration() - h);
+            let (q0, q1, q2) = (
+                arm(&plan.at(cell, t - h)),
+                arm(&plan.at(cell, t)),
+                arm(&plan.at(cell, t + h)),
+            );
+            pv = pv.max(((&q2 - &q0) / (2.0 * h)).amax() / 3.15);
+            pa = pa.max(((&q2 - 2.0 * &q1 + &q0) / (h * h)).amax() / 3.0);
+        }
+        assert!(pv <= 1.0 + 1e-6, "seed {seed}: speed {pv} of the limit");
+        assert!(
+            pa <= 1.0 + 2e-3,
+            "seed {seed}: acceleration {pa} of the limit"
+        );
+    }
+    // Each plan has at least two such passes: into the grasp, into the release.
+    assert!(passed >= 10, "{passed} segment ends passed moving");
+}
+
+/// A plan file whose segments disagree on the speed where one passes into the next is
+/// refused, naming the segment: sampled, the arm would jump in speed.
+#[test]
+fn a_plan_file_with_a_speed_jump_between_segments_is_refused() {
+    let cell = ur5();
+    let w = |x: f64| {
+        let mut q = vec![0.0; 6];
+        q[0] = x;
+        q
+    };
+    // One straight move of 1 rad at 1 rad/s² cut in the middle: 0.5 rad each side,
+    // the cut passed at √(2 a s) = 1 rad/s after 1 s.
+    let seg = |from: f64, to: f64, knots: Vec<[f64; 3]>, start: f64| Segment {
+        edge: "move".into(),
+        from: "free".into(),
+        to: "free".into(),
+        waypoints: vec![w(from), w(to)],
+        times: vec![start, start + knots.last().unwrap()[0]],
+        fractions: vec![0.5],
+        blends: vec![],
+        knots,
+        carried: vec![],
+    };
+    let plan = |v_end: f64| Plan {
+        segments: vec![
+            seg(0.0, 0.5, vec![[0.0, 0.0, 0.0], [1.0, 0.5, v_end]], 0.0),
+            seg(0.5, 1.0, vec![[0.0, 0.0, 1.0], [1.0, 0.5, 0.0]], 1.0),
+        ],
+        q_names: cell.model.q_names().to_vec(),
+        planning_time: 0.0,
+        optimization_time: 0.0,
+        seed: 0,
+    };
+    let ok = plan(1.0);
+    ok.validate().unwrap();
+    ok.check(&cell).unwrap();
+    // In the middle, 1 rad/s; a quarter in, √(2 · 0.25) rad/s.
+    let h = 1e-5;
+    let v = (ok.at(&cell, 1.0 + h)[0] - ok.at(&cell, 1.0 - h)[0]) / (2.0 * h);
+    assert!((v - 1.0).abs() < 1e-4, "{v}");
+    let t = 0.5f64.sqrt();
+    let v = (ok.at(&cell, t + h)[0] - ok.at(&cell, t - h)[0]) / (2.0 * h);
+    assert!((v - t).abs() < 1e-4, "{v}");
+    // The first ends at rest (accelerating, then braking), the second starts at 1 rad/s.
+    let mut bad = plan(0.0);
+    bad.segments[0].knots = vec![[0.0, 0.0, 0.0], [1.0, 0.25, 0.5], [2.0, 0.5, 0.0]];
+    bad.segments[0].times[1] = 2.0;
+    bad.segments[1].times = vec![2.0, 3.0];
+    let e = bad.validate().unwrap_err().to_string();
+    assert!(
+        e.contains("segment 0: knots[2]: the segment ends at path speed 0")
+            && e.contains("jump in speed"),
+        "{e}"
+    );
+    // The last segment must end at rest.
+    let mut bad = plan(1.0);
+    bad.segments[1].knots[1] = [0.5, 0.5, 1.0];
+    bad.segments[1].times[1] = 1.5;
+    let e = bad.validate().unwrap_err().to_string();
+    assert!(
+        e.contains("segment 1: knots[1]: the segment ends at path speed 1"),
+        "{e}"
+    );
+    assert!(e.contains("the plan is at rest"), "{e}");
+    // Same speeds, but the second goes back the other way: refused by the cell check.
+    let mut back = plan(1.0);
+    back.segments[1].waypoints = vec![w(0.5), w(0.0)];
+    back.validate().unwrap();
+    let e = back.check(&cell).unwrap_err().to_string();
+    assert!(e.contains("segment 0 ends moving"), "{e}");
+}

@@ -106,9 +106,9 @@ impl Segment {
             bounds::PLAN_DURATION.check(&what(i, "time"), t)?;
             bounds::PLAN_ARC_LENGTH.check(&what(i, "arc length"), s)?;
             bounds::PLAN_PATH_SPEED.check(&what(i, "speed"), v)?;
-            if i == 0 && [t, s, v] != [0.0; 3] {
+            if i == 0 && [t, s] != [0.0; 2] {
                 return Err(Invalid(format!(
-                    "segment {k}: knots[0] is [{t}, {s}, {v}]: a segment's timing starts at [0, 0, 0] (its start, at rest)"
+                    "segment {k}: knots[0] is [{t}, {s}, {v}]: a segment's timing starts at time 0 and arc length 0 (its start)"
                 )));
             }
             if i == 0 {
@@ -134,13 +134,7 @@ impl Segment {
                 )));
             }
         }
-        let [t, _, v] = self.knots[self.knots.len() - 1];
-        if v != 0.0 {
-            return Err(Invalid(format!(
-                "segment {k}: knots[{}] ends at speed {v}: a segment ends at rest",
-                self.knots.len() - 1
-            )));
-        }
+        let [t, _, _] = self.knots[self.knots.len() - 1];
         let (start, end) = (self.times.first().copied().unwrap_or(0.0), self.end());
         if (start + t - end).abs() > 1e-9 * end.max(1.0) {
             return Err(Invalid(format!(
@@ -181,6 +175,66 @@ impl Segment {
         Ok(())
     }
 
+    /// The path speed `ṡ` the segment starts with: 0 (at rest) but where the plan passes
+    /// from the segment before without stopping.
+    pub fn start_speed(&self) -> f64 {
+        self.knots.first().map_or(0.0, |k| k[2])
+    }
+
+    /// The path speed `ṡ` the segment ends with (0: at rest).
+    pub fn end_speed(&self) -> f64 {
+        self.knots.last().map_or(0.0, |k| k[2])
+    }
+
+    /// The robot coordinates' velocity where the segment starts (`end` false) or ends: the
+    /// path speed along the unit direction of its first or last piece (an arc at a corner
+    /// is tangent to both of its pieces and never takes a whole one, so the path leaves
+    /// and reaches the ends along them).
+    fn end_velocity(&self, model: &Model, end: bool) -> Vec<f64> {
+        let (speed, w) = if end {
+            let n = self.waypoints.len();
+            (self.end_speed(), &self.waypoints[n.saturating_sub(2)..])
+        } else {
+            (
+                self.start_speed(),
+                &self.waypoints[..self.waypoints.len().min(2)],
+            )
+        };
+        let len = if w.len() == 2 {
+            topp::piece_length(model, w, 0)
+        } else {
+            0.0
+        };
+        topp::robot_coords(model)
+            .map(|(q, _)| {
+                if len > 0.0 && speed != 0.0 {
+                    speed * (w[1][q] - w[0][q]) / len
+                } else {
+                    0.0
+                }
+            })
+            .collect()
+    }
+
+    /// Take `knots` (a timing along the path through the waypoints with the segment's
+    /// blends) from `start` (s): sets `knots`, and the waypoints' `times` where the path
+    /// passes their corners.
+    pub(crate) fn set_timing(&mut self, model: &Model, start: f64, knots: Vec<[f64; 3]>) {
+        let n = self.waypoints.len();
+        let path = topp::Blended::new(model, &self.waypoints, &self.blends);
+        let end = knots.last().map_or(0.0, |k| k[0]);
+        self.times = std::iter::once(start)
+            .chain(
+                path.corner_s
+                    .iter()
+                    .map(|&s| start + topp::tau_at(&knots, s)),
+            )
+            .chain(std::iter::once(start + end))
+            .collect();
+        self.fractions = vec![0.5; n.saturating_sub(1)];
+        self.knots = knots;
+    }
+
     /// Time the segment from `start` (s) along the path through its waypoints with its
     /// `blends` (missing ones are 0: corners kept), time-optimally under `vmax` and `amax`
     /// (per velocity coordinate of `model`; only the robot coordinates count): sets
@@ -200,17 +254,7 @@ impl Segment {
             None
         };
         if let Some(knots) = knots {
-            let end = knots.last().map_or(0.0, |k| k[0]);
-            self.times = std::iter::once(start)
-                .chain(
-                    path.corner_s
-                        .iter()
-                        .map(|&s| start + topp::tau_at(&knots, s)),
-                )
-                .chain(std::iter::once(start + end))
-                .collect();
-            self.fractions = vec![0.5; n - 1];
-            self.knots = knots;
+            self.set_timing(model, start, knots);
             return;
         }
         self.blends.clear();
@@ -484,6 +528,37 @@ impl Plan {
                 }
             }
         }
+        // A plan passes from one segment to the next without stopping only at the speed
+        // the one before ends with; it starts and ends at rest.
+        for (k, s) in self.segments.iter().enumerate() {
+            let before = if k == 0 {
+                0.0
+            } else {
+                self.segments[k - 1].end_speed()
+            };
+            let after = if k + 1 == self.segments.len() {
+                0.0
+            } else {
+                self.segments[k + 1].start_speed()
+            };
+            let (v0, v1) = (s.start_speed(), s.end_speed());
+            let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * (1.0 + a.abs().max(b.abs()));
+            if !close(v0, before) || !close(v1, after) {
+                let (which, v, other, i) = if close(v0, before) {
+                    ("ends", v1, after, s.knots.len().saturating_sub(1))
+                } else {
+                    ("starts", v0, before, 0)
+                };
+                return Err(Invalid(format!(
+                "segment {k}: knots[{i}]: the segment {which} at path speed {v}, where {}: the plan would jump in speed (it starts and ends at rest, and passes from a segment to the next at the speed they share)",
+                if other == 0.0 {
+                    "the plan is at rest".to_string()
+                } else {
+                    format!("the segment beside it is at {other}")
+                }
+            )));
+            }
+        }
         Ok(())
     }
 
@@ -506,6 +581,30 @@ impl Plan {
             }
             s.fits_timing(&cell.model, k)
                 .map_err(|e| bad(e.to_string()))?;
+            // Passed without stopping: the same configuration, the same joint velocities.
+            if let Some(next) = self.segments.get(k + 1) {
+                if s.end_speed() > 0.0 {
+                    let (a, b) = (s.waypoints.last(), next.waypoints.first());
+                    let same = matches!((a, b), (Some(a), Some(b)) if a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-9 * (1.0 + x.abs())));
+                    let (va, vb) = (
+                        s.end_velocity(&cell.model, true),
+                        next.end_velocity(&cell.model, false),
+                    );
+                    let jump = va
+                        .iter()
+                        .zip(&vb)
+                        .map(|(x, y)| (x - y).abs())
+                        .fold(0.0, f64::max);
+                    if !same || jump > 1e-6 * (1.0 + s.end_speed()) {
+                        return Err(bad(format!(
+                            "segment {k} ends moving (path speed {}), but segment {} does not go on from there at the same joint velocities ({})",
+                            s.end_speed(),
+                            k + 1,
+                            if same { format!("they differ by up to {jump:.3e}") } else { "it starts elsewhere".to_string() }
+                        )));
+                    }
+                }
+            }
         }
         Ok(())
     }

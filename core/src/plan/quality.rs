@@ -212,7 +212,12 @@ mod tests {
     </robot>"#;
 
     fn cell() -> Cell {
-        let dir = std::env::temp_dir().join(format!("strata-quality-{}", std::process::id()));
+        // One folder per call: the tests run in parallel threads of one process, and one
+        // removing a shared folder would take another's file away before it is read.
+        static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+        let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let dir =
+            std::env::temp_dir().join(format!("strata-quality-{}-{call}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let urdf = dir.join("slide_turn.urdf");
         std::fs::write(&urdf, SLIDE_TURN).unwrap();

@@ -1173,6 +1173,13 @@ impl<'a> Planner<'a> {
                 // released grasp is the pre-place's (a state holding several has none).
                 let grasp = to.grasp.or(from.grasp)?;
                 let h = &self.graph.handles[grasp.1];
+                // From the node's arm mostly, as for a pre-grasp: the release then stays on
+                // the arm's branch.
+                let start = if self.rng.random_bool(LOCAL_IK_PROBABILITY) {
+                    near.clone()
+                } else {
+                    with_rand(near, &moving)
+                };
                 if let Some(Hint::Place { env, face, err }) = self.hint {
                     // Over the other tree's resting pose, lifted by the clearance.
                     let carrier = self.carrier(near, grasp);
@@ -1183,7 +1190,7 @@ impl<'a> Planner<'a> {
                         h.clearance,
                     );
                     let rhs = DVector::from_vec(vec![err[0], err[1], 0.0, err[3], err[4], err[5]]);
-                    let mut q = self.project_precise(&with_rand(near, &moving), vec![c], rhs)?;
+                    let mut q = self.project_precise(&start, vec![c], rhs)?;
                     self.carry(&mut q, grasp, near);
                     q
                 } else {
@@ -1226,7 +1233,7 @@ impl<'a> Planner<'a> {
                         .random_range(-std::f64::consts::PI..std::f64::consts::PI);
                     // In the error's frame (the surface turned half a turn about x), y is mirrored.
                     let rhs = DVector::from_vec(vec![spot.x, -spot.y, 0.0, 0.0, 0.0, yaw]);
-                    let mut q = self.project(&with_rand(near, &moving), vec![c], rhs)?;
+                    let mut q = self.project(&start, vec![c], rhs)?;
                     self.carry(&mut q, grasp, near);
                     q
                 }
@@ -1481,12 +1488,7 @@ impl<'a> Planner<'a> {
     /// of [`Planner::motion`] from `a` would measure every step up to there. A point in
     /// collision there is one the march would find too (its steps keep every pair's
     /// distance above half the tolerance), so the answer is the same, only sooner.
-    pub(super) fn motion_free(
-        &mut self,
-        edge: usize,
-        a: &DVector<f64>,
-        b: &DVector<f64>,
-    ) -> bool {
+    pub(super) fn motion_free(&mut self, edge: usize, a: &DVector<f64>, b: &DVector<f64>) -> bool {
         let e = &self.graph.edges[edge];
         let carry = self.edge_carried[edge].clone();
         let mut contact = self.contact_grasps(e.to);
@@ -2255,7 +2257,7 @@ fn finish(
 /// make them a plan.
 pub(super) fn assemble(
     p: &mut Planner<'_>,
-    raw: Vec<(usize, Vec<DVector<f64>>)>,
+    mut raw: Vec<(usize, Vec<DVector<f64>>)>,
     options: &SolveOptions,
     planning_time: f64,
     opt_started: Instant,
@@ -2263,7 +2265,7 @@ pub(super) fn assemble(
     let graph = p.graph;
     let amax = vec![options.acceleration; p.cell.model.nv()];
     let vmax: Vec<f64> = p.vmax.iter().map(|v| v * options.velocity_scale).collect();
-    let mut t = 0.0;
+    let runs = p.pass_through(&mut raw, options.blend);
     let mut segments = Vec::new();
     for (e, pts) in raw {
         let ed = &graph.edges[e];
@@ -2297,7 +2299,7 @@ pub(super) fn assemble(
             || onto(ed.to, ed.from);
         let delta = if at_handle { 0.0 } else { options.blend };
         let blends = p.blends(e, &pts, &waypoints, delta);
-        let mut seg = Segment {
+        let seg = Segment {
             edge: ed.name.clone(),
             from: graph.states[ed.from].name.clone(),
             to: graph.states[ed.to].name.clone(),
@@ -2308,10 +2310,9 @@ pub(super) fn assemble(
             knots: Vec::new(),
             carried: carried_info,
         };
-        seg.retime(&p.cell.model, t, &vmax, &amax);
-        t = seg.end();
         segments.push(seg);
     }
+    time_runs(&p.cell.model, &mut segments, &runs, &vmax, &amax);
     Plan {
         segments,
         q_names: p.cell.model.q_names().to_vec(),
@@ -2321,7 +2322,109 @@ pub(super) fn assemble(
     }
 }
 
+/// Time the segments run by run (`runs`: first and last segment of each), each run as one
+/// path, time-optimally, at rest only at its ends and kept corners: where one segment
+/// passes into the next inside a run the path goes straight on (see
+/// [`Planner::pass_through`]) and the robot does not stop. A run that has no finite
+/// timing is timed segment by segment, as [`Segment::retime`] does.
+fn time_runs(
+    model: &crate::model::Model,
+    segments: &mut [Segment],
+    runs: &[(usize, usize)],
+    vmax: &[f64],
+    amax: &[f64],
+) {
+    let coords: Vec<usize> = topp::robot_coords(model).map(|(_, k)| k).collect();
+    let v: Vec<f64> = coords.iter().map(|&k| vmax[k]).collect();
+    let a: Vec<f64> = coords.iter().map(|&k| amax[k]).collect();
+    let mut t = 0.0;
+    for &(first, last) in runs {
+        let run = &mut segments[first..=last];
+        let mut w: Vec<Vec<f64>> = run[0].waypoints.clone();
+        let mut blends: Vec<f64> = Vec::new();
+        // Index in `w` of each segment's last waypoint.
+        let mut ends = Vec::with_capacity(run.len());
+        for (i, seg) in run.iter_mut().enumerate() {
+            let n = seg.waypoints.len();
+            seg.blends.resize(n.saturating_sub(2), 0.0);
+            if i > 0 {
+                // The waypoint between two segments goes straight on: no arc.
+                blends.push(0.0);
+                w.extend_from_slice(&seg.waypoints[1..]);
+            }
+            blends.extend_from_slice(&seg.blends);
+            ends.push(w.len() - 1);
+        }
+        let knots = if run.len() > 1 && w.len() >= 2 {
+            let path = topp::Blended::new(model, &w, &blends);
+            path.time_optimal(&v, &a).map(|k| (path, k))
+        } else {
+            None
+        };
+        match knots {
+            Some((path, knots)) => {
+                let total = knots.last().map_or(0.0, |k| k[1]);
+                let mut s0 = 0.0;
+                for (seg, &end) in run.iter_mut().zip(&ends) {
+                    // Corner `j` of the run's path is at waypoint `j + 1`.
+                    let s1 = if end + 1 == w.len() {
+                        total
+                    } else {
+                        path.corner_s[end - 1]
+                    };
+                    seg.set_timing(model, t, topp::knots_between(&knots, s0, s1));
+                    t = seg.end();
+                    s0 = s1;
+                }
+            }
+            None => {
+                for seg in run.iter_mut() {
+                    seg.retime(model, t, vmax, amax);
+                    t = seg.end();
+                }
+            }
+        }
+    }
+}
+
 impl Planner<'_> {
+    /// The runs of `raw` the robot passes through without stopping (first and last
+    /// segment of each): segments that meet at a configuration of a free or grasped state
+    /// both lie in, checked alike ([`Planner::joinable`]: a transit into a grasp's first
+    /// step, a transfer into a release). Nothing happens there, so the robot need not
+    /// stop; but the two segments' pieces meet at a corner, and a corner is passed only on
+    /// an arc, which would belong to neither segment. So the segments' meeting point is
+    /// moved back to the middle of the last piece before it (a point of a motion already
+    /// checked, carried objects in their grippers): the path goes straight on through it,
+    /// and the corner becomes the next segment's own, blended like its others. With
+    /// `blend` 0 every corner stops anyway, and nothing is moved.
+    fn pass_through(
+        &mut self,
+        raw: &mut [super::shorten::RawSegment],
+        blend: f64,
+    ) -> Vec<(usize, usize)> {
+        let mut runs = Vec::new();
+        let mut k = 0;
+        while k < raw.len() {
+            let mut j = k;
+            while blend > 0.0 && j + 1 < raw.len() && self.joinable(raw[j].0, raw[j + 1].0) {
+                let n = raw[j].1.len();
+                let piece = [raw[j].1[n - 2].clone(), raw[j].1[n - 1].clone()];
+                let len = self.robot_distance(&piece[0], &piece[1]);
+                if !(len > 0.0) {
+                    break;
+                }
+                let (_, mid) = self.point_at(raw[j].0, &piece, &[0.0, len], 0.5 * len);
+                raw[j].1[n - 1] = mid.clone();
+                raw[j + 1].1.insert(0, mid);
+                j += 1;
+            }
+            runs.push((k, j));
+            k = j + 1;
+        }
+        runs
+    }
+
     /// The blend of each interior waypoint of the segment `pts` (and its rows `w`) on
     /// `edge`: for a deviation `delta` from the corner, then half of it, down to an eighth,
     /// the first whose arc is free of collisions along `edge` (checked as

@@ -125,7 +125,7 @@ impl Planner<'_> {
     /// piece it lies on: the robots' coordinates interpolated on the piece, everything else
     /// as at the piece's start, carried objects put back in their grippers (held as at the
     /// path's start, which the whole segment keeps).
-    fn point_at(
+    pub(super) fn point_at(
         &mut self,
         edge: usize,
         pts: &[DVector<f64>],
@@ -325,7 +325,7 @@ impl Planner<'_> {
     /// leaf is in it, so it is no grasp, placement or other waypoint of a chain) and the
     /// two motions are checked alike. A closed chain (a handover's state) is only passed
     /// through and stays.
-    fn joinable(&self, a: usize, b: usize) -> bool {
+    pub(super) fn joinable(&self, a: usize, b: usize) -> bool {
         let (ea, eb) = (&self.graph.edges[a], &self.graph.edges[b]);
         let s = ea.to;
         eb.from == s

@@ -286,6 +286,45 @@ pub(crate) fn s_at(knots: &[[f64; 3]], tau: f64) -> f64 {
     (s0 + v0 * h + (s1 - s0 - v0 * dt) * f * f).clamp(s0.min(s1), s1.max(s0))
 }
 
+/// Path speed `ṡ` of the timing `knots` at arc length `s` (`ṡ²` is linear in `s`
+/// between knots).
+pub(crate) fn speed_at(knots: &[[f64; 3]], s: f64) -> f64 {
+    let Some(first) = knots.first() else {
+        return 0.0;
+    };
+    if knots.len() < 2 || s <= first[1] {
+        return first[2];
+    }
+    let i = knots
+        .partition_point(|k| k[1] <= s)
+        .saturating_sub(1)
+        .min(knots.len() - 2);
+    let ([_, s0, v0], [_, s1, v1]) = (knots[i], knots[i + 1]);
+    let ds = s1 - s0;
+    // At a knot, its own speed exactly: a path timed to rest ends at 0, not at the
+    // rounding of a square root.
+    if ds.is_nan() || ds <= 0.0 || s >= s1 {
+        return v1;
+    }
+    let d = (s - s0).clamp(0.0, ds);
+    (v0 * v0 + (v1 * v1 - v0 * v0) * d / ds).max(0.0).sqrt()
+}
+
+/// The part of the timing `knots` between arc lengths `s0` and `s1`, from time and arc
+/// length 0: the timing of one segment of a path timed whole. Where `s0` or `s1` falls
+/// between two knots the interval is cut; its `s̈` stays the same on both sides.
+pub(crate) fn knots_between(knots: &[[f64; 3]], s0: f64, s1: f64) -> Vec<[f64; 3]> {
+    let t0 = tau_at(knots, s0);
+    let mut out = vec![[0.0, 0.0, speed_at(knots, s0)]];
+    for &[t, s, v] in knots {
+        if s > s0 && s < s1 {
+            out.push([t - t0, s - s0, v]);
+        }
+    }
+    out.push([tau_at(knots, s1) - t0, s1 - s0, speed_at(knots, s1)]);
+    out
+}
+
 /// Time (since the segment's start) at which the timing `knots` reach arc length `s`.
 pub(crate) fn tau_at(knots: &[[f64; 3]], s: f64) -> f64 {
     let Some(first) = knots.first() else {
@@ -711,6 +750,53 @@ mod tests {
         }
         urdf += "</robot>";
         crate::model::Model::from_urdf_str(&urdf).unwrap()
+    }
+
+    /// A straight piece of 2 m under 1 m/s and 1 m/s², timed rest to rest: 1 s
+    /// accelerating over 0.5 m, 1 s cruising, 1 s braking (3 s). Cut at 0.25 m
+    /// (accelerating), 1 m (cruising) and 1.75 m (braking), the parts start and end at
+    /// the closed-form speeds √(2 a s), 1 and √(2 a (2 − s)), take the closed-form times,
+    /// and add up to the whole.
+    #[test]
+    fn a_timing_cut_into_parts_keeps_its_speeds_and_times() {
+        let m = model(1);
+        let w = vec![vec![0.0], vec![2.0]];
+        let knots = Blended::new(&m, &w, &[])
+            .time_optimal(&[1.0], &[1.0])
+            .unwrap();
+        let total = knots.last().unwrap()[0];
+        assert!((total - 3.0).abs() < 1e-9, "{total}");
+        let cuts = [0.0, 0.25, 1.0, 1.75, 2.0];
+        let speed = |s: f64| (2.0 * s).sqrt().min(1.0).min((2.0 * (2.0 - s)).sqrt());
+        // Time to reach s: √(2s) accelerating, then 1 + (s − 0.5) cruising, braking after.
+        let time = |s: f64| {
+            if s <= 0.5 {
+                (2.0 * s).sqrt()
+            } else if s <= 1.5 {
+                0.5 + s
+            } else {
+                3.0 - (2.0 * (2.0 - s)).sqrt()
+            }
+        };
+        let mut sum = 0.0;
+        for c in cuts.windows(2) {
+            let part = knots_between(&knots, c[0], c[1]);
+            let first = part[0];
+            let last = *part.last().unwrap();
+            assert_eq!([first[0], first[1]], [0.0, 0.0]);
+            assert!((first[2] - speed(c[0])).abs() < 1e-9, "{c:?}: {first:?}");
+            assert!((last[2] - speed(c[1])).abs() < 1e-9, "{c:?}: {last:?}");
+            assert!((last[1] - (c[1] - c[0])).abs() < 1e-12, "{c:?}: {last:?}");
+            let dt = time(c[1]) - time(c[0]);
+            assert!((last[0] - dt).abs() < 1e-9, "{c:?}: {} vs {dt}", last[0]);
+            // Each interval still covers its arc length at its mean speed (constant s̈).
+            for k in part.windows(2) {
+                let covered = 0.5 * (k[0][2] + k[1][2]) * (k[1][0] - k[0][0]);
+                assert!((covered - (k[1][1] - k[0][1])).abs() < 1e-9, "{k:?}");
+            }
+            sum += last[0];
+        }
+        assert!((sum - total).abs() < 1e-9, "{sum} vs {total}");
     }
 
     #[test]
