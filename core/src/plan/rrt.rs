@@ -1125,8 +1125,6 @@ impl<'a> Planner<'a> {
                 // only one tried.
                 let start = if pre && !self.rng.random_bool(LOCAL_IK_PROBABILITY) {
                     with_rand(near, &moving)
-                } else if pre {
-                    near.clone()
                 } else {
                     near.clone()
                 };
@@ -2411,7 +2409,7 @@ impl Planner<'_> {
                 let n = raw[j].1.len();
                 let piece = [raw[j].1[n - 2].clone(), raw[j].1[n - 1].clone()];
                 let len = self.robot_distance(&piece[0], &piece[1]);
-                if !(len > 0.0) {
+                if len.is_nan() || len <= 0.0 {
                     break;
                 }
                 let (_, mid) = self.point_at(raw[j].0, &piece, &[0.0, len], 0.5 * len);
