@@ -256,3 +256,108 @@ fn an_upright_object_stays_upright_on_every_plan() {
         e.message
     );
 }
+
+/// The Panda picks a 4 cm box with its fingers open at 0.035 m and puts it 0.4 m further.
+/// Planned, the fingers stay at 0.035 m; executed, they close when the gripper closes on the
+/// handle, to where the pads touch the box (inner pad faces 0.5 mm outside the finger
+/// coordinate, so touching at 0.0195 m; stopped 0.1 mm short, within one 0.175 mm step of
+/// the closing search), hold there while the box is carried, and open to 0.035 m at the
+/// release.
+#[test]
+fn the_fingers_close_on_the_box_in_execution_and_open_at_the_release() {
+    use strata_core::exec::{compile, execute, ExecOptions, Rules, RunStatus, Sensors, Simulator};
+    use strata_core::graph::StateKind;
+    let mut s = session();
+    eval(
+        &mut s,
+        r#"let cell = cell("panda pick");
+let panda = cell.robot("panda", "robots/panda.urdf");
+let table = cell.obstacle("table", box(0.5, 1.0, 0.04), at(0.55, 0.0, -0.02));
+// The gripper frame's x axis along the fingers (the tcp's z).
+let g = panda.gripper("gripper", "panda_hand_tcp", identity().rpy(0.0, -PI / 2, 0.0), #{ clearance: 0.03 });
+let cube = cell.object("box", box(0.04, 0.04, 0.04), at(0.5, -0.2, 0.0201));
+cube.handle("handle", identity().rpy(0.0, PI / 2, 0.0), #{ clearance: 0.03 });
+cube.contact("bottom", [[-0.02, -0.02, -0.02], [-0.02, 0.02, -0.02], [0.02, 0.02, -0.02], [0.02, -0.02, -0.02]]);
+table.contact("top", [[-0.25, -0.5, 0.02], [0.25, -0.5, 0.02], [0.25, 0.5, 0.02], [-0.25, 0.5, 0.02]]);
+let ready = panda.state("ready");
+let start = cell.config(#{ panda: ready, box: at(0.5, -0.2, 0.0201) }).set("panda/panda_finger_joint1", 0.035);
+let goal = cell.config(#{ panda: ready, box: at(0.5, 0.2, 0.0201) }).set("panda/panda_finger_joint1", 0.035);
+let problem = cell.problem(cell.graph(), start, goal);
+let plan = problem.solve(#{ seed: 1 });"#,
+    );
+    let problem = s
+        .scope
+        .get_value::<strata_dsl::api::ProblemRef>("problem")
+        .unwrap();
+    let (problem, cell) = problem.reach().unwrap();
+    let plan = s
+        .scope
+        .get_value::<strata_dsl::api::PlanRef>("plan")
+        .unwrap();
+    let (plan, _) = plan.parts();
+    let finger = cell
+        .model
+        .q_names()
+        .iter()
+        .position(|n| n == "panda/panda_finger_joint1")
+        .unwrap();
+    for k in 0..=200 {
+        let q = plan.at(cell, plan.duration() * k as f64 / 200.0);
+        assert_eq!(q[finger], 0.035, "planned at sample {k}");
+    }
+    let run = |plan: &strata_core::plan::Plan| {
+        let rules = Rules {
+            servo: false,
+            ..Rules::default()
+        };
+        let ctrl = compile(cell, &problem.graph, plan, &rules).unwrap();
+        let q0 = plan.at(cell, 0.0);
+        let mut sim =
+            Simulator::new(cell, Sensors::default(), Default::default(), &q0, 1e-3).unwrap();
+        execute(
+            cell,
+            &problem.graph,
+            plan,
+            &ctrl,
+            &Sensors::default(),
+            &mut sim,
+            &ExecOptions::default(),
+            None,
+            None,
+        )
+        .unwrap()
+    };
+    // Up to the end of the transfer (the pre-place over the goal): the box held, the
+    // fingers long settled on it (the posture task closes them at its gain).
+    let kind = |name: &str| problem.graph.states[problem.graph.state(name).unwrap()].kind;
+    let lift = plan
+        .segments
+        .iter()
+        .rposition(|s| kind(&s.to) == StateKind::Preplace)
+        .unwrap();
+    let mut held = plan.clone();
+    held.segments.truncate(lift + 1);
+    let r = run(&held);
+    assert_eq!(r.status, RunStatus::Completed);
+    let w = r.final_q[finger];
+    assert!(
+        (0.0195 + 1e-4 - 1e-6..=0.0195 + 1e-4 + 0.000175 + 1e-6).contains(&w),
+        "closed at {w}"
+    );
+    let texts: Vec<&str> = r.events.iter().map(|(_, t)| t.as_str()).collect();
+    assert_eq!(texts, ["panda/gripper closes on box/handle"]);
+    // The whole plan: open again at the end, the box at its goal.
+    let r = run(plan);
+    assert_eq!(r.status, RunStatus::Completed);
+    assert!(
+        (r.final_q[finger] - 0.035).abs() < 1e-6,
+        "{}",
+        r.final_q[finger]
+    );
+    let q = nalgebra::DVector::from_column_slice(&r.final_q);
+    let b = cell.object_pose(&q, "box").unwrap();
+    assert!(
+        (b.translation.vector - nalgebra::Vector3::new(0.5, 0.2, 0.0201)).norm() < 1e-3,
+        "{b}"
+    );
+}

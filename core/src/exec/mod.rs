@@ -10,6 +10,7 @@
 //! the threshold for the dwell time; if they do not within the settle time, the run stops
 //! safely or hands back for replanning.
 
+mod fingers;
 pub mod rules;
 pub mod sim;
 
@@ -694,6 +695,9 @@ pub fn execute(
     // Log times: Unix nanoseconds from the run's wall-clock start.
     let start_ns = recorder.as_deref().map_or(0, Recorder::start_ns);
     let ns = |t: f64| start_ns.saturating_add(crate::record::seconds_to_ns(t));
+    // Finger coordinates closed on held objects: (coordinate, value), in the reference
+    // from a gripper's close to its release.
+    let mut fingers: Vec<(usize, f64)> = Vec::new();
     for (k, (seg, ctrl)) in plan.segments.iter().zip(controllers).enumerate() {
         let seg_start = t;
         if let (Some(r), Some(c)) = (recorder.as_deref_mut(), &channels) {
@@ -714,7 +718,7 @@ pub fn execute(
             s.log(r, t, LogLevel::Info, "segment", &text)?;
         }
         // Open the gripper before retreating from a grasp.
-        let opened = gripper_event(cell, graph, seg, backend, false);
+        let opened = gripper_event(cell, graph, seg, backend, false, &mut fingers);
         if let Some(text) = opened {
             record_event(
                 recorder.as_deref_mut(),
@@ -811,8 +815,12 @@ pub fn execute(
             }
             let tp = (seg.start() + (t - seg_start)).min(seg.end());
             let tn = (tp + dt).min(seg.end());
-            let q_ref = plan.at_with(cell, &mut plan_data, tp);
-            let q_next = plan.at_with(cell, &mut plan_data, tn);
+            let mut q_ref = plan.at_with(cell, &mut plan_data, tp);
+            let mut q_next = plan.at_with(cell, &mut plan_data, tn);
+            for &(qi, v) in &fingers {
+                q_ref[qi] = v;
+                q_next[qi] = v;
+            }
             forward_kinematics(model, &mut data, &q);
             let mut levels: Vec<Level> = Vec::new();
             let mut hqp_levels: Vec<HqpLevel> = Vec::new();
@@ -1123,7 +1131,7 @@ pub fn execute(
             report.ticks += 1;
         }
         // Close the gripper when the approach has arrived.
-        let closed = gripper_event(cell, graph, seg, backend, true);
+        let closed = gripper_event(cell, graph, seg, backend, true, &mut fingers);
         if let Some(text) = closed {
             record_event(
                 recorder.as_deref_mut(),
@@ -1263,6 +1271,7 @@ fn gripper_event(
     seg: &crate::plan::Segment,
     backend: &mut dyn Backend,
     close: bool,
+    fingers: &mut Vec<(usize, f64)>,
 ) -> Option<String> {
     let (Some(from), Some(to)) = (
         graph.states.iter().find(|s| s.name == seg.from),
@@ -1284,8 +1293,17 @@ fn gripper_event(
         if handle.fixed {
             continue;
         }
-        let oq = cell.object(&handle.object).ok().map(|o| o.q_index);
+        let object = cell.object(&handle.object).ok();
+        let oq = object.map(|o| o.q_index);
         backend.grasp(gripper.link, oq, close);
+        // The fingers close on the object where the plan grasps it, and open again to the
+        // plan's value (see the `fingers` module).
+        let own = fingers::of_gripper(cell, gripper.link);
+        fingers.retain(|(qi, _)| !own.contains(qi));
+        if let (true, Some(o), Some(w)) = (close, object, seg.waypoints.last()) {
+            let at = DVector::from_column_slice(w);
+            fingers.extend(fingers::closed_on(cell, gripper.link, o.link, &at));
+        }
         texts.push(if close {
             format!("{} closes on {}", gripper.name, handle.name)
         } else {
