@@ -262,7 +262,13 @@ pub fn resting(
         .enumerate()
         .filter(|(_, s)| s.owner == object)
     {
-        for (ei, env) in graph.env_surfaces.iter().enumerate() {
+        // An object's own support surfaces move with it: it never rests on them.
+        for (ei, env) in graph
+            .env_surfaces
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.owner != object)
+        {
             let c = placement(
                 env,
                 face,

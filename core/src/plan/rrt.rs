@@ -36,7 +36,9 @@ use super::{carried_all, closed, edge_carried, edge_carried_all, placement, rest
 use crate::cell::Cell;
 use crate::collision::{Attachment, CollisionData, PathValidation};
 
-use crate::graph::{Anchor, ConstraintSet, EdgeKind, Graph, RelativePose, StateKind};
+use crate::graph::{
+    Anchor, ConstraintSet, ContactSurface, EdgeKind, Graph, RelativePose, StateKind,
+};
 use crate::model::{forward_kinematics, space, Data, JointKind};
 use crate::solve::{project, ProjectorOptions};
 use nalgebra::{DVector, Isometry3};
@@ -124,7 +126,7 @@ pub struct EdgeStats {
     /// Of those, motions added to the goal tree.
     pub goal_tree: usize,
     /// Times it was left out of the draw (a grasp from the side of the face its object
-    /// rests on).
+    /// rests on, or of an object something else rests on).
     pub skipped: usize,
     /// Motions refused because an upright object held on them would tilt past its
     /// tolerance.
@@ -270,6 +272,19 @@ pub enum GraspBlocked {
         /// Its face resting on the surface.
         face: String,
         /// The surface.
+        surface: String,
+        /// Times the planner left the grasp out.
+        skipped: usize,
+    },
+    /// Never tried: another object rests on a support surface of the object, which is
+    /// locked while it does (lifting it would leave what rests on it floating).
+    #[error("never tried ({skipped} times left out): `{above}` rests on `{surface}`, and `{object}` is not taken while something rests on it (`{above}` would float). Take `{above}` off first: give it a handle a gripper can take, or a goal that leaves `{object}` where it is")]
+    Locked {
+        /// The object that cannot be taken.
+        object: String,
+        /// The object resting on it.
+        above: String,
+        /// The support surface of `object` it rests on.
         surface: String,
         /// Times the planner left the grasp out.
         skipped: usize,
@@ -760,6 +775,66 @@ impl<'a> Planner<'a> {
         }
     }
 
+    /// An object resting at `q` on a support surface of `object` (both indices in
+    /// `cell.objects`), with that surface's index in `env_surfaces`; objects `state`
+    /// carries rest on nothing.
+    fn resting_on(
+        &mut self,
+        q: &DVector<f64>,
+        object: usize,
+        state: usize,
+    ) -> Option<(usize, usize)> {
+        let name = &self.cell.objects[object].name;
+        if !self.graph.env_surfaces.iter().any(|s| &s.owner == name) {
+            return None;
+        }
+        for (i, o) in self.cell.objects.iter().enumerate() {
+            if i == object
+                || self.carried_objects[state].contains(&i)
+                || !self.graph.object_surfaces.iter().any(|f| f.owner == o.name)
+            {
+                continue;
+            }
+            if let Ok(r) = resting(self.cell, self.graph, &mut self.kin, q, &o.name) {
+                if &self.graph.env_surfaces[r.env].owner == name {
+                    return Some((i, r.env));
+                }
+            }
+        }
+        None
+    }
+
+    /// The surfaces the object `released` (an index in `cell.objects`) may be put down on
+    /// from a node at `q` in `state`: not its own, nor those of an object `state` carries
+    /// (they move with their gripper), and an object's only while its normal points up
+    /// (within 60° of the world's z): nothing rests on a face turned aside or down.
+    fn placeable(&mut self, q: &DVector<f64>, state: usize, released: usize) -> Vec<usize> {
+        let graph = self.graph;
+        let on_object = |s: &ContactSurface| {
+            self.cell
+                .objects
+                .iter()
+                .position(|o| o.name == s.owner)
+        };
+        if graph.env_surfaces.iter().all(|s| on_object(s).is_none()) {
+            return (0..graph.env_surfaces.len()).collect();
+        }
+        forward_kinematics(&self.cell.model, &mut self.kin, q);
+        (0..graph.env_surfaces.len())
+            .filter(|&k| {
+                let s = &graph.env_surfaces[k];
+                match on_object(s) {
+                    None => true,
+                    Some(o) => {
+                        let up = (self.kin.link_poses[s.link] * s.frame).rotation
+                            * nalgebra::Vector3::z();
+                        o != released && !self.carried_objects[state].contains(&o) && up.z > 0.5
+                    }
+                }
+            })
+            .collect()
+    }
+
     /// Whether putting the object of `state` down and taking it again can reach a leaf a
     /// direct transfer cannot: another handle, another face to rest on, or a handle with
     /// free components.
@@ -1015,7 +1090,11 @@ impl<'a> Planner<'a> {
                         let q = &trees[other][m].q;
                         let rest = resting(self.cell, self.graph, &mut self.kin, q, &name);
                         let rest = rest.ok()?;
-                        self.face_open(grasp, rest.face).then_some((m, rest))
+                        // Not onto an object this state carries (it moves with its gripper).
+                        let on_carried = self.carried_objects[ed.from]
+                            .iter()
+                            .any(|&i| self.cell.objects[i].name == self.graph.env_surfaces[rest.env].owner);
+                        (self.face_open(grasp, rest.face) && !on_carried).then_some((m, rest))
                     })
                     .collect();
                 if cands.is_empty() || !self.rng.random_bool(HINT_PROBABILITY) {
@@ -1194,7 +1273,11 @@ impl<'a> Planner<'a> {
                         faces.retain(|&f| self.face_open(grasp, f));
                     }
                     let face = faces[self.rng.random_range(0..faces.len())];
-                    let env = self.rng.random_range(0..self.graph.env_surfaces.len());
+                    let envs = self.placeable(near, e.from, self.object_of_grasp(grasp));
+                    if envs.is_empty() {
+                        return None;
+                    }
+                    let env = envs[self.rng.random_range(0..envs.len())];
                     let carrier = self.carrier(near, grasp);
                     let c = placement(
                         &self.graph.env_surfaces[env],
@@ -1425,7 +1508,13 @@ impl<'a> Planner<'a> {
             .enumerate()
             .filter(|(_, f)| &f.owner == object)
         {
-            for (ei, env) in self.graph.env_surfaces.iter().enumerate() {
+            for (ei, env) in self
+                .graph
+                .env_surfaces
+                .iter()
+                .enumerate()
+                .filter(|(_, s)| &s.owner != object)
+            {
                 let e = placement(env, face, carrier, lift).error(&self.kin);
                 if e[2].abs().max(e[3].abs()).max(e[4].abs()) < 1e-6
                     && env.contains(&nalgebra::Vector2::new(e[0], -e[1]))
@@ -1797,9 +1886,17 @@ impl<'a> Planner<'a> {
             if ed.from == ed.to {
                 choices.push((e, 1.0));
             } else if rt > rf {
-                let closed = (graph.states[state].kind == StateKind::Free
-                    || self.other_object(ed.to))
-                    && target_grasp.is_some_and(|g| !self.grasp_open(g, q));
+                let fresh =
+                    graph.states[state].kind == StateKind::Free || self.other_object(ed.to);
+                // An object something rests on is locked: lifting it would leave what
+                // rests on it floating.
+                let locked = fresh
+                    && target_grasp.is_some_and(|g| {
+                        let o = self.object_of_grasp(g);
+                        self.resting_on(q, o, state).is_some()
+                    });
+                let closed = locked
+                    || (fresh && target_grasp.is_some_and(|g| !self.grasp_open(g, q)));
                 if closed {
                     self.stats[e].skipped += 1;
                 } else {
@@ -1954,8 +2051,22 @@ impl<'a> Planner<'a> {
             let why = if st.attempts == 0 {
                 let object = &graph.handles[hi].object;
                 let rest = resting(self.cell, graph, &mut self.kin, start, object).ok();
-                match rest {
-                    Some(r) if k == 0 && st.skipped > 0 && !self.face_open((gi, hi), r.face) => {
+                let oi = self.object_of_grasp((gi, hi));
+                let above = if k == 0 && st.skipped > 0 {
+                    self.resting_on(start, oi, 0)
+                } else {
+                    None
+                };
+                match (rest, above) {
+                    (_, Some((i, env))) => GraspBlocked::Locked {
+                        object: object.clone(),
+                        above: self.cell.objects[i].name.clone(),
+                        surface: graph.env_surfaces[env].name.clone(),
+                        skipped: st.skipped,
+                    },
+                    (Some(r), None)
+                        if k == 0 && st.skipped > 0 && !self.face_open((gi, hi), r.face) =>
+                    {
                         GraspBlocked::ApproachThroughSupport {
                             object: object.clone(),
                             face: graph.object_surfaces[r.face].name.clone(),

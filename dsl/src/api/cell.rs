@@ -44,6 +44,8 @@ pub(crate) struct ContactSpec {
     pub owner: String,
     pub link: String,
     pub corners: Vec<nalgebra::Vector3<f64>>,
+    /// On an object: a face it rests on that other objects may also be placed on.
+    pub support: bool,
 }
 
 /// A camera as declared: on a link (a full cell link name; `world` for a fixed one).
@@ -386,6 +388,7 @@ fn add_urdf_object(
                     owner: name.into(),
                     link: name.into(),
                     corners,
+                    support: false,
                 });
             }
         }
@@ -458,6 +461,7 @@ pub(super) fn register(reg: &mut Registry<'_>, shared: Rc<RefCell<Shared>>) {
                         owner: name.into(),
                         link: format!("{name}/{}", ct.link),
                         corners: poly.clone(),
+                        support: false,
                     });
                 }
             }

@@ -158,7 +158,13 @@ fn corners(a: &Array) -> Fallible<Vec<Vector3<f64>>> {
         .collect()
 }
 
-fn add_contact(cell: &CellRef, owner: &str, name: &str, pts: &Array) -> Fallible<()> {
+fn add_contact(
+    cell: &CellRef,
+    owner: &str,
+    name: &str,
+    pts: &Array,
+    support: bool,
+) -> Fallible<()> {
     let corners = corners(pts)?;
     // Check the polygon now, so the error points at this line: convex, flat, and its
     // normal (the corners' right-hand rule) out of the body's shapes.
@@ -183,9 +189,23 @@ fn add_contact(cell: &CellRef, owner: &str, name: &str, pts: &Array) -> Fallible
             owner: owner.into(),
             link: owner.into(),
             corners,
+            support,
         },
     );
     Ok(())
+}
+
+/// The options of `object.contact`: `support` (bool) lets other objects be placed on the face.
+fn contact_options(m: &Map) -> Fallible<bool> {
+    check_keys(m, "contact", &["support"])?;
+    match m.get("support") {
+        None => Ok(false),
+        Some(v) => v.as_bool().map_err(|t| {
+            script_error(format!(
+                "contact option `support`: expected true or false, got {t}"
+            ))
+        }),
+    }
 }
 
 /// Build the graph from the declared parts (all of them, or those named in `opts`).
@@ -329,6 +349,11 @@ fn parts(c: &CellRef, want_g: Option<&[String]>, want_h: Option<&[String]>) -> F
         let shapes: Vec<&Geometry> = model.geometries.iter().filter(|g| g.link == l).collect();
         s.check_outward(&ct.link, &shapes).map_err(script_error)?;
         if cell.object(&ct.owner).is_ok() {
+            // A support face is also a surface on the object's link: placements on it
+            // follow the object by forward kinematics.
+            if ct.support {
+                env.push(s.clone());
+            }
             faces.push(s);
         } else {
             env.push(s);
@@ -813,12 +838,18 @@ pub(super) fn register(reg: &mut Registry<'_>) {
     .register_fn("handle", move |o: &mut ObstacleRef, name: &str, f: Pose, m: Map| handle(&o.cell, &o.name, name, &f, &m));
     reg.doc("object.contact(name: string, corners: array) -> string", "Declare a face the object rests on: convex polygon corners [x, y, z] in the object frame, counter-clockwise seen from outside.")
         .register_fn("contact", |o: &mut ObjectRef, name: &str, pts: Array| -> Fallible<String> {
-            add_contact(&o.cell, &o.name, name, &pts)?;
+            add_contact(&o.cell, &o.name, name, &pts, false)?;
+            Ok(format!("{}/{name}", o.name))
+        });
+    reg.doc("object.contact(name: string, corners: array, options: map) -> string", "Declare a face the object rests on, with options: `support: true` makes it also a surface other objects may be placed on (box B stacked on box A, both movable); while something rests on it, the object is not grasped (what rests on it would float).")
+        .register_fn("contact", |o: &mut ObjectRef, name: &str, pts: Array, m: Map| -> Fallible<String> {
+            let support = contact_options(&m)?;
+            add_contact(&o.cell, &o.name, name, &pts, support)?;
             Ok(format!("{}/{name}", o.name))
         });
     reg.doc("obstacle.contact(name: string, corners: array) -> string", "Declare a surface objects rest on: convex polygon corners [x, y, z] in the obstacle frame, counter-clockwise seen from above.")
         .register_fn("contact", |o: &mut ObstacleRef, name: &str, pts: Array| -> Fallible<String> {
-            add_contact(&o.cell, &o.name, name, &pts)?;
+            add_contact(&o.cell, &o.name, name, &pts, false)?;
             Ok(format!("{}/{name}", o.name))
         });
     reg.doc(
@@ -859,6 +890,17 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         .register_fn("graph", |c: &mut CellRef| build_graph(c, &Map::new()));
     reg.doc("cell.graph(options: map) -> Graph", "The graph of some grippers and handles (`grippers`, `handles`: arrays) with `forbid`: [[gripper, handle], ...] (grasps never taken) and `forbid_together`: [[[gripper, handle], ...], ...] (combinations of grasps never held at once).")
         .register_fn("graph", |c: &mut CellRef, m: Map| build_graph(c, &m));
+    reg.doc("graph.resting(config: Config, object: Object) -> string", "The contact surface `object` rests on at `config` (`table/top`, or another object's support face such as `a/top`), or () when it rests on none (held, or off every surface by more than 1 mm).")
+        .register_fn("resting", |g: &mut GraphRef, q: Config, o: ObjectRef| -> Fallible<Dynamic> {
+            q.fits(&g.cell)?;
+            g.cell.model.check_configuration(&q.q).map_err(script_error)?;
+            g.cell.object(&o.name).map_err(script_error)?;
+            let mut data = strata_core::model::Data::new(&g.cell.model);
+            Ok(match strata_core::plan::resting(&g.cell, &g.graph, &mut data, &q.q, &o.name) {
+                Ok(r) => Dynamic::from(g.graph.env_surfaces[r.env].name.clone()),
+                Err(_) => Dynamic::UNIT,
+            })
+        });
     reg.doc("graph.states() -> array", "Names of the graph's states.")
         .register_fn("states", |g: &mut GraphRef| {
             g.graph
