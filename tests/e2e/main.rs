@@ -18,6 +18,7 @@ mod planning;
 mod planning_by_hand;
 mod recording;
 mod sandbox;
+mod stacking;
 mod shortening;
 mod timing;
 mod two_boxes;

@@ -511,6 +511,9 @@ pub(super) struct Planner<'a> {
     /// Per edge: counts of the link pairs (lower index first) of its targets in collision
     /// and of its blocked motions.
     pair_counts: Vec<[HashMap<(usize, usize), usize>; 2]>,
+    /// Whether an object has a support surface (objects may be stacked): the searches
+    /// made for stacking only (and their random draws) are skipped otherwise.
+    stacking: bool,
 }
 
 /// How far along the grasps a state is: four steps per grasp held, and a waypoint state
@@ -684,6 +687,10 @@ impl<'a> Planner<'a> {
                 .map(|e| edge_carried_all(graph, e))
                 .collect(),
             pair_counts: vec![Default::default(); graph.edges.len()],
+            stacking: graph
+                .env_surfaces
+                .iter()
+                .any(|s| cell.objects.iter().any(|o| o.name == s.owner)),
         }
     }
 
@@ -836,8 +843,8 @@ impl<'a> Planner<'a> {
     }
 
     /// Whether putting the object of `state` down and taking it again can reach a leaf a
-    /// direct transfer cannot: another handle, another face to rest on, or a handle with
-    /// free components.
+    /// direct transfer cannot: another handle, another face to rest on, a handle with
+    /// free components, or another object's support surface.
     fn regrasp_helps(&self, state: usize) -> bool {
         let Some((_, h)) = self.graph.states[state].grasp else {
             return false;
@@ -861,7 +868,12 @@ impl<'a> Planner<'a> {
             .iter()
             .filter(|f| &f.owner == object)
             .count();
-        handles > 1 || faces > 1 || self.graph.handles[h].mask.iter().any(|m| !m)
+        // Putting it down elsewhere can also free an object it rested on (locked while
+        // it did), or put it on another object's support surface.
+        let supports = self.graph.env_surfaces.iter().any(|s| {
+            &s.owner != object && self.cell.objects.iter().any(|o| o.name == s.owner)
+        });
+        handles > 1 || faces > 1 || supports || self.graph.handles[h].mask.iter().any(|m| !m)
     }
 
     fn node(&mut self, q: DVector<f64>, state: usize, parent: Option<(usize, usize)>) -> Node {
@@ -1084,7 +1096,14 @@ impl<'a> Planner<'a> {
                     [g] => (StateKind::Grasped, Some(*g)),
                     _ => return None,
                 };
-                let cands: Vec<(usize, super::Resting)> = theirs(self, kind, kept, object)
+                let mut leaves = theirs(self, kind, kept, object);
+                // With objects stacked, the other objects of the other tree's root (the
+                // goal, say) are seldom as here (one of them is taken off another first):
+                // aim at where the root has this object, so it gets there exactly.
+                if leaves.is_empty() && self.stacking {
+                    leaves.push(0);
+                }
+                let cands: Vec<(usize, super::Resting)> = leaves
                     .into_iter()
                     .filter_map(|m| {
                         let q = &trees[other][m].q;
