@@ -514,6 +514,9 @@ pub(super) struct Planner<'a> {
     /// Whether an object has a support surface (objects may be stacked): the searches
     /// made for stacking only (and their random draws) are skipped otherwise.
     stacking: bool,
+    /// Whether an object with a support surface is somewhere else in the goal: what rests
+    /// on it may have to be put down elsewhere for a while, so releases are offered.
+    unstack: bool,
 }
 
 /// How far along the grasps a state is: four steps per grasp held, and a waypoint state
@@ -691,6 +694,7 @@ impl<'a> Planner<'a> {
                 .env_surfaces
                 .iter()
                 .any(|s| cell.objects.iter().any(|o| o.name == s.owner)),
+            unstack: false,
         }
     }
 
@@ -844,7 +848,7 @@ impl<'a> Planner<'a> {
 
     /// Whether putting the object of `state` down and taking it again can reach a leaf a
     /// direct transfer cannot: another handle, another face to rest on, a handle with
-    /// free components, or another object's support surface.
+    /// free components, or (see `unstack`) a place out of the way of a stacked object.
     fn regrasp_helps(&self, state: usize) -> bool {
         let Some((_, h)) = self.graph.states[state].grasp else {
             return false;
@@ -868,12 +872,9 @@ impl<'a> Planner<'a> {
             .iter()
             .filter(|f| &f.owner == object)
             .count();
-        // Putting it down elsewhere can also free an object it rested on (locked while
-        // it did), or put it on another object's support surface.
-        let supports = self.graph.env_surfaces.iter().any(|s| {
-            &s.owner != object && self.cell.objects.iter().any(|o| o.name == s.owner)
-        });
-        handles > 1 || faces > 1 || supports || self.graph.handles[h].mask.iter().any(|m| !m)
+        // Putting it down elsewhere for a while can also free an object it rested on
+        // (locked while it did) that the goal has somewhere else.
+        handles > 1 || faces > 1 || self.unstack || self.graph.handles[h].mask.iter().any(|m| !m)
     }
 
     fn node(&mut self, q: DVector<f64>, state: usize, parent: Option<(usize, usize)>) -> Node {
@@ -2159,6 +2160,11 @@ pub fn solve(cell: &Cell, problem: &Problem, options: &SolveOptions) -> Result<P
     let graph = &problem.graph;
     let mut p = Planner::new(cell, graph, options.seed);
     let goal = p.hold(&problem.start, &problem.goal);
+    p.unstack = p.stacking
+        && cell.objects.iter().any(|o| {
+            graph.env_surfaces.iter().any(|s| s.owner == o.name)
+                && !same_pose(&problem.start, &goal, o.q_index)
+        });
     let free = 0;
     let roots = [free, problem.goal_state];
     // `Problem`'s fields are public: a goal state set by hand is checked here too.
