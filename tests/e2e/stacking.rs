@@ -73,7 +73,10 @@ fn check_stacked(cell: &Cell, problem: &Problem, plan: &Plan) {
     assert!((b.translation.z - 0.0752).abs() < 1e-4, "{b}");
     assert!(a.rotation.angle_to(&b.rotation) < 1e-4);
     assert_eq!(rests_on(cell, graph, &end, "b").as_deref(), Some("a/top"));
-    assert_eq!(rests_on(cell, graph, &end, "a").as_deref(), Some("table/top"));
+    assert_eq!(
+        rests_on(cell, graph, &end, "a").as_deref(),
+        Some("table/top")
+    );
     assert!(a_still_under_b(cell, graph, plan) > 0, "b never rests on a");
 }
 
@@ -154,7 +157,12 @@ fn stacking_runs_on_the_simulator() {
     let out = s.take_output().join("\n");
     assert!(out.contains("completed"), "{out}");
     let f = |k: usize| v[k].as_float().unwrap();
-    assert!(f(0) < 1e-3 && f(1) < 1e-3, "off the plan by {} and {} m: {out}", f(0), f(1));
+    assert!(
+        f(0) < 1e-3 && f(1) < 1e-3,
+        "off the plan by {} and {} m: {out}",
+        f(0),
+        f(1)
+    );
     assert!((f(2) - STACKED).abs() < 1e-3, "b is {} m over a", f(2));
     assert_eq!(v[3].to_string(), "a/top");
 }
@@ -200,11 +208,10 @@ fn session() -> Session {
 #[test]
 fn a_box_with_another_on_it_is_locked_until_that_is_taken_off() {
     let mut s = session();
-    let src = locked_cell(
-        true,
-        "a: at(0.45, 0.2, 0.0251), b: at(0.35, 0.0, 0.0251)",
-    ) + "let plan = problem.solve(#{ seed: 1, timeout: 60.0 }); print(plan);";
-    let _ = s.eval("locked.rhai", &src)
+    let src = locked_cell(true, "a: at(0.45, 0.2, 0.0251), b: at(0.35, 0.0, 0.0251)")
+        + "let plan = problem.solve(#{ seed: 1, timeout: 60.0 }); print(plan);";
+    let _ = s
+        .eval("locked.rhai", &src)
         .unwrap_or_else(|d| panic!("{}", d.render(&src)));
     let problem = s.scope.get_value::<ProblemRef>("problem").unwrap();
     let plan = s.scope.get_value::<PlanRef>("plan").unwrap();
@@ -212,7 +219,10 @@ fn a_box_with_another_on_it_is_locked_until_that_is_taken_off() {
     let (plan, _) = plan.parts();
     let g = &problem.graph;
     check_edges(cell, problem, plan);
-    assert_eq!(rests_on(cell, g, &problem.start, "b").as_deref(), Some("a/top"));
+    assert_eq!(
+        rests_on(cell, g, &problem.start, "b").as_deref(),
+        Some("a/top")
+    );
     let first_grasp = plan
         .segments
         .iter()
@@ -224,7 +234,10 @@ fn a_box_with_another_on_it_is_locked_until_that_is_taken_off() {
     let end = plan.at(cell, plan.duration());
     let a = cell.object_pose(&end, "a").unwrap();
     assert!((a.translation.vector - nalgebra::Vector3::new(0.45, 0.2, 0.0251)).norm() < 1e-9);
-    assert!(plan.segments.iter().any(|seg| seg.edge.contains("a/handle")));
+    assert!(plan
+        .segments
+        .iter()
+        .any(|seg| seg.edge.contains("a/handle")));
 }
 
 /// Without a handle on `b` nothing can take it off `a`: the search never grasps `a`, and
@@ -232,10 +245,8 @@ fn a_box_with_another_on_it_is_locked_until_that_is_taken_off() {
 #[test]
 fn a_locked_box_that_must_move_fails_saying_why() {
     let mut s = session();
-    let src = locked_cell(
-        false,
-        "a: at(0.45, 0.2, 0.0251), b: at(0.45, 0.2, 0.0752)",
-    ) + "let r = problem.try_solve(#{ seed: 1, max_iterations: 200 }); print(r.report); r";
+    let src = locked_cell(false, "a: at(0.45, 0.2, 0.0251), b: at(0.45, 0.2, 0.0752)")
+        + "let r = problem.try_solve(#{ seed: 1, max_iterations: 200 }); print(r.report); r";
     let r = s
         .eval("locked.rhai", &src)
         .unwrap_or_else(|d| panic!("{}", d.render(&src)));
@@ -250,7 +261,10 @@ fn a_locked_box_that_must_move_fails_saying_why() {
     // Both trees hold `b` on `a`: every one of the 200 iterations is in `free` and
     // leaves the grasp of `a` out.
     assert!(out.contains("never tried (200 times left out)"), "{out}");
-    assert!(out.contains("ur5/gripper > a/handle | f_pregrasp                0 /      0"), "{out}");
+    assert!(
+        out.contains("ur5/gripper > a/handle | f_pregrasp                0 /      0"),
+        "{out}"
+    );
 }
 
 #[test]
@@ -262,8 +276,14 @@ fn a_bad_contact_option_is_refused() {
         let h = 0.025;
     "#;
     for (opts, want) in [
-        ("#{ suport: true }", "unknown contact option `suport`: use support"),
-        ("#{ support: 1 }", "contact option `support`: expected true or false, got i64"),
+        (
+            "#{ suport: true }",
+            "unknown contact option `suport`: use support",
+        ),
+        (
+            "#{ support: 1 }",
+            "contact option `support`: expected true or false, got i64",
+        ),
     ] {
         let src = format!(
             "{base} a.contact(\"top\", [[-h, -h, h], [h, -h, h], [h, h, h], [-h, h, h]], {opts});"

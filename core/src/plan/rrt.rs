@@ -821,12 +821,8 @@ impl<'a> Planner<'a> {
     /// (within 60° of the world's z): nothing rests on a face turned aside or down.
     fn placeable(&mut self, q: &DVector<f64>, state: usize, released: usize) -> Vec<usize> {
         let graph = self.graph;
-        let on_object = |s: &ContactSurface| {
-            self.cell
-                .objects
-                .iter()
-                .position(|o| o.name == s.owner)
-        };
+        let on_object =
+            |s: &ContactSurface| self.cell.objects.iter().position(|o| o.name == s.owner);
         if graph.env_surfaces.iter().all(|s| on_object(s).is_none()) {
             return (0..graph.env_surfaces.len()).collect();
         }
@@ -848,7 +844,8 @@ impl<'a> Planner<'a> {
 
     /// Whether putting the object of `state` down and taking it again can reach a leaf a
     /// direct transfer cannot: another handle, another face to rest on, a handle with
-    /// free components, or (see `unstack`) a place out of the way of a stacked object.
+    /// free components, another object's support surface, or (see `unstack`) a place out
+    /// of the way of a stacked object.
     fn regrasp_helps(&self, state: usize) -> bool {
         let Some((_, h)) = self.graph.states[state].grasp else {
             return false;
@@ -872,9 +869,19 @@ impl<'a> Planner<'a> {
             .iter()
             .filter(|f| &f.owner == object)
             .count();
-        // Putting it down elsewhere for a while can also free an object it rested on
-        // (locked while it did) that the goal has somewhere else.
-        handles > 1 || faces > 1 || self.unstack || self.graph.handles[h].mask.iter().any(|m| !m)
+        // Another object's support surface is a resting place of its own (the trees meet
+        // there, where the other tree has it stacked); and putting it down elsewhere for
+        // a while can free an object it rested on (locked while it did).
+        let supports = self
+            .graph
+            .env_surfaces
+            .iter()
+            .any(|s| &s.owner != object && self.cell.objects.iter().any(|o| o.name == s.owner));
+        handles > 1
+            || faces > 1
+            || supports
+            || self.unstack
+            || self.graph.handles[h].mask.iter().any(|m| !m)
     }
 
     fn node(&mut self, q: DVector<f64>, state: usize, parent: Option<(usize, usize)>) -> Node {
@@ -1098,10 +1105,11 @@ impl<'a> Planner<'a> {
                     _ => return None,
                 };
                 let mut leaves = theirs(self, kind, kept, object);
-                // With objects stacked, the other objects of the other tree's root (the
-                // goal, say) are seldom as here (one of them is taken off another first):
-                // aim at where the root has this object, so it gets there exactly.
-                if leaves.is_empty() && self.stacking {
+                // When a stacked object moves between start and goal, the other objects
+                // of the other tree's root (the goal, say) are seldom as here (one is taken
+                // off another first): aim at where the root has this object, so it gets
+                // there exactly.
+                if leaves.is_empty() && self.unstack {
                     leaves.push(0);
                 }
                 let cands: Vec<(usize, super::Resting)> = leaves
@@ -1111,9 +1119,9 @@ impl<'a> Planner<'a> {
                         let rest = resting(self.cell, self.graph, &mut self.kin, q, &name);
                         let rest = rest.ok()?;
                         // Not onto an object this state carries (it moves with its gripper).
-                        let on_carried = self.carried_objects[ed.from]
-                            .iter()
-                            .any(|&i| self.cell.objects[i].name == self.graph.env_surfaces[rest.env].owner);
+                        let on_carried = self.carried_objects[ed.from].iter().any(|&i| {
+                            self.cell.objects[i].name == self.graph.env_surfaces[rest.env].owner
+                        });
                         (self.face_open(grasp, rest.face) && !on_carried).then_some((m, rest))
                     })
                     .collect();
@@ -1224,8 +1232,6 @@ impl<'a> Planner<'a> {
                 // only one tried.
                 let start = if pre && !self.rng.random_bool(LOCAL_IK_PROBABILITY) {
                     with_rand(near, &moving)
-                } else if pre {
-                    near.clone()
                 } else {
                     near.clone()
                 };
@@ -1590,12 +1596,7 @@ impl<'a> Planner<'a> {
     /// of [`Planner::motion`] from `a` would measure every step up to there. A point in
     /// collision there is one the march would find too (its steps keep every pair's
     /// distance above half the tolerance), so the answer is the same, only sooner.
-    pub(super) fn motion_free(
-        &mut self,
-        edge: usize,
-        a: &DVector<f64>,
-        b: &DVector<f64>,
-    ) -> bool {
+    pub(super) fn motion_free(&mut self, edge: usize, a: &DVector<f64>, b: &DVector<f64>) -> bool {
         let e = &self.graph.edges[edge];
         let carry = self.edge_carried[edge].clone();
         let mut contact = self.contact_grasps(e.to);
@@ -1906,8 +1907,7 @@ impl<'a> Planner<'a> {
             if ed.from == ed.to {
                 choices.push((e, 1.0));
             } else if rt > rf {
-                let fresh =
-                    graph.states[state].kind == StateKind::Free || self.other_object(ed.to);
+                let fresh = graph.states[state].kind == StateKind::Free || self.other_object(ed.to);
                 // An object something rests on is locked: lifting it would leave what
                 // rests on it floating.
                 let locked = fresh
@@ -1915,8 +1915,8 @@ impl<'a> Planner<'a> {
                         let o = self.object_of_grasp(g);
                         self.resting_on(q, o, state).is_some()
                     });
-                let closed = locked
-                    || (fresh && target_grasp.is_some_and(|g| !self.grasp_open(g, q)));
+                let closed =
+                    locked || (fresh && target_grasp.is_some_and(|g| !self.grasp_open(g, q)));
                 if closed {
                     self.stats[e].skipped += 1;
                 } else {
