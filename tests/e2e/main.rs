@@ -19,6 +19,7 @@ mod planning_by_hand;
 mod recording;
 mod sandbox;
 mod shortening;
+mod stacking;
 mod timing;
 mod two_boxes;
 mod urdf;

@@ -36,7 +36,9 @@ use super::{carried_all, closed, edge_carried, edge_carried_all, placement, rest
 use crate::cell::Cell;
 use crate::collision::{Attachment, CollisionData, PathValidation};
 
-use crate::graph::{Anchor, ConstraintSet, EdgeKind, Graph, RelativePose, StateKind};
+use crate::graph::{
+    Anchor, ConstraintSet, ContactSurface, EdgeKind, Graph, RelativePose, StateKind,
+};
 use crate::model::{forward_kinematics, space, Data, JointKind};
 use crate::solve::{project, ProjectorOptions};
 use nalgebra::{DVector, Isometry3};
@@ -124,7 +126,7 @@ pub struct EdgeStats {
     /// Of those, motions added to the goal tree.
     pub goal_tree: usize,
     /// Times it was left out of the draw (a grasp from the side of the face its object
-    /// rests on).
+    /// rests on, or of an object something else rests on).
     pub skipped: usize,
     /// Motions refused because an upright object held on them would tilt past its
     /// tolerance.
@@ -270,6 +272,19 @@ pub enum GraspBlocked {
         /// Its face resting on the surface.
         face: String,
         /// The surface.
+        surface: String,
+        /// Times the planner left the grasp out.
+        skipped: usize,
+    },
+    /// Never tried: another object rests on a support surface of the object, which is
+    /// locked while it does (lifting it would leave what rests on it floating).
+    #[error("never tried ({skipped} times left out): `{above}` rests on `{surface}`, and `{object}` is not taken while something rests on it (`{above}` would float). Take `{above}` off first: give it a handle a gripper can take, or a goal that leaves `{object}` where it is")]
+    Locked {
+        /// The object that cannot be taken.
+        object: String,
+        /// The object resting on it.
+        above: String,
+        /// The support surface of `object` it rests on.
         surface: String,
         /// Times the planner left the grasp out.
         skipped: usize,
@@ -496,6 +511,12 @@ pub(super) struct Planner<'a> {
     /// Per edge: counts of the link pairs (lower index first) of its targets in collision
     /// and of its blocked motions.
     pair_counts: Vec<[HashMap<(usize, usize), usize>; 2]>,
+    /// Whether an object has a support surface (objects may be stacked): the searches
+    /// made for stacking only (and their random draws) are skipped otherwise.
+    stacking: bool,
+    /// Whether an object with a support surface is somewhere else in the goal: what rests
+    /// on it may have to be put down elsewhere for a while, so releases are offered.
+    unstack: bool,
 }
 
 /// How far along the grasps a state is: four steps per grasp held, and a waypoint state
@@ -669,6 +690,11 @@ impl<'a> Planner<'a> {
                 .map(|e| edge_carried_all(graph, e))
                 .collect(),
             pair_counts: vec![Default::default(); graph.edges.len()],
+            stacking: graph
+                .env_surfaces
+                .iter()
+                .any(|s| cell.objects.iter().any(|o| o.name == s.owner)),
+            unstack: false,
         }
     }
 
@@ -760,9 +786,66 @@ impl<'a> Planner<'a> {
         }
     }
 
+    /// An object resting at `q` on a support surface of `object` (both indices in
+    /// `cell.objects`), with that surface's index in `env_surfaces`; objects `state`
+    /// carries rest on nothing.
+    fn resting_on(
+        &mut self,
+        q: &DVector<f64>,
+        object: usize,
+        state: usize,
+    ) -> Option<(usize, usize)> {
+        let name = &self.cell.objects[object].name;
+        if !self.graph.env_surfaces.iter().any(|s| &s.owner == name) {
+            return None;
+        }
+        for (i, o) in self.cell.objects.iter().enumerate() {
+            if i == object
+                || self.carried_objects[state].contains(&i)
+                || !self.graph.object_surfaces.iter().any(|f| f.owner == o.name)
+            {
+                continue;
+            }
+            if let Ok(r) = resting(self.cell, self.graph, &mut self.kin, q, &o.name) {
+                if &self.graph.env_surfaces[r.env].owner == name {
+                    return Some((i, r.env));
+                }
+            }
+        }
+        None
+    }
+
+    /// The surfaces the object `released` (an index in `cell.objects`) may be put down on
+    /// from a node at `q` in `state`: not its own, nor those of an object `state` carries
+    /// (they move with their gripper), and an object's only while its normal points up
+    /// (within 60° of the world's z): nothing rests on a face turned aside or down.
+    fn placeable(&mut self, q: &DVector<f64>, state: usize, released: usize) -> Vec<usize> {
+        let graph = self.graph;
+        let on_object =
+            |s: &ContactSurface| self.cell.objects.iter().position(|o| o.name == s.owner);
+        if graph.env_surfaces.iter().all(|s| on_object(s).is_none()) {
+            return (0..graph.env_surfaces.len()).collect();
+        }
+        forward_kinematics(&self.cell.model, &mut self.kin, q);
+        (0..graph.env_surfaces.len())
+            .filter(|&k| {
+                let s = &graph.env_surfaces[k];
+                match on_object(s) {
+                    None => true,
+                    Some(o) => {
+                        let up = (self.kin.link_poses[s.link] * s.frame).rotation
+                            * nalgebra::Vector3::z();
+                        o != released && !self.carried_objects[state].contains(&o) && up.z > 0.5
+                    }
+                }
+            })
+            .collect()
+    }
+
     /// Whether putting the object of `state` down and taking it again can reach a leaf a
-    /// direct transfer cannot: another handle, another face to rest on, or a handle with
-    /// free components.
+    /// direct transfer cannot: another handle, another face to rest on, a handle with
+    /// free components, another object's support surface, or (see `unstack`) a place out
+    /// of the way of a stacked object.
     fn regrasp_helps(&self, state: usize) -> bool {
         let Some((_, h)) = self.graph.states[state].grasp else {
             return false;
@@ -786,7 +869,19 @@ impl<'a> Planner<'a> {
             .iter()
             .filter(|f| &f.owner == object)
             .count();
-        handles > 1 || faces > 1 || self.graph.handles[h].mask.iter().any(|m| !m)
+        // Another object's support surface is a resting place of its own (the trees meet
+        // there, where the other tree has it stacked); and putting it down elsewhere for
+        // a while can free an object it rested on (locked while it did).
+        let supports = self
+            .graph
+            .env_surfaces
+            .iter()
+            .any(|s| &s.owner != object && self.cell.objects.iter().any(|o| o.name == s.owner));
+        handles > 1
+            || faces > 1
+            || supports
+            || self.unstack
+            || self.graph.handles[h].mask.iter().any(|m| !m)
     }
 
     fn node(&mut self, q: DVector<f64>, state: usize, parent: Option<(usize, usize)>) -> Node {
@@ -1009,13 +1104,25 @@ impl<'a> Planner<'a> {
                     [g] => (StateKind::Grasped, Some(*g)),
                     _ => return None,
                 };
-                let cands: Vec<(usize, super::Resting)> = theirs(self, kind, kept, object)
+                let mut leaves = theirs(self, kind, kept, object);
+                // When a stacked object moves between start and goal, the other objects
+                // of the other tree's root (the goal, say) are seldom as here (one is taken
+                // off another first): aim at where the root has this object, so it gets
+                // there exactly.
+                if leaves.is_empty() && self.unstack {
+                    leaves.push(0);
+                }
+                let cands: Vec<(usize, super::Resting)> = leaves
                     .into_iter()
                     .filter_map(|m| {
                         let q = &trees[other][m].q;
                         let rest = resting(self.cell, self.graph, &mut self.kin, q, &name);
                         let rest = rest.ok()?;
-                        self.face_open(grasp, rest.face).then_some((m, rest))
+                        // Not onto an object this state carries (it moves with its gripper).
+                        let on_carried = self.carried_objects[ed.from].iter().any(|&i| {
+                            self.cell.objects[i].name == self.graph.env_surfaces[rest.env].owner
+                        });
+                        (self.face_open(grasp, rest.face) && !on_carried).then_some((m, rest))
                     })
                     .collect();
                 if cands.is_empty() || !self.rng.random_bool(HINT_PROBABILITY) {
@@ -1199,7 +1306,11 @@ impl<'a> Planner<'a> {
                         faces.retain(|&f| self.face_open(grasp, f));
                     }
                     let face = faces[self.rng.random_range(0..faces.len())];
-                    let env = self.rng.random_range(0..self.graph.env_surfaces.len());
+                    let envs = self.placeable(near, e.from, self.object_of_grasp(grasp));
+                    if envs.is_empty() {
+                        return None;
+                    }
+                    let env = envs[self.rng.random_range(0..envs.len())];
                     let carrier = self.carrier(near, grasp);
                     let c = placement(
                         &self.graph.env_surfaces[env],
@@ -1430,7 +1541,13 @@ impl<'a> Planner<'a> {
             .enumerate()
             .filter(|(_, f)| &f.owner == object)
         {
-            for (ei, env) in self.graph.env_surfaces.iter().enumerate() {
+            for (ei, env) in self
+                .graph
+                .env_surfaces
+                .iter()
+                .enumerate()
+                .filter(|(_, s)| &s.owner != object)
+            {
                 let e = placement(env, face, carrier, lift).error(&self.kin);
                 if e[2].abs().max(e[3].abs()).max(e[4].abs()) < 1e-6
                     && env.contains(&nalgebra::Vector2::new(e[0], -e[1]))
@@ -1797,9 +1914,16 @@ impl<'a> Planner<'a> {
             if ed.from == ed.to {
                 choices.push((e, 1.0));
             } else if rt > rf {
-                let closed = (graph.states[state].kind == StateKind::Free
-                    || self.other_object(ed.to))
-                    && target_grasp.is_some_and(|g| !self.grasp_open(g, q));
+                let fresh = graph.states[state].kind == StateKind::Free || self.other_object(ed.to);
+                // An object something rests on is locked: lifting it would leave what
+                // rests on it floating.
+                let locked = fresh
+                    && target_grasp.is_some_and(|g| {
+                        let o = self.object_of_grasp(g);
+                        self.resting_on(q, o, state).is_some()
+                    });
+                let closed =
+                    locked || (fresh && target_grasp.is_some_and(|g| !self.grasp_open(g, q)));
                 if closed {
                     self.stats[e].skipped += 1;
                 } else {
@@ -1954,8 +2078,22 @@ impl<'a> Planner<'a> {
             let why = if st.attempts == 0 {
                 let object = &graph.handles[hi].object;
                 let rest = resting(self.cell, graph, &mut self.kin, start, object).ok();
-                match rest {
-                    Some(r) if k == 0 && st.skipped > 0 && !self.face_open((gi, hi), r.face) => {
+                let oi = self.object_of_grasp((gi, hi));
+                let above = if k == 0 && st.skipped > 0 {
+                    self.resting_on(start, oi, 0)
+                } else {
+                    None
+                };
+                match (rest, above) {
+                    (_, Some((i, env))) => GraspBlocked::Locked {
+                        object: object.clone(),
+                        above: self.cell.objects[i].name.clone(),
+                        surface: graph.env_surfaces[env].name.clone(),
+                        skipped: st.skipped,
+                    },
+                    (Some(r), None)
+                        if k == 0 && st.skipped > 0 && !self.face_open((gi, hi), r.face) =>
+                    {
                         GraspBlocked::ApproachThroughSupport {
                             object: object.clone(),
                             face: graph.object_surfaces[r.face].name.clone(),
@@ -2029,6 +2167,11 @@ pub fn solve(cell: &Cell, problem: &Problem, options: &SolveOptions) -> Result<P
     let graph = &problem.graph;
     let mut p = Planner::new(cell, graph, options.seed);
     let goal = p.hold(&problem.start, &problem.goal);
+    p.unstack = p.stacking
+        && cell.objects.iter().any(|o| {
+            graph.env_surfaces.iter().any(|s| s.owner == o.name)
+                && !same_pose(&problem.start, &goal, o.q_index)
+        });
     let free = 0;
     let roots = [free, problem.goal_state];
     // `Problem`'s fields are public: a goal state set by hand is checked here too.
