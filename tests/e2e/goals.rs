@@ -327,13 +327,13 @@ let plan = problem.solve(#{ seed: 1 });"#,
         )
         .unwrap()
     };
-    // Up to the end of the transfer (the pre-place over the goal): the box held, the
-    // fingers long settled on it (the posture task closes them at its gain).
+    // Up to the lift (the box just off the table): the executor waited for the fingers
+    // to close (within 0.1 mm) before lifting.
     let kind = |name: &str| problem.graph.states[problem.graph.state(name).unwrap()].kind;
     let lift = plan
         .segments
         .iter()
-        .rposition(|s| kind(&s.to) == StateKind::Preplace)
+        .position(|s| kind(&s.to) == StateKind::Preplace)
         .unwrap();
     let mut held = plan.clone();
     held.segments.truncate(lift + 1);
@@ -341,9 +341,14 @@ let plan = problem.solve(#{ seed: 1 });"#,
     assert_eq!(r.status, RunStatus::Completed);
     let w = r.final_q[finger];
     assert!(
-        (0.0195 + 1e-4 - 1e-6..=0.0195 + 1e-4 + 0.000175 + 1e-6).contains(&w),
+        (0.0195 + 1e-4 - 1e-4..=0.0195 + 1e-4 + 0.000175 + 1e-4).contains(&w),
         "closed at {w}"
     );
+    // The wait: the run is longer than the plan by the fingers' closing, under the 1 s
+    // the executor waits at most (0.0155 m at the posture gain of 10/s: about 0.5 s).
+    let wait = r.duration - held.duration();
+    eprintln!("fingers closed at {w} m after a wait of {wait} s");
+    assert!((0.2..1.0).contains(&wait), "waited {wait} s");
     let texts: Vec<&str> = r.events.iter().map(|(_, t)| t.as_str()).collect();
     assert_eq!(texts, ["panda/gripper closes on box/handle"]);
     // The whole plan: open again at the end, the box at its goal.

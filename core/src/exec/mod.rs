@@ -699,7 +699,12 @@ pub fn execute(
     // from a gripper's close to its release.
     let mut fingers: Vec<(usize, f64)> = Vec::new();
     for (k, (seg, ctrl)) in plan.segments.iter().zip(controllers).enumerate() {
-        let seg_start = t;
+        let mut seg_start = t;
+        // Fingers that have just closed on an object (or opened) are waited for, the
+        // reference held at the segment's start, before the arm moves off: a gripper lifts
+        // what it holds. At most FINGER_WAIT.
+        let mut fingers_moving = !fingers.is_empty();
+        let mut waited = 0.0;
         if let (Some(r), Some(c)) = (recorder.as_deref_mut(), &channels) {
             r.write(
                 c.segment,
@@ -812,6 +817,18 @@ pub fn execute(
             }
             if let (Some(r), Some(sc)) = (recorder.as_deref_mut(), scene.as_mut()) {
                 sc.sightings(r, &arrived)?;
+            }
+            if fingers_moving {
+                let off = fingers
+                    .iter()
+                    .any(|&(qi, v)| (q[qi] - v).abs() > FINGER_TOLERANCE);
+                if off && waited < FINGER_WAIT {
+                    // The segment starts later: its clock waits.
+                    seg_start += dt;
+                    waited += dt;
+                } else {
+                    fingers_moving = false;
+                }
             }
             let tp = (seg.start() + (t - seg_start)).min(seg.end());
             let tn = (tp + dt).min(seg.end());
@@ -1259,6 +1276,12 @@ fn record_event(
     events.push((t, text));
     Ok(())
 }
+
+/// A finger within this of its closed value (m or rad) has closed.
+const FINGER_TOLERANCE: f64 = 1e-4;
+
+/// The longest wait for fingers to close before a segment moves off (s).
+const FINGER_WAIT: f64 = 1.0;
 
 /// Close the grippers whose grasps the segment's end state holds and its start state does
 /// not (at the end of an approach), or open those it lets go (at the start of a retreat).
