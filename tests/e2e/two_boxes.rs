@@ -376,11 +376,36 @@ fn carried_objects_are_checked_against_each_other() {
         &mut |s| cell.space.interpolate(&q0, &q1, s),
         &both,
         &none,
+        &[],
     );
-    match v {
-        PathValidation::Collision { s, pair, .. } => {
+    let first = match v {
+        PathValidation::Collision { s, pair, steps } => {
             assert_eq!(pair_of(pair), boxes);
             assert!(s > 0.5 && s < 1.0, "{s}");
+            (s, steps)
+        }
+        other => panic!("the turn should be blocked: {other:?}"),
+    };
+    // Probed first (as the shortening asks), the answer is the same, by the same pair:
+    // the march or a probe's overlap test finds it.
+    let probed = cell.checker.validate_motion(
+        &cell.model,
+        &mut data,
+        &q0,
+        &q1,
+        &mut |s| cell.space.interpolate(&q0, &q1, s),
+        &both,
+        &none,
+        &[0.5, 0.25, 0.75],
+    );
+    match probed {
+        PathValidation::Collision { s, pair, steps } => {
+            assert_eq!(pair_of(pair), boxes);
+            // At a probe it is found in at most three looks, else where the march finds it.
+            assert!(
+                (s == 0.75 && steps <= 3) || (s == first.0 && steps == first.1 + 3),
+                "{s} in {steps} steps; march: {first:?}"
+            );
         }
         other => panic!("the turn should be blocked: {other:?}"),
     }

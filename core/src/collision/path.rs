@@ -94,6 +94,7 @@ impl PathCheck for CollisionChecker {
             &mut |s| space.interpolate(a, b, s),
             &[],
             &|_, _| false,
+            &[],
         )
     }
 }
@@ -102,6 +103,13 @@ impl CollisionChecker {
     /// Validate a motion whose configuration at `s ∈ [0, 1]` is `at(s)`, with joint
     /// coordinates moving linearly from `a` to `b` (their rates bound the speeds), an
     /// the held objects carried by links, and pairs `skip` leaves unchecked.
+    ///
+    /// The path parameters `probes` are looked at first, each with an overlap test of the
+    /// pairs the march would measure: most motions a shortcut tries are blocked somewhere
+    /// in their middle, and the march from `a` would measure every step up to there. An
+    /// overlap there is one the march finds too (its steps keep every pair's distance
+    /// above half the tolerance), so free or not is the same answer, only sooner; a
+    /// collision found at a probe reports that probe's `s`, not the first colliding one.
     #[allow(clippy::too_many_arguments)] // the motion, what it carries and what it skips
     pub fn validate_motion(
         &self,
@@ -112,6 +120,7 @@ impl CollisionChecker {
         at: &mut dyn FnMut(f64) -> DVector<f64>,
         attached: &[Attachment],
         skip: &dyn Fn(usize, usize) -> bool,
+        probes: &[f64],
     ) -> PathValidation {
         let mut rates = std::mem::take(&mut data.rates);
         joint_rates(model, a, b, &mut rates);
@@ -147,8 +156,24 @@ impl CollisionChecker {
                 }
             })
             .collect();
-        let mut s = 0.0;
         let mut steps = 0;
+        for &p in probes {
+            let q = at(p);
+            self.update_attached(model, data, &q, attached);
+            steps += 1;
+            let pairs = self.pairs();
+            if let Some(k) = (0..pairs.len())
+                .find(|&k| safe_until[k] == 0.0 && Self::hit(model, data, pairs[k].0, pairs[k].1))
+            {
+                data.rates = rates;
+                return PathValidation::Collision {
+                    s: p,
+                    pair: pairs[k],
+                    steps,
+                };
+            }
+        }
+        let mut s = 0.0;
         let result = loop {
             let q = at(s);
             self.update_attached(model, data, &q, attached);

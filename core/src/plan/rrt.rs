@@ -446,8 +446,8 @@ const REGRASP_TRIES: usize = 8;
 /// would be a contact; HPP's problems use the same 0.1 mm.
 const PLACE_GAP: f64 = 1e-4;
 
-/// The points of a motion [`Planner::motion_free`] looks at before validating it whole,
-/// in bisection order.
+/// The points of a motion [`Planner::motion_free`] looks at before marching along it, in
+/// bisection order.
 const PROBES: [f64; 3] = [0.5, 0.25, 0.75];
 
 /// Pairs unchecked while grippers approach or hold handles: each gripper's body × its
@@ -1566,6 +1566,23 @@ impl<'a> Planner<'a> {
         a: &DVector<f64>,
         b: &DVector<f64>,
     ) -> Result<(), (f64, (usize, usize))> {
+        self.check_motion(edge, a, b, &[])
+    }
+
+    /// Whether the motion from `a` to `b` along `edge` is valid, as [`Planner::motion`]
+    /// says, looking at [`PROBES`] first (see `CollisionChecker::validate_motion`): for
+    /// the shortening and the blends, whose tries are mostly blocked in their middle.
+    pub(super) fn motion_free(&mut self, edge: usize, a: &DVector<f64>, b: &DVector<f64>) -> bool {
+        self.check_motion(edge, a, b, &PROBES).is_ok()
+    }
+
+    fn check_motion(
+        &mut self,
+        edge: usize,
+        a: &DVector<f64>,
+        b: &DVector<f64>,
+        probes: &[f64],
+    ) -> Result<(), (f64, (usize, usize))> {
         let e = &self.graph.edges[edge];
         let carry = self.edge_carried[edge].clone();
         let mut contact = self.contact_grasps(e.to);
@@ -1587,6 +1604,7 @@ impl<'a> Planner<'a> {
             &mut at,
             &attachments,
             &skip,
+            probes,
         );
         if let PathValidation::Collision { s, pair, .. } = v {
             return Err((s, pair));
@@ -1595,42 +1613,6 @@ impl<'a> Planner<'a> {
         drop(skip);
         self.upright_along(edge, a, b, &attachments)
             .map_err(|s| (s, upright::TILTED))
-    }
-
-    /// Whether the motion from `a` to `b` along `edge` is valid, as [`Planner::motion`]
-    /// says, but first looking at a few points inside it: most of the motions the
-    /// shortening and the blends try are blocked somewhere in their middle, and the march
-    /// of [`Planner::motion`] from `a` would measure every step up to there. A point in
-    /// collision there is one the march would find too (its steps keep every pair's
-    /// distance above half the tolerance), so the answer is the same, only sooner.
-    pub(super) fn motion_free(&mut self, edge: usize, a: &DVector<f64>, b: &DVector<f64>) -> bool {
-        let e = &self.graph.edges[edge];
-        let carry = self.edge_carried[edge].clone();
-        let mut contact = self.contact_grasps(e.to);
-        for g in self.contact_grasps(e.from) {
-            if !contact.contains(&g) {
-                contact.push(g);
-            }
-        }
-        let attachments = self.attachments(&carry, a);
-        let info = self.skip_info(&contact);
-        let cell = self.cell;
-        let skip = skip_fn(&self.geom_link, &self.gripper_geoms, info);
-        for s in PROBES {
-            let q = cell.space.interpolate(a, b, s);
-            let hit = cell.checker.first_collision_with(
-                &cell.model,
-                &mut self.data,
-                &q,
-                &attachments,
-                &skip,
-            );
-            if hit.is_some() {
-                return false;
-            }
-        }
-        drop(skip);
-        self.motion(edge, a, b).is_ok()
     }
 
     pub(super) fn config_free(&mut self, q: &DVector<f64>, state: usize) -> bool {
