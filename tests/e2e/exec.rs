@@ -349,6 +349,33 @@ pub(crate) fn open_loop_pick_and_place<R>(
     f(cell, problem, plan, &ctrl, sim)
 }
 
+/// `plan` run open loop (no servoing) on a fault-free simulator at 1 kHz from its start.
+pub(crate) fn run_open_loop(
+    cell: &strata_core::cell::Cell,
+    graph: &strata_core::graph::Graph,
+    plan: &strata_core::plan::Plan,
+) -> strata_core::exec::RunReport {
+    let rules = Rules {
+        servo: false,
+        ..Rules::default()
+    };
+    let ctrl = compile(cell, graph, plan, &rules).unwrap();
+    let q0 = plan.at(cell, 0.0);
+    let mut sim = Simulator::new(cell, Sensors::default(), Faults::default(), &q0, 1e-3).unwrap();
+    strata_core::exec::execute(
+        cell,
+        graph,
+        plan,
+        &ctrl,
+        &Sensors::default(),
+        &mut sim,
+        &strata_core::exec::ExecOptions::default(),
+        None,
+        None,
+    )
+    .unwrap()
+}
+
 /// Sim faults are validated: a base error for a cell without a mobile base is an error.
 #[test]
 fn bad_faults_are_errors() {

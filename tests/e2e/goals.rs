@@ -265,7 +265,7 @@ fn an_upright_object_stays_upright_on_every_plan() {
 /// release.
 #[test]
 fn the_fingers_close_on_the_box_in_execution_and_open_at_the_release() {
-    use strata_core::exec::{compile, execute, ExecOptions, Rules, RunStatus, Sensors, Simulator};
+    use strata_core::exec::RunStatus;
     use strata_core::graph::StateKind;
     let mut s = session();
     eval(
@@ -305,28 +305,7 @@ let plan = problem.solve(#{ seed: 1 });"#,
         let q = plan.at(cell, plan.duration() * k as f64 / 200.0);
         assert_eq!(q[finger], 0.035, "planned at sample {k}");
     }
-    let run = |plan: &strata_core::plan::Plan| {
-        let rules = Rules {
-            servo: false,
-            ..Rules::default()
-        };
-        let ctrl = compile(cell, &problem.graph, plan, &rules).unwrap();
-        let q0 = plan.at(cell, 0.0);
-        let mut sim =
-            Simulator::new(cell, Sensors::default(), Default::default(), &q0, 1e-3).unwrap();
-        execute(
-            cell,
-            &problem.graph,
-            plan,
-            &ctrl,
-            &Sensors::default(),
-            &mut sim,
-            &ExecOptions::default(),
-            None,
-            None,
-        )
-        .unwrap()
-    };
+    let run = |plan| crate::exec::run_open_loop(cell, &problem.graph, plan);
     // Up to the lift (the box just off the table): the executor waited for the fingers
     // to close (within 0.1 mm) before lifting.
     let kind = |name: &str| problem.graph.states[problem.graph.state(name).unwrap()].kind;

@@ -332,14 +332,10 @@ out"#,
 /// the plan puts it.
 #[test]
 fn pick_and_place_plans_of_seeds_1_to_5_execute_as_planned() {
-    use strata_core::exec::{compile, execute, ExecOptions, Rules, RunStatus, Sensors, Simulator};
+    use strata_core::exec::RunStatus;
     use strata_core::plan::{solve, SolveOptions};
     let (_, problem, _) = crate::planning::run_scenario("scripts/pick_and_place.rhai");
     let (problem, cell) = problem.reach().unwrap();
-    let rules = Rules {
-        servo: false,
-        ..Rules::default()
-    };
     let robot = &cell.robot("ur5").unwrap().q_indices;
     let mut blended = 0;
     for seed in 1..=5 {
@@ -356,22 +352,7 @@ fn pick_and_place_plans_of_seeds_1_to_5_execute_as_planned() {
                 .flat_map(|s| &s.blends)
                 .filter(|&&b| b > 0.0)
                 .count();
-            let ctrl = compile(cell, &problem.graph, &plan, &rules).unwrap();
-            let q0 = plan.at(cell, 0.0);
-            let mut sim =
-                Simulator::new(cell, Sensors::default(), Default::default(), &q0, 1e-3).unwrap();
-            let r = execute(
-                cell,
-                &problem.graph,
-                &plan,
-                &ctrl,
-                &Sensors::default(),
-                &mut sim,
-                &ExecOptions::default(),
-                None,
-                None,
-            )
-            .unwrap();
+            let r = crate::exec::run_open_loop(cell, &problem.graph, &plan);
             assert_eq!(r.status, RunStatus::Completed, "seed {seed}");
             assert!(
                 (r.duration - plan.duration()).abs() < 0.05,

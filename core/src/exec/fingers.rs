@@ -94,16 +94,16 @@ fn touches(
     })
 }
 
-/// The finger coordinates of the gripper on `link` closed on the object on `object_link`
-/// from `q` (the configuration of the grasp): each moved toward its closed value together,
-/// stopped at the last step before a finger touches the object. `(coordinate, value)`.
+/// The finger coordinates `fingers` (a gripper's, [`of_gripper`]) closed on the object
+/// on `object_link` from `q` (the configuration of the grasp): each moved toward its
+/// closed value together, stopped at the last step before a finger touches the object.
+/// `(coordinate, value)`.
 pub(crate) fn closed_on(
     cell: &Cell,
-    link: usize,
+    fingers: &[usize],
     object_link: usize,
     q: &DVector<f64>,
 ) -> Vec<(usize, f64)> {
-    let fingers = of_gripper(cell, link);
     if fingers.is_empty() {
         return Vec::new();
     }
@@ -121,7 +121,7 @@ pub(crate) fn closed_on(
         for (k, &qi) in fingers.iter().enumerate() {
             x[qi] = open[k] + s * (closed[k] - open[k]);
         }
-        if touches(cell, &mut data, &fingers, object_link, &x) {
+        if touches(cell, &mut data, fingers, object_link, &x) {
             break;
         }
         reached = s;

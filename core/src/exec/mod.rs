@@ -1325,7 +1325,7 @@ fn gripper_event(
         fingers.retain(|(qi, _)| !own.contains(qi));
         if let (true, Some(o), Some(w)) = (close, object, seg.waypoints.last()) {
             let at = DVector::from_column_slice(w);
-            fingers.extend(fingers::closed_on(cell, gripper.link, o.link, &at));
+            fingers.extend(fingers::closed_on(cell, &own, o.link, &at));
         }
         texts.push(if close {
             format!("{} closes on {}", gripper.name, handle.name)

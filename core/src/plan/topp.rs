@@ -262,20 +262,41 @@ pub(crate) fn point_at(
     }
 }
 
+/// The knot interval `[i, i + 1]` that holds `x` in field `f` of the knots (0: time,
+/// 1: arc length); `None` at or before the first knot, or with fewer than two.
+fn interval(knots: &[[f64; 3]], f: usize, x: f64) -> Option<usize> {
+    let first = knots.first()?;
+    if knots.len() < 2 || x <= first[f] {
+        return None;
+    }
+    Some(
+        knots
+            .partition_point(|k| k[f] <= x)
+            .saturating_sub(1)
+            .min(knots.len() - 2),
+    )
+}
+
+/// Path speed at arc length `s` between knots `a` and `b`: `ṡ²` is linear in `s` there.
+/// At `b` (or past it), `b`'s own speed exactly: a path timed to rest ends at 0, not at
+/// the rounding of a square root.
+fn speed_in(a: &[f64; 3], b: &[f64; 3], s: f64) -> f64 {
+    let ([_, s0, v0], [_, s1, v1]) = (*a, *b);
+    let ds = s1 - s0;
+    if ds.is_nan() || ds <= 0.0 || s >= s1 {
+        return v1;
+    }
+    let d = (s - s0).clamp(0.0, ds);
+    (v0 * v0 + (v1 * v1 - v0 * v0) * d / ds).max(0.0).sqrt()
+}
+
 /// Arc length at time `tau` (since the segment's start) of the timing `knots`: `s̈`
 /// constant between two knots, the quadratic through both knots' `s` so that the path
 /// is continuous even for knots whose `ṡ` disagree (a plan file is untrusted).
 pub(crate) fn s_at(knots: &[[f64; 3]], tau: f64) -> f64 {
-    let Some(first) = knots.first() else {
-        return 0.0;
+    let Some(i) = interval(knots, 0, tau) else {
+        return knots.first().map_or(0.0, |k| k[1]);
     };
-    if knots.len() < 2 || tau <= first[0] {
-        return first[1];
-    }
-    let i = knots
-        .partition_point(|k| k[0] <= tau)
-        .saturating_sub(1)
-        .min(knots.len() - 2);
     let ([t0, s0, v0], [t1, s1, _]) = (knots[i], knots[i + 1]);
     let dt = t1 - t0;
     if dt.is_nan() || dt <= 0.0 {
@@ -286,28 +307,12 @@ pub(crate) fn s_at(knots: &[[f64; 3]], tau: f64) -> f64 {
     (s0 + v0 * h + (s1 - s0 - v0 * dt) * f * f).clamp(s0.min(s1), s1.max(s0))
 }
 
-/// Path speed `ṡ` of the timing `knots` at arc length `s` (`ṡ²` is linear in `s`
-/// between knots).
+/// Path speed `ṡ` of the timing `knots` at arc length `s`.
 pub(crate) fn speed_at(knots: &[[f64; 3]], s: f64) -> f64 {
-    let Some(first) = knots.first() else {
-        return 0.0;
-    };
-    if knots.len() < 2 || s <= first[1] {
-        return first[2];
+    match interval(knots, 1, s) {
+        Some(i) => speed_in(&knots[i], &knots[i + 1], s),
+        None => knots.first().map_or(0.0, |k| k[2]),
     }
-    let i = knots
-        .partition_point(|k| k[1] <= s)
-        .saturating_sub(1)
-        .min(knots.len() - 2);
-    let ([_, s0, v0], [_, s1, v1]) = (knots[i], knots[i + 1]);
-    let ds = s1 - s0;
-    // At a knot, its own speed exactly: a path timed to rest ends at 0, not at the
-    // rounding of a square root.
-    if ds.is_nan() || ds <= 0.0 || s >= s1 {
-        return v1;
-    }
-    let d = (s - s0).clamp(0.0, ds);
-    (v0 * v0 + (v1 * v1 - v0 * v0) * d / ds).max(0.0).sqrt()
 }
 
 /// The part of the timing `knots` between arc lengths `s0` and `s1`, from time and arc
@@ -327,24 +332,17 @@ pub(crate) fn knots_between(knots: &[[f64; 3]], s0: f64, s1: f64) -> Vec<[f64; 3
 
 /// Time (since the segment's start) at which the timing `knots` reach arc length `s`.
 pub(crate) fn tau_at(knots: &[[f64; 3]], s: f64) -> f64 {
-    let Some(first) = knots.first() else {
-        return 0.0;
+    let Some(i) = interval(knots, 1, s) else {
+        return knots.first().map_or(0.0, |k| k[0]);
     };
-    if knots.len() < 2 || s <= first[1] {
-        return first[0];
-    }
-    let i = knots
-        .partition_point(|k| k[1] <= s)
-        .saturating_sub(1)
-        .min(knots.len() - 2);
-    let ([t0, s0, v0], [t1, s1, v1]) = (knots[i], knots[i + 1]);
+    let ([t0, s0, v0], [t1, s1, _]) = (knots[i], knots[i + 1]);
     let ds = s1 - s0;
     if ds.is_nan() || ds <= 0.0 {
         return t1;
     }
     let d = (s - s0).clamp(0.0, ds);
-    // ṡ² is linear in s between knots; the time is distance over mean speed.
-    let v = (v0 * v0 + (v1 * v1 - v0 * v0) * d / ds).max(0.0).sqrt();
+    // The time is distance over mean speed (s̈ constant between knots).
+    let v = speed_in(&knots[i], &knots[i + 1], s);
     if v0 + v <= 0.0 {
         return t0;
     }

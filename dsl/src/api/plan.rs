@@ -1195,7 +1195,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         });
     reg.doc(
         "plan.segments: array",
-        "The segments as maps `#{edge, from, to, start, end}` (times in s).",
+        "The segments as maps `#{edge, from, to, start, end, start_speed, end_speed}` (times in s; the path speeds at the segment's ends, 0 where it starts or ends at rest, in the norm of the robots' coordinates per s).",
     )
     .register_get("segments", |p: &mut PlanRef| {
         p.plan
@@ -1208,6 +1208,8 @@ pub(super) fn register(reg: &mut Registry<'_>) {
                 m.insert("to".into(), s.to.clone().into());
                 m.insert("start".into(), s.start().into());
                 m.insert("end".into(), s.end().into());
+                m.insert("start_speed".into(), s.start_speed().into());
+                m.insert("end_speed".into(), s.end_speed().into());
                 Dynamic::from_map(m)
             })
             .collect::<Array>()
