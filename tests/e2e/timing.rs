@@ -1,8 +1,8 @@
 //! Time parameterisation of plans: a straight piece against the closed form of the
 //! time-optimal bang-coast-bang profile, a blended corner passed without stopping within
 //! the limits (finite differences of `Plan::at` over the whole plan), plans saved before
-//! blends existed sampled exactly as their trapezoids say, and sampling that allocates
-//! nothing.
+//! blends existed sampled exactly as their trapezoids say, sampling that allocates
+//! nothing, and the pick and place's plans against the least time its grasps allow.
 
 use crate::{allocations, file};
 use nalgebra::{DVector, Isometry3};
@@ -541,4 +541,157 @@ fn a_plan_file_with_a_speed_jump_between_segments_is_refused() {
     back.validate().unwrap();
     let e = back.check(&cell).unwrap_err().to_string();
     assert!(e.contains("segment 0 ends moving"), "{e}");
+}
+
+/// Time from rest to rest over `d` (rad or m) under speed `v` and acceleration `a`: the
+/// bang-bang or bang-coast-bang profile, the least time any timing can take.
+fn rest_to_rest(d: f64, v: f64, a: f64) -> f64 {
+    if d <= v * v / a {
+        2.0 * (d / a).sqrt()
+    } else {
+        d / v + v / a
+    }
+}
+
+/// How short any plan of the pick and place can be, against the plans made. The handle
+/// fixes the gripper's pose at the grasp and at the release, so each is one of the arm's
+/// IK solutions there (gathered here by pose goals from 200 random arms), and the arm is at
+/// rest at both (the fingers close and open). Between two rests every joint covers at
+/// least its displacement, which takes at least its rest-to-rest time: the sum of the
+/// slowest joint's times over home → grasp → release → home, least over every pair of
+/// solutions, bounds every plan whatever its path. With the grasp chain's other rests (the
+/// pre-grasp, lifted, put down, retreated, solved on the grasp's own branch) the bound is
+/// the one the planner's own plans (seeds 1–5) are held to: measured 6.47 s and 7.96 s
+/// (two IK solutions at each place are free of the table and within limits), the plans
+/// 8.07–8.60 s.
+#[test]
+fn no_pick_and_place_plan_is_shorter_than_its_grasps_allow() {
+    use rand::{RngExt, SeedableRng};
+    use strata_core::graph::Anchor;
+    use strata_core::plan::{pose_goal, solve, PoseGoalOptions, SolveOptions};
+    let (_, problem, _) = crate::planning::run_scenario("scripts/pick_and_place.rhai");
+    let (problem, cell) = problem.reach().unwrap();
+    let graph = &problem.graph;
+    let arm = cell.robot("ur5").unwrap().q_indices.clone();
+    let vmax = cell.model.velocity_limits();
+    let acc = SolveOptions::default().acceleration;
+    let g = graph
+        .grippers
+        .iter()
+        .find(|g| g.name == "ur5/gripper")
+        .unwrap();
+    let h = graph
+        .handles
+        .iter()
+        .find(|h| h.name == "box/handle")
+        .unwrap();
+    let gripper = Anchor {
+        link: g.link,
+        offset: g.frame,
+    };
+    // The least time between two rests at `x` and `y` under acceleration `acc`.
+    let hop_at = |acc: f64, x: &DVector<f64>, y: &DVector<f64>| {
+        arm.iter()
+            .map(|&i| rest_to_rest((y[i] - x[i]).abs(), vmax[i], acc))
+            .fold(0.0, f64::max)
+    };
+    let one = PoseGoalOptions {
+        seed: 1,
+        attempts: 1,
+        solutions: 1,
+    };
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    // Per IK solution of the grasp: (pre-grasp, grasp, lifted), on that solution's branch.
+    let mut chains = |q: &DVector<f64>| {
+        let handle = cell.object_pose(q, "box").unwrap() * h.frame;
+        let lifted = Isometry3::translation(0.0, 0.0, h.clearance) * handle;
+        let pre = handle * h.pregrasp(g);
+        // The box out of the way: its own gripper touches it at the grasp, where the
+        // planner lets it.
+        let mut q = q.clone();
+        let b = cell
+            .objects
+            .iter()
+            .find(|o| o.name == "box")
+            .unwrap()
+            .q_index;
+        q[b + 2] = 5.0;
+        let mut found: Vec<[DVector<f64>; 3]> = Vec::new();
+        for _ in 0..200 {
+            let mut near = q.clone();
+            for &i in &arm {
+                near[i] = rng.random_range(-3.1..3.1);
+            }
+            let Ok(grasp) = pose_goal(cell, &gripper, &handle, &near, &one) else {
+                continue;
+            };
+            if found.iter().any(|c| (&c[1] - &grasp).amax() < 1e-3) {
+                continue;
+            }
+            let (Ok(p), Ok(l)) = (
+                pose_goal(cell, &gripper, &pre, &grasp, &one),
+                pose_goal(cell, &gripper, &lifted, &grasp, &one),
+            ) else {
+                continue;
+            };
+            found.push([p, grasp, l]);
+        }
+        found
+    };
+    let (picks, places) = (chains(&problem.start), chains(&problem.goal));
+    assert!(
+        picks.len() >= 2 && places.len() >= 2,
+        "{} {}",
+        picks.len(),
+        places.len()
+    );
+    let home = &problem.start;
+    let bounds = |acc: f64| {
+        let hop = |x, y| hop_at(acc, x, y);
+        let (mut rests, mut chain) = (f64::INFINITY, f64::INFINITY);
+        for [p, gq, l] in &picks {
+            for [p2, gq2, l2] in &places {
+                rests = rests.min(hop(home, gq) + hop(gq, gq2) + hop(gq2, home));
+                chain = chain.min(
+                    hop(home, p)
+                        + hop(p, gq)
+                        + hop(gq, l)
+                        + hop(l, l2)
+                        + hop(l2, gq2)
+                        + hop(gq2, p2)
+                        + hop(p2, home),
+                );
+            }
+        }
+        (rests, chain)
+    };
+    let (rests, chain) = bounds(acc);
+    // At the 5 rad/s² of the UR's own MoveIt configuration, still above 6 s.
+    let (rests5, chain5) = bounds(5.0);
+    eprintln!("at 5 rad/s²: {rests5:.3} s, {chain5:.3} s with the chain");
+    assert!(chain5 > 6.0, "{chain5}");
+    eprintln!(
+        "{} grasp and {} release solutions; at least {rests:.3} s, {chain:.3} s with the chain",
+        picks.len(),
+        places.len()
+    );
+    // Hand-derived for the branch of the home posture: the wrist's last joint turns 2.4,
+    // 5.3 and 2.9 rad, 1.8 + 2.7 + 1.9 s at 3 rad/s² and 3.15 rad/s.
+    assert!(
+        rests > 6.3 && rests < 6.7,
+        "grasp and release alone: {rests} s"
+    );
+    assert!(chain > rests + 0.5, "with the chain's rests: {chain} s");
+    for seed in 1..=5 {
+        let o = SolveOptions {
+            seed,
+            ..Default::default()
+        };
+        let d = solve(cell, problem, &o).unwrap().duration();
+        eprintln!("seed {seed}: {d:.3} s");
+        assert!(
+            d >= chain && d < 1.1 * chain,
+            "seed {seed}: {d} s against at least {chain} s"
+        );
+    }
 }
