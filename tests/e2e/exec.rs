@@ -752,3 +752,45 @@ fn built_in_tasks_follow_the_plan() {
         );
     }
 }
+
+/// Every built-in level's name is taken: a task called `joint-limits` (or `posture`) is
+/// refused when the rules are made, naming the built-in levels, instead of being shadowed
+/// by the built-in level; in Rust, `compile` refuses rules holding such a task.
+#[test]
+fn a_task_with_a_built_in_levels_name_is_refused() {
+    use strata_core::exec::rules::{compile, Rules, BUILT_IN_LEVELS};
+    let (mut s, problem, plan) = run_scenario("scripts/pick_and_place.rhai");
+    let tool = r#""ur5/wrist_3_link", at(0.0, 0.1373, 0.0)"#;
+    for name in BUILT_IN_LEVELS {
+        let code = format!(
+            r#"let t = pose_task("{name}", {tool}, 10.0);
+               rules(#{{ tasks: [t] }})"#
+        );
+        let e = s.eval("run", &code).unwrap_err();
+        assert!(
+            e.message
+                .contains(&format!("tasks[0]: the name `{name}` is taken"))
+                && e.message.contains("joint-limits, base"),
+            "{name}: {}",
+            e.message
+        );
+    }
+    let (problem, cell) = problem.reach().unwrap();
+    let (plan, _) = plan.parts();
+    let mut rules = Rules::default();
+    assert!(compile(cell, &problem.graph, plan, &rules).is_ok());
+    rules.custom.push(("joint-limits".into(), 1, 1.0));
+    let e = compile(cell, &problem.graph, plan, &rules).unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("task `joint-limits`: the name is a built-in level's"),
+        "{e}"
+    );
+    rules.custom = vec![("tip".into(), 1, 1.0), ("tip".into(), 2, 1.0)];
+    let e = compile(cell, &problem.graph, plan, &rules).unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("task `tip`: two tasks have that name"),
+        "{e}"
+    );
+}

@@ -47,6 +47,16 @@ impl SegmentController {
     }
 }
 
+/// The levels the rules build themselves, by the names overrides use: a task given to the
+/// rules may not take one of them, or the built-in level would be the one used.
+pub const BUILT_IN_LEVELS: [&str; 5] = [
+    "joint-limits",
+    "base",
+    "gripper-rel-object",
+    "object-rel-surface",
+    "posture",
+];
+
 /// Gains and choices of the default rule.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Rules {
@@ -126,13 +136,43 @@ fn posture_coords(cell: &Cell) -> (Coords, Coords) {
     (base, rest)
 }
 
-/// Compile one controller per segment of `plan` with `rules`.
+impl Rules {
+    /// Fails if a task given to the rules has the name of a built-in level
+    /// ([`BUILT_IN_LEVELS`]) or of another task given to them.
+    pub fn validate(&self) -> Result<()> {
+        let names = self
+            .custom
+            .iter()
+            .map(|(n, _, _)| n.as_str())
+            .chain(self.named.iter().map(|t| t.name.as_str()));
+        let mut seen: Vec<&str> = Vec::new();
+        for name in names {
+            if BUILT_IN_LEVELS.contains(&name) {
+                return Err(Error::Invalid(format!(
+                    "task `{name}`: the name is a built-in level's ({})",
+                    BUILT_IN_LEVELS.join(", ")
+                )));
+            }
+            if seen.contains(&name) {
+                return Err(Error::Invalid(format!(
+                    "task `{name}`: two tasks have that name"
+                )));
+            }
+            seen.push(name);
+        }
+        Ok(())
+    }
+}
+
+/// Compile one controller per segment of `plan` with `rules`; fails if the rules do not
+/// validate ([`Rules::validate`]).
 pub fn compile(
     cell: &Cell,
     graph: &Graph,
     plan: &Plan,
     rules: &Rules,
 ) -> Result<Vec<SegmentController>> {
+    rules.validate()?;
     let (base, rest) = posture_coords(cell);
     let mut data = crate::model::Data::new(&cell.model);
     let mut out = Vec::new();
@@ -173,23 +213,23 @@ pub fn compile(
             let bad = |why: &str| {
                 Error::Invalid(format!("segment {k} `{}`: level `{name}`: {why}", seg.edge))
             };
-            let task =
-                match name.as_str() {
-                    "base" if !base.is_empty() => Task {
-                        name: "base".into(),
-                        kind: TaskKind::Posture(base.clone()),
-                        gain: rules.system_gain,
-                        measure: Measure::Model,
-                    },
-                    "base" => return Err(bad("the cell has no mobile base")),
-                                    "joint-limits" => Task {
+            let task = match name.as_str() {
+                "base" if !base.is_empty() => Task {
+                    name: "base".into(),
+                    kind: TaskKind::Posture(base.clone()),
+                    gain: rules.system_gain,
+                    measure: Measure::Model,
+                },
+                "base" => return Err(bad("the cell has no mobile base")),
+                "joint-limits" => Task {
                     name: "joint-limits".into(),
                     kind: TaskKind::JointLimits(
                         base.iter()
                             .chain(&rest)
                             .copied()
                             .filter(|&(qi, _)| {
-                                cell.model.lower_limits()[qi].is_finite() && cell.model.upper_limits()[qi].is_finite()
+                                cell.model.lower_limits()[qi].is_finite()
+                                    && cell.model.upper_limits()[qi].is_finite()
                             })
                             .collect(),
                     ),
@@ -197,87 +237,111 @@ pub fn compile(
                     measure: Measure::Model,
                 },
                 "posture" => Task {
-                        name: "posture".into(),
-                        // Without a base level the base follows the plan with the rest.
-                        kind: TaskKind::Posture(if names.iter().any(|n| n == "base") {
-                            rest.clone()
-                        } else {
-                            base.iter().chain(&rest).copied().collect()
-                        }),
-                        gain: rules.posture_gain,
+                    name: "posture".into(),
+                    // Without a base level the base follows the plan with the rest.
+                    kind: TaskKind::Posture(if names.iter().any(|n| n == "base") {
+                        rest.clone()
+                    } else {
+                        base.iter().chain(&rest).copied().collect()
+                    }),
+                    gain: rules.posture_gain,
+                    measure: Measure::Model,
+                },
+                "gripper-rel-object" => {
+                    let (gi, hi) = grasp.ok_or_else(|| bad("the edge concerns no grasp"))?;
+                    let c = graph.grasp_constraint((gi, hi), false);
+                    Task {
+                        name: name.clone(),
+                        kind: TaskKind::Relative {
+                            a: c.a,
+                            b: c.b,
+                            measured: None,
+                        },
+                        gain: rules.servo_gain,
+                        measure: Measure::Camera,
+                    }
+                }
+                "object-rel-surface" => {
+                    let (_, hi) = grasp.ok_or_else(|| bad("the edge concerns no grasp"))?;
+                    let h = &graph.handles[hi];
+                    if h.fixed {
+                        return Err(bad("the handle is on the environment"));
+                    }
+                    // The surface it rests on at the segment's grasp-while-placed end.
+                    let placed = if from.kind == StateKind::Intersec {
+                        &seg.waypoints[0]
+                    } else {
+                        seg.waypoints.last().ok_or_else(|| bad("no waypoints"))?
+                    };
+                    let q = DVector::from_column_slice(placed);
+                    let r = resting(cell, graph, &mut data, &q, &h.object)
+                        .map_err(|e| bad(&e.to_string()))?;
+                    let link = cell.object(&h.object)?.link;
+                    let c = placement(
+                        &graph.env_surfaces[r.env],
+                        &graph.object_surfaces[r.face],
+                        Anchor {
+                            link,
+                            offset: nalgebra::Isometry3::identity(),
+                        },
+                        0.0,
+                    );
+                    // Held: the gripper moves the face as the plan holds it; the camera
+                    // sees the object itself.
+                    let oq = cell.object(&h.object)?.q_index;
+                    let (b, measured) = match seg.carried.iter().find(|c| c.0 == oq) {
+                        Some(&(_, glink, pose)) => {
+                            let held = nalgebra::Isometry3::from_parts(
+                                nalgebra::Translation3::new(pose[0], pose[1], pose[2]),
+                                nalgebra::UnitQuaternion::from_quaternion(
+                                    nalgebra::Quaternion::new(pose[6], pose[3], pose[4], pose[5]),
+                                ),
+                            );
+                            (
+                                Anchor {
+                                    link: glink,
+                                    offset: held * c.b.offset,
+                                },
+                                Some(c.b),
+                            )
+                        }
+                        None => (c.b, None),
+                    };
+                    Task {
+                        name: name.clone(),
+                        kind: TaskKind::Relative {
+                            a: c.a,
+                            b,
+                            measured,
+                        },
+                        gain: rules.servo_gain,
+                        measure: Measure::Camera,
+                    }
+                }
+                other if rules.named.iter().any(|t| t.name == other) => rules
+                    .named
+                    .iter()
+                    .find(|t| t.name == other)
+                    .cloned()
+                    .expect("just found"),
+                other => match rules.custom.iter().position(|(n, _, _)| n == other) {
+                    Some(id) => Task {
+                        name: name.clone(),
+                        kind: TaskKind::Custom {
+                            id,
+                            dim: rules.custom[id].1,
+                        },
+                        gain: rules.custom[id].2,
                         measure: Measure::Model,
                     },
-                    "gripper-rel-object" => {
-                        let (gi, hi) = grasp.ok_or_else(|| bad("the edge concerns no grasp"))?;
-                                                let c = graph.grasp_constraint((gi, hi), false);
-                        Task {
-                            name: name.clone(),
-                            kind: TaskKind::Relative { a: c.a, b: c.b, measured: None },
-                            gain: rules.servo_gain,
-                            measure: Measure::Camera,
-                        }
+                    None => {
+                        return Err(bad(&format!(
+                            "unknown level: use {}, or a task given to the rules",
+                            BUILT_IN_LEVELS.join(", ")
+                        )))
                     }
-                    "object-rel-surface" => {
-                        let (_, hi) = grasp.ok_or_else(|| bad("the edge concerns no grasp"))?;
-                        let h = &graph.handles[hi];
-                        if h.fixed {
-                            return Err(bad("the handle is on the environment"));
-                        }
-                        // The surface it rests on at the segment's grasp-while-placed end.
-                        let placed = if from.kind == StateKind::Intersec {
-                            &seg.waypoints[0]
-                        } else {
-                            seg.waypoints.last().ok_or_else(|| bad("no waypoints"))?
-                        };
-                        let q = DVector::from_column_slice(placed);
-                        let r = resting(cell, graph, &mut data, &q, &h.object)
-                            .map_err(|e| bad(&e.to_string()))?;
-                        let link = cell.object(&h.object)?.link;
-                        let c = placement(
-                            &graph.env_surfaces[r.env],
-                            &graph.object_surfaces[r.face],
-                            Anchor {
-                                link,
-                                offset: nalgebra::Isometry3::identity(),
-                            },
-                            0.0,
-                        );
-                                                // Held: the gripper moves the face as the plan holds it; the camera
-                        // sees the object itself.
-                        let oq = cell.object(&h.object)?.q_index;
-                        let (b, measured) = match seg.carried.iter().find(|c| c.0 == oq) {
-                            Some(&(_, glink, pose)) => {
-                                let held = nalgebra::Isometry3::from_parts(
-                                    nalgebra::Translation3::new(pose[0], pose[1], pose[2]),
-                                    nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(pose[6], pose[3], pose[4], pose[5])),
-                                );
-                                (Anchor { link: glink, offset: held * c.b.offset }, Some(c.b))
-                            }
-                            None => (c.b, None),
-                        };
-                        Task {
-                            name: name.clone(),
-                            kind: TaskKind::Relative { a: c.a, b, measured },
-                            gain: rules.servo_gain,
-                            measure: Measure::Camera,
-                        }
-                    }
-                                        other if rules.named.iter().any(|t| t.name == other) => rules
-                        .named
-                        .iter()
-                        .find(|t| t.name == other)
-                        .cloned()
-                        .expect("just found"),
-                    other => match rules.custom.iter().position(|(n, _, _)| n == other) {
-                        Some(id) => Task {
-                            name: name.clone(),
-                            kind: TaskKind::Custom { id, dim: rules.custom[id].1 },
-                            gain: rules.custom[id].2,
-                            measure: Measure::Model,
-                        },
-                        None => return Err(bad("unknown level: use joint-limits, base, gripper-rel-object, object-rel-surface, posture, or a task given to the rules")),
-                    },
-                };
+                },
+            };
             levels.push(vec![task]);
         }
         use StateKind::*;

@@ -232,17 +232,12 @@ fn rules(m: &Map) -> Fallible<RulesRef> {
                 ))
             })?;
             if tasks.iter().any(|o| o.name == u.name)
-                || [
-                    "base",
-                    "posture",
-                    "gripper-rel-object",
-                    "object-rel-surface",
-                ]
-                .contains(&u.name.as_str())
+                || strata_core::exec::rules::BUILT_IN_LEVELS.contains(&u.name.as_str())
             {
                 return Err(script_error(format!(
-                    "tasks[{k}]: the name `{}` is taken",
-                    u.name
+                    "tasks[{k}]: the name `{}` is taken (built-in levels: {})",
+                    u.name,
+                    strata_core::exec::rules::BUILT_IN_LEVELS.join(", ")
                 )));
             }
             tasks.push(u);
@@ -1015,7 +1010,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
     reg.section("Execution: rules, simulator, runs");
     reg.doc("rules() -> Rules", "The default rule of Mirabel et al.'s *Performing manufacturing tasks with a mobile manipulator*: base trajectory, camera-measured relative pose on approach and lift edges, posture.")
         .register_fn("rules", || rules(&Map::new()));
-    reg.doc("rules(options: map) -> Rules", "The default rule with `servo` (false: open loop), `servo_gain`, `posture_gain`, `system_gain` (1/s), `tasks` (your own, from `task(...)`) and `overrides`: #{ edge or state: [level names] } from base, gripper-rel-object, object-rel-surface, posture and your tasks' names.")
+    reg.doc("rules(options: map) -> Rules", "The default rule with `servo` (false: open loop), `servo_gain`, `posture_gain`, `system_gain` (1/s), `tasks` (your own, from `task(...)`) and `overrides`: #{ edge or state: [level names] } from joint-limits, base, gripper-rel-object, object-rel-surface, posture and your tasks' names (a task may not take a built-in level's name).")
         .register_fn("rules", |m: Map| rules(&m));
     reg.engine().register_type_with_name::<UserTask>("Task");
     reg.doc(
