@@ -1,6 +1,8 @@
 //! Plan a pick-and-place from Rust and execute it on the simulator: the cell of
-//! `scripts/pick_and_place.rhai` (see `pick_and_place/mod.rs`), solved by the manipulation
-//! planner, one controller per segment compiled by the default rule, run open loop.
+//! `scripts/pick_and_place.rhai` with a camera and tags (see `pick_and_place/mod.rs`),
+//! solved by the manipulation planner, one controller per segment compiled by the default
+//! rule, run open loop on a perfect simulator, then servoed by the camera on one whose
+//! gripper lets the box slip as it closes.
 //!
 //! cargo run --release -p strata-core --example plan_and_execute
 
@@ -22,6 +24,10 @@ pub struct Outcome {
     pub report: RunReport,
     /// How far the box ended from its goal (m).
     pub box_error: f64,
+    /// The servoed run's report, with the box slipping in the gripper.
+    pub servoed: RunReport,
+    /// How far the box ended from its goal in the servoed run (m).
+    pub servoed_box_error: f64,
 }
 
 /// Plan and execute; `robots` is the folder of the robot descriptions.
@@ -37,16 +43,17 @@ pub fn plan_and_execute(robots: &Path) -> Result<Outcome, Box<dyn Error>> {
     };
     let plan = solve(&cell, &problem, &options)?;
 
-    // One controller per segment, by the default rule without its camera level (this
-    // cell has no cameras): the posture task tracks the plan.
+    // One controller per segment, by the default rule without its camera level: the
+    // posture task tracks the plan.
     let rules = Rules {
         servo: false,
         ..Default::default()
     };
     let controllers = compile(&cell, &problem.graph, &plan, &rules)?;
 
-    // A perfect simulator at 1 kHz, starting where the plan starts.
-    let sensors = Sensors::default();
+    // A perfect simulator at 1 kHz, starting where the plan starts, with the cell's
+    // camera and tags.
+    let sensors = Sensors::of(&cell);
     let q0 = plan.at(&cell, 0.0);
     let mut sim = Simulator::new(&cell, sensors.clone(), Faults::default(), &q0, 1e-3)?;
     let report = execute(
@@ -62,13 +69,42 @@ pub fn plan_and_execute(robots: &Path) -> Result<Outcome, Box<dyn Error>> {
     )?;
 
     // Where the box really is at the end.
-    let end = cell.object_pose(&DVector::from_column_slice(&report.final_q), "box")?;
     let goal = cell.object_pose(&problem.goal, "box")?;
-    let box_error = (end.translation.vector - goal.translation.vector).norm();
+    let box_error_of = |r: &RunReport| -> Result<f64, Box<dyn Error>> {
+        let end = cell.object_pose(&DVector::from_column_slice(&r.final_q), "box")?;
+        Ok((end.translation.vector - goal.translation.vector).norm())
+    };
+    let box_error = box_error_of(&report)?;
+
+    // The same plan where the box slips 1 cm as the gripper closes: the default rule's
+    // camera level servos the gripper onto the handle and the box onto the table from the
+    // camera's view of the tags (seen through the arm: this UR5's gripper body covers the
+    // box's tags from above).
+    let faults = Faults {
+        slip: [0.0, 0.01, 0.0, 0.0, 0.0, 0.0],
+        occlusion: false,
+        ..Default::default()
+    };
+    let controllers = compile(&cell, &problem.graph, &plan, &Rules::default())?;
+    let mut sim = Simulator::new(&cell, sensors.clone(), faults, &q0, 1e-3)?;
+    let servoed = execute(
+        &cell,
+        &problem.graph,
+        &plan,
+        &controllers,
+        &sensors,
+        &mut sim,
+        &ExecOptions::default(),
+        None,
+        None,
+    )?;
+    let servoed_box_error = box_error_of(&servoed)?;
     Ok(Outcome {
         plan,
         report,
         box_error,
+        servoed,
+        servoed_box_error,
     })
 }
 
@@ -77,6 +113,8 @@ fn main() -> Result<(), Box<dyn Error>> {
         plan,
         report,
         box_error,
+        servoed,
+        servoed_box_error,
     } = plan_and_execute(Path::new("robots"))?;
     println!(
         "plan: {} segments, {:.2} s",
@@ -104,6 +142,12 @@ fn main() -> Result<(), Box<dyn Error>> {
         report.ticks,
         report.duration,
         box_error * 1e3
+    );
+    println!(
+        "servoed with the box slipping 1 cm: {:?}, {} camera measurements; the box ends {:.2} mm from its goal",
+        servoed.status,
+        servoed.sightings,
+        servoed_box_error * 1e3
     );
     Ok(())
 }

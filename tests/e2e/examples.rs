@@ -80,6 +80,28 @@ fn plan_and_execute_from_rust_puts_the_box_on_its_goal() {
         r.duration
     );
     assert_eq!(r.ticks, (r.duration / 1e-3).round() as usize);
+    // The camera and the tags declared in Rust: with the box slipping 1 cm as the gripper
+    // closes, the camera level servos the approaches and the put-down, and the box still
+    // ends within 2 mm of its goal (a fifth of the slip).
+    let s = &out.servoed;
+    assert_eq!(s.status, RunStatus::Completed, "{:?}", s.status);
+    assert!(s.sightings > 100, "{} camera measurements", s.sightings);
+    let servoed: Vec<&str> = s
+        .segments
+        .iter()
+        .filter(|g| g.controller.contains("-rel-"))
+        .map(|g| g.controller.as_str())
+        .collect();
+    assert!(
+        servoed.contains(&"gripper-rel-object | posture")
+            && servoed.contains(&"object-rel-surface | posture"),
+        "{servoed:?}"
+    );
+    assert!(
+        out.servoed_box_error < 2e-3,
+        "servoed, the box ends {} m off",
+        out.servoed_box_error
+    );
 }
 
 #[test]

@@ -8,9 +8,10 @@ use std::f64::consts::PI;
 use std::path::Path;
 use strata_core::cell::{Base, Cell, CellBuilder};
 use strata_core::collision::ShapeSpec;
-use strata_core::graph::{ContactSurface, Graph, Gripper, Handle, Rules};
+use strata_core::graph::{Graph, Rules};
 use strata_core::model::urdf::UrdfOptions;
 use strata_core::plan::Problem;
+use strata_core::vision::Pinhole;
 
 /// A pose from a translation and URDF-style roll, pitch, yaw.
 fn pose(x: f64, y: f64, z: f64, roll: f64, pitch: f64, yaw: f64) -> Isometry3<f64> {
@@ -58,55 +59,83 @@ pub fn problem(robots: &Path) -> Result<(Cell, Problem), Box<dyn Error>> {
         Isometry3::translation(0.45, 0.0, 0.1),
     )?;
     b.object("box", cuboid(0.05, 0.05, 0.05), box_start())?;
-    let cell = b.build()?;
-    let link = |name: &str| cell.model.link_id(name);
 
-    // The gripper frame (x along the fingers) and the handle at the box centre, its x axis
-    // pointing down: the box is grasped from above.
-    let gripper = Gripper {
-        name: "ur5/gripper".into(),
-        link: link("ur5/wrist_3_link")?,
-        frame: pose(0.0, 0.1373, 0.0, PI, 0.0, PI / 2.0),
-        clearance: 0.03,
-    };
-    let handle = Handle {
-        name: "box/handle".into(),
-        object: "box".into(),
-        link: link("box")?,
-        frame: pose(0.0, 0.0, 0.0, 0.0, PI / 2.0, 0.0),
-        clearance: 0.025,
-        approach: Vector3::x(),
-        mask: [true; 6],
-        fixed: false,
-    };
+    // The parts the task is stated with. The gripper frame (x along the fingers) and the
+    // handle at the box centre, its x axis pointing down: the box is grasped from above.
+    b.gripper(
+        "ur5",
+        "gripper",
+        "wrist_3_link",
+        pose(0.0, 0.1373, 0.0, PI, 0.0, PI / 2.0),
+        0.03,
+    )?;
+    b.handle(
+        "box",
+        "handle",
+        pose(0.0, 0.0, 0.0, 0.0, PI / 2.0, 0.0),
+        0.025,
+        Vector3::x(),
+        [true; 6],
+    )?;
     // The box rests on its bottom face; the table top holds it. Corners in the body's
     // frame, counter-clockwise seen from outside the body.
     let v = |x: f64, y: f64, z: f64| Vector3::new(x, y, z);
     let (h, z) = (0.025, -0.025);
-    let face = ContactSurface::new(
-        "box/surface",
+    b.contact(
         "box",
-        link("box")?,
-        &[v(-h, -h, z), v(-h, h, z), v(h, h, z), v(h, -h, z)],
+        "surface",
+        vec![v(-h, -h, z), v(-h, h, z), v(h, h, z), v(h, -h, z)],
+        false,
     )?;
-    let top = ContactSurface::new(
-        "table/top",
+    b.contact(
         "table",
-        link("table")?,
-        &[
+        "top",
+        vec![
             v(-0.3, -0.5, 0.02),
             v(0.3, -0.5, 0.02),
             v(0.3, 0.5, 0.02),
             v(-0.3, 0.5, 0.02),
         ],
+        false,
     )?;
-    // HPP's factory: free, pre-grasp, grasp-while-placed, pre-place, grasped, and the
-    // edges between them.
+    // A camera 0.9 m above the table, looking down, and fiducial tags on the box's faces,
+    // on the table and on the back of the gripper: what the executor servos the approaches
+    // (gripper in handle) and the put-down (box on table) with.
+    b.camera(
+        "overhead",
+        "world",
+        pose(0.45, 0.0, 0.9, PI, 0.0, -PI / 2.0),
+        Pinhole::new(2000.0, 2000.0, 960.0, 720.0, 1920, 1440)?,
+    )?;
+    b.tag(1, 0.04, "box", pose(0.0, 0.0, h, 0.0, 0.0, 0.0))?;
+    b.tag(3, 0.04, "box", pose(0.0, -h, 0.0, PI / 2.0, 0.0, 0.0))?;
+    b.tag(4, 0.04, "box", pose(0.0, h, 0.0, -PI / 2.0, 0.0, 0.0))?;
+    b.tag(5, 0.04, "box", pose(h, 0.0, 0.0, 0.0, PI / 2.0, 0.0))?;
+    b.tag(6, 0.04, "box", pose(-h, 0.0, 0.0, 0.0, -PI / 2.0, 0.0))?;
+    b.tag(10, 0.08, "table", pose(0.15, -0.35, 0.02, 0.0, 0.0, 0.0))?;
+    b.tag(12, 0.08, "table", pose(0.15, 0.35, 0.02, 0.0, 0.0, 0.0))?;
+    b.tag(
+        20,
+        0.05,
+        "ur5/wrist_3_link",
+        pose(0.0, 0.09, 0.0, PI / 2.0, 0.0, 0.0),
+    )?;
+    b.tag(
+        21,
+        0.05,
+        "ur5/wrist_3_link",
+        pose(0.0, 0.09, -0.045, PI, 0.0, 0.0),
+    )?;
+    let cell = b.build()?;
+
+    // HPP's factory over every declared gripper, handle and contact: free, pre-grasp,
+    // grasp-while-placed, pre-place, grasped, and the edges between them.
+    let parts = cell.graph_parts(None, None)?;
     let graph = Graph::factory(
-        vec![gripper],
-        vec![handle],
-        vec![top],
-        vec![face],
+        parts.grippers,
+        parts.handles,
+        parts.env,
+        parts.faces,
         &Rules::default(),
     )?;
 

@@ -40,6 +40,16 @@ pub struct Sensors {
     pub tags: Vec<Tag>,
 }
 
+impl Sensors {
+    /// The cameras and tags declared on `cell`.
+    pub fn of(cell: &Cell) -> Sensors {
+        Sensors {
+            cameras: cell.cameras.clone(),
+            tags: cell.tags.clone(),
+        }
+    }
+}
+
 /// A body seen by a camera: its link's pose in the camera frame, fitted to the corners of
 /// every tag on it in one image.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -70,6 +70,29 @@ impl Default for Faults {
 }
 
 impl Faults {
+    /// Offset the encoder of coordinate `name` (a cell coordinate name, e.g.
+    /// `ur5/shoulder_pan_joint`) of `model` by `offset`.
+    pub fn offset_encoder(&mut self, model: &Model, name: &str, offset: f64) -> Result<()> {
+        let names = model.q_names();
+        let i = names
+            .iter()
+            .position(|n| n == name)
+            .ok_or_else(|| Error::unknown("coordinate", name, names.iter().map(String::as_str)))?;
+        self.joint_offsets.push((i, offset));
+        Ok(())
+    }
+
+    /// Put joint `name` of `model` off its nominal origin by `error` (after it).
+    pub fn misplace_joint(
+        &mut self,
+        model: &Model,
+        name: &str,
+        error: Isometry3<f64>,
+    ) -> Result<()> {
+        self.origin_errors.push((model.joint_id(name)?, error));
+        Ok(())
+    }
+
     /// Fails unless every fault lies in its range ([`crate::bounds`]): finite, and small
     /// enough to be a fault rather than another world (slip and encoder offsets within
     /// ±1, a latency of at most 10 s, a drop rate in [0, 1], ...). [`Simulator::new`]

@@ -456,6 +456,31 @@ impl Graph {
             })
     }
 
+    /// The grasped state where handle `handle` (full name) is held alone: the state a
+    /// visit of that handle goes to. Fails when the graph has no such handle, or when no
+    /// gripper, or several, may hold it (then the state has to be named).
+    pub fn grasped_state(&self, handle: &str) -> Result<usize> {
+        let hi = self
+            .handles
+            .iter()
+            .position(|x| x.name == handle)
+            .ok_or_else(|| Error::Invalid(format!("handle `{handle}` is not in the graph")))?;
+        let grasps: Vec<usize> = (0..self.states.len())
+            .filter(|&s| {
+                self.states[s].kind == StateKind::Grasped
+                    && self.states[s].grasp.map(|x| x.1) == Some(hi)
+            })
+            .collect();
+        match grasps[..] {
+            [s] => Ok(s),
+            [] => Err(Error::Invalid(format!("no gripper may hold `{handle}`"))),
+            _ => Err(Error::Invalid(format!(
+                "several grippers may hold `{handle}`: name the state, e.g. `{}`",
+                self.states[grasps[0]].name
+            ))),
+        }
+    }
+
     /// The edge called `name`.
     pub fn edge(&self, name: &str) -> Result<usize> {
         self.edges

@@ -17,61 +17,7 @@ use strata_core::collision::{CollisionData, PathCheck};
 use strata_core::model::urdf::UrdfOptions;
 use strata_core::model::{forward_kinematics, frame_jacobian, Frame};
 
-/// A gripper as declared: resolved to link indices when a graph is built.
-#[derive(Debug, Clone)]
-pub(crate) struct GripperSpec {
-    pub name: String,
-    pub link: String,
-    pub frame: Isometry3<f64>,
-    pub clearance: f64,
-}
-
-/// A handle as declared.
-#[derive(Debug, Clone)]
-pub(crate) struct HandleSpec {
-    pub name: String,
-    pub object: String,
-    pub frame: Isometry3<f64>,
-    pub clearance: f64,
-    pub approach: nalgebra::Vector3<f64>,
-    pub mask: [bool; 6],
-}
-
-/// A contact surface as declared: corners in the frame of `link` (a full cell link name).
-#[derive(Debug, Clone)]
-pub(crate) struct ContactSpec {
-    pub name: String,
-    pub owner: String,
-    pub link: String,
-    pub corners: Vec<nalgebra::Vector3<f64>>,
-    /// On an object: a face it rests on that other objects may also be placed on.
-    pub support: bool,
-}
-
-/// A camera as declared: on a link (a full cell link name; `world` for a fixed one).
-#[derive(Debug, Clone)]
-pub(crate) struct CameraSpec {
-    pub name: String,
-    pub link: String,
-    pub frame: Isometry3<f64>,
-    pub intrinsics: strata_core::vision::Pinhole,
-}
-
-/// A fiducial tag as declared.
-#[derive(Debug, Clone)]
-pub(crate) struct TagSpec {
-    pub id: u32,
-    pub size: f64,
-    pub link: String,
-    pub frame: Isometry3<f64>,
-}
-
 pub(crate) struct CellState {
-    pub(crate) cameras: Vec<CameraSpec>,
-    pub(crate) tags: Vec<TagSpec>,
-    pub(crate) grippers: Vec<GripperSpec>,
-    pub(crate) handles: Vec<HandleSpec>,
-    pub(crate) contacts: Vec<ContactSpec>,
     pub(crate) builder: CellBuilder,
     built: Option<(Rc<Cell>, Rc<Vec<String>>)>,
     data: Option<CollisionData>,
@@ -104,7 +50,7 @@ pub struct ObstacleRef {
 }
 
 impl CellRef {
-    fn declare(
+    pub(crate) fn declare(
         &self,
         f: impl FnOnce(&mut CellBuilder, &Shared) -> strata_core::Result<()>,
     ) -> Fallible<()> {
@@ -336,63 +282,11 @@ fn add_urdf_object(
             }
         }
     }
-    let robot = strata_core::model::urdf::parse_file(&path, &uo).map_err(script_error)?;
-    let (_, shapes, poses) = robot.rigid().map_err(script_error)?;
-    c.declare(|b, _| b.object(name, shapes.clone(), pose).map(|_| ()))?;
-    let srdf = match srdf {
-        Some(s) => Some(s),
-        None => {
-            strata_core::fs::companion(&path, "srdf", Some(files.roots())).map_err(script_error)?
-        }
-    };
-    if let Some(srdf) = srdf {
-        let s = strata_core::srdf::Srdf::from_file(&srdf).map_err(script_error)?;
-        let at = |link: &str| -> Fallible<Isometry3<f64>> {
-            poses
-                .iter()
-                .find(|(n, _)| n == link)
-                .map(|(_, p)| *p)
-                .ok_or_else(|| {
-                    script_error(strata_core::Error::unknown(
-                        "link",
-                        link,
-                        poses.iter().map(|(n, _)| n.as_str()),
-                    ))
-                })
-        };
-        let mut st = c.0.borrow_mut();
-        for h in &s.handles {
-            st.handles.push(HandleSpec {
-                name: format!("{name}/{}", h.name),
-                object: name.into(),
-                frame: at(&h.link)? * h.frame,
-                clearance: h.clearance,
-                approach: h.approach,
-                mask: h.mask,
-            });
-        }
-        for ct in &s.contacts {
-            let off = at(&ct.link)?;
-            for (k, poly) in ct.polygons.iter().enumerate() {
-                let cname = if ct.polygons.len() == 1 {
-                    ct.name.clone()
-                } else {
-                    format!("{}_{k}", ct.name)
-                };
-                let corners = poly
-                    .iter()
-                    .map(|p| (off * nalgebra::Point3::from(*p)).coords)
-                    .collect();
-                st.contacts.push(ContactSpec {
-                    name: format!("{name}/{cname}"),
-                    owner: name.into(),
-                    link: name.into(),
-                    corners,
-                    support: false,
-                });
-            }
-        }
-    }
+    // HPP's <handle> and <contact> tags, from the SRDF given or the one beside the URDF.
+    c.declare(|b, _| {
+        b.object_urdf(name, &path, pose, srdf.as_deref(), &uo)
+            .map(|_| ())
+    })?;
     Ok(ObjectRef {
         cell: c.clone(),
         name: name.to_string(),
@@ -410,11 +304,6 @@ pub(super) fn register(reg: &mut Registry<'_>, shared: Rc<RefCell<Shared>>) {
     reg.doc("cell(name: string) -> Cell", "A new, empty robot cell.")
         .register_fn("cell", move |name: &str| {
             CellRef(Rc::new(RefCell::new(CellState {
-                cameras: Vec::new(),
-                tags: Vec::new(),
-                grippers: Vec::new(),
-                handles: Vec::new(),
-                contacts: Vec::new(),
                 builder: CellBuilder::new(name),
                 built: None,
                 data: None,
@@ -437,35 +326,6 @@ pub(super) fn register(reg: &mut Registry<'_>, shared: Rc<RefCell<Shared>>) {
             }
             Ok(())
         })?;
-        // HPP's <gripper> and <contact> tags, as the cell read them (beside the URDF, or given).
-        let srdf = c.0.borrow().builder.srdf(name).cloned();
-        if let Some(s) = srdf {
-            let mut st = c.0.borrow_mut();
-            for g in &s.grippers {
-                st.grippers.push(GripperSpec {
-                    name: format!("{name}/{}", g.name),
-                    link: format!("{name}/{}", g.link),
-                    frame: g.frame,
-                    clearance: g.clearance,
-                });
-            }
-            for ct in &s.contacts {
-                for (k, poly) in ct.polygons.iter().enumerate() {
-                    let cname = if ct.polygons.len() == 1 {
-                        ct.name.clone()
-                    } else {
-                        format!("{}_{k}", ct.name)
-                    };
-                    st.contacts.push(ContactSpec {
-                        name: format!("{name}/{cname}"),
-                        owner: name.into(),
-                        link: format!("{name}/{}", ct.link),
-                        corners: poly.clone(),
-                        support: false,
-                    });
-                }
-            }
-        }
         Ok(RobotRef {
             cell: c.clone(),
             name: name.to_string(),
@@ -989,23 +849,18 @@ impl CellRef {
     fn parts_of(&self, owner: &str) -> String {
         let s = self.0.borrow();
         let prefix = format!("{owner}/");
-        let mine = |names: Vec<&String>| -> Vec<String> {
+        let mine = |names: Vec<&str>| -> Vec<String> {
             names
                 .into_iter()
                 .filter(|n| n.starts_with(&prefix))
-                .cloned()
+                .map(String::from)
                 .collect()
         };
+        let b = &s.builder;
         let lists = [
-            (
-                "grippers",
-                mine(s.grippers.iter().map(|g| &g.name).collect()),
-            ),
-            ("handles", mine(s.handles.iter().map(|h| &h.name).collect())),
-            (
-                "contacts",
-                mine(s.contacts.iter().map(|c| &c.name).collect()),
-            ),
+            ("grippers", mine(b.gripper_names())),
+            ("handles", mine(b.handle_names())),
+            ("contacts", mine(b.contact_names())),
         ];
         lists
             .iter()

@@ -1,6 +1,6 @@
 //! Execution as script values: cameras and tags, rules, the simulator, runs.
 
-use super::cell::{CameraSpec, CellRef, ObjectRef, ObstacleRef, RobotRef, TagSpec};
+use super::cell::{CellRef, ObjectRef, ObstacleRef, RobotRef};
 use super::plan::{check_keys, opt_num, GraphRef, PlanRef};
 use super::values::{Config, Matrix, Pose};
 use super::{number, numbers, script_error, whole, Fallible};
@@ -144,15 +144,7 @@ fn intrinsics(name: &str, m: &Map) -> Fallible<Pinhole> {
 
 fn add_camera(c: &CellRef, name: &str, link: String, frame: &Pose, m: &Map) -> Fallible<String> {
     let intr = intrinsics(name, m)?;
-    c.query(|cell, _, _| cell.model.link_id(&link).map(|_| ()).map_err(script_error))?;
-    let mut s = c.0.borrow_mut();
-    s.cameras.retain(|x| x.name != name);
-    s.cameras.push(CameraSpec {
-        name: name.into(),
-        link,
-        frame: frame.0,
-        intrinsics: intr,
-    });
+    c.declare(|b, _| b.camera(name, &link, frame.0, intr).map(|_| ()))?;
     Ok(name.into())
 }
 
@@ -162,43 +154,30 @@ fn add_tag(c: &CellRef, id: i64, size: f64, link: String, frame: &Pose) -> Falli
             "tag id must be a non-negative 32-bit number, got {id}"
         )));
     }
-    if !(size > 0.0 && size.is_finite()) {
-        return Err(script_error(format!(
-            "tag {id}: size must be positive, got {size}"
-        )));
-    }
-    c.query(|cell, _, _| cell.model.link_id(&link).map(|_| ()).map_err(script_error))?;
-    let mut s = c.0.borrow_mut();
-    if s.tags.iter().any(|t| t.id == id as u32) {
-        return Err(script_error(format!("tag {id} is declared twice")));
-    }
-    s.tags.push(TagSpec {
-        id: id as u32,
-        size,
-        link,
-        frame: frame.0,
-    });
+    c.declare(|b, _| b.tag(id as u32, size, &link, frame.0).map(|_| ()))?;
     Ok(id)
 }
 
+/// The cameras and tags declared on the cell now, on the links of `cell` (the cell a plan
+/// was made on: cameras are often declared after planning).
 fn sensors(c: &CellRef, cell: &Cell) -> Fallible<Sensors> {
-    let s = c.0.borrow();
-    let link = |n: &str| cell.model.link_id(n).map_err(script_error);
+    let now = c.cell()?;
+    let link = |l: usize| {
+        cell.model
+            .link_id(&now.model.links()[l].name)
+            .map_err(script_error)
+    };
     let mut out = Sensors::default();
-    for cam in &s.cameras {
+    for cam in &now.cameras {
         out.cameras.push(Camera {
-            name: cam.name.clone(),
-            intrinsics: cam.intrinsics,
-            link: link(&cam.link)?,
-            offset: cam.frame,
+            link: link(cam.link)?,
+            ..cam.clone()
         });
     }
-    for t in &s.tags {
+    for t in &now.tags {
         out.tags.push(Tag {
-            id: t.id,
-            size: t.size,
-            link: link(&t.link)?,
-            offset: t.frame,
+            link: link(t.link)?,
+            ..t.clone()
         });
     }
     Ok(out)
@@ -645,23 +624,14 @@ fn run(
     let sensors = sensors(c, cell)?;
     let mut faults = s.faults.clone();
     for (name, off) in &s.joint_offsets {
-        let i = cell
-            .model
-            .q_names()
-            .iter()
-            .position(|n| n == name)
-            .ok_or_else(|| {
-                script_error(strata_core::Error::unknown(
-                    "coordinate",
-                    name,
-                    cell.model.q_names().iter().map(String::as_str),
-                ))
-            })?;
-        faults.joint_offsets.push((i, *off));
+        faults
+            .offset_encoder(&cell.model, name, *off)
+            .map_err(script_error)?;
     }
     for (name, pose) in &s.origin_errors {
-        let j = cell.model.joint_id(name).map_err(script_error)?;
-        faults.origin_errors.push((j, *pose));
+        faults
+            .misplace_joint(&cell.model, name, *pose)
+            .map_err(script_error)?;
     }
     let mut rules = (*r.0).clone();
     for t in r.2.iter() {
@@ -720,20 +690,9 @@ fn run(
     let tasks = r.1.clone();
     // With one robot, a Jacobian over its own coordinates (as `robot.jacobian` gives) is
     // spread onto the cell's columns.
-    let nv = cell.model.nv();
-    let robot_cols = (cell.robots.len() == 1).then(|| cell.robots[0].v_indices.clone());
     let mut custom = |id: usize, q: &nalgebra::DVector<f64>| {
         let (v, j) = eval_user(ctx, &tasks[id], q, &names)?;
-        match &robot_cols {
-            Some(cols) if j.ncols() == cols.len() && j.ncols() != nv => {
-                let mut full = nalgebra::DMatrix::zeros(j.nrows(), nv);
-                for (k, &c) in cols.iter().enumerate() {
-                    full.set_column(c, &j.column(k));
-                }
-                Ok((v, full))
-            }
-            _ => Ok((v, j)),
-        }
+        Ok((v, cell.on_cell_columns(j)))
     };
     let report = execute(
         cell,

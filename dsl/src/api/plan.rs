@@ -1,8 +1,6 @@
 //! Grippers, handles, contacts, the constraint graph, problems and plans as script values.
 
-use super::cell::{
-    CellRef, ContactSpec, GripperSpec, HandleSpec, ObjectRef, ObstacleRef, RobotRef,
-};
+use super::cell::{CellRef, ObjectRef, ObstacleRef, RobotRef};
 use super::values::{vec3, Config, Pose};
 use super::{number, script_error, whole, Fallible, Shared};
 use crate::docs::Registry;
@@ -11,7 +9,6 @@ use rhai::{Array, Dynamic, Map};
 use std::cell::RefCell;
 use std::rc::Rc;
 use strata_core::cell::Cell;
-use strata_core::collision::Geometry;
 use strata_core::graph::{
     ContactSurface, Edge, Graph, GraphBuilder, Gripper, Handle, Rules, State,
 };
@@ -125,11 +122,6 @@ impl PlanRef {
 
 /// Add a declaration; one with the same name (e.g. from an SRDF) is replaced, so a
 /// script can correct what a description file declares.
-fn push_named<T>(list: &mut Vec<T>, name: impl Fn(&T) -> &String, item: T) {
-    list.retain(|x| name(x) != name(&item));
-    list.push(item);
-}
-
 pub(crate) fn opt_num(m: &Map, key: &str, default: f64) -> Fallible<f64> {
     m.get(key).map_or(Ok(default), |v| number(v, key))
 }
@@ -166,33 +158,9 @@ fn add_contact(
     support: bool,
 ) -> Fallible<()> {
     let corners = corners(pts)?;
-    // Check the polygon now, so the error points at this line: convex, flat, and its
-    // normal (the corners' right-hand rule) out of the body's shapes.
-    let mut surface = ContactSurface::new(name, owner, 0, &corners).map_err(script_error)?;
-    surface.name = format!("{owner}/{name}");
-    let shapes = cell.0.borrow().builder.shapes(owner).map(<[_]>::to_vec);
-    if let Some(shapes) = shapes {
-        let geometries = shapes
-            .into_iter()
-            .enumerate()
-            .map(|(k, (spec, at))| Geometry::new(format!("{owner}/{k}"), at, spec))
-            .collect::<strata_core::Result<Vec<_>>>()
-            .map_err(script_error)?;
-        let refs: Vec<&Geometry> = geometries.iter().collect();
-        surface.check_outward(owner, &refs).map_err(script_error)?;
-    }
-    push_named(
-        &mut cell.0.borrow_mut().contacts,
-        |c: &ContactSpec| &c.name,
-        ContactSpec {
-            name: format!("{owner}/{name}"),
-            owner: owner.into(),
-            link: owner.into(),
-            corners,
-            support,
-        },
-    );
-    Ok(())
+    // Judged now, so the error points at this line: convex, flat, and its normal (the
+    // corners' right-hand rule) out of the body's shapes.
+    cell.declare(|b, _| b.contact(owner, name, corners, support).map(|_| ()))
 }
 
 /// The options of `object.contact`: `support` (bool) lets other objects be placed on the face.
@@ -295,7 +263,7 @@ fn build_graph(c: &CellRef, opts: &Map) -> Fallible<GraphRef> {
     })
 }
 
-/// The declared grippers, handles and contacts of a cell, resolved on its model.
+/// The declared grippers, handles and contacts of a cell, on its model.
 struct Parts {
     cell: Rc<Cell>,
     grippers: Vec<Gripper>,
@@ -306,65 +274,14 @@ struct Parts {
 
 /// The declared parts (all grippers and handles, or those named).
 fn parts(c: &CellRef, want_g: Option<&[String]>, want_h: Option<&[String]>) -> Fallible<Parts> {
-    let (gs, hs, cs) = {
-        let s = c.0.borrow();
-        (s.grippers.clone(), s.handles.clone(), s.contacts.clone())
-    };
     let cell = c.cell()?;
-    let model = &cell.model;
-    let link = |n: &str| model.link_id(n).map_err(script_error);
-    let mut grippers = Vec::new();
-    for g in gs
-        .iter()
-        .filter(|g| want_g.is_none_or(|w| w.contains(&g.name)))
-    {
-        grippers.push(Gripper {
-            name: g.name.clone(),
-            link: link(&g.link)?,
-            frame: g.frame,
-            clearance: g.clearance,
-        });
-    }
-    let mut handles = Vec::new();
-    for h in hs
-        .iter()
-        .filter(|h| want_h.is_none_or(|w| w.contains(&h.name)))
-    {
-        handles.push(Handle {
-            name: h.name.clone(),
-            object: h.object.clone(),
-            link: link(&h.object)?,
-            frame: h.frame,
-            clearance: h.clearance,
-            approach: h.approach,
-            mask: h.mask,
-            fixed: cell.object(&h.object).is_err(),
-        });
-    }
-    let (mut env, mut faces) = (Vec::new(), Vec::new());
-    for ct in &cs {
-        let l = link(&ct.link)?;
-        let s = ContactSurface::new(&ct.name, &ct.owner, l, &ct.corners).map_err(script_error)?;
-        // Those read from an SRDF are checked here, on the link's shapes.
-        let shapes: Vec<&Geometry> = model.geometries.iter().filter(|g| g.link == l).collect();
-        s.check_outward(&ct.link, &shapes).map_err(script_error)?;
-        if cell.object(&ct.owner).is_ok() {
-            // A support face is also a surface on the object's link: placements on it
-            // follow the object by forward kinematics.
-            if ct.support {
-                env.push(s.clone());
-            }
-            faces.push(s);
-        } else {
-            env.push(s);
-        }
-    }
+    let p = cell.graph_parts(want_g, want_h).map_err(script_error)?;
     Ok(Parts {
-        cell: cell.clone(),
-        grippers,
-        handles,
-        env,
-        faces,
+        cell,
+        grippers: p.grippers,
+        handles: p.handles,
+        env: p.env,
+        faces: p.faces,
     })
 }
 
@@ -405,37 +322,9 @@ fn tour(
     let mut states = Vec::new();
     for (k, v) in visits.iter().enumerate() {
         let state = if let Some(h) = v.read_lock::<HandleRef>() {
-            let hi = graph
-                .handles
-                .iter()
-                .position(|x| x.name == h.name)
-                .ok_or_else(|| {
-                    script_error(format!(
-                        "visit {k}: handle `{}` is not in the graph",
-                        h.name
-                    ))
-                })?;
-            let grasps: Vec<usize> = (0..graph.states.len())
-                .filter(|&s| {
-                    graph.states[s].kind == strata_core::graph::StateKind::Grasped
-                        && graph.states[s].grasp.map(|x| x.1) == Some(hi)
-                })
-                .collect();
-            match grasps[..] {
-                [s] => s,
-                [] => {
-                    return Err(script_error(format!(
-                        "visit {k}: no gripper may hold `{}`",
-                        h.name
-                    )))
-                }
-                _ => {
-                    return Err(script_error(format!(
-                        "visit {k}: several grippers may hold `{}`: name the state, e.g. `{}`",
-                        h.name, graph.states[grasps[0]].name
-                    )))
-                }
-            }
+            graph
+                .grasped_state(&h.name)
+                .map_err(|e| script_error(format!("visit {k}: {e}")))?
         } else if let Ok(name) = v.clone().into_immutable_string() {
             graph
                 .state(&name)
@@ -716,31 +605,10 @@ pub(super) fn register(reg: &mut Registry<'_>) {
                 .check("gripper option `clearance`", opt_num(m, "clearance", 0.0)?)
                 .map_err(script_error)?;
             let full = format!("{}/{name}", r.name);
-            r.cell.query(|cell, _, _| {
-                cell.model
-                    .link_id(&format!("{}/{link}", r.name))
-                    .map_err(|_| {
-                        let known = cell
-                            .robot(&r.name)
-                            .map(|i| i.links.clone())
-                            .unwrap_or_default();
-                        script_error(strata_core::Error::unknown(
-                            "link",
-                            link,
-                            known.iter().map(String::as_str),
-                        ))
-                    })
+            r.cell.declare(|b, _| {
+                b.gripper(&r.name, name, link, frame.0, clearance)
+                    .map(|_| ())
             })?;
-            push_named(
-                &mut r.cell.0.borrow_mut().grippers,
-                |g: &GripperSpec| &g.name,
-                GripperSpec {
-                    name: full.clone(),
-                    link: format!("{}/{link}", r.name),
-                    frame: frame.0,
-                    clearance,
-                },
-            );
             Ok(GripperRef { name: full })
         };
     reg.doc("robot.gripper(name: string, link: string, frame: Pose, options: map) -> Gripper", "Declare a gripper: a frame on a link (at a grasp it coincides with the handle's); option `clearance` (m).")
@@ -805,18 +673,10 @@ pub(super) fn register(reg: &mut Registry<'_>) {
                 mask[3 + k] = false;
             }
             let full = format!("{owner}/{name}");
-            push_named(
-                &mut cell.0.borrow_mut().handles,
-                |h: &HandleSpec| &h.name,
-                HandleSpec {
-                    name: full.clone(),
-                    object: owner.into(),
-                    frame: frame.0,
-                    clearance,
-                    approach,
-                    mask,
-                },
-            );
+            cell.declare(|b, _| {
+                b.handle(owner, name, frame.0, clearance, approach, mask)
+                    .map(|_| ())
+            })?;
             Ok(HandleRef { name: full })
         };
     reg.doc(
@@ -1300,13 +1160,6 @@ pub(super) fn register(reg: &mut Registry<'_>) {
 fn pose_goal(c: &CellRef, g: &GripperRef, pose: &Pose, m: &Map) -> Fallible<Config> {
     use strata_core::bounds;
     check_keys(m, "goal", &["near", "seed", "attempts"])?;
-    let spec =
-        c.0.borrow()
-            .grippers
-            .iter()
-            .find(|x| x.name == g.name)
-            .cloned()
-            .ok_or_else(|| script_error(format!("gripper `{}` is not in this cell", g.name)))?;
     let mut options = strata_core::plan::PoseGoalOptions::default();
     if let Some(v) = m.get("seed") {
         options.seed = super::whole(v, "goal: seed", bounds::SEED)?;
@@ -1329,8 +1182,13 @@ fn pose_goal(c: &CellRef, g: &GripperRef, pose: &Pose, m: &Map) -> Fallible<Conf
                 q.q.clone()
             }
         };
+        let spec = cell
+            .grippers
+            .iter()
+            .find(|x| x.name == g.name)
+            .ok_or_else(|| script_error(format!("gripper `{}` is not in this cell", g.name)))?;
         let anchor = strata_core::graph::Anchor {
-            link: cell.model.link_id(&spec.link).map_err(script_error)?,
+            link: spec.link,
             offset: spec.frame,
         };
         let q = strata_core::plan::pose_goal(cell, &anchor, &pose.0, &near, &options)

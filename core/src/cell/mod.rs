@@ -4,14 +4,19 @@
 //!
 //! Names inside the cell are prefixed with their owner: `ur5/wrist_3_link`,
 //! `box/root_joint`. A robot's coordinates are contiguous in the cell configuration; a
-//! free object's are `x y z qx qy qz qw`.
+//! free object's are `x y z qx qy qz qw`. The cell also owns the parts its tasks are
+//! stated with (see [`parts`]).
+
+pub mod parts;
+
+pub use parts::{Contact, GraphParts};
 
 use crate::collision::{AllowedCollisions, CollisionChecker, CollisionData, Geometry, ShapeSpec};
 use crate::model::urdf::{self, UrdfOptions, UrdfRobot};
 use crate::model::{space, ConfigSpace, JointKind, JointSpec, Model, ModelBuilder};
 use crate::srdf::Srdf;
 use crate::{Error, Result};
-use nalgebra::{DVector, Isometry3};
+use nalgebra::{DMatrix, DVector, Isometry3};
 use std::path::{Path, PathBuf};
 
 /// The name of the cell's root link.
@@ -53,6 +58,11 @@ pub struct CellBuilder {
     obstacles: Vec<BodyEntry>,
     allowed: Vec<(String, String)>,
     bounds: Vec<(String, f64, f64)>,
+    grippers: Vec<parts::GripperDecl>,
+    handles: Vec<parts::HandleDecl>,
+    contacts: Vec<Contact<String>>,
+    cameras: Vec<parts::CameraDecl>,
+    tags: Vec<parts::TagDecl>,
 }
 
 /// A robot inside a cell.
@@ -114,6 +124,16 @@ pub struct Cell {
     /// The configuration the parts were declared in: robots at zero (clamped into their
     /// limits), mobile bases and objects at their declared poses.
     pub default_q: DVector<f64>,
+    /// Grippers, in the order they were declared (a robot's SRDF's first).
+    pub grippers: Vec<crate::graph::Gripper>,
+    /// Handles, in the order they were declared.
+    pub handles: Vec<crate::graph::Handle>,
+    /// Contact surfaces, in the order they were declared.
+    pub contacts: Vec<Contact>,
+    /// Cameras.
+    pub cameras: Vec<crate::vision::Camera>,
+    /// Fiducial tags on bodies.
+    pub tags: Vec<crate::vision::Tag>,
 }
 
 fn check_name(kind: &str, name: &str) -> Result<()> {
@@ -171,6 +191,9 @@ impl CellBuilder {
             Some(srdf_path) => Some(Srdf::from_file(&srdf_path)?),
             None => None,
         };
+        if let Some(s) = &srdf {
+            self.srdf_parts(name, s);
+        }
         self.robots.push(RobotEntry {
             name: name.into(),
             urdf,
@@ -182,15 +205,24 @@ impl CellBuilder {
     }
 
     /// Read another SRDF for robot `robot`: its `<disable_collisions>`, `<gripper>`s and
-    /// `<contact>`s join those of the SRDF beside the URDF.
+    /// `<contact>`s join those of the SRDF beside the URDF (its grippers and contacts are
+    /// declared as parts).
     pub fn robot_srdf(&mut self, robot: &str, path: &Path) -> Result<&mut Self> {
         let srdf = Srdf::from_file(path)?;
         let known: Vec<String> = self.robots.iter().map(|r| r.name.clone()).collect();
+        if !known.iter().any(|r| r == robot) {
+            return Err(Error::unknown(
+                "robot",
+                robot,
+                known.iter().map(String::as_str),
+            ));
+        }
+        self.srdf_parts(robot, &srdf);
         let r = self
             .robots
             .iter_mut()
             .find(|r| r.name == robot)
-            .ok_or_else(|| Error::unknown("robot", robot, known.iter().map(String::as_str)))?;
+            .expect("checked above");
         match &mut r.srdf {
             Some(s) => {
                 s.disabled.extend(srdf.disabled);
@@ -414,7 +446,7 @@ impl CellBuilder {
                 upright: o.upright,
             });
         }
-        Ok(Cell {
+        let mut cell = Cell {
             name: self.name.clone(),
             space,
             checker,
@@ -423,11 +455,35 @@ impl CellBuilder {
             obstacles: self.obstacles.iter().map(|o| o.name.clone()).collect(),
             default_q,
             model,
-        })
+            grippers: Vec::new(),
+            handles: Vec::new(),
+            contacts: Vec::new(),
+            cameras: Vec::new(),
+            tags: Vec::new(),
+        };
+        self.resolve_parts(&mut cell)?;
+        Ok(cell)
     }
 }
 
 impl Cell {
+    /// `jacobian` on the cell's velocity columns: a Jacobian over the coordinates of the
+    /// cell's only robot (as that robot's own Jacobian has them) is spread onto its
+    /// columns, zero elsewhere; any other matrix is returned as it is.
+    pub fn on_cell_columns(&self, jacobian: DMatrix<f64>) -> DMatrix<f64> {
+        let nv = self.model.nv();
+        match &self.robots[..] {
+            [r] if jacobian.ncols() == r.v_indices.len() && jacobian.ncols() != nv => {
+                let mut full = DMatrix::zeros(jacobian.nrows(), nv);
+                for (k, &c) in r.v_indices.iter().enumerate() {
+                    full.set_column(c, &jacobian.column(k));
+                }
+                full
+            }
+            _ => jacobian,
+        }
+    }
+
     /// The robot called `name`.
     pub fn robot(&self, name: &str) -> Result<&RobotInfo> {
         self.robots.iter().find(|r| r.name == name).ok_or_else(|| {

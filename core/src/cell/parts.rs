@@ -1,0 +1,536 @@
+//! The parts a cell's tasks are stated with: grippers on its robots, handles on its objects
+//! and obstacles, contact surfaces, cameras and tags. They are declared by name on a
+//! [`CellBuilder`](super::CellBuilder), or read from a robot's or an object's SRDF (HPP's
+//! `<gripper>`, `<handle>` and `<contact>`), and resolved onto the model's links when the
+//! cell is built. Declaring a part again by its name replaces it.
+
+use super::{Cell, CellBuilder};
+use crate::collision::Geometry;
+use crate::graph::{ContactSurface, Gripper, Handle};
+use crate::srdf::Srdf;
+use crate::vision::{Pinhole, Tag};
+use crate::{Error, Result};
+use nalgebra::{Isometry3, Point3, Vector3};
+
+/// A gripper as declared: its link by full cell name.
+#[derive(Debug, Clone)]
+pub(super) struct GripperDecl {
+    pub name: String,
+    pub link: String,
+    pub frame: Isometry3<f64>,
+    pub clearance: f64,
+}
+
+/// A handle as declared, on the object or obstacle `object`.
+#[derive(Debug, Clone)]
+pub(super) struct HandleDecl {
+    pub name: String,
+    pub object: String,
+    pub frame: Isometry3<f64>,
+    pub clearance: f64,
+    pub approach: Vector3<f64>,
+    pub mask: [bool; 6],
+}
+
+/// A camera as declared: on a link by full cell name (`world` for a fixed one).
+#[derive(Debug, Clone)]
+pub(super) struct CameraDecl {
+    pub name: String,
+    pub link: String,
+    pub frame: Isometry3<f64>,
+    pub intrinsics: Pinhole,
+}
+
+/// A fiducial tag as declared.
+#[derive(Debug, Clone)]
+pub(super) struct TagDecl {
+    pub id: u32,
+    pub size: f64,
+    pub link: String,
+    pub frame: Isometry3<f64>,
+}
+
+/// A contact surface as declared: its corners in the frame of its link (a full cell link
+/// name while declared). It becomes a [`ContactSurface`] when a graph's parts are taken
+/// ([`Cell::graph_parts`]), where one read from an SRDF is also judged.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Contact<L = usize> {
+    /// Full name, e.g. `table/top`.
+    pub name: String,
+    /// The object, obstacle or robot it belongs to.
+    pub owner: String,
+    /// Its link.
+    pub link: L,
+    /// Corners in the link frame, counter-clockwise seen from outside.
+    pub corners: Vec<Vector3<f64>>,
+    /// On an object: a face it rests on that other objects may also be placed on.
+    pub support: bool,
+}
+
+/// The parts a constraint graph is built from: grippers, handles, the surfaces objects
+/// are placed on (`env`) and the faces they rest on (`faces`).
+#[derive(Debug, Clone)]
+pub struct GraphParts {
+    /// Grippers.
+    pub grippers: Vec<Gripper>,
+    /// Handles.
+    pub handles: Vec<Handle>,
+    /// Surfaces objects are placed on: the environment's and objects' support faces.
+    pub env: Vec<ContactSurface>,
+    /// Objects' faces they rest on.
+    pub faces: Vec<ContactSurface>,
+}
+
+/// Put `item` last in `list`, in place of the one with its name.
+fn push_named<T>(list: &mut Vec<T>, name: impl Fn(&T) -> &str, item: T) {
+    list.retain(|x| name(x) != name(&item));
+    list.push(item);
+}
+
+/// The name of contact `k` of `polygons` of an SRDF `<contact>` called `name`: `name`
+/// alone for one polygon, else `name_k`.
+fn polygon_name(name: &str, polygons: usize, k: usize) -> String {
+    if polygons == 1 {
+        name.to_string()
+    } else {
+        format!("{name}_{k}")
+    }
+}
+
+impl CellBuilder {
+    /// Every link of the cell as it will be built, in the model's order.
+    fn link_names(&self) -> Vec<String> {
+        let mut out = vec![super::WORLD.to_string()];
+        for r in &self.robots {
+            out.extend(r.urdf.links.iter().map(|(n, _)| format!("{}/{n}", r.name)));
+        }
+        out.extend(
+            self.objects
+                .iter()
+                .chain(&self.obstacles)
+                .map(|o| o.name.clone()),
+        );
+        out
+    }
+
+    /// Fails unless `link` (a full cell name) will be a link of the cell.
+    fn check_link(&self, link: &str) -> Result<()> {
+        let names = self.link_names();
+        if names.iter().any(|n| n == link) {
+            return Ok(());
+        }
+        Err(Error::unknown(
+            "link",
+            link,
+            names.iter().map(String::as_str),
+        ))
+    }
+
+    /// The grippers and contacts of `srdf`, read for robot `robot`.
+    pub(super) fn srdf_parts(&mut self, robot: &str, srdf: &Srdf) {
+        for g in &srdf.grippers {
+            self.grippers.push(GripperDecl {
+                name: format!("{robot}/{}", g.name),
+                link: format!("{robot}/{}", g.link),
+                frame: g.frame,
+                clearance: g.clearance,
+            });
+        }
+        for ct in &srdf.contacts {
+            for (k, poly) in ct.polygons.iter().enumerate() {
+                self.contacts.push(Contact {
+                    name: format!("{robot}/{}", polygon_name(&ct.name, ct.polygons.len(), k)),
+                    owner: robot.into(),
+                    link: format!("{robot}/{}", ct.link),
+                    corners: poly.clone(),
+                    support: false,
+                });
+            }
+        }
+    }
+
+    /// Declare gripper `name` (full name `robot/name`) on link `link` of robot `robot`:
+    /// `frame` in the link frame coincides with a handle's frame at a grasp; `clearance`
+    /// (m) is kept free in front of it on the approach.
+    pub fn gripper(
+        &mut self,
+        robot: &str,
+        name: &str,
+        link: &str,
+        frame: Isometry3<f64>,
+        clearance: f64,
+    ) -> Result<&mut Self> {
+        let known: Vec<String> = self.robots.iter().map(|r| r.name.clone()).collect();
+        let r = self
+            .robots
+            .iter()
+            .find(|r| r.name == robot)
+            .ok_or_else(|| Error::unknown("robot", robot, known.iter().map(String::as_str)))?;
+        if !r.urdf.links.iter().any(|(n, _)| n == link) {
+            return Err(Error::unknown(
+                "link",
+                link,
+                r.urdf.links.iter().map(|(n, _)| n.as_str()),
+            ));
+        }
+        let g = Gripper {
+            name: format!("{robot}/{name}"),
+            link: 0,
+            frame,
+            clearance,
+        };
+        g.validate()?;
+        push_named(
+            &mut self.grippers,
+            |g: &GripperDecl| &g.name,
+            GripperDecl {
+                name: g.name,
+                link: format!("{robot}/{link}"),
+                frame,
+                clearance,
+            },
+        );
+        Ok(self)
+    }
+
+    /// Declare handle `name` (full name `owner/name`) on object or obstacle `owner`, at
+    /// `frame` in its frame, approached along `approach` (in the handle frame, made a unit
+    /// vector) with `clearance` (m); `mask` says which components of the grasp are
+    /// constrained (`x y z rx ry rz`). On an obstacle it is a task (a hole, a point to
+    /// touch), nothing to carry.
+    #[allow(clippy::too_many_arguments)]
+    pub fn handle(
+        &mut self,
+        owner: &str,
+        name: &str,
+        frame: Isometry3<f64>,
+        clearance: f64,
+        approach: Vector3<f64>,
+        mask: [bool; 6],
+    ) -> Result<&mut Self> {
+        self.body(owner)?;
+        let full = format!("{owner}/{name}");
+        let approach = approach.try_normalize(1e-12).ok_or_else(|| {
+            Error::Invalid(format!("handle `{full}`: `approach` must not be zero"))
+        })?;
+        let h = Handle {
+            name: full.clone(),
+            object: owner.into(),
+            link: 0,
+            frame,
+            clearance,
+            approach,
+            mask,
+            fixed: false,
+        };
+        h.validate()?;
+        push_named(
+            &mut self.handles,
+            |h: &HandleDecl| &h.name,
+            HandleDecl {
+                name: full,
+                object: owner.into(),
+                frame,
+                clearance,
+                approach,
+                mask,
+            },
+        );
+        Ok(self)
+    }
+
+    /// Fails unless `owner` is an object or an obstacle of the cell.
+    fn body(&self, owner: &str) -> Result<()> {
+        if self
+            .objects
+            .iter()
+            .chain(&self.obstacles)
+            .any(|o| o.name == owner)
+        {
+            return Ok(());
+        }
+        Err(Error::unknown(
+            "object or obstacle",
+            owner,
+            self.objects
+                .iter()
+                .chain(&self.obstacles)
+                .map(|o| o.name.as_str()),
+        ))
+    }
+
+    /// Declare contact surface `name` (full name `owner/name`) on object or obstacle
+    /// `owner`: a flat convex polygon of `corners` in its frame, counter-clockwise seen
+    /// from outside. Judged now: flat, convex, and its normal out of the body's shapes.
+    /// `support`: on an object, a face it rests on that other objects may be placed on.
+    pub fn contact(
+        &mut self,
+        owner: &str,
+        name: &str,
+        corners: Vec<Vector3<f64>>,
+        support: bool,
+    ) -> Result<&mut Self> {
+        self.body(owner)?;
+        let full = format!("{owner}/{name}");
+        let mut surface = ContactSurface::new(name, owner, 0, &corners)?;
+        surface.name = full.clone();
+        if let Some(shapes) = self.shapes(owner) {
+            let geometries = shapes
+                .iter()
+                .enumerate()
+                .map(|(k, (spec, at))| Geometry::new(format!("{owner}/{k}"), *at, spec.clone()))
+                .collect::<Result<Vec<_>>>()?;
+            let refs: Vec<&Geometry> = geometries.iter().collect();
+            surface.check_outward(owner, &refs)?;
+        }
+        push_named(
+            &mut self.contacts,
+            |c: &Contact<String>| &c.name,
+            Contact {
+                name: full,
+                owner: owner.into(),
+                link: owner.into(),
+                corners,
+                support,
+            },
+        );
+        Ok(self)
+    }
+
+    /// Declare camera `name` on link `link` (a full cell name; `world` for a fixed one),
+    /// its frame at `frame` in the link's (z along the optical axis); a camera declared
+    /// again by name replaces the old one.
+    pub fn camera(
+        &mut self,
+        name: &str,
+        link: &str,
+        frame: Isometry3<f64>,
+        intrinsics: Pinhole,
+    ) -> Result<&mut Self> {
+        self.check_link(link)?;
+        push_named(
+            &mut self.cameras,
+            |c: &CameraDecl| &c.name,
+            CameraDecl {
+                name: name.into(),
+                link: link.into(),
+                frame,
+                intrinsics,
+            },
+        );
+        Ok(self)
+    }
+
+    /// Declare fiducial tag `id`, `size` (m) across, on link `link` (a full cell name) at
+    /// `frame` in the link's.
+    pub fn tag(
+        &mut self,
+        id: u32,
+        size: f64,
+        link: &str,
+        frame: Isometry3<f64>,
+    ) -> Result<&mut Self> {
+        if !(size > 0.0 && size.is_finite()) {
+            return Err(Error::Invalid(format!(
+                "tag {id}: size must be positive, got {size}"
+            )));
+        }
+        self.check_link(link)?;
+        if self.tags.iter().any(|t| t.id == id) {
+            return Err(Error::Invalid(format!("tag {id} is declared twice")));
+        }
+        self.tags.push(TagDecl {
+            id,
+            size,
+            link: link.into(),
+            frame,
+        });
+        Ok(self)
+    }
+
+    /// Add a free object from a rigid URDF (every joint fixed) at `path`, starting at
+    /// `pose`, with the handles and contacts of `srdf` or, without one, of the SRDF
+    /// beside the URDF (under `options.allowed_roots` when given).
+    pub fn object_urdf(
+        &mut self,
+        name: &str,
+        path: &std::path::Path,
+        pose: Isometry3<f64>,
+        srdf: Option<&std::path::Path>,
+        options: &crate::model::urdf::UrdfOptions,
+    ) -> Result<&mut Self> {
+        let robot = crate::model::urdf::parse_file(path, options)?;
+        let (_, shapes, poses) = robot.rigid()?;
+        self.object(name, shapes, pose)?;
+        let srdf = match srdf {
+            Some(s) => Some(s.to_path_buf()),
+            None => crate::fs::companion(path, "srdf", options.allowed_roots.as_deref())?,
+        };
+        let Some(srdf) = srdf else {
+            return Ok(self);
+        };
+        let s = Srdf::from_file(&srdf)?;
+        let at = |link: &str| -> Result<Isometry3<f64>> {
+            poses
+                .iter()
+                .find(|(n, _)| n == link)
+                .map(|(_, p)| *p)
+                .ok_or_else(|| Error::unknown("link", link, poses.iter().map(|(n, _)| n.as_str())))
+        };
+        for h in &s.handles {
+            self.handles.push(HandleDecl {
+                name: format!("{name}/{}", h.name),
+                object: name.into(),
+                frame: at(&h.link)? * h.frame,
+                clearance: h.clearance,
+                approach: h.approach,
+                mask: h.mask,
+            });
+        }
+        for ct in &s.contacts {
+            let off = at(&ct.link)?;
+            for (k, poly) in ct.polygons.iter().enumerate() {
+                self.contacts.push(Contact {
+                    name: format!("{name}/{}", polygon_name(&ct.name, ct.polygons.len(), k)),
+                    owner: name.into(),
+                    link: name.into(),
+                    corners: poly
+                        .iter()
+                        .map(|p| (off * Point3::from(*p)).coords)
+                        .collect(),
+                    support: false,
+                });
+            }
+        }
+        Ok(self)
+    }
+
+    /// Names of the grippers declared so far, in order.
+    pub fn gripper_names(&self) -> Vec<&str> {
+        self.grippers.iter().map(|g| g.name.as_str()).collect()
+    }
+
+    /// Names of the handles declared so far, in order.
+    pub fn handle_names(&self) -> Vec<&str> {
+        self.handles.iter().map(|h| h.name.as_str()).collect()
+    }
+
+    /// Names of the contact surfaces declared so far, in order.
+    pub fn contact_names(&self) -> Vec<&str> {
+        self.contacts.iter().map(|c| c.name.as_str()).collect()
+    }
+
+    /// The declared parts, on the links of `model`.
+    pub(super) fn resolve_parts(&self, cell: &mut Cell) -> Result<()> {
+        let model = &cell.model;
+        for g in &self.grippers {
+            cell.grippers.push(Gripper {
+                name: g.name.clone(),
+                link: model.link_id(&g.link)?,
+                frame: g.frame,
+                clearance: g.clearance,
+            });
+        }
+        for h in &self.handles {
+            cell.handles.push(Handle {
+                name: h.name.clone(),
+                object: h.object.clone(),
+                link: model.link_id(&h.object)?,
+                frame: h.frame,
+                clearance: h.clearance,
+                approach: h.approach,
+                mask: h.mask,
+                fixed: !cell.objects.iter().any(|o| o.name == h.object),
+            });
+        }
+        for c in &self.contacts {
+            cell.contacts.push(Contact {
+                name: c.name.clone(),
+                owner: c.owner.clone(),
+                link: model.link_id(&c.link)?,
+                corners: c.corners.clone(),
+                support: c.support,
+            });
+        }
+        for c in &self.cameras {
+            cell.cameras.push(crate::vision::Camera {
+                name: c.name.clone(),
+                intrinsics: c.intrinsics,
+                link: model.link_id(&c.link)?,
+                offset: c.frame,
+            });
+        }
+        for t in &self.tags {
+            cell.tags.push(Tag {
+                id: t.id,
+                size: t.size,
+                link: model.link_id(&t.link)?,
+                offset: t.frame,
+            });
+        }
+        Ok(())
+    }
+}
+
+impl Cell {
+    /// The gripper called `name` (full name, e.g. `ur5/gripper`).
+    pub fn gripper(&self, name: &str) -> Result<&Gripper> {
+        self.grippers
+            .iter()
+            .find(|g| g.name == name)
+            .ok_or_else(|| {
+                Error::unknown(
+                    "gripper",
+                    name,
+                    self.grippers.iter().map(|g| g.name.as_str()),
+                )
+            })
+    }
+
+    /// The parts to build a constraint graph from: every gripper and handle, or those
+    /// named in `grippers` and `handles`; every contact surface, each judged flat, convex
+    /// and (on the shapes of its link) facing out.
+    pub fn graph_parts(
+        &self,
+        grippers: Option<&[String]>,
+        handles: Option<&[String]>,
+    ) -> Result<GraphParts> {
+        let model = &self.model;
+        let grippers = self
+            .grippers
+            .iter()
+            .filter(|g| grippers.is_none_or(|w| w.contains(&g.name)))
+            .cloned()
+            .collect();
+        let handles = self
+            .handles
+            .iter()
+            .filter(|h| handles.is_none_or(|w| w.contains(&h.name)))
+            .cloned()
+            .collect();
+        let (mut env, mut faces) = (Vec::new(), Vec::new());
+        for ct in &self.contacts {
+            let l = ct.link;
+            let s = ContactSurface::new(&ct.name, &ct.owner, l, &ct.corners)?;
+            // Those read from an SRDF are judged here, on the link's shapes.
+            let shapes: Vec<&Geometry> = model.geometries.iter().filter(|g| g.link == l).collect();
+            s.check_outward(&model.links()[l].name, &shapes)?;
+            if self.object(&ct.owner).is_ok() {
+                // A support face is also a surface on the object's link: placements on it
+                // follow the object by forward kinematics.
+                if ct.support {
+                    env.push(s.clone());
+                }
+                faces.push(s);
+            } else {
+                env.push(s);
+            }
+        }
+        Ok(GraphParts {
+            grippers,
+            handles,
+            env,
+            faces,
+        })
+    }
+}
