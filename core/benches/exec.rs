@@ -20,9 +20,8 @@ use std::path::PathBuf;
 use strata_core::cell::{Base, CellBuilder};
 use strata_core::control::task::{Measure, Task, TaskKind};
 use strata_core::control::{solve_cascade, solve_nullspace, Damping, Hqp, HqpLevel, Level};
-use strata_core::graph::Anchor;
 use strata_core::model::urdf::UrdfOptions;
-use strata_core::model::{forward_kinematics, Data, Model};
+use strata_core::model::{forward_kinematics, Anchor, Data, Model};
 
 fn tasks(model: &Model) -> Vec<Task> {
     let link = |n: &str| model.link_id(&format!("tiago/{n}")).unwrap();

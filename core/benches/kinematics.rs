@@ -8,9 +8,8 @@ use nalgebra::{DVector, Isometry3};
 use std::hint::black_box;
 use std::path::PathBuf;
 use strata_core::cell::{Base, CellBuilder};
-use strata_core::collision::ShapeSpec;
 use strata_core::model::urdf::UrdfOptions;
-use strata_core::model::{forward_kinematics, frame_jacobian, Data, Frame, Model};
+use strata_core::model::{forward_kinematics, frame_jacobian, Data, Frame, Model, ShapeSpec};
 
 fn robot(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))

@@ -12,11 +12,11 @@ use std::error::Error;
 use std::path::Path;
 use strata_core::cell::Cell;
 use strata_core::exec::{
-    compile, execute, Backend, BackendError, ExecOptions, Rules, RunReport, RunStatus, Sensors,
-    Sighting,
+    compile, execute, Backend, BackendError, ExecOptions, Rules, RunReport, RunStatus,
 };
 use strata_core::model::{forward_kinematics, Data, Model};
 use strata_core::plan::{solve, SolveOptions};
+use strata_core::vision::{Sensors, Sighting};
 
 /// A robot driver's side of the executor.
 pub struct ArmDriver {

@@ -6,9 +6,8 @@
 use nalgebra::{DVector, Isometry3, Matrix6xX};
 use std::error::Error;
 use strata_core::cell::{Base, CellBuilder};
-use strata_core::collision::ShapeSpec;
 use strata_core::model::urdf::UrdfOptions;
-use strata_core::model::{forward_kinematics, frame_jacobian, Data, Frame, Model};
+use strata_core::model::{forward_kinematics, frame_jacobian, Data, Frame, Model, ShapeSpec};
 
 /// What `kinematics` computes at one configuration.
 pub struct Kinematics {

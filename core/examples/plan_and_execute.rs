@@ -10,9 +10,10 @@ use nalgebra::DVector;
 use std::error::Error;
 use std::path::Path;
 use strata_core::exec::{
-    compile, execute, ExecOptions, Faults, Rules, RunReport, RunStatus, Sensors, Simulator,
+    compile, execute, ExecOptions, Faults, Rules, RunReport, RunStatus, Simulator,
 };
 use strata_core::plan::{solve, Plan, SolveOptions};
+use strata_core::vision::Sensors;
 
 /// What a run gives back.
 pub struct Outcome {

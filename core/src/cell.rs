@@ -6,9 +6,11 @@
 //! `box/root_joint`. A robot's coordinates are contiguous in the cell configuration; a
 //! free object's are `x y z qx qy qz qw`.
 
-use crate::collision::{AllowedCollisions, CollisionChecker, CollisionData, Geometry, ShapeSpec};
+use crate::collision::{AllowedCollisions, CollisionChecker, CollisionData};
 use crate::model::urdf::{self, UrdfOptions, UrdfRobot};
-use crate::model::{space, ConfigSpace, JointKind, JointSpec, Model, ModelBuilder};
+use crate::model::{
+    space, ConfigSpace, Geometry, JointKind, JointSpec, Model, ModelBuilder, ShapeSpec,
+};
 use crate::srdf::Srdf;
 use crate::{Error, Result};
 use nalgebra::{DVector, Isometry3};

@@ -18,9 +18,8 @@ use nalgebra::{DVector, Isometry3};
 use rerun::{EntityPath, EntityPathPart, RecordingStream};
 use serde::Deserialize;
 use strata_core::cell::Cell;
-use strata_core::collision::ShapeSpec;
 use strata_core::graph::Graph;
-use strata_core::model::{forward_kinematics, Data};
+use strata_core::model::{forward_kinematics, Data, ShapeSpec};
 use strata_core::plan::Plan;
 use strata_core::record::{Event, JointState, SegmentEvent, TaskError};
 use strata_core::Error;
@@ -285,7 +284,7 @@ pub fn write(
 fn log_shape(
     rec: &RecordingStream,
     path: EntityPath,
-    g: &strata_core::collision::Geometry,
+    g: &strata_core::model::Geometry,
     colour: [u8; 4],
 ) -> rerun::RecordingStreamResult<()> {
     let c = rerun::Color::from_unmultiplied_rgba(colour[0], colour[1], colour[2], colour[3]);

@@ -9,8 +9,9 @@ use nalgebra::DVector;
 use serde_json::{json, Value};
 use std::path::PathBuf;
 use std::sync::OnceLock;
-use strata_core::exec::{ExecOptions, Faults, Sensors, Simulator};
+use strata_core::exec::{ExecOptions, Faults, Simulator};
 use strata_core::plan::{Plan, SolveOptions};
+use strata_core::vision::Sensors;
 use strata_dsl::api::{PlanRef, ProblemRef, RunRef};
 use strata_dsl::{Session, SessionOptions};
 

@@ -4,8 +4,9 @@
 use crate::file;
 use nalgebra::{DVector, Isometry3};
 use strata_core::cell::{Base, Cell, CellBuilder};
-use strata_core::collision::{PathCheck, PathValidation, ShapeSpec};
+use strata_core::collision::{PathCheck, PathValidation};
 use strata_core::model::urdf::UrdfOptions;
+use strata_core::model::ShapeSpec;
 
 fn boxed(x: f64, y: f64, z: f64) -> ShapeSpec {
     ShapeSpec::Box { size: [x, y, z] }
@@ -287,7 +288,7 @@ fn a_full_arm_check_sees_self_collisions() {
 /// Primitive shapes have none.
 #[test]
 fn mesh_hulls_are_their_cubes_triangles() {
-    use strata_core::collision::Geometry;
+    use strata_core::model::Geometry;
     for (name, scale, side) in [("cube.stl", 1.0, 0.1), ("cube.dae", 2.0, 0.2)] {
         let g = Geometry::new(
             "m",
@@ -323,7 +324,7 @@ fn mesh_hulls_are_their_cubes_triangles() {
 #[test]
 fn segments_are_blocked_only_by_what_they_cross() {
     use nalgebra::Point3;
-    use strata_core::collision::Geometry;
+    use strata_core::model::Geometry;
     let g = Geometry::new(
         "box",
         Isometry3::translation(1.0, 0.0, 0.0),

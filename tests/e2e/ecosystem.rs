@@ -8,8 +8,7 @@ use crate::kinematics::{dh_frames, random_q, UR5_DH};
 use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
 use rand::SeedableRng;
 use std::f64::consts::PI;
-use strata_core::collision::ShapeSpec;
-use strata_core::model::{forward_kinematics, Data, JointKind, Model};
+use strata_core::model::{forward_kinematics, Data, JointKind, Model, ShapeSpec};
 use strata_core::srdf::Srdf;
 use strata_core::Error;
 

@@ -6,11 +6,9 @@ use crate::file;
 use crate::planning::run_scenario;
 use nalgebra::{DVector, Isometry3, Translation3, UnitQuaternion, Vector3};
 use strata_core::control::task::{Measure, Task, TaskKind, Value};
-use strata_core::exec::{
-    compile, execute, ExecOptions, Faults, Rules, RunStatus, Sensors, Simulator,
-};
-use strata_core::graph::Anchor;
-use strata_core::model::{forward_kinematics, Data, Model};
+use strata_core::exec::{compile, execute, ExecOptions, Faults, Rules, RunStatus, Simulator};
+use strata_core::model::{forward_kinematics, Anchor, Data, Model};
+use strata_core::vision::Sensors;
 use strata_dsl::api::RunRef;
 
 fn pose(x: f64, y: f64, z: f64, r: f64, p: f64, w: f64) -> Isometry3<f64> {

@@ -4,8 +4,7 @@
 use crate::{file, root};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use strata_core::cell::{Base, CellBuilder};
-use strata_core::graph::Anchor;
-use strata_core::model::forward_kinematics;
+use strata_core::model::{forward_kinematics, Anchor};
 use strata_core::plan::{pose_goal, PoseGoalOptions};
 use strata_core::srdf::Srdf;
 use strata_dsl::{Session, SessionOptions};

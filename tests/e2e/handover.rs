@@ -506,7 +506,8 @@ fn two_arms_two_boxes_make_every_combination() {
 #[test]
 fn each_arm_reaches_only_its_own_end_of_the_table() {
     use rand::{RngExt, SeedableRng};
-    use strata_core::graph::{Anchor, ConstraintSet, RelativePose};
+    use strata_core::graph::{ConstraintSet, RelativePose};
+    use strata_core::model::Anchor;
     use strata_core::solve::{project, ProjectorOptions};
     let (_, problem, _) = run_scenario("scripts/handover.rhai");
     let (problem, cell) = problem.reach().expect("a reach problem");

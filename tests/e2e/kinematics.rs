@@ -404,7 +404,7 @@ fn known_poses_of_the_puma_and_the_mobile_base() {
 #[test]
 fn a_cell_with_two_robots_and_an_object_keeps_each_part_contiguous() {
     use strata_core::cell::{Base, CellBuilder};
-    use strata_core::collision::ShapeSpec;
+    use strata_core::model::ShapeSpec;
     let mut b = CellBuilder::new("two arms");
     let opts = strata_core::model::urdf::UrdfOptions::default();
     b.robot(

@@ -12,6 +12,7 @@ mod fuzz;
 mod goals;
 mod handover;
 mod kinematics;
+mod layering;
 mod limits;
 mod modelling;
 mod planning;

@@ -8,9 +8,10 @@ use nalgebra::{DVector, Isometry3, Quaternion, Translation3, UnitQuaternion};
 use serde_json::Value;
 use std::collections::{BTreeMap, BTreeSet};
 use strata_core::cell::Cell;
-use strata_core::exec::{execute, ExecOptions, Sensors};
+use strata_core::exec::{execute, ExecOptions};
 use strata_core::model::{forward_kinematics, Data};
 use strata_core::record::{Recorder, SCENE_RATE};
+use strata_core::vision::Sensors;
 
 /// The run's recording and what the test needs to check it.
 struct Recorded {

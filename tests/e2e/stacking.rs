@@ -9,9 +9,9 @@ use crate::{file, root};
 use nalgebra::DVector;
 use std::time::Instant;
 use strata_core::cell::Cell;
-use strata_core::graph::Graph;
+use strata_core::graph::{resting, Graph};
 use strata_core::model::Data;
-use strata_core::plan::{resting, solve, Plan, Problem, SolveOptions};
+use strata_core::plan::{solve, Plan, Problem, SolveOptions};
 use strata_dsl::api::{PlanRef, ProblemRef};
 use strata_dsl::{Session, SessionOptions};
 

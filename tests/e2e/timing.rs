@@ -567,7 +567,7 @@ fn rest_to_rest(d: f64, v: f64, a: f64) -> f64 {
 #[test]
 fn no_pick_and_place_plan_is_shorter_than_its_grasps_allow() {
     use rand::{RngExt, SeedableRng};
-    use strata_core::graph::Anchor;
+    use strata_core::model::Anchor;
     use strata_core::plan::{pose_goal, solve, PoseGoalOptions, SolveOptions};
     let (_, problem, _) = crate::planning::run_scenario("scripts/pick_and_place.rhai");
     let (problem, cell) = problem.reach().unwrap();

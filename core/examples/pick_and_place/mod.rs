@@ -7,9 +7,9 @@ use std::error::Error;
 use std::f64::consts::PI;
 use std::path::Path;
 use strata_core::cell::{Base, Cell, CellBuilder};
-use strata_core::collision::ShapeSpec;
 use strata_core::graph::{ContactSurface, Graph, Gripper, Handle, Rules};
 use strata_core::model::urdf::UrdfOptions;
+use strata_core::model::ShapeSpec;
 use strata_core::plan::Problem;
 
 /// A pose from a translation and URDF-style roll, pitch, yaw.

@@ -1,7 +1,6 @@
 //! Which geometry pairs are checked, and the collision / distance queries.
 
-use super::{to_parry, Geometry};
-use crate::model::{forward_kinematics, Data, JointKind, Model};
+use crate::model::{forward_kinematics, to_parry, Data, Geometry, JointKind, Model};
 use nalgebra::{DVector, Isometry3, Vector3};
 use std::collections::HashSet;
 

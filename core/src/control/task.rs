@@ -7,9 +7,8 @@
 //! own frame (SE(3) tasks use body twists), so a static reference gives `ė = −λ e`.
 
 use super::Level;
-use crate::graph::Anchor;
 use crate::math::{adjoint, pose_error};
-use crate::model::{forward_kinematics, frame_jacobian, Data, Frame, Model};
+use crate::model::{forward_kinematics, frame_jacobian, Anchor, Data, Frame, Model};
 use nalgebra::{DMatrix, DVector, Isometry3, Matrix6, Point3, Vector3};
 
 /// What a task controls.

@@ -28,39 +28,8 @@ use crate::record::{
     CameraMeasurement, Command, Event, EventLevel, ExecutorChannels, JointState, Recorder,
     SceneChannels, SegmentEvent, SegmentPhase, TaskError, TaskLevel,
 };
-use crate::vision::{Camera, Tag};
+use crate::vision::{Sensors, Sighting};
 use nalgebra::{DMatrix, DVector, Isometry3};
-
-/// Cameras and fiducial tags of a cell.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct Sensors {
-    /// Cameras.
-    pub cameras: Vec<Camera>,
-    /// Tags on bodies.
-    pub tags: Vec<Tag>,
-}
-
-/// A body seen by a camera: its link's pose in the camera frame, fitted to the corners of
-/// every tag on it in one image.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Sighting {
-    /// Exposure time (s).
-    pub time: f64,
-    /// When the measurement became available (s).
-    pub available: f64,
-    /// Index of the camera in [`Sensors::cameras`].
-    pub camera: usize,
-    /// The body's link.
-    pub link: usize,
-    /// The smallest id of its tags seen (for recordings).
-    pub tag: u32,
-    /// How many of its tags were seen.
-    pub tags: usize,
-    /// The link's pose in the camera frame.
-    pub pose: Isometry3<f64>,
-    /// Reprojection residual of the estimate (px).
-    pub rms: f64,
-}
 
 /// What can go wrong with a robot link.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -1367,7 +1336,7 @@ fn qpos_bound(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::graph::constraint::Anchor;
+    use crate::model::Anchor;
     use nalgebra::{Translation3, UnitQuaternion, Vector3};
 
     fn pose(x: f64, y: f64, z: f64, rx: f64, ry: f64, rz: f64) -> Isometry3<f64> {

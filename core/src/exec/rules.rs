@@ -9,8 +9,9 @@
 
 use crate::cell::Cell;
 use crate::control::task::{Measure, Task, TaskKind};
-use crate::graph::{Anchor, Graph, StateKind};
-use crate::plan::{placement, resting, Plan};
+use crate::graph::{placement, resting, Graph, StateKind};
+use crate::model::Anchor;
+use crate::plan::Plan;
 use crate::{Error, Result};
 use nalgebra::DVector;
 

@@ -3,12 +3,12 @@
 //! not where it is believed to be, an object slipping in the gripper), and sees the cell
 //! through pinhole cameras with pixel noise, latency, a frame rate and dropped frames.
 
-use super::{Backend, BackendError, Sensors, Sighting, TagUnseen};
+use super::{Backend, BackendError, TagUnseen};
 use crate::cell::Cell;
 use crate::model::{forward_kinematics, space, Data, JointKind, Model};
 use crate::vision::{
-    add_pixel_noise, estimate_body_pose, project_tag, tag_corners, tag_visible, BundleTag,
-    TAG_MAX_VIEWING_ANGLE,
+    add_pixel_noise, estimate_body_pose, project_tag, tag_corners, tag_visible, BundleTag, Sensors,
+    Sighting, TAG_MAX_VIEWING_ANGLE,
 };
 use crate::{Error, Result};
 use nalgebra::{DVector, Isometry3, Translation3, UnitQuaternion, Vector3};

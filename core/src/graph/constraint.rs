@@ -5,25 +5,9 @@
 //! `e = [R*ᵀ(R_aᵀ(p_b − p_a) − t*), log(R*ᵀ R_aᵀ R_b)]`, masked component-wise.
 
 use crate::math::{hat, log_so3};
-use crate::model::{forward_kinematics, frame_jacobian, Data, Frame, Model};
+use crate::model::{forward_kinematics, frame_jacobian, Anchor, Data, Frame, Model};
 use crate::solve::Function;
 use nalgebra::{DMatrix, DVector, Isometry3, Matrix3, Vector3};
-
-/// A frame rigidly attached to a link.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Anchor {
-    /// The link.
-    pub link: usize,
-    /// The frame in the link's frame.
-    pub offset: Isometry3<f64>,
-}
-
-impl Anchor {
-    /// World pose after forward kinematics.
-    pub fn pose(&self, data: &Data) -> Isometry3<f64> {
-        data.link_poses[self.link] * self.offset
-    }
-}
 
 /// `T_a⁻¹ T_b = target`, on the components where `mask` is true.
 #[derive(Debug, Clone, PartialEq)]

@@ -1,4 +1,6 @@
-//! Grippers, handles, contact surfaces and the constraint graph built from them.
+//! Grippers, handles, contact surfaces, the constraint graph built from them, and the
+//! constraints that hold in its modes: grasps ([`Graph::grasp_constraint`]) and placements
+//! ([`placement`]).
 //!
 //! A state of the graph is a mode of the cell: a combination of grasps (each gripper holds
 //! at most one handle, each handle is held by at most one gripper), every object no gripper
@@ -11,10 +13,13 @@
 
 pub mod builder;
 pub mod constraint;
+mod placement;
 
 pub use builder::GraphBuilder;
-pub use constraint::{Anchor, ConstraintSet, RelativePose};
+pub use constraint::{ConstraintSet, RelativePose};
+pub use placement::{placement, resting, Resting};
 
+use crate::model::{Anchor, Geometry};
 use crate::{Error, Result};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector2, Vector3};
 
@@ -191,7 +196,7 @@ impl ContactSurface {
     /// lies on: just behind the surface's centroid there is no shape and just in front of
     /// it there is, as when the corners of a face are listed clockwise seen from outside.
     /// A surface that lies on no shape (or inside one) is not judged.
-    pub fn check_outward(&self, link: &str, shapes: &[&crate::collision::Geometry]) -> Result<()> {
+    pub fn check_outward(&self, link: &str, shapes: &[&Geometry]) -> Result<()> {
         let n = self.normal();
         let c = Point3::from(self.frame.translation.vector);
         let extent = self.polygon.iter().map(|p| p.norm()).fold(0.0, f64::max);

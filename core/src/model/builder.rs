@@ -1,8 +1,7 @@
 //! Assembling a [`Model`] from links and joints given by name, in any order.
 
-use super::{Joint, JointKind, JointLimit, Link, Mimic, Model};
+use super::{Geometry, Joint, JointKind, JointLimit, Link, Mimic, Model};
 use crate::bounds::{MAX_CHAIN, MAX_LENGTH, MAX_LIMIT, MAX_LINKS, MAX_MIMIC_MULTIPLIER};
-use crate::collision::Geometry;
 use crate::{Error, Result};
 use nalgebra::{Isometry3, Unit, UnitQuaternion, Vector3};
 use std::collections::HashMap;

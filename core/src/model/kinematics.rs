@@ -1,4 +1,4 @@
-//! Forward kinematics and frame Jacobians.
+//! Forward kinematics, frame Jacobians, and frames on links.
 
 use super::{JointKind, Model};
 use nalgebra::{DVector, Isometry3, Matrix6xX, Translation3, UnitQuaternion, Vector3};
@@ -12,6 +12,22 @@ pub enum Frame {
     Local,
     /// Velocity of the link's origin and angular velocity, both in world axes.
     LocalWorldAligned,
+}
+
+/// A frame rigidly attached to a link.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Anchor {
+    /// The link.
+    pub link: usize,
+    /// The frame in the link's frame.
+    pub offset: Isometry3<f64>,
+}
+
+impl Anchor {
+    /// World pose after forward kinematics.
+    pub fn pose(&self, data: &Data) -> Isometry3<f64> {
+        data.link_poses[self.link] * self.offset
+    }
 }
 
 /// Buffers of one kinematic evaluation. Make one per thread with [`Data::new`] and reuse

@@ -6,15 +6,19 @@
 //! floating joints (position + quaternion `x y z qx qy qz qw` against a 6-D body twist).
 
 mod builder;
+mod geometry;
 mod kinematics;
 pub(crate) mod space;
 pub mod urdf;
 
 pub use builder::{JointSpec, ModelBuilder};
-pub use kinematics::{forward_kinematics, frame_jacobian, joint_jacobian_column, Data, Frame};
+pub(crate) use geometry::to_parry;
+pub use geometry::{Geometry, ShapeSpec, TriangleMesh};
+pub use kinematics::{
+    forward_kinematics, frame_jacobian, joint_jacobian_column, Anchor, Data, Frame,
+};
 pub use space::ConfigSpace;
 
-use crate::collision::Geometry;
 use crate::{Error, Result};
 use nalgebra::{DVector, Isometry3, Unit, UnitQuaternion, Vector3};
 use std::collections::HashMap;

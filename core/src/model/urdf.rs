@@ -6,9 +6,8 @@
 //! taken from the URDF's folder. A mesh that cannot be found is a warning, not an error:
 //! kinematics needs no meshes.
 
-use super::{JointKind, JointLimit, JointSpec, Model, ModelBuilder};
+use super::{Geometry, JointKind, JointLimit, JointSpec, Model, ModelBuilder, ShapeSpec};
 use crate::bounds::{self, MAX_LENGTH, MAX_LIMIT, MAX_MIMIC_MULTIPLIER};
-use crate::collision::{Geometry, ShapeSpec};
 use crate::{Error, Result};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use std::path::{Path, PathBuf};

@@ -5,8 +5,8 @@
 //! the robot would move the least to reach it.
 
 use crate::cell::Cell;
-use crate::graph::{Anchor, ConstraintSet, RelativePose};
-use crate::model::JointKind;
+use crate::graph::{ConstraintSet, RelativePose};
+use crate::model::{Anchor, JointKind};
 use crate::solve::{project, ProjectorOptions};
 use crate::{Error, Result};
 use nalgebra::{DVector, Isometry3};

@@ -195,8 +195,8 @@ pub fn joint_length(cell: &Cell, plan: &Plan) -> f64 {
 mod tests {
     use super::*;
     use crate::cell::{Base, CellBuilder};
-    use crate::collision::ShapeSpec;
     use crate::model::urdf::UrdfOptions;
+    use crate::model::ShapeSpec;
     use crate::plan::Segment;
     use nalgebra::{Translation3, UnitQuaternion};
 

@@ -32,14 +32,15 @@ mod upright;
 
 use super::path::{Plan, Segment};
 use super::topp::{self, Corner};
-use super::{carried_all, closed, edge_carried, edge_carried_all, placement, resting, Problem};
+use super::{carried_all, closed, edge_carried, edge_carried_all, Problem};
 use crate::cell::Cell;
 use crate::collision::{Attachment, CollisionData, PathValidation};
 
 use crate::graph::{
-    Anchor, ConstraintSet, ContactSurface, EdgeKind, Graph, RelativePose, StateKind,
+    placement, resting, ConstraintSet, ContactSurface, EdgeKind, Graph, RelativePose, Resting,
+    StateKind,
 };
-use crate::model::{forward_kinematics, space, Data, JointKind};
+use crate::model::{forward_kinematics, space, Anchor, Data, JointKind};
 use crate::solve::{project, ProjectorOptions};
 use nalgebra::{DVector, Isometry3};
 use rand::{RngExt, SeedableRng};
@@ -1112,7 +1113,7 @@ impl<'a> Planner<'a> {
                 if leaves.is_empty() && self.unstack {
                     leaves.push(0);
                 }
-                let cands: Vec<(usize, super::Resting)> = leaves
+                let cands: Vec<(usize, Resting)> = leaves
                     .into_iter()
                     .filter_map(|m| {
                         let q = &trees[other][m].q;

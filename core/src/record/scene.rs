@@ -26,11 +26,10 @@ use super::foxglove::{
 };
 use super::{ChannelId, Recorder};
 use crate::cell::Cell;
-use crate::collision::ShapeSpec;
-use crate::exec::{Sensors, Sighting};
 use crate::graph::Graph;
-use crate::model::{forward_kinematics, Data, Model};
+use crate::model::{forward_kinematics, Data, Model, ShapeSpec};
 use crate::plan::Plan;
+use crate::vision::{Sensors, Sighting};
 use crate::Result;
 
 /// Scene ticks (transforms of every frame, points of the executed paths) per second of

@@ -10,10 +10,10 @@ use rhai::{Array, Dynamic, FnPtr, Map, NativeCallContext};
 use std::rc::Rc;
 use strata_core::cell::Cell;
 use strata_core::exec::{
-    compile, execute, ExecOptions, Faults, OnFailure, Rules, RunReport, RunStatus, Sensors,
-    Simulator, Solver,
+    compile, execute, ExecOptions, Faults, OnFailure, Rules, RunReport, RunStatus, Simulator,
+    Solver,
 };
-use strata_core::vision::{Camera, Pinhole, Tag};
+use strata_core::vision::{Camera, Pinhole, Sensors, Tag};
 
 /// Rules that compile a plan into segment controllers, with the script's own tasks:
 /// closures (evaluated through the script) and tasks of the built-in kinds.
@@ -54,7 +54,7 @@ impl UserTask {
     /// The engine task of a built-in kind, its links resolved in `cell`.
     fn resolve(&self, cell: &Cell) -> Fallible<Option<strata_core::control::task::Task>> {
         use strata_core::control::task::{Measure, Task, TaskKind};
-        use strata_core::graph::Anchor;
+        use strata_core::model::Anchor;
         let anchor = |l: &str, f: &Isometry3<f64>| -> Fallible<Anchor> {
             Ok(Anchor {
                 link: cell

@@ -11,10 +11,10 @@ use rhai::{Array, Dynamic, Map};
 use std::cell::RefCell;
 use std::rc::Rc;
 use strata_core::cell::Cell;
-use strata_core::collision::Geometry;
 use strata_core::graph::{
     ContactSurface, Edge, Graph, GraphBuilder, Gripper, Handle, Rules, State,
 };
+use strata_core::model::Geometry;
 use strata_core::plan::{
     quality, solve, solve_tour, tools, Plan, PlanFailure, Problem, Quality, SolveOptions, Tour,
 };
@@ -896,7 +896,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
             g.cell.model.check_configuration(&q.q).map_err(script_error)?;
             g.cell.object(&o.name).map_err(script_error)?;
             let mut data = strata_core::model::Data::new(&g.cell.model);
-            Ok(match strata_core::plan::resting(&g.cell, &g.graph, &mut data, &q.q, &o.name) {
+            Ok(match strata_core::graph::resting(&g.cell, &g.graph, &mut data, &q.q, &o.name) {
                 Ok(r) => Dynamic::from(g.graph.env_surfaces[r.env].name.clone()),
                 Err(_) => Dynamic::UNIT,
             })
@@ -1329,7 +1329,7 @@ fn pose_goal(c: &CellRef, g: &GripperRef, pose: &Pose, m: &Map) -> Fallible<Conf
                 q.q.clone()
             }
         };
-        let anchor = strata_core::graph::Anchor {
+        let anchor = strata_core::model::Anchor {
             link: cell.model.link_id(&spec.link).map_err(script_error)?,
             offset: spec.frame,
         };

@@ -4,8 +4,8 @@ use super::{number, number_or_infinite, numbers, script_error, Fallible};
 use crate::docs::Registry;
 use nalgebra::{DMatrix, DVector, Isometry3, Quaternion, Unit, UnitQuaternion, Vector3};
 use rhai::{Array, Dynamic};
-use strata_core::collision::ShapeSpec;
 use strata_core::math;
+use strata_core::model::ShapeSpec;
 
 /// A rigid transform (translation + rotation).
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -5,8 +5,8 @@
 //! shortcuts and corner blends keep it too.
 
 use super::Planner;
-use crate::graph::{Anchor, RelativePose};
-use crate::model::{forward_kinematics, space};
+use crate::graph::RelativePose;
+use crate::model::{forward_kinematics, space, Anchor};
 use nalgebra::{DVector, Isometry3, Rotation3, UnitQuaternion, Vector3};
 
 /// The pair a motion reports when it fails by tilt, not by collision.
