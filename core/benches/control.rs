@@ -13,13 +13,13 @@ use nalgebra::{DMatrix, DVector};
 use std::hint::black_box;
 use std::path::PathBuf;
 use strata_core::control::{solve_cascade, solve_nullspace, Damping, Hqp, HqpLevel, Level};
-use strata_core::model::{forward_kinematics, frame_jacobian, Data, Frame, Model};
+use strata_core::model::{forward_kinematics, frame_jacobian, Data, Model, ReferenceFrame};
 
 fn tick(model: &Model, data: &mut Data, q: &DVector<f64>, tool: usize, elbow: usize) -> Vec<Level> {
     forward_kinematics(model, data, q);
-    frame_jacobian(model, data, tool, Frame::LocalWorldAligned);
+    frame_jacobian(model, data, tool, ReferenceFrame::LocalWorldAligned);
     let j1 = DMatrix::from_fn(6, model.nv(), |r, c| data.jacobian[(r, c)]);
-    frame_jacobian(model, data, elbow, Frame::LocalWorldAligned);
+    frame_jacobian(model, data, elbow, ReferenceFrame::LocalWorldAligned);
     let j2 = DMatrix::from_fn(6, model.nv(), |r, c| data.jacobian[(r, c)]);
     vec![
         Level {

@@ -8,9 +8,10 @@ use nalgebra::{DVector, Isometry3};
 use std::hint::black_box;
 use std::path::PathBuf;
 use strata_core::cell::{Base, CellBuilder};
-use strata_core::collision::ShapeSpec;
 use strata_core::model::urdf::UrdfOptions;
-use strata_core::model::{forward_kinematics, frame_jacobian, Data, Frame, Model};
+use strata_core::model::{
+    forward_kinematics, frame_jacobian, Data, Model, ReferenceFrame, ShapeSpec,
+};
 
 fn robot(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -42,12 +43,19 @@ fn kinematics(c: &mut Criterion) {
         );
         forward_kinematics(&model, &mut data, &q);
         c.bench_function(&format!("{name}/frame_jacobian"), |b| {
-            b.iter(|| frame_jacobian(&model, &mut data, black_box(link), Frame::LocalWorldAligned))
+            b.iter(|| {
+                frame_jacobian(
+                    &model,
+                    &mut data,
+                    black_box(link),
+                    ReferenceFrame::LocalWorldAligned,
+                )
+            })
         });
         c.bench_function(&format!("{name}/fk_plus_jacobian"), |b| {
             b.iter(|| {
                 forward_kinematics(&model, &mut data, black_box(&q));
-                frame_jacobian(&model, &mut data, link, Frame::LocalWorldAligned)
+                frame_jacobian(&model, &mut data, link, ReferenceFrame::LocalWorldAligned)
             })
         });
     }

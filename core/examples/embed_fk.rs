@@ -6,9 +6,10 @@
 use nalgebra::{DVector, Isometry3, Matrix6xX};
 use std::error::Error;
 use strata_core::cell::{Base, CellBuilder};
-use strata_core::collision::ShapeSpec;
 use strata_core::model::urdf::UrdfOptions;
-use strata_core::model::{forward_kinematics, frame_jacobian, Data, Frame, Model};
+use strata_core::model::{
+    forward_kinematics, frame_jacobian, Data, Model, ReferenceFrame, ShapeSpec,
+};
 
 /// What `kinematics` computes at one configuration.
 pub struct Kinematics {
@@ -33,7 +34,7 @@ pub fn kinematics(urdf: &str, frame: &str) -> Result<Kinematics, Box<dyn Error>>
     let link = model.link_id(frame)?;
     let q = DVector::from_fn(model.nq(), |i, _| 0.1 * i as f64);
     forward_kinematics(&model, &mut data, &q);
-    frame_jacobian(&model, &mut data, link, Frame::LocalWorldAligned);
+    frame_jacobian(&model, &mut data, link, ReferenceFrame::LocalWorldAligned);
     let pose = *data.pose(link); // nalgebra::Isometry3<f64>
     let jacobian = data.jacobian.clone(); // nalgebra::Matrix6xX<f64>, linear rows first
 

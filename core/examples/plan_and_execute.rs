@@ -12,7 +12,7 @@ use nalgebra::DVector;
 use std::error::Error;
 use std::path::Path;
 use strata_core::exec::{
-    compile, execute, ExecOptions, Faults, Rules, RunReport, RunStatus, Sensors, Simulator,
+    compile, execute, ExecOptions, Faults, Rules, RunReport, RunStatus, Simulator,
 };
 use strata_core::plan::{solve, Plan, SolveOptions};
 
@@ -53,7 +53,7 @@ pub fn plan_and_execute(robots: &Path) -> Result<Outcome, Box<dyn Error>> {
 
     // A perfect simulator at 1 kHz, starting where the plan starts, with the cell's
     // camera and tags.
-    let sensors = Sensors::of(&cell);
+    let sensors = cell.sensors();
     let q0 = plan.at(&cell, 0.0);
     let mut sim = Simulator::new(&cell, sensors.clone(), Faults::default(), &q0, 1e-3)?;
     let report = execute(

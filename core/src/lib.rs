@@ -8,7 +8,7 @@
 //! over `(model, data, q)` and allocate nothing per call.
 //!
 //! ```
-//! use strata_core::model::{self, Model, Data, Frame};
+//! use strata_core::model::{self, Model, Data, ReferenceFrame};
 //! let model = Model::from_urdf_str(r#"
 //!   <robot name="pendulum">
 //!     <link name="base"/><link name="arm"/>

@@ -6,7 +6,9 @@ use serde_json::{json, Value};
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
 use strata_core::model::urdf::UrdfOptions;
-use strata_core::model::{forward_kinematics, frame_jacobian, Data, Frame, JointKind, Model};
+use strata_core::model::{
+    forward_kinematics, frame_jacobian, Data, JointKind, Model, ReferenceFrame,
+};
 use strata_core::{Error, Result};
 
 /// What `inspect` found.
@@ -145,7 +147,7 @@ pub fn inspect(
         out["frames"] = Value::Object(frames);
         if let Some(name) = frame {
             let link = model.link_id(name)?;
-            frame_jacobian(&model, &mut data, link, Frame::LocalWorldAligned);
+            frame_jacobian(&model, &mut data, link, ReferenceFrame::LocalWorldAligned);
             let rows: Vec<Vec<f64>> = (0..6)
                 .map(|r| data.jacobian.row(r).iter().map(|x| x + 0.0).collect())
                 .collect();

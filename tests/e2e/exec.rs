@@ -6,11 +6,9 @@ use crate::file;
 use crate::planning::run_scenario;
 use nalgebra::{DVector, Isometry3, Translation3, UnitQuaternion, Vector3};
 use strata_core::control::task::{Measure, Task, TaskKind, Value};
-use strata_core::exec::{
-    compile, execute, ExecOptions, Faults, Rules, RunStatus, Sensors, Simulator,
-};
-use strata_core::graph::Anchor;
-use strata_core::model::{forward_kinematics, Data, Model};
+use strata_core::exec::{compile, execute, ExecOptions, Faults, Rules, RunStatus, Simulator};
+use strata_core::model::{forward_kinematics, Anchor, Data, Model};
+use strata_core::vision::Sensors;
 use strata_dsl::api::RunRef;
 
 fn pose(x: f64, y: f64, z: f64, r: f64, p: f64, w: f64) -> Isometry3<f64> {
@@ -791,6 +789,46 @@ fn a_task_with_a_built_in_levels_name_is_refused() {
     assert!(
         e.to_string()
             .contains("task `tip`: two tasks have that name"),
+        "{e}"
+    );
+}
+
+/// A controller carries its segment's states by index, resolved once when compiled: a
+/// controller list that does not fit the plan and the graph (another plan's, or edited) is
+/// refused before the robot moves, naming the controller.
+#[test]
+fn controllers_compiled_for_another_plan_are_refused() {
+    use strata_core::vision::Sensors;
+    let (_, problem, plan) = run_scenario("scripts/pick_and_place.rhai");
+    let (problem, cell) = problem.reach().unwrap();
+    let (plan, _) = plan.parts();
+    let graph = &problem.graph;
+    let mut ctrl = compile(cell, graph, plan, &Rules::default()).unwrap();
+    for (c, s) in ctrl.iter().zip(&plan.segments) {
+        assert_eq!(graph.states[c.states.0].name, s.from);
+        assert_eq!(graph.states[c.states.1].name, s.to);
+    }
+    ctrl.swap(1, 2);
+    let sensors = Sensors::default();
+    let q0 = plan.at(cell, 0.0);
+    let mut sim = Simulator::new(cell, sensors.clone(), Faults::default(), &q0, 1e-3).unwrap();
+    let e = execute(
+        cell,
+        graph,
+        plan,
+        &ctrl,
+        &sensors,
+        &mut sim,
+        &ExecOptions::default(),
+        None,
+        None,
+    )
+    .unwrap_err();
+    assert!(
+        e.to_string().starts_with(&format!(
+            "controller 1 was compiled for another plan or graph: it runs `{}`",
+            plan.segments[2].edge
+        )),
         "{e}"
     );
 }

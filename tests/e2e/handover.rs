@@ -7,12 +7,12 @@ use crate::planning::run_scenario;
 use nalgebra::{DVector, Isometry3};
 use strata_core::cell::Cell;
 use strata_core::collision::CollisionData;
-use strata_core::graph::{Graph, Rules, StateKind};
+use strata_core::graph::{Graph, GraspRules, StateKind};
 use strata_core::model::{forward_kinematics, Data};
 use strata_core::plan::{solve, Plan, Problem, Segment, SolveOptions};
 
 /// The factory's graph of the scenario's parts under `rules`.
-fn factory(g: &Graph, rules: &Rules) -> Graph {
+fn factory(g: &Graph, rules: &GraspRules) -> Graph {
     Graph::factory(
         g.grippers.clone(),
         g.handles.clone(),
@@ -278,11 +278,11 @@ fn two_grippers_make_grasp_combinations() {
     // No rules: each arm may take either handle. 4 chains from free (4 × 4 states, 4 × 9
     // edges), 2 two-grasp states ({a top, b bottom} and {a bottom, b top}), each entered
     // from 2 one-grasp states through a pre-grasp (4 × 1 states, 4 × 4 edges).
-    let all = factory(g, &Rules::default());
+    let all = factory(g, &GraspRules::default());
     assert_eq!(all.states.len(), 1 + 16 + 2 + 4);
     assert_eq!(all.edges.len(), 1 + 36 + 16);
     // Forbidding the combination leaves two independent chains: 1 + 8 states, 1 + 18 edges.
-    let rules = Rules {
+    let rules = GraspRules {
         forbid: vec![
             ("a/gripper".into(), "box/bottom".into()),
             ("b/gripper".into(), "box/top".into()),
@@ -295,7 +295,7 @@ fn two_grippers_make_grasp_combinations() {
     let apart = factory(g, &rules);
     assert_eq!((apart.states.len(), apart.edges.len()), (9, 19));
     assert!(apart.states.iter().all(|s| s.held.len() <= 1));
-    let bad = Rules {
+    let bad = GraspRules {
         forbid_together: vec![vec![("a/gripper".into(), "box/lid".into())]],
         ..Default::default()
     };
@@ -506,7 +506,8 @@ fn two_arms_two_boxes_make_every_combination() {
 #[test]
 fn each_arm_reaches_only_its_own_end_of_the_table() {
     use rand::{RngExt, SeedableRng};
-    use strata_core::graph::{Anchor, ConstraintSet, RelativePose};
+    use strata_core::graph::{ConstraintSet, RelativePose};
+    use strata_core::model::Anchor;
     use strata_core::solve::{project, ProjectorOptions};
     let (_, problem, _) = run_scenario("scripts/handover.rhai");
     let (problem, cell) = problem.reach().expect("a reach problem");

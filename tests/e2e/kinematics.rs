@@ -6,7 +6,7 @@ use rand::SeedableRng;
 use std::f64::consts::PI;
 use strata_core::math;
 use strata_core::model::{
-    forward_kinematics, frame_jacobian, ConfigSpace, Data, Frame, JointKind, Model,
+    forward_kinematics, frame_jacobian, ConfigSpace, Data, JointKind, Model, ReferenceFrame,
 };
 
 /// Standard DH: Rz(θ) Tz(d) Tx(a) Rx(α).
@@ -89,7 +89,7 @@ fn puma560_matches_dh_closed_form() {
             max_diff(data.pose(flange), &frames[6]) < 1e-12,
             "FK differs at {q}"
         );
-        frame_jacobian(&model, &mut data, flange, Frame::LocalWorldAligned);
+        frame_jacobian(&model, &mut data, flange, ReferenceFrame::LocalWorldAligned);
         let reference = dh_jacobian(&frames);
         assert!(
             (&data.jacobian - reference).abs().max() < 1e-12,
@@ -133,7 +133,7 @@ fn fd_check(model: &Model, q: &DVector<f64>) {
     let h = 1e-6;
     forward_kinematics(model, &mut data, q);
     for link in 0..model.links().len() {
-        frame_jacobian(model, &mut data, link, Frame::LocalWorldAligned);
+        frame_jacobian(model, &mut data, link, ReferenceFrame::LocalWorldAligned);
         for k in 0..model.nv() {
             let mut e = DVector::zeros(model.nv());
             e[k] = h;
@@ -227,11 +227,11 @@ fn world_local_and_aligned_jacobians_are_related_by_the_adjoint() {
     for _ in 0..10 {
         let q = random_q(&model, &mut rng);
         forward_kinematics(&model, &mut data, &q);
-        frame_jacobian(&model, &mut data, tcp, Frame::World);
+        frame_jacobian(&model, &mut data, tcp, ReferenceFrame::World);
         let world = data.jacobian.clone();
-        frame_jacobian(&model, &mut data, tcp, Frame::Local);
+        frame_jacobian(&model, &mut data, tcp, ReferenceFrame::Local);
         let local = data.jacobian.clone();
-        frame_jacobian(&model, &mut data, tcp, Frame::LocalWorldAligned);
+        frame_jacobian(&model, &mut data, tcp, ReferenceFrame::LocalWorldAligned);
         let aligned = data.jacobian.clone();
         let pose = *data.pose(tcp);
         assert!((math::adjoint(&pose) * &local - &world).abs().max() < 1e-12);
@@ -253,9 +253,9 @@ fn forward_kinematics_and_jacobians_allocate_nothing() {
     let before = allocations();
     for _ in 0..100 {
         forward_kinematics(&model, &mut data, &q);
-        frame_jacobian(&model, &mut data, tcp, Frame::LocalWorldAligned);
-        frame_jacobian(&model, &mut data, tcp, Frame::World);
-        frame_jacobian(&model, &mut data, tcp, Frame::Local);
+        frame_jacobian(&model, &mut data, tcp, ReferenceFrame::LocalWorldAligned);
+        frame_jacobian(&model, &mut data, tcp, ReferenceFrame::World);
+        frame_jacobian(&model, &mut data, tcp, ReferenceFrame::Local);
     }
     assert_eq!(allocations() - before, 0);
 }
@@ -404,7 +404,7 @@ fn known_poses_of_the_puma_and_the_mobile_base() {
 #[test]
 fn a_cell_with_two_robots_and_an_object_keeps_each_part_contiguous() {
     use strata_core::cell::{Base, CellBuilder};
-    use strata_core::collision::ShapeSpec;
+    use strata_core::model::ShapeSpec;
     let mut b = CellBuilder::new("two arms");
     let opts = strata_core::model::urdf::UrdfOptions::default();
     b.robot(
@@ -482,7 +482,7 @@ fn a_cell_with_two_robots_and_an_object_keeps_each_part_contiguous() {
         &cell.model,
         &mut data,
         cell.model.link_id("left/gripper_frame").unwrap(),
-        Frame::LocalWorldAligned,
+        ReferenceFrame::LocalWorldAligned,
     );
     let others: f64 = (6..cell.model.nv())
         .map(|c| data.jacobian.column(c).norm())

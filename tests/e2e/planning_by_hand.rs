@@ -5,7 +5,7 @@
 
 use crate::file;
 use crate::planning::{check_plan, run_scenario};
-use strata_core::graph::{Graph, GraphBuilder, Gripper, Rules, StateKind};
+use strata_core::graph::{Graph, GraphBuilder, GraspRules, Gripper, StateKind};
 use strata_core::plan::{solve, SolveOptions};
 use strata_dsl::api::{GraphRef, PlanRef, ProblemRef};
 use strata_dsl::{Session, SessionOptions};
@@ -267,7 +267,7 @@ fn the_core_builder_checks_names() {
         graph.handles.clone(),
         graph.env_surfaces.clone(),
         graph.object_surfaces.clone(),
-        &Rules::default(),
+        &GraspRules::default(),
     )
     .unwrap_err()
     .to_string();

@@ -9,9 +9,9 @@ use crate::{file, root};
 use nalgebra::DVector;
 use std::time::Instant;
 use strata_core::cell::Cell;
-use strata_core::graph::Graph;
+use strata_core::graph::{resting, Graph};
 use strata_core::model::Data;
-use strata_core::plan::{resting, solve, Plan, Problem, SolveOptions};
+use strata_core::plan::{solve, Plan, Problem, SolveOptions};
 use strata_dsl::api::{PlanRef, ProblemRef};
 use strata_dsl::{Session, SessionOptions};
 
@@ -21,7 +21,7 @@ const STACKED: f64 = 0.05 + 0.0001;
 /// The surface `object` rests on at `q` (its name), if any.
 fn rests_on(cell: &Cell, graph: &Graph, q: &DVector<f64>, object: &str) -> Option<String> {
     let mut data = Data::new(&cell.model);
-    resting(cell, graph, &mut data, q, object)
+    resting(&cell.model, graph, &mut data, q, object)
         .ok()
         .map(|r| graph.env_surfaces[r.env].name.clone())
 }

@@ -7,9 +7,9 @@ use std::error::Error;
 use std::f64::consts::PI;
 use std::path::Path;
 use strata_core::cell::{Base, Cell, CellBuilder};
-use strata_core::collision::ShapeSpec;
-use strata_core::graph::{Graph, Rules};
+use strata_core::graph::{Graph, GraspRules};
 use strata_core::model::urdf::UrdfOptions;
+use strata_core::model::ShapeSpec;
 use strata_core::plan::Problem;
 use strata_core::vision::Pinhole;
 
@@ -136,7 +136,7 @@ pub fn problem(robots: &Path) -> Result<(Cell, Problem), Box<dyn Error>> {
         parts.handles,
         parts.env,
         parts.faces,
-        &Rules::default(),
+        &GraspRules::default(),
     )?;
 
     // Start and goal: the arm at home, the box at either end of the table.

@@ -11,9 +11,11 @@ pub mod parts;
 
 pub use parts::{Contact, GraphParts};
 
-use crate::collision::{AllowedCollisions, CollisionChecker, CollisionData, Geometry, ShapeSpec};
+use crate::collision::{AllowedCollisions, CollisionChecker, CollisionData};
 use crate::model::urdf::{self, UrdfOptions, UrdfRobot};
-use crate::model::{space, ConfigSpace, JointKind, JointSpec, Model, ModelBuilder};
+use crate::model::{
+    space, ConfigSpace, Geometry, JointKind, JointSpec, Model, ModelBuilder, ShapeSpec,
+};
 use crate::srdf::Srdf;
 use crate::{Error, Result};
 use nalgebra::{DMatrix, DVector, Isometry3};
@@ -467,6 +469,15 @@ impl CellBuilder {
 }
 
 impl Cell {
+    /// The cameras and tags declared on the cell, as the executor and the simulator take
+    /// them.
+    pub fn sensors(&self) -> crate::vision::Sensors {
+        crate::vision::Sensors {
+            cameras: self.cameras.clone(),
+            tags: self.tags.clone(),
+        }
+    }
+
     /// `jacobian` on the cell's velocity columns: a Jacobian over the coordinates of the
     /// cell's only robot (as that robot's own Jacobian has them) is spread onto its
     /// columns, zero elsewhere; any other matrix is returned as it is.

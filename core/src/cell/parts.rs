@@ -5,8 +5,8 @@
 //! cell is built. Declaring a part again by its name replaces it.
 
 use super::{Cell, CellBuilder};
-use crate::collision::Geometry;
 use crate::graph::{ContactSurface, Gripper, Handle};
+use crate::model::Geometry;
 use crate::srdf::Srdf;
 use crate::vision::{Pinhole, Tag};
 use crate::{Error, Result};

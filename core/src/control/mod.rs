@@ -366,7 +366,7 @@ pub(crate) mod tests {
     /// The bench tick (Panda, three levels, damping μ0 = σ0 = 0.05): the two forms agree.
     #[test]
     fn nullspace_rewrite_matches_on_the_panda_tick() {
-        use crate::model::{forward_kinematics, frame_jacobian, Data, Frame, Model};
+        use crate::model::{forward_kinematics, frame_jacobian, Data, Model, ReferenceFrame};
         let model = Model::from_urdf(
             std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../robots/panda.urdf"),
         )
@@ -380,7 +380,7 @@ pub(crate) mod tests {
                 &model,
                 &mut data,
                 model.link_id(link).unwrap(),
-                Frame::LocalWorldAligned,
+                ReferenceFrame::LocalWorldAligned,
             );
             DMatrix::from_fn(6, nv, |r, c| data.jacobian[(r, c)])
         };

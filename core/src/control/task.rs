@@ -7,9 +7,8 @@
 //! own frame (SE(3) tasks use body twists), so a static reference gives `ė = −λ e`.
 
 use super::Level;
-use crate::graph::Anchor;
 use crate::math::{adjoint, pose_error};
-use crate::model::{forward_kinematics, frame_jacobian, Data, Frame, Model};
+use crate::model::{forward_kinematics, frame_jacobian, Anchor, Data, Model, ReferenceFrame};
 use nalgebra::{DMatrix, DVector, Isometry3, Matrix6, Point3, Vector3};
 
 /// What a task controls.
@@ -92,7 +91,7 @@ pub enum Value {
 
 /// The body Jacobian (6 × nv, linear rows first) of an anchor frame; FK must be current.
 fn anchor_body_jacobian(model: &Model, data: &mut Data, a: &Anchor) -> DMatrix<f64> {
-    frame_jacobian(model, data, a.link, Frame::Local);
+    frame_jacobian(model, data, a.link, ReferenceFrame::Local);
     let ad = adjoint(&a.offset.inverse());
     let j = &data.jacobian;
     DMatrix::from_fn(6, model.nv(), |r, c| {
@@ -102,7 +101,7 @@ fn anchor_body_jacobian(model: &Model, data: &mut Data, a: &Anchor) -> DMatrix<f
 
 /// Point Jacobian (3 × nv, world axes) of an anchor's origin; FK must be current.
 fn anchor_point_jacobian(model: &Model, data: &mut Data, a: &Anchor) -> DMatrix<f64> {
-    frame_jacobian(model, data, a.link, Frame::LocalWorldAligned);
+    frame_jacobian(model, data, a.link, ReferenceFrame::LocalWorldAligned);
     let r = data.link_poses[a.link].rotation * a.offset.translation.vector;
     let j = &data.jacobian;
     DMatrix::from_fn(3, model.nv(), |row, c| {
@@ -187,7 +186,7 @@ impl Task {
                 );
                 let jp = anchor_point_jacobian(model, data, point);
                 let jc_point = anchor_point_jacobian(model, data, camera);
-                frame_jacobian(model, data, camera.link, Frame::LocalWorldAligned);
+                frame_jacobian(model, data, camera.link, ReferenceFrame::LocalWorldAligned);
                 let r = pw - tc.translation.vector;
                 let rt = tc.rotation.to_rotation_matrix().into_inner().transpose();
                 let j = &data.jacobian;

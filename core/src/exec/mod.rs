@@ -28,49 +28,8 @@ use crate::record::{
     CameraMeasurement, Command, Event, EventLevel, ExecutorChannels, JointState, Recorder,
     SceneChannels, SegmentEvent, SegmentPhase, TaskError, TaskLevel,
 };
-use crate::vision::{Camera, Tag};
+use crate::vision::{Sensors, Sighting};
 use nalgebra::{DMatrix, DVector, Isometry3};
-
-/// Cameras and fiducial tags of a cell.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct Sensors {
-    /// Cameras.
-    pub cameras: Vec<Camera>,
-    /// Tags on bodies.
-    pub tags: Vec<Tag>,
-}
-
-impl Sensors {
-    /// The cameras and tags declared on `cell`.
-    pub fn of(cell: &Cell) -> Sensors {
-        Sensors {
-            cameras: cell.cameras.clone(),
-            tags: cell.tags.clone(),
-        }
-    }
-}
-
-/// A body seen by a camera: its link's pose in the camera frame, fitted to the corners of
-/// every tag on it in one image.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Sighting {
-    /// Exposure time (s).
-    pub time: f64,
-    /// When the measurement became available (s).
-    pub available: f64,
-    /// Index of the camera in [`Sensors::cameras`].
-    pub camera: usize,
-    /// The body's link.
-    pub link: usize,
-    /// The smallest id of its tags seen (for recordings).
-    pub tag: u32,
-    /// How many of its tags were seen.
-    pub tags: usize,
-    /// The link's pose in the camera frame.
-    pub pose: Isometry3<f64>,
-    /// Reprojection residual of the estimate (px).
-    pub rms: f64,
-}
 
 /// What can go wrong with a robot link.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -601,8 +560,8 @@ fn stack(levels: &[(Level, usize)], nv: usize) -> Level {
 }
 
 /// The real position and angle error of the grasp a segment reaches (simulators only).
-fn grasp_error(graph: &Graph, seg_to: &str, backend: &dyn Backend) -> Option<(String, f64, f64)> {
-    let s = graph.states.iter().find(|s| s.name == seg_to)?;
+fn grasp_error(graph: &Graph, to: usize, backend: &dyn Backend) -> Option<(String, f64, f64)> {
+    let s = graph.states.get(to)?;
     if !matches!(s.kind, StateKind::Grasped | StateKind::Intersec) {
         return None;
     }
@@ -649,6 +608,18 @@ pub fn execute(
             controllers.len(),
             plan.segments.len()
         )));
+    }
+    for (k, (seg, ctrl)) in plan.segments.iter().zip(controllers).enumerate() {
+        let name = |s: usize| graph.states.get(s).map(|s| s.name.as_str());
+        if ctrl.edge != seg.edge
+            || name(ctrl.states.0) != Some(seg.from.as_str())
+            || name(ctrl.states.1) != Some(seg.to.as_str())
+        {
+            return Err(crate::Error::Invalid(format!(
+                "controller {k} was compiled for another plan or graph: it runs `{}`, segment {k} is `{}`",
+                ctrl.edge, seg.edge
+            )));
+        }
     }
     let model = &cell.model;
     let nv = model.nv();
@@ -733,7 +704,7 @@ pub fn execute(
             s.log(r, t, LogLevel::Info, "segment", &text)?;
         }
         // Open the gripper before retreating from a grasp.
-        let opened = gripper_event(cell, graph, seg, backend, false, &mut fingers);
+        let opened = gripper_event(cell, graph, ctrl, seg, backend, false, &mut fingers);
         if let Some(text) = opened {
             record_event(
                 recorder.as_deref_mut(),
@@ -1158,7 +1129,7 @@ pub fn execute(
             report.ticks += 1;
         }
         // Close the gripper when the approach has arrived.
-        let closed = gripper_event(cell, graph, seg, backend, true, &mut fingers);
+        let closed = gripper_event(cell, graph, ctrl, seg, backend, true, &mut fingers);
         if let Some(text) = closed {
             record_event(
                 recorder.as_deref_mut(),
@@ -1170,15 +1141,14 @@ pub fn execute(
                 text,
             )?;
         }
-        let grasp_err = grasp_error(graph, &seg.to, backend).filter(|_| seg.to != seg.from);
-        let kind = |name: &str| graph.states.iter().find(|s| s.name == name).map(|s| s.kind);
-        let grasp_moment = grasp_err
-            .as_ref()
-            .map(|_| match (kind(&seg.from), kind(&seg.to)) {
-                (Some(StateKind::Preplace), Some(StateKind::Grasped)) => GraspMoment::Held,
-                (Some(StateKind::Preplace), Some(StateKind::Intersec)) => GraspMoment::PutDown,
-                _ => GraspMoment::Grasp,
-            });
+        let (from, to) = ctrl.states;
+        let grasp_err = grasp_error(graph, to, backend).filter(|_| to != from);
+        let kind = |s: usize| graph.states.get(s).map(|s| s.kind);
+        let grasp_moment = grasp_err.as_ref().map(|_| match (kind(from), kind(to)) {
+            (Some(StateKind::Preplace), Some(StateKind::Grasped)) => GraspMoment::Held,
+            (Some(StateKind::Preplace), Some(StateKind::Intersec)) => GraspMoment::PutDown,
+            _ => GraspMoment::Grasp,
+        });
         let aborted = !matches!(report.status, RunStatus::Completed);
         if let (Some(r), Some(c)) = (recorder.as_deref_mut(), &channels) {
             let why = match &report.status {
@@ -1301,14 +1271,15 @@ const FINGER_WAIT: f64 = 1.0;
 fn gripper_event(
     cell: &Cell,
     graph: &Graph,
+    ctrl: &SegmentController,
     seg: &crate::plan::Segment,
     backend: &mut dyn Backend,
     close: bool,
     fingers: &mut Vec<(usize, f64)>,
 ) -> Option<String> {
     let (Some(from), Some(to)) = (
-        graph.states.iter().find(|s| s.name == seg.from),
-        graph.states.iter().find(|s| s.name == seg.to),
+        graph.states.get(ctrl.states.0),
+        graph.states.get(ctrl.states.1),
     ) else {
         return None;
     };
@@ -1377,7 +1348,7 @@ fn qpos_bound(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::graph::constraint::Anchor;
+    use crate::model::Anchor;
     use nalgebra::{Translation3, UnitQuaternion, Vector3};
 
     fn pose(x: f64, y: f64, z: f64, rx: f64, ry: f64, rz: f64) -> Isometry3<f64> {

@@ -9,8 +9,9 @@
 
 use crate::cell::Cell;
 use crate::control::task::{Measure, Task, TaskKind};
-use crate::graph::{Anchor, Graph, StateKind};
-use crate::plan::{placement, resting, Plan};
+use crate::graph::{placement, resting, Graph, StateKind};
+use crate::model::Anchor;
+use crate::plan::Plan;
 use crate::{Error, Result};
 use nalgebra::DVector;
 
@@ -22,6 +23,10 @@ pub struct SegmentController {
     pub segment: usize,
     /// Its edge.
     pub edge: String,
+    /// The states the edge goes from and to, by index in the graph the controller was
+    /// compiled on: the executor's gripper events and grasp errors read them, resolved
+    /// once here.
+    pub states: (usize, usize),
     /// Levels of tasks.
     pub levels: Vec<Vec<Task>>,
     /// Whether the segment ends only once its camera-measured tasks have converged: on
@@ -274,7 +279,7 @@ pub fn compile(
                         seg.waypoints.last().ok_or_else(|| bad("no waypoints"))?
                     };
                     let q = DVector::from_column_slice(placed);
-                    let r = resting(cell, graph, &mut data, &q, &h.object)
+                    let r = resting(&cell.model, graph, &mut data, &q, &h.object)
                         .map_err(|e| bad(&e.to_string()))?;
                     let link = cell.object(&h.object)?.link;
                     let c = placement(
@@ -352,6 +357,7 @@ pub fn compile(
         out.push(SegmentController {
             segment: k,
             edge: seg.edge.clone(),
+            states: (edge.from, edge.to),
             levels,
             converge,
         });

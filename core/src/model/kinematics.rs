@@ -1,17 +1,33 @@
-//! Forward kinematics and frame Jacobians.
+//! Forward kinematics, frame Jacobians, and frames on links.
 
 use super::{JointKind, Model};
 use nalgebra::{DVector, Isometry3, Matrix6xX, Translation3, UnitQuaternion, Vector3};
 
 /// The frame in which a Jacobian expresses a link's velocity.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Frame {
+pub enum ReferenceFrame {
     /// Spatial velocity in world axes, linear part of the point at the world origin.
     World,
     /// Body velocity in the link's own axes, at the link's origin.
     Local,
     /// Velocity of the link's origin and angular velocity, both in world axes.
     LocalWorldAligned,
+}
+
+/// A frame rigidly attached to a link.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Anchor {
+    /// The link.
+    pub link: usize,
+    /// The frame in the link's frame.
+    pub offset: Isometry3<f64>,
+}
+
+impl Anchor {
+    /// World pose after forward kinematics.
+    pub fn pose(&self, data: &Data) -> Isometry3<f64> {
+        data.link_poses[self.link] * self.offset
+    }
 }
 
 /// Buffers of one kinematic evaluation. Make one per thread with [`Data::new`] and reuse
@@ -143,7 +159,7 @@ pub fn joint_jacobian_column(
 
 /// The 6 × nv Jacobian of link `link`, written into `data.jacobian` (linear rows first),
 /// in the convention `frame`. Call [`forward_kinematics`] with the same `q` first.
-pub fn frame_jacobian(model: &Model, data: &mut Data, link: usize, frame: Frame) {
+pub fn frame_jacobian(model: &Model, data: &mut Data, link: usize, frame: ReferenceFrame) {
     let mut jac = std::mem::replace(&mut data.jacobian, Matrix6xX::zeros(0));
     jac.fill(0.0);
     let pose = data.link_poses[link];
@@ -153,9 +169,9 @@ pub fn frame_jacobian(model: &Model, data: &mut Data, link: usize, frame: Frame)
         let scale = j.mimic.map_or(1.0, |m| m.multiplier);
         joint_jacobian_column(model, data, ji, &p, |k, v, w| {
             let (v, w) = match frame {
-                Frame::LocalWorldAligned => (v, w),
-                Frame::World => (v - w.cross(&p), w),
-                Frame::Local => (
+                ReferenceFrame::LocalWorldAligned => (v, w),
+                ReferenceFrame::World => (v - w.cross(&p), w),
+                ReferenceFrame::Local => (
                     pose.rotation.inverse_transform_vector(&v),
                     pose.rotation.inverse_transform_vector(&w),
                 ),

@@ -15,7 +15,7 @@ use std::rc::Rc;
 use strata_core::cell::{Base, Cell, CellBuilder};
 use strata_core::collision::{CollisionData, PathCheck};
 use strata_core::model::urdf::UrdfOptions;
-use strata_core::model::{forward_kinematics, frame_jacobian, Frame};
+use strata_core::model::{forward_kinematics, frame_jacobian, ReferenceFrame};
 
 pub(crate) struct CellState {
     pub(crate) builder: CellBuilder,
@@ -155,11 +155,11 @@ fn frame_name(cell: &Cell, owner: &str, link: &str) -> Fallible<usize> {
         })
 }
 
-fn parse_frame(s: &str) -> Fallible<Frame> {
+fn parse_frame(s: &str) -> Fallible<ReferenceFrame> {
     match s {
-        "world" => Ok(Frame::World),
-        "local" => Ok(Frame::Local),
-        "local_world_aligned" => Ok(Frame::LocalWorldAligned),
+        "world" => Ok(ReferenceFrame::World),
+        "local" => Ok(ReferenceFrame::Local),
+        "local_world_aligned" => Ok(ReferenceFrame::LocalWorldAligned),
         other => Err(script_error(format!(
             "unknown Jacobian frame `{other}`: use \"world\", \"local\" or \"local_world_aligned\""
         ))),
@@ -179,7 +179,7 @@ impl RobotRef {
         Ok(full)
     }
 
-    fn jacobian(&self, link: &str, q: &Dynamic, frame: Frame) -> Fallible<Matrix> {
+    fn jacobian(&self, link: &str, q: &Dynamic, frame: ReferenceFrame) -> Fallible<Matrix> {
         self.cell.query(|cell, data, _| {
             let q = self.cell_q(cell, q)?;
             let l = frame_name(cell, &self.name, link)?;
@@ -645,14 +645,18 @@ pub(super) fn register(reg: &mut Registry<'_>, shared: Rc<RefCell<Shared>>) {
         "6×dof Jacobian of the link: rows vx, vy, vz, wx, wy, wz in world axes at the link origin.",
     )
     .register_fn("jacobian", |r: &mut RobotRef, link: &str, q: Config| {
-        r.jacobian(link, &Dynamic::from(q), Frame::LocalWorldAligned)
+        r.jacobian(link, &Dynamic::from(q), ReferenceFrame::LocalWorldAligned)
     });
     reg.doc(
         "robot.jacobian(link: string, q: array) -> Matrix",
         "The same with the robot's coordinates.",
     )
     .register_fn("jacobian", |r: &mut RobotRef, link: &str, q: Array| {
-        r.jacobian(link, &Dynamic::from_array(q), Frame::LocalWorldAligned)
+        r.jacobian(
+            link,
+            &Dynamic::from_array(q),
+            ReferenceFrame::LocalWorldAligned,
+        )
     });
     reg.doc(
         "robot.jacobian(link: string, q: Config, frame: string) -> Matrix",

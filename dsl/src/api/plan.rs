@@ -10,7 +10,7 @@ use std::cell::RefCell;
 use std::rc::Rc;
 use strata_core::cell::Cell;
 use strata_core::graph::{
-    ContactSurface, Edge, Graph, GraphBuilder, Gripper, Handle, Rules, State,
+    ContactSurface, Edge, Graph, GraphBuilder, GraspRules, Gripper, Handle, State,
 };
 use strata_core::plan::{
     quality, solve, solve_tour, tools, Plan, PlanFailure, Problem, Quality, SolveOptions, Tour,
@@ -213,7 +213,7 @@ fn build_graph(c: &CellRef, opts: &Map) -> Fallible<GraphRef> {
             .or_else(|| d.read_lock::<HandleRef>().map(|h| h.name.clone()))
             .unwrap_or_else(|| d.to_string())
     };
-    let mut rules = Rules::default();
+    let mut rules = GraspRules::default();
     if let Some(v) = opts.get("forbid") {
         let arr = v
             .read_lock::<Array>()
@@ -756,7 +756,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
             g.cell.model.check_configuration(&q.q).map_err(script_error)?;
             g.cell.object(&o.name).map_err(script_error)?;
             let mut data = strata_core::model::Data::new(&g.cell.model);
-            Ok(match strata_core::plan::resting(&g.cell, &g.graph, &mut data, &q.q, &o.name) {
+            Ok(match strata_core::graph::resting(&g.cell.model, &g.graph, &mut data, &q.q, &o.name) {
                 Ok(r) => Dynamic::from(g.graph.env_surfaces[r.env].name.clone()),
                 Err(_) => Dynamic::UNIT,
             })
@@ -1187,7 +1187,7 @@ fn pose_goal(c: &CellRef, g: &GripperRef, pose: &Pose, m: &Map) -> Fallible<Conf
             .iter()
             .find(|x| x.name == g.name)
             .ok_or_else(|| script_error(format!("gripper `{}` is not in this cell", g.name)))?;
-        let anchor = strata_core::graph::Anchor {
+        let anchor = strata_core::model::Anchor {
             link: spec.link,
             offset: spec.frame,
         };
