@@ -1,6 +1,6 @@
-//! Execution as script values: cameras and tags, rules, the simulator, runs.
+//! Execution as script values: rules and tasks, the simulator, runs.
 
-use super::cell::{CellRef, ObjectRef, ObstacleRef, RobotRef};
+use super::cell::CellRef;
 use super::plan::{check_keys, opt_num, GraphRef, PlanRef};
 use super::values::{Config, Matrix, Pose};
 use super::{number, numbers, script_error, whole, Fallible};
@@ -13,7 +13,6 @@ use strata_core::exec::{
     compile, execute, ExecOptions, Faults, OnFailure, Rules, RunReport, RunStatus, Simulator,
     Solver,
 };
-use strata_core::vision::{Camera, Pinhole, Sensors, Tag};
 
 /// Rules that compile a plan into segment controllers, with the script's own tasks:
 /// closures (evaluated through the script) and tasks of the built-in kinds.
@@ -117,70 +116,6 @@ pub struct RunRef {
     /// The Rerun recording written, if any.
     pub rerun: Option<String>,
     names: Rc<Vec<String>>,
-}
-
-fn intrinsics(name: &str, m: &Map) -> Fallible<Pinhole> {
-    check_keys(m, "camera", &["fx", "fy", "cx", "cy", "width", "height"])?;
-    // No silent default camera: the focal length and the image size are the user's.
-    for key in ["fx", "width", "height"] {
-        if !m.contains_key(key) {
-            return Err(script_error(format!(
-                "camera `{name}`: the intrinsics need `fx`, `width` and `height` (`fy` defaults to `fx`, `cx`, `cy` to the image centre); `{key}` is missing"
-            )));
-        }
-    }
-    let px = |key: &str| -> Fallible<u32> {
-        let what = format!("camera `{name}`: `{key}`");
-        Ok(whole(&m[key], &what, strata_core::bounds::CAMERA_PIXELS)? as u32)
-    };
-    let (width, height) = (px("width")?, px("height")?);
-    let fx = opt_num(m, "fx", 0.0)?;
-    let fy = opt_num(m, "fy", fx)?;
-    let cx = opt_num(m, "cx", width as f64 / 2.0)?;
-    let cy = opt_num(m, "cy", height as f64 / 2.0)?;
-    Pinhole::new(fx, fy, cx, cy, width, height)
-        .map_err(|e| script_error(format!("camera `{name}`: {e}")))
-}
-
-fn add_camera(c: &CellRef, name: &str, link: String, frame: &Pose, m: &Map) -> Fallible<String> {
-    let intr = intrinsics(name, m)?;
-    c.declare(|b, _| b.camera(name, &link, frame.0, intr).map(|_| ()))?;
-    Ok(name.into())
-}
-
-fn add_tag(c: &CellRef, id: i64, size: f64, link: String, frame: &Pose) -> Fallible<i64> {
-    if !(0..=u32::MAX as i64).contains(&id) {
-        return Err(script_error(format!(
-            "tag id must be a non-negative 32-bit number, got {id}"
-        )));
-    }
-    c.declare(|b, _| b.tag(id as u32, size, &link, frame.0).map(|_| ()))?;
-    Ok(id)
-}
-
-/// The cameras and tags declared on the cell now, on the links of `cell` (the cell a plan
-/// was made on: cameras are often declared after planning).
-fn sensors(c: &CellRef, cell: &Cell) -> Fallible<Sensors> {
-    let now = c.cell()?;
-    let link = |l: usize| {
-        cell.model
-            .link_id(&now.model.links()[l].name)
-            .map_err(script_error)
-    };
-    let mut out = Sensors::default();
-    for cam in &now.cameras {
-        out.cameras.push(Camera {
-            link: link(cam.link)?,
-            ..cam.clone()
-        });
-    }
-    for t in &now.tags {
-        out.tags.push(Tag {
-            link: link(t.link)?,
-            ..t.clone()
-        });
-    }
-    Ok(out)
 }
 
 fn rules(m: &Map) -> Fallible<RulesRef> {
@@ -621,7 +556,7 @@ fn run(
         })?,
     };
     let cell = &p.cell;
-    let sensors = sensors(c, cell)?;
+    let sensors = super::sensors::sensors(c, cell)?;
     let mut faults = s.faults.clone();
     for (name, off) in &s.joint_offsets {
         faults
@@ -761,211 +696,13 @@ fn pose_of(v: &[f64; 6]) -> Isometry3<f64> {
     )
 }
 
-fn matrix_of(d: &Dynamic, what: &str) -> Fallible<nalgebra::DMatrix<f64>> {
-    if let Some(m) = d.read_lock::<Matrix>() {
-        return Ok(m.0.clone());
-    }
-    let rows = d
-        .read_lock::<Array>()
-        .ok_or_else(|| script_error(format!("{what}: expected a Matrix or an array of rows")))?;
-    let mut out = Vec::new();
-    for (i, r) in rows.iter().enumerate() {
-        let a = r
-            .read_lock::<Array>()
-            .ok_or_else(|| script_error(format!("{what}[{i}]: expected an array of numbers")))?;
-        out.push(numbers(&a, &format!("{what}[{i}]"))?);
-    }
-    let c = out.first().map_or(0, Vec::len);
-    if out.iter().any(|r| r.len() != c) {
-        return Err(script_error(format!("{what}: rows of different lengths")));
-    }
-    Ok(nalgebra::DMatrix::from_fn(out.len(), c, |i, k| out[i][k]))
-}
-
-/// `priority_solve(levels, options)`: the stack solvers on levels given in the script.
-/// A level is `#{ jacobian, target }` (equality) or `#{ jacobian, lower, upper }`
-/// (inequality `lower ≤ J q̇ ≤ upper`, hierarchical QP only).
-fn priority_solve(levels: &Array, m: &Map) -> Fallible<Array> {
-    use strata_core::control::{solve_cascade, solve_nullspace, Damping, Hqp, HqpLevel, Level};
-    check_keys(
-        m,
-        "priority_solve",
-        &["solver", "lower", "upper", "mu0", "sigma0"],
-    )?;
-    let vector = |l: &Map, key: &str, k: usize| -> Fallible<Option<nalgebra::DVector<f64>>> {
-        match l.get(key) {
-            Some(v) => {
-                let a = v
-                    .read_lock::<Array>()
-                    .ok_or_else(|| script_error(format!("levels[{k}].{key}: expected an array")))?;
-                Ok(Some(nalgebra::DVector::from_vec(numbers(
-                    &a,
-                    &format!("levels[{k}].{key}"),
-                )?)))
-            }
-            None => Ok(None),
-        }
-    };
-    let mut eq: Vec<Level> = Vec::new();
-    let mut hl: Vec<HqpLevel> = Vec::new();
-    let mut n = None;
-    let mut any_ineq = false;
-    for (k, l) in levels.iter().enumerate() {
-        let l = l.read_lock::<Map>().ok_or_else(|| {
-            script_error(format!(
-                "levels[{k}]: expected #{{ jacobian, target }} or #{{ jacobian, lower, upper }}"
-            ))
-        })?;
-        let j = matrix_of(
-            l.get("jacobian")
-                .ok_or_else(|| script_error(format!("levels[{k}]: no jacobian")))?,
-            &format!("levels[{k}].jacobian"),
-        )?;
-        if *n.get_or_insert(j.ncols()) != j.ncols() {
-            return Err(script_error(format!(
-                "levels[{k}]: {} columns, the first level has {}",
-                j.ncols(),
-                n.unwrap_or(0)
-            )));
-        }
-        match (vector(&l, "target", k)?, vector(&l, "lower", k)?, vector(&l, "upper", k)?) {
-            (Some(t), None, None) if t.len() == j.nrows() => {
-                let level = Level { jacobian: j, target: t };
-                hl.push(HqpLevel::equality(&level));
-                eq.push(level);
-            }
-            (None, Some(lo), Some(hi)) if lo.len() == j.nrows() && hi.len() == j.nrows() => {
-                any_ineq = true;
-                hl.push(HqpLevel::inequality(j, lo, hi));
-            }
-            _ => return Err(script_error(format!("levels[{k}]: give `target` (equality) or `lower` and `upper` (inequality), one number per Jacobian row ({})", j.nrows()))),
-        }
-    }
-    let n = n.unwrap_or(0);
-    let bound = |k: &str, dv: f64| -> Fallible<nalgebra::DVector<f64>> {
-        match m.get(k) {
-            Some(v) => {
-                let a = v
-                    .read_lock::<Array>()
-                    .ok_or_else(|| script_error(format!("{k}: expected an array")))?;
-                let x = numbers(&a, k)?;
-                if x.len() != n {
-                    return Err(script_error(format!(
-                        "{k}: expected {n} numbers, got {}",
-                        x.len()
-                    )));
-                }
-                Ok(nalgebra::DVector::from_vec(x))
-            }
-            None => Ok(nalgebra::DVector::from_element(n, dv)),
-        }
-    };
-    let solver = match m.get("solver").map(|v| v.clone().into_string()) {
-        None => {
-            if any_ineq {
-                "qp".to_string()
-            } else {
-                "nullspace".to_string()
-            }
-        }
-        Some(Ok(s)) => s,
-        Some(Err(t)) => return Err(script_error(format!("solver: expected a name, got {t}"))),
-    };
-    if any_ineq && solver != "qp" {
-        return Err(script_error(format!(
-            "inequality levels need solver \"qp\", not \"{solver}\""
-        )));
-    }
-    let qd = match solver.as_str() {
-        "nullspace" => solve_nullspace(
-            &eq,
-            n,
-            Damping {
-                mu0: opt_num(m, "mu0", 0.0)?,
-                sigma0: opt_num(m, "sigma0", 0.0)?,
-            },
-        ),
-        "qp" => Hqp::new(n)
-            .solve(&hl, &bound("lower", -1e3)?, &bound("upper", 1e3)?)
-            .map_err(script_error)?
-            .clone(),
-        "clarabel" => solve_cascade(&eq, &bound("lower", -1e3)?, &bound("upper", 1e3)?)
-            .map_err(script_error)?,
-        other => {
-            return Err(script_error(format!(
-                "solver: expected \"nullspace\", \"qp\" or \"clarabel\", got \"{other}\""
-            )))
-        }
-    };
-    Ok(qd.iter().map(|&x| Dynamic::from(x)).collect())
-}
-
 pub(super) fn register(reg: &mut Registry<'_>) {
     reg.engine()
         .register_type_with_name::<RulesRef>("Rules")
         .register_type_with_name::<SimRef>("Sim")
         .register_type_with_name::<RunRef>("Run");
-    reg.section("Control: priority stacks");
-    reg.doc("matrix(rows: array) -> Matrix", "A matrix from its rows.")
-        .register_fn("matrix", |rows: Array| -> Fallible<Matrix> {
-            Ok(Matrix(matrix_of(&Dynamic::from_array(rows), "matrix")?))
-        });
-    reg.doc("priority_solve(levels: array, options: map) -> array", "Velocities for levels in strict priority (first highest): `#{ jacobian, target }` (equality) or `#{ jacobian, lower, upper }` (inequality). Solvers: damped null-space projection (`nullspace`, default for equality stacks; `mu0`, `sigma0`, default undamped), the hierarchical QP (`qp`, default with inequalities) or Clarabel's cascade (`clarabel`), within `lower` ≤ q̇ ≤ `upper` (default ±1000).")
-        .register_fn("priority_solve", |levels: Array, m: Map| priority_solve(&levels, &m));
-    reg.doc(
-        "priority_solve(levels: array) -> array",
-        "The same, undamped null-space projection.",
-    )
-    .register_fn("priority_solve", |levels: Array| {
-        priority_solve(&levels, &Map::new())
-    });
-    reg.section("Execution: cameras and tags");
-    reg.doc("robot.camera(name: string, link: string, frame: Pose, intrinsics: map) -> string", "Mount a pinhole camera on a robot link (optical axis +z, x right, y down): `fx`, `fy`, `cx`, `cy` (px), `width`, `height`.")
-        .register_fn("camera", |r: &mut RobotRef, name: &str, link: &str, f: Pose, m: Map| add_camera(&r.cell, name, format!("{}/{link}", r.name), &f, &m));
-    reg.doc(
-        "cell.camera(name: string, frame: Pose, intrinsics: map) -> string",
-        "A camera fixed in the cell.",
-    )
-    .register_fn("camera", |c: &mut CellRef, name: &str, f: Pose, m: Map| {
-        add_camera(c, name, "world".into(), &f, &m)
-    });
-    reg.doc(
-        "robot.tag(id: int, link: string, size: number, frame: Pose) -> int",
-        "A square fiducial tag of side `size` (m) on a robot link, facing its frame's +z.",
-    )
-    .register_fn(
-        "tag",
-        |r: &mut RobotRef, id: i64, link: &str, size: Dynamic, f: Pose| {
-            add_tag(
-                &r.cell,
-                id,
-                number(&size, "size")?,
-                format!("{}/{link}", r.name),
-                &f,
-            )
-        },
-    );
-    reg.doc(
-        "object.tag(id: int, size: number, frame: Pose) -> int",
-        "A fiducial tag on an object.",
-    )
-    .register_fn(
-        "tag",
-        |o: &mut ObjectRef, id: i64, size: Dynamic, f: Pose| {
-            add_tag(&o.cell, id, number(&size, "size")?, o.name.clone(), &f)
-        },
-    );
-    reg.doc(
-        "obstacle.tag(id: int, size: number, frame: Pose) -> int",
-        "A fiducial tag on an obstacle.",
-    )
-    .register_fn(
-        "tag",
-        |o: &mut ObstacleRef, id: i64, size: Dynamic, f: Pose| {
-            add_tag(&o.cell, id, number(&size, "size")?, o.name.clone(), &f)
-        },
-    );
-
+    super::stacks::register(reg);
+    super::sensors::register(reg);
     reg.section("Execution: rules, simulator, runs");
     reg.doc("rules() -> Rules", "The default rule of Mirabel et al.'s *Performing manufacturing tasks with a mobile manipulator*: base trajectory, camera-measured relative pose on approach and lift edges, posture.")
         .register_fn("rules", || rules(&Map::new()));

@@ -3,6 +3,8 @@
 mod cell;
 mod exec;
 mod plan;
+mod sensors;
+mod stacks;
 mod values;
 
 pub use cell::{CellRef, ObjectRef, RobotRef};
