@@ -68,7 +68,7 @@ pub(super) fn sensors(c: &CellRef, cell: &Cell) -> Fallible<Sensors> {
     for t in &now.tags {
         out.tags.push(Tag {
             link: link(t.link)?,
-            ..t.clone()
+            ..*t
         });
     }
     Ok(out)
