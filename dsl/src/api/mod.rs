@@ -2,6 +2,7 @@
 
 mod cell;
 mod exec;
+mod parts;
 mod plan;
 mod sensors;
 mod stacks;
