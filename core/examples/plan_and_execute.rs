@@ -43,30 +43,33 @@ pub fn plan_and_execute(robots: &Path) -> Result<Outcome, Box<dyn Error>> {
     };
     let plan = solve(&cell, &problem, &options)?;
 
-    // One controller per segment, by the default rule without its camera level: the
-    // posture task tracks the plan.
-    let rules = Rules {
+    // A run: one controller per segment compiled by `rules`, executed at 1 kHz on a
+    // simulator with `faults` and the cell's camera and tags, starting where the plan starts.
+    let sensors = cell.sensors();
+    let q0 = plan.at(&cell, 0.0);
+    let run = |rules: &Rules, faults: Faults| -> Result<RunReport, Box<dyn Error>> {
+        let controllers = compile(&cell, &problem.graph, &plan, rules)?;
+        let mut sim = Simulator::new(&cell, sensors.clone(), faults, &q0, 1e-3)?;
+        Ok(execute(
+            &cell,
+            &problem.graph,
+            &plan,
+            &controllers,
+            &sensors,
+            &mut sim,
+            &ExecOptions::default(),
+            None, // no recording (`strata_core::record::Recorder` writes MCAP)
+            None, // no custom tasks
+        )?)
+    };
+
+    // Open loop on a perfect simulator: the default rule without its camera level, the
+    // posture task tracking the plan.
+    let open_loop = Rules {
         servo: false,
         ..Default::default()
     };
-    let controllers = compile(&cell, &problem.graph, &plan, &rules)?;
-
-    // A perfect simulator at 1 kHz, starting where the plan starts, with the cell's
-    // camera and tags.
-    let sensors = cell.sensors();
-    let q0 = plan.at(&cell, 0.0);
-    let mut sim = Simulator::new(&cell, sensors.clone(), Faults::default(), &q0, 1e-3)?;
-    let report = execute(
-        &cell,
-        &problem.graph,
-        &plan,
-        &controllers,
-        &sensors,
-        &mut sim,
-        &ExecOptions::default(),
-        None, // no recording (`strata_core::record::Recorder` writes MCAP)
-        None, // no custom tasks
-    )?;
+    let report = run(&open_loop, Faults::default())?;
 
     // Where the box really is at the end.
     let goal = cell.object_pose(&problem.goal, "box")?;
@@ -80,24 +83,12 @@ pub fn plan_and_execute(robots: &Path) -> Result<Outcome, Box<dyn Error>> {
     // camera level servos the gripper onto the handle and the box onto the table from the
     // camera's view of the tags (seen through the arm: this UR5's gripper body covers the
     // box's tags from above).
-    let faults = Faults {
+    let slipping = Faults {
         slip: [0.0, 0.01, 0.0, 0.0, 0.0, 0.0],
         occlusion: false,
         ..Default::default()
     };
-    let controllers = compile(&cell, &problem.graph, &plan, &Rules::default())?;
-    let mut sim = Simulator::new(&cell, sensors.clone(), faults, &q0, 1e-3)?;
-    let servoed = execute(
-        &cell,
-        &problem.graph,
-        &plan,
-        &controllers,
-        &sensors,
-        &mut sim,
-        &ExecOptions::default(),
-        None,
-        None,
-    )?;
+    let servoed = run(&Rules::default(), slipping)?;
     let servoed_box_error = box_error_of(&servoed)?;
     Ok(Outcome {
         plan,

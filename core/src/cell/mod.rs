@@ -138,6 +138,16 @@ pub struct Cell {
     pub tags: Vec<crate::vision::Tag>,
 }
 
+/// The collision geometries of an object or obstacle `owner` made of `shapes` (each at its
+/// pose in the body's frame), named `owner/k`.
+fn body_geometries(owner: &str, shapes: &[(ShapeSpec, Isometry3<f64>)]) -> Result<Vec<Geometry>> {
+    shapes
+        .iter()
+        .enumerate()
+        .map(|(k, (spec, at))| Geometry::new(format!("{owner}/{k}"), *at, spec.clone()))
+        .collect()
+}
+
 fn check_name(kind: &str, name: &str) -> Result<()> {
     if name.is_empty() || name.contains('/') || name == WORLD {
         return Err(Error::Invalid(format!(
@@ -323,14 +333,6 @@ impl CellBuilder {
     pub fn build(&self) -> Result<Cell> {
         let mut b = ModelBuilder::new(self.name.clone());
         b.link(WORLD);
-        let geometry =
-            |owner: &str, shapes: &[(ShapeSpec, Isometry3<f64>)]| -> Result<Vec<Geometry>> {
-                shapes
-                    .iter()
-                    .enumerate()
-                    .map(|(k, (spec, at))| Geometry::new(format!("{owner}/{k}"), *at, spec.clone()))
-                    .collect()
-            };
         for r in &self.robots {
             let prefix = format!("{}/", r.name);
             r.urdf.add_to(&mut b, &prefix);
@@ -354,7 +356,7 @@ impl CellBuilder {
         }
         for o in &self.objects {
             b.link(o.name.clone());
-            for g in geometry(&o.name, &o.shapes)? {
+            for g in body_geometries(&o.name, &o.shapes)? {
                 b.geometry(o.name.clone(), g);
             }
             b.joint(JointSpec::new(
@@ -367,7 +369,7 @@ impl CellBuilder {
         }
         for o in &self.obstacles {
             b.link(o.name.clone());
-            for g in geometry(&o.name, &o.shapes)? {
+            for g in body_geometries(&o.name, &o.shapes)? {
                 b.geometry(o.name.clone(), g);
             }
             b.joint(JointSpec::fixed(

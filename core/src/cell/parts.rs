@@ -275,11 +275,7 @@ impl CellBuilder {
         let mut surface = ContactSurface::new(name, owner, 0, &corners)?;
         surface.name = full.clone();
         if let Some(shapes) = self.shapes(owner) {
-            let geometries = shapes
-                .iter()
-                .enumerate()
-                .map(|(k, (spec, at))| Geometry::new(format!("{owner}/{k}"), *at, spec.clone()))
-                .collect::<Result<Vec<_>>>()?;
+            let geometries = super::body_geometries(owner, shapes)?;
             let refs: Vec<&Geometry> = geometries.iter().collect();
             surface.check_outward(owner, &refs)?;
         }
@@ -307,6 +303,7 @@ impl CellBuilder {
         frame: Isometry3<f64>,
         intrinsics: Pinhole,
     ) -> Result<&mut Self> {
+        crate::graph::check_frame("camera", name, &frame)?;
         self.check_link(link)?;
         push_named(
             &mut self.cameras,
@@ -335,6 +332,7 @@ impl CellBuilder {
                 "tag {id}: size must be positive, got {size}"
             )));
         }
+        crate::graph::check_frame("tag", &id.to_string(), &frame)?;
         self.check_link(link)?;
         if self.tags.iter().any(|t| t.id == id) {
             return Err(Error::Invalid(format!("tag {id} is declared twice")));
@@ -532,5 +530,134 @@ impl Cell {
             env,
             faces,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::ShapeSpec;
+    use nalgebra::{Quaternion, Translation3, UnitQuaternion};
+
+    fn builder() -> CellBuilder {
+        let mut b = CellBuilder::new("parts");
+        let cube = vec![(ShapeSpec::Box { size: [0.1; 3] }, Isometry3::identity())];
+        b.object("box", cube.clone(), Isometry3::identity())
+            .unwrap();
+        b.obstacle("table", cube, Isometry3::translation(0.0, 0.0, -0.1))
+            .unwrap();
+        b
+    }
+
+    /// Parts are judged where they are declared, naming the part: a frame with a NaN or a
+    /// quaternion that is not a unit one, a tag declared twice or of no size, a link or a
+    /// body the cell will not have, a zero approach.
+    #[test]
+    fn bad_parts_are_refused_where_declared() {
+        let mut b = builder();
+        let pinhole = Pinhole::new(500.0, 500.0, 320.0, 240.0, 640, 480).unwrap();
+        let nan = Isometry3::from_parts(
+            Translation3::new(f64::NAN, 0.0, 0.0),
+            UnitQuaternion::identity(),
+        );
+        let squashed = Isometry3::from_parts(
+            Translation3::identity(),
+            UnitQuaternion::new_unchecked(Quaternion::new(2.0, 0.0, 0.0, 0.0)),
+        );
+        let e = b.camera("top", "world", nan, pinhole).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "camera `top`: the frame is not a finite pose"
+        );
+        let e = b.tag(3, 0.05, "box", squashed).unwrap_err();
+        assert_eq!(e.to_string(), "tag `3`: the frame is not a finite pose");
+        let e = b
+            .tag(3, f64::NAN, "box", Isometry3::identity())
+            .unwrap_err();
+        assert_eq!(e.to_string(), "tag 3: size must be positive, got NaN");
+        b.tag(3, 0.05, "box", Isometry3::identity()).unwrap();
+        let e = b.tag(3, 0.05, "table", Isometry3::identity()).unwrap_err();
+        assert_eq!(e.to_string(), "tag 3 is declared twice");
+        let e = b
+            .camera("top", "bxo", Isometry3::identity(), pinhole)
+            .unwrap_err();
+        assert!(
+            e.to_string().contains("`bxo`") && e.to_string().contains("box"),
+            "{e}"
+        );
+        let e = b
+            .handle(
+                "cup",
+                "h",
+                Isometry3::identity(),
+                0.0,
+                Vector3::x(),
+                [true; 6],
+            )
+            .unwrap_err();
+        assert!(e.to_string().contains("`cup`"), "{e}");
+        let e = b
+            .handle(
+                "box",
+                "h",
+                Isometry3::identity(),
+                0.0,
+                Vector3::zeros(),
+                [true; 6],
+            )
+            .unwrap_err();
+        assert_eq!(e.to_string(), "handle `box/h`: `approach` must not be zero");
+        let e = b
+            .handle(
+                "box",
+                "h",
+                Isometry3::identity(),
+                f64::NAN,
+                Vector3::x(),
+                [true; 6],
+            )
+            .unwrap_err();
+        assert!(e.to_string().contains("handle `box/h`: `clearance`"), "{e}");
+    }
+
+    /// Declared by name, resolved at build onto the model's links; a part declared again
+    /// under its name replaces the first (and goes last), as a script's redeclaration does.
+    #[test]
+    fn parts_resolve_onto_links_and_a_redeclaration_replaces() {
+        let mut b = builder();
+        let pinhole = Pinhole::new(500.0, 500.0, 320.0, 240.0, 640, 480).unwrap();
+        b.camera("a", "world", Isometry3::identity(), pinhole)
+            .unwrap();
+        b.camera("b", "table", Isometry3::identity(), pinhole)
+            .unwrap();
+        b.camera("a", "box", Isometry3::translation(0.0, 0.0, 1.0), pinhole)
+            .unwrap();
+        b.handle(
+            "box",
+            "h",
+            Isometry3::identity(),
+            0.01,
+            Vector3::new(0.0, 0.0, 2.0),
+            [true; 6],
+        )
+        .unwrap();
+        b.handle(
+            "table",
+            "hole",
+            Isometry3::identity(),
+            0.0,
+            Vector3::x(),
+            [true; 6],
+        )
+        .unwrap();
+        let cell = b.build().unwrap();
+        let names: Vec<&str> = cell.cameras.iter().map(|c| c.name.as_str()).collect();
+        assert_eq!(names, ["b", "a"]);
+        assert_eq!(cell.cameras[1].link, cell.model.link_id("box").unwrap());
+        assert_eq!(cell.cameras[1].offset.translation.vector.z, 1.0);
+        let (h, hole) = (&cell.handles[0], &cell.handles[1]);
+        assert_eq!(h.approach, Vector3::z());
+        assert!(!h.fixed && hole.fixed);
+        assert_eq!(hole.link, cell.model.link_id("table").unwrap());
     }
 }

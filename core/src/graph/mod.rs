@@ -63,6 +63,14 @@ pub struct Handle {
 /// Fails unless `frame` is a finite pose (a unit quaternion) and `clearance` lies in
 /// [`crate::bounds::CLEARANCE`].
 fn check_part(kind: &str, name: &str, frame: &Isometry3<f64>, clearance: f64) -> Result<()> {
+    check_frame(kind, name, frame)?;
+    crate::bounds::CLEARANCE.check(&format!("{kind} `{name}`: `clearance`"), clearance)?;
+    Ok(())
+}
+
+/// Fails unless `frame` of part `name` (a `kind`: gripper, camera, ...) is a finite pose
+/// with a unit quaternion.
+pub(crate) fn check_frame(kind: &str, name: &str, frame: &Isometry3<f64>) -> Result<()> {
     let t = frame.translation.vector;
     let q = frame.rotation.quaternion();
     if !(t.iter().all(|v| v.is_finite())
@@ -73,7 +81,6 @@ fn check_part(kind: &str, name: &str, frame: &Isometry3<f64>, clearance: f64) ->
             "{kind} `{name}`: the frame is not a finite pose"
         )));
     }
-    crate::bounds::CLEARANCE.check(&format!("{kind} `{name}`: `clearance`"), clearance)?;
     Ok(())
 }
 

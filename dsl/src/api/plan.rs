@@ -986,10 +986,8 @@ pub(super) fn pose_goal(c: &CellRef, g: &GripperRef, pose: &Pose, m: &Map) -> Fa
             }
         };
         let spec = cell
-            .grippers
-            .iter()
-            .find(|x| x.name == g.name)
-            .ok_or_else(|| script_error(format!("gripper `{}` is not in this cell", g.name)))?;
+            .gripper(&g.name)
+            .map_err(|_| script_error(format!("gripper `{}` is not in this cell", g.name)))?;
         let anchor = strata_core::model::Anchor {
             link: spec.link,
             offset: spec.frame,
