@@ -1,36 +1,34 @@
 //! Execute a plan on your own backend: what a robot driver implements. `ArmDriver` stands
-//! in for one: it integrates the velocity commands on the cell's model one control period
-//! late (as a command sent over a network arrives), carries what its gripper closes on,
-//! and counts what it receives.
+//! in for one: it integrates the velocity commands on its joints one control period late
+//! (as a command sent over a network arrives), and counts what it receives. It reports its
+//! joints only, as a real arm does: the executor carries the box its gripper holds, in its
+//! belief of where the objects are.
 //!
 //! cargo run --release -p strata-core --example custom_backend
 
 mod pick_and_place;
 
-use nalgebra::{DVector, Isometry3};
+use nalgebra::DVector;
 use std::error::Error;
 use std::path::Path;
 use strata_core::cell::Cell;
 use strata_core::exec::{
-    compile, execute, Backend, BackendError, ExecOptions, Rules, RunReport, RunStatus,
+    compile, execute, Backend, BackendError, ExecOptions, GripCommand, Robot, Rules, RunReport,
+    RunStatus,
 };
-use strata_core::model::{forward_kinematics, Data, Model};
 use strata_core::plan::{solve, SolveOptions};
-use strata_core::vision::{Sensors, Sighting};
+use strata_core::vision::Sensors;
 
 /// A robot driver's side of the executor.
 pub struct ArmDriver {
     cell: Cell,
-    data: Data,
-    /// The cell configuration: the robot's joints, the objects' poses.
+    /// The joints' positions, in the cell's layout (other coordinates unused).
     q: DVector<f64>,
     /// `(q index, v index)` of every robot joint.
     joints: Vec<(usize, usize)>,
     /// The command received this period, and the one being applied.
     received: DVector<f64>,
     applied: DVector<f64>,
-    /// The object held: its name, the gripper's link, the object's pose in that link.
-    held: Option<(String, usize, Isometry3<f64>)>,
     time: f64,
     dt: f64,
     /// Velocity commands received.
@@ -52,12 +50,10 @@ impl ArmDriver {
         let nv = cell.model.nv();
         ArmDriver {
             cell: cell.clone(),
-            data: Data::new(&cell.model),
             q: q0.clone(),
             joints,
             received: DVector::zeros(nv),
             applied: DVector::zeros(nv),
-            held: None,
             time: 0.0,
             dt,
             commands: 0,
@@ -67,11 +63,14 @@ impl ArmDriver {
     }
 }
 
-impl Backend for ArmDriver {
-    fn state(&mut self) -> Result<(f64, DVector<f64>), BackendError> {
-        // A real driver returns the latest state received and its time stamp; the
-        // executor's watchdog stops the robot when it is older than allowed.
-        Ok((self.time, self.q.clone()))
+impl Robot for ArmDriver {
+    fn read(&mut self, q: &mut DVector<f64>) -> Result<f64, BackendError> {
+        // A real driver writes the latest joint state received and returns its time stamp;
+        // the executor's watchdog stops the robot when it is older than allowed.
+        for &(qi, _) in &self.joints {
+            q[qi] = self.q[qi];
+        }
+        Ok(self.time)
     }
 
     fn command(&mut self, velocity: &DVector<f64>) -> Result<(), BackendError> {
@@ -84,44 +83,10 @@ impl Backend for ArmDriver {
         Ok(())
     }
 
-    fn step(&mut self) -> Result<(), BackendError> {
-        // The command sent last period arrives now.
-        std::mem::swap(&mut self.applied, &mut self.received);
-        for &(qi, vi) in &self.joints {
-            self.q[qi] += self.applied[vi] * self.dt;
-        }
-        self.time += self.dt;
-        // A held object moves with its gripper.
-        if let Some((object, link, offset)) = &self.held {
-            forward_kinematics(&self.cell.model, &mut self.data, &self.q);
-            let pose = self.data.pose(*link) * offset;
-            self.cell.set_object_pose(&mut self.q, object, &pose).ok();
-        }
+    fn grip(&mut self, command: &GripCommand) -> Result<(), BackendError> {
+        // A real driver sends the gripper its goal and says whether it was taken.
+        self.gripper.push((self.time, command.link, command.close));
         Ok(())
-    }
-
-    fn sightings(&mut self, _out: &mut Vec<Sighting>) {
-        // No cameras: nothing to report.
-    }
-
-    fn grasp(&mut self, link: usize, object_q: Option<usize>, close: bool) {
-        self.gripper.push((self.time, link, close));
-        let Some(object) = self
-            .cell
-            .objects
-            .iter()
-            .find(|o| Some(o.q_index) == object_q)
-        else {
-            return; // a fixed handle: nothing to hold
-        };
-        if close {
-            forward_kinematics(&self.cell.model, &mut self.data, &self.q);
-            let pose = self.cell.object_pose(&self.q, &object.name).ok();
-            let offset = pose.map(|p| self.data.pose(link).inverse() * p);
-            self.held = offset.map(|o| (object.name.clone(), link, o));
-        } else {
-            self.held = None;
-        }
     }
 
     fn stop(&mut self) {
@@ -129,14 +94,23 @@ impl Backend for ArmDriver {
         self.applied.fill(0.0);
     }
 
-    fn truth(&self) -> Option<(&Model, DVector<f64>)> {
-        None // a real robot: no ground truth
+    fn step(&mut self) -> Result<(), BackendError> {
+        // The command sent last period arrives now.
+        std::mem::swap(&mut self.applied, &mut self.received);
+        for &(qi, vi) in &self.joints {
+            self.q[qi] += self.applied[vi] * self.dt;
+        }
+        self.time += self.dt;
+        Ok(())
     }
 
     fn dt(&self) -> f64 {
         self.dt
     }
 }
+
+/// No cameras, no ground truth: the defaults.
+impl Backend for ArmDriver {}
 
 /// Plan the pick-and-place and run it on an `ArmDriver` at 500 Hz.
 pub fn run_on_driver(robots: &Path) -> Result<(RunReport, ArmDriver, f64), Box<dyn Error>> {

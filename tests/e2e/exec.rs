@@ -268,9 +268,7 @@ fn a_lost_link_aborts_the_run_safely() {
     let mut sim = Simulator::new(cell, Sensors::default(), Faults::default(), &q0, 1e-3).unwrap();
     let r = run_sim(cell, &problem.graph, plan, &ctrl, &mut sim, None);
     assert_eq!(r.status, RunStatus::Completed);
-    let (_, q) = strata_core::exec::Backend::truth(&sim)
-        .map(|(m, q)| (m.nq(), q))
-        .unwrap();
+    let (_, q) = strata_core::exec::GroundTruth::truth(&sim);
     let end = plan.at(cell, plan.duration());
     let robot = &cell.robot("ur5").unwrap().q_indices;
     let off = robot
@@ -631,8 +629,8 @@ fn solvers_agree_and_joint_limits_hold() {
 /// the box's −y face tag either way. With `occlusion: false` both cameras see the box.
 #[test]
 fn bodies_hide_tags_from_cameras() {
-    use strata_core::exec::Backend;
-    use strata_core::vision::{Camera, Pinhole, Tag};
+    use strata_core::exec::{Cameras, Robot};
+    use strata_core::vision::{Camera, Estimator, Pinhole, Tag};
     let (_, problem, plan) = run_scenario("scripts/pick_and_place.rhai");
     let (_, cell) = problem.reach().unwrap();
     let q0 = plan.parts().0.at(cell, 0.0);
@@ -684,12 +682,16 @@ fn bodies_hide_tags_from_cameras() {
             ..Faults::default()
         };
         let mut sim = Simulator::new(cell, sensors.clone(), faults, &q0, 1e-3).unwrap();
-        let mut seen = Vec::new();
+        // What the detector reports, made into sightings by the engine's estimator.
+        let mut estimator = Estimator::new(&cell.model, &sensors).unwrap();
+        let (mut corners, mut seen) = (Vec::new(), Vec::new());
         let still = DVector::zeros(cell.model.nv());
         for _ in 0..200 {
             sim.command(&still).unwrap();
             sim.step().unwrap();
-            sim.sightings(&mut seen);
+            corners.clear();
+            sim.observe(&mut corners);
+            estimator.estimate(&corners, &mut seen);
         }
         let by = |c: usize| {
             seen.iter()

@@ -8,10 +8,12 @@
 
 mod hqp;
 mod qp;
+mod stack;
 pub mod task;
 
 pub use hqp::{Hqp, HqpError, HqpLevel};
 pub use qp::{solve_cascade, QpFailure};
+pub use stack::{CustomTasks, Reference, StackBuilder, TaskReading, TickStack};
 
 use nalgebra::{DMatrix, DVector, Dyn, SymmetricEigen};
 

@@ -3,12 +3,12 @@
 //! not where it is believed to be, an object slipping in the gripper), and sees the cell
 //! through pinhole cameras with pixel noise, latency, a frame rate and dropped frames.
 
-use super::{Backend, BackendError, TagUnseen};
+use super::{Backend, BackendError, Cameras, GripCommand, GroundTruth, Robot, TagUnseen};
 use crate::cell::Cell;
 use crate::model::{forward_kinematics, space, Data, JointKind, Model};
 use crate::vision::{
-    add_pixel_noise, estimate_body_pose, project_tag, tag_corners, tag_visible, BundleTag, Sensors,
-    Sighting, TAG_MAX_VIEWING_ANGLE,
+    add_pixel_noise, project_tag, tag_corners, tag_visible, Sensors, TagCorners,
+    TAG_MAX_VIEWING_ANGLE,
 };
 use crate::{Error, Result};
 use nalgebra::{DVector, Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -163,20 +163,13 @@ pub struct Simulator {
     data: Data,
     rng: ChaCha8Rng,
     next_frame: f64,
-    pending: VecDeque<Sighting>,
-    /// Per camera × link: the last estimate of the body and its time.
-    tracks: Vec<Option<(f64, Isometry3<f64>)>>,
-    n_links: usize,
-    /// Per tag: the link its body is estimated in (the link of the first tag declared on
-    /// the same rigid body: links bolted together by fixed joints are one body) and the
-    /// tag's frame in that link, from the model's nominal fixed joints.
-    tag_body: Vec<(usize, Isometry3<f64>)>,
+    /// Detections exposed and not yet delivered (the camera's latency).
+    pending: VecDeque<TagCorners>,
     /// Per link: its rigid body's root link (see [`Model::rigid_root`]).
     root: Vec<usize>,
+    /// Per cell object: the first coordinate of its pose.
+    object_q: Vec<usize>,
 }
-
-/// A tag unseen for longer than this is detected afresh (s).
-const TRACK_TIMEOUT: f64 = 0.5;
 
 impl Simulator {
     /// A simulator of `cell` starting at `q0` (the robot's readings), stepping by `dt`.
@@ -230,27 +223,15 @@ impl Simulator {
         }
         let vl = cell.model.velocity_limits();
         let n_links = cell.model.links().len();
-        let sensors_len = sensors.cameras.len() * n_links;
         let rigid: Vec<(usize, Isometry3<f64>)> =
             (0..n_links).map(|l| cell.model.rigid_root(l)).collect();
-        let mut tag_body = Vec::with_capacity(sensors.tags.len());
         for t in &sensors.tags {
-            let Some(&(root, in_root)) = rigid.get(t.link) else {
+            if t.link >= n_links {
                 return Err(Error::Invalid(format!(
                     "tag {}: no link {} in a {n_links}-link cell",
                     t.id, t.link
                 )));
-            };
-            let first = sensors
-                .tags
-                .iter()
-                .find(|u| rigid.get(u.link).is_some_and(|r| r.0 == root))
-                .map_or(t.link, |u| u.link);
-            tag_body.push(if first == t.link {
-                (t.link, t.offset)
-            } else {
-                (first, rigid[first].1.inverse() * in_root * t.offset)
-            });
+            }
         }
         Ok(Simulator {
             data: Data::new(&truth),
@@ -267,10 +248,8 @@ impl Simulator {
             held: Vec::new(),
             next_frame: 0.0,
             pending: VecDeque::new(),
-            tracks: vec![None; sensors_len],
-            n_links,
-            tag_body,
             root: rigid.iter().map(|r| r.0).collect(),
+            object_q: cell.objects.iter().map(|o| o.q_index).collect(),
         })
     }
 
@@ -294,8 +273,7 @@ impl Simulator {
         for c in 0..self.sensors.cameras.len() {
             let cam = &self.sensors.cameras[c];
             let cam_pose = cam.pose(&self.data.link_poses[cam.link]);
-            // The detected corners of every visible tag, grouped by the body they are on.
-            let mut bodies: Vec<(usize, Vec<BundleTag>, u32)> = Vec::new();
+            // The detected corners of every visible tag: a detector's output.
             for t in 0..self.sensors.tags.len() {
                 let tag = self.sensors.tags[t];
                 let tag_pose = tag.pose(&self.data.link_poses[tag.link]);
@@ -312,44 +290,13 @@ impl Simulator {
                 if add_pixel_noise(&mut px, self.faults.camera_noise_px, &mut self.rng).is_err() {
                     continue;
                 }
-                // In the frame of its body's link: tags on links bolted together are one
-                // body's, fitted together.
-                let (body, offset) = self.tag_body[t];
-                let seen = BundleTag {
-                    offset,
-                    size: tag.size,
+                self.pending.push_back(TagCorners {
+                    time: self.time,
+                    available: self.time + self.faults.camera_latency,
+                    camera: c,
+                    id: tag.id,
                     pixels: px,
-                };
-                match bodies.iter_mut().find(|(l, _, _)| *l == body) {
-                    Some((_, v, id)) => {
-                        v.push(seen);
-                        *id = (*id).min(tag.id);
-                    }
-                    None => bodies.push((body, vec![seen], tag.id)),
-                }
-            }
-            for (link, tags, id) in bodies {
-                // Track: start from this camera's last estimate of the body, as a detector
-                // pipeline does; a fresh detection starts from its largest tag.
-                let key = c * self.n_links + link;
-                let initial = self.tracks[key]
-                    .filter(|(when, _)| self.time - when < TRACK_TIMEOUT)
-                    .map(|(_, p)| p);
-                let est = estimate_body_pose(&cam.intrinsics, &tags, initial)
-                    .or_else(|_| estimate_body_pose(&cam.intrinsics, &tags, None));
-                if let Ok(est) = est {
-                    self.tracks[key] = Some((self.time, est.pose));
-                    self.pending.push_back(Sighting {
-                        time: self.time,
-                        available: self.time + self.faults.camera_latency,
-                        camera: c,
-                        link,
-                        tag: id,
-                        tags: tags.len(),
-                        pose: est.pose,
-                        rms: est.rms,
-                    });
-                }
+                });
             }
         }
     }
@@ -387,6 +334,10 @@ impl Simulator {
         })
     }
 
+    fn n_links(&self) -> usize {
+        self.truth.links().len()
+    }
+
     fn carry(&mut self) {
         if self.held.is_empty() {
             return;
@@ -400,14 +351,28 @@ impl Simulator {
     }
 }
 
-impl Backend for Simulator {
-    fn state(&mut self) -> std::result::Result<(f64, DVector<f64>), BackendError> {
+impl Robot for Simulator {
+    fn read(&mut self, q: &mut DVector<f64>) -> std::result::Result<f64, BackendError> {
         if self.faults.link_lost_at.is_some_and(|t| self.time >= t) {
             return Err(BackendError::LinkLost {
                 last: self.faults.link_lost_at.unwrap_or(0.0),
             });
         }
-        Ok((self.time, self.q.clone()))
+        if q.len() != self.q.len() {
+            return Err(BackendError::Rejected(format!(
+                "a state of {} coordinates read into {}",
+                self.q.len(),
+                q.len()
+            )));
+        }
+        q.copy_from(&self.q);
+        Ok(self.time)
+    }
+
+    fn measures_objects(&self) -> bool {
+        // It knows where every object is: the executor is told, as by a motion-capture
+        // system.
+        true
     }
 
     fn command(&mut self, velocity: &DVector<f64>) -> std::result::Result<(), BackendError> {
@@ -435,23 +400,26 @@ impl Backend for Simulator {
         Ok(())
     }
 
-    fn sightings(&mut self, out: &mut Vec<Sighting>) {
-        while self
-            .pending
-            .front()
-            .is_some_and(|s| s.available <= self.time + 1e-12)
-        {
-            if let Some(s) = self.pending.pop_front() {
-                out.push(s);
-            }
-        }
-    }
-
-    fn grasp(&mut self, link: usize, object_q: Option<usize>, close: bool) {
-        let Some(oq) = object_q else {
-            return;
+    fn grip(&mut self, command: &GripCommand) -> std::result::Result<(), BackendError> {
+        let Some(object) = command.object else {
+            return Ok(());
         };
-        if close {
+        let Some(&oq) = self.object_q.get(object) else {
+            return Err(BackendError::Gripper {
+                gripper: command.gripper.clone(),
+                action: if command.close { "close" } else { "open" },
+                reason: format!("no object {object} in the cell"),
+            });
+        };
+        let link = command.link;
+        if link >= self.n_links() {
+            return Err(BackendError::Gripper {
+                gripper: command.gripper.clone(),
+                action: if command.close { "close" } else { "open" },
+                reason: format!("no link {link} in the cell"),
+            });
+        }
+        if command.close {
             let q = self.true_q();
             forward_kinematics(&self.truth, &mut self.data, &q);
             let s = self.faults.slip;
@@ -471,19 +439,43 @@ impl Backend for Simulator {
             // Only this gripper lets go: after a handover the other one holds the object.
             self.held.retain(|h| h.object_q != oq || h.link != link);
         }
+        Ok(())
     }
 
     fn stop(&mut self) {
         self.command.fill(0.0);
     }
 
-    fn truth(&self) -> Option<(&Model, DVector<f64>)> {
-        Some((&self.truth, self.true_q()))
+    fn dt(&self) -> f64 {
+        self.dt
+    }
+}
+
+impl Cameras for Simulator {
+    fn observe(&mut self, out: &mut Vec<TagCorners>) {
+        while self
+            .pending
+            .front()
+            .is_some_and(|s| s.available <= self.time + 1e-12)
+        {
+            if let Some(s) = self.pending.pop_front() {
+                out.push(s);
+            }
+        }
+    }
+}
+
+impl GroundTruth for Simulator {
+    fn truth(&self) -> (&Model, DVector<f64>) {
+        (&self.truth, self.true_q())
     }
 
-    fn unseen(&mut self, camera: usize, link: usize) -> Option<Vec<TagUnseen>> {
-        let root = *self.root.get(link)?;
-        let cam = self.sensors.cameras.get(camera)?.clone();
+    fn unseen(&mut self, camera: usize, link: usize) -> Vec<TagUnseen> {
+        let (Some(&root), Some(cam)) = (self.root.get(link), self.sensors.cameras.get(camera))
+        else {
+            return Vec::new();
+        };
+        let cam = cam.clone();
         let q = self.true_q();
         forward_kinematics(&self.truth, &mut self.data, &q);
         let cam_pose = cam.pose(&self.data.link_poses[cam.link]);
@@ -541,10 +533,15 @@ impl Backend for Simulator {
         if out.is_empty() {
             out.push(TagUnseen::NoTag);
         }
-        Some(out)
+        out
     }
+}
 
-    fn dt(&self) -> f64 {
-        self.dt
+impl Backend for Simulator {
+    fn cameras(&mut self) -> Option<&mut dyn Cameras> {
+        Some(self)
+    }
+    fn ground_truth(&mut self) -> Option<&mut dyn GroundTruth> {
+        Some(self)
     }
 }

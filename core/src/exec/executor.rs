@@ -1,0 +1,1189 @@
+//! The executor as a system that a loop drives: [`Executor::tick`] takes what the robot
+//! and the cameras report ([`Observation`]) and says what to do next ([`Step`]); the
+//! outcome of that goes back in ([`Executor::commanded`], [`Executor::stepped`],
+//! [`Executor::gripped`]). The simulator's loop in [`execute`](super::execute) drives it,
+//! a robot's control timer can as well. What a tick produces goes to a [`Sink`] (a
+//! recording, or nothing).
+
+use super::backend::{BackendError, GripCommand, GroundTruth};
+use super::fingers;
+use super::{
+    ExecOptions, GraspMoment, OnFailure, RunReport, RunStatus, SegmentController, SegmentResult,
+    Solver, UnseenBody,
+};
+use crate::cell::Cell;
+use crate::control::task::{Measure, Task, TaskKind};
+use crate::control::{
+    solve_cascade, solve_nullspace, CustomTasks, Hqp, Reference, StackBuilder, TaskReading,
+};
+use crate::graph::{Graph, StateKind};
+use crate::math::pose_error;
+use crate::model::{forward_kinematics, Data, Model};
+use crate::plan::Plan;
+use crate::record::EventLevel;
+use crate::vision::{Estimator, Sensors, Sighting, TagCorners};
+use nalgebra::{DVector, Isometry3};
+use std::collections::{HashMap, HashSet};
+
+/// A finger within this of its closed value (m or rad) has closed.
+const FINGER_TOLERANCE: f64 = 1e-4;
+
+/// The longest wait for fingers to close before a segment moves off (s).
+const FINGER_WAIT: f64 = 1.0;
+
+/// What the robot and the cameras reported for a tick.
+pub struct Observation<'o> {
+    /// The robot's state: its time stamp, or why it could not be read.
+    pub stamp: Result<f64, BackendError>,
+    /// The configuration read (cell layout), the executor's beliefs where the robot does
+    /// not measure (see [`Executor::belief`]).
+    pub q: &'o DVector<f64>,
+    /// Whether `q`'s object poses were measured ([`super::Robot::measures_objects`]).
+    pub objects_measured: bool,
+    /// The tag detections that arrived since the last tick.
+    pub tags: &'o [TagCorners],
+    /// Ground truth, when the backend has it (a simulator): for the diagnosis of bodies
+    /// a camera never saw.
+    pub truth: Option<&'o mut dyn GroundTruth>,
+}
+
+/// What the driving loop does next.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Step {
+    /// Send [`Executor::velocity`], report its outcome with [`Executor::commanded`]; then
+    /// advance one period and report it with [`Executor::stepped`].
+    Move,
+    /// Stop the robot now; then tick again, at the same time.
+    Stop,
+    /// Send [`Executor::grip_commands`] (maybe none: a segment's end), report their outcome
+    /// and the ground truth with [`Executor::gripped`]; then tick again, at the same time.
+    Grip,
+    /// The run is over: stop the robot, and [`Executor::finish`].
+    Done,
+}
+
+/// What a tick made, for a [`Sink`].
+#[derive(Debug)]
+pub struct TickRecord<'r> {
+    /// Run time (s).
+    pub t: f64,
+    /// The segment, by index in the plan.
+    pub segment: usize,
+    /// Its edge.
+    pub edge: &'r str,
+    /// The configuration read.
+    pub q: &'r DVector<f64>,
+    /// The velocity commanded.
+    pub velocity: &'r DVector<f64>,
+    /// Every task's error, in priority order.
+    pub tasks: &'r [TaskReading],
+}
+
+/// Where what the executor does is written: a recording, a log. Every method is called
+/// at the run time it reports, in that order.
+pub trait Sink {
+    /// A segment starts.
+    fn segment_start(&mut self, t: f64, index: usize, edge: &str) -> crate::Result<()>;
+    /// Grippers closed or opened.
+    fn event(&mut self, t: f64, level: EventLevel, text: &str) -> crate::Result<()>;
+    /// Camera sightings arrived.
+    fn sightings(&mut self, sightings: &[Sighting]) -> crate::Result<()>;
+    /// A tick's command was accepted by the robot.
+    fn tick(&mut self, tick: &TickRecord<'_>) -> crate::Result<()>;
+    /// A segment ended (`status`: the run's status then).
+    fn segment_end(
+        &mut self,
+        t: f64,
+        index: usize,
+        edge: &str,
+        status: &RunStatus,
+        ended_by: &str,
+    ) -> crate::Result<()>;
+}
+
+/// A sink that keeps nothing.
+impl Sink for () {
+    fn segment_start(&mut self, _: f64, _: usize, _: &str) -> crate::Result<()> {
+        Ok(())
+    }
+    fn event(&mut self, _: f64, _: EventLevel, _: &str) -> crate::Result<()> {
+        Ok(())
+    }
+    fn sightings(&mut self, _: &[Sighting]) -> crate::Result<()> {
+        Ok(())
+    }
+    fn tick(&mut self, _: &TickRecord<'_>) -> crate::Result<()> {
+        Ok(())
+    }
+    fn segment_end(
+        &mut self,
+        _: f64,
+        _: usize,
+        _: &str,
+        _: &RunStatus,
+        _: &str,
+    ) -> crate::Result<()> {
+        Ok(())
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Phase {
+    /// The segment is about to start: its grippers open.
+    Starting,
+    /// Waiting for its grippers to have opened.
+    Opening,
+    /// Tracking its reference.
+    Running,
+    /// It stopped short: the robot is being stopped.
+    Stopping,
+    /// It ended: its grippers close.
+    Ending,
+    /// Waiting for them to have closed.
+    Closing,
+    /// The run is over.
+    Done,
+}
+
+/// What one segment's run keeps.
+#[derive(Debug, Default)]
+struct SegmentRun {
+    start: f64,
+    /// Fingers that have just closed on an object (or opened) are waited for, the
+    /// reference held at the segment's start, before the arm moves off: a gripper lifts
+    /// what it holds. At most FINGER_WAIT.
+    fingers_moving: bool,
+    waited: f64,
+    camera_tasks: bool,
+    below_since: Option<f64>,
+    /// Camera-measured errors low-passed over the dwell time.
+    filtered: HashMap<String, DVector<f64>>,
+    last_errors: Vec<(String, f64)>,
+    /// Camera-measured tasks that got a measurement in this segment.
+    measured: HashSet<String>,
+    unseen: Vec<UnseenBody>,
+    ended_by: String,
+}
+
+/// A run of a plan, one controller per segment, switched at segment ends.
+pub struct Executor<'a> {
+    cell: &'a Cell,
+    graph: &'a Graph,
+    plan: &'a Plan,
+    controllers: &'a [SegmentController],
+    sensors: &'a Sensors,
+    options: ExecOptions,
+    custom: Option<Box<CustomTasks<'a>>>,
+    dt: f64,
+    vmax: DVector<f64>,
+    lower: DVector<f64>,
+    upper: DVector<f64>,
+    actuated: Vec<bool>,
+    /// Cameras fixed in the cell, at their calibrated (model) pose.
+    fixed: Vec<Option<Isometry3<f64>>>,
+    /// Per link: its rigid body's root and its pose there.
+    rigid: Vec<(usize, Isometry3<f64>)>,
+    n_links: usize,
+    data: Data,
+    plan_data: Data,
+    builder: StackBuilder,
+    hqp: Hqp,
+    estimator: Estimator,
+    arrived: Vec<Sighting>,
+    /// `latest[camera * n_links + link]`: each camera's last sighting of each body.
+    latest: Vec<Option<Sighting>>,
+    /// The configuration: the last one read, objects where the executor believes them.
+    q: DVector<f64>,
+    /// Objects the grippers hold, for robots that do not measure them: (object's first
+    /// coordinate, gripper link, object's pose in the link).
+    held: Vec<(usize, usize, Isometry3<f64>)>,
+    qd: DVector<f64>,
+    readings: Vec<TaskReading>,
+    /// Finger coordinates closed on held objects: (coordinate, value), in the reference
+    /// from a gripper's close to its release.
+    fingers: Vec<(usize, f64)>,
+    grip: Vec<GripCommand>,
+    grip_texts: Vec<String>,
+    report: RunReport,
+    t: f64,
+    segment: usize,
+    phase: Phase,
+    run: SegmentRun,
+}
+
+impl<'a> Executor<'a> {
+    /// An executor of `plan` with one controller per segment, on a robot whose control
+    /// period is `dt`. Fails when the options are out of range, the plan does not fit the
+    /// cell, or the controllers were compiled for another plan.
+    #[allow(clippy::too_many_arguments)] // what a run is made of, each the caller's
+    pub fn new(
+        cell: &'a Cell,
+        graph: &'a Graph,
+        plan: &'a Plan,
+        controllers: &'a [SegmentController],
+        sensors: &'a Sensors,
+        options: &ExecOptions,
+        dt: f64,
+        custom: Option<Box<CustomTasks<'a>>>,
+    ) -> crate::Result<Executor<'a>> {
+        options.validate()?;
+        plan.validate()?;
+        plan.fits(cell)?;
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(crate::Error::Invalid(format!(
+                "the control period must be positive, got {dt}"
+            )));
+        }
+        if controllers.len() != plan.segments.len() {
+            return Err(crate::Error::Invalid(format!(
+                "{} controllers for {} segments",
+                controllers.len(),
+                plan.segments.len()
+            )));
+        }
+        for (k, (seg, ctrl)) in plan.segments.iter().zip(controllers).enumerate() {
+            let name = |s: usize| graph.states.get(s).map(|s| s.name.as_str());
+            if ctrl.edge != seg.edge
+                || name(ctrl.states.0) != Some(seg.from.as_str())
+                || name(ctrl.states.1) != Some(seg.to.as_str())
+            {
+                return Err(crate::Error::Invalid(format!(
+                    "controller {k} was compiled for another plan or graph: it runs `{}`, segment {k} is `{}`",
+                    ctrl.edge, seg.edge
+                )));
+            }
+        }
+        let model = &cell.model;
+        let nv = model.nv();
+        let mut actuated = vec![false; nv];
+        for r in &cell.robots {
+            for &v in &r.v_indices {
+                actuated[v] = true;
+            }
+        }
+        let mut data = Data::new(model);
+        let q0 = plan.at(cell, 0.0);
+        forward_kinematics(model, &mut data, &q0);
+        let fixed = sensors
+            .cameras
+            .iter()
+            .map(|c| (!model.link_moves(c.link)).then(|| c.pose(data.pose(c.link))))
+            .collect();
+        let n_links = model.links().len();
+        Ok(Executor {
+            cell,
+            graph,
+            plan,
+            controllers,
+            sensors,
+            options: options.clone(),
+            custom,
+            dt,
+            vmax: model.velocity_limits(),
+            lower: model.lower_limits(),
+            upper: model.upper_limits(),
+            builder: StackBuilder::new(model, actuated.clone()),
+            actuated,
+            fixed,
+            rigid: (0..n_links).map(|l| model.rigid_root(l)).collect(),
+            n_links,
+            data,
+            plan_data: Data::new(model),
+            hqp: Hqp::new(nv),
+            estimator: Estimator::new(model, sensors)?,
+            arrived: Vec::new(),
+            latest: vec![None; sensors.cameras.len().max(1) * n_links],
+            q: q0,
+            held: Vec::new(),
+            qd: DVector::zeros(nv),
+            readings: Vec::new(),
+            fingers: Vec::new(),
+            grip: Vec::new(),
+            grip_texts: Vec::new(),
+            report: RunReport {
+                status: RunStatus::Completed,
+                segments: Vec::new(),
+                duration: 0.0,
+                ticks: 0,
+                sightings: 0,
+                final_q: Vec::new(),
+                events: Vec::new(),
+            },
+            t: 0.0,
+            segment: 0,
+            phase: if plan.segments.is_empty() {
+                Phase::Done
+            } else {
+                Phase::Starting
+            },
+            run: SegmentRun::default(),
+        })
+    }
+
+    /// The configuration the robot's reading goes into: the last one read, with the
+    /// objects where the executor believes them.
+    pub fn belief(&self) -> &DVector<f64> {
+        &self.q
+    }
+
+    /// The velocity to send (after [`Step::Move`]).
+    pub fn velocity(&self) -> &DVector<f64> {
+        &self.qd
+    }
+
+    /// The gripper commands to send (after [`Step::Grip`]).
+    pub fn grip_commands(&self) -> &[GripCommand] {
+        &self.grip
+    }
+
+    /// Run time (s): ticks advanced times the period.
+    pub fn time(&self) -> f64 {
+        self.t
+    }
+
+    /// The run so far.
+    pub fn report(&self) -> &RunReport {
+        &self.report
+    }
+
+    /// One tick: take `obs`, say what to do next.
+    pub fn tick(&mut self, obs: Observation<'_>, sink: &mut dyn Sink) -> crate::Result<Step> {
+        if self.phase == Phase::Done {
+            return Ok(Step::Done);
+        }
+        if self.phase == Phase::Starting {
+            self.start_segment(sink)?;
+        }
+        if obs.stamp.is_ok() {
+            self.take_state(obs.q, obs.objects_measured);
+        }
+        self.absorb(obs.tags, sink)?;
+        match self.phase {
+            Phase::Opening | Phase::Closing => Ok(Step::Grip),
+            Phase::Stopping | Phase::Ending => {
+                self.end_segment(sink)?;
+                Ok(Step::Grip)
+            }
+            Phase::Done => Ok(Step::Done),
+            Phase::Starting | Phase::Running => {
+                self.phase = Phase::Running;
+                let step = self.run_tick(obs.stamp, obs.truth)?;
+                if self.phase == Phase::Ending {
+                    // A normal end: the grippers close at once.
+                    self.end_segment(sink)?;
+                    return Ok(Step::Grip);
+                }
+                Ok(step)
+            }
+        }
+    }
+
+    /// The outcome of sending the velocity (after [`Step::Move`]): the tick is recorded,
+    /// or the run aborts.
+    pub fn commanded(
+        &mut self,
+        outcome: Result<(), BackendError>,
+        sink: &mut dyn Sink,
+    ) -> crate::Result<()> {
+        if let Err(e) = outcome {
+            self.abort(e.to_string(), "command rejected");
+            return Ok(());
+        }
+        let k = self.segment;
+        sink.tick(&TickRecord {
+            t: self.t,
+            segment: k,
+            edge: &self.plan.segments[k].edge,
+            q: &self.q,
+            velocity: &self.qd,
+            tasks: &self.readings,
+        })
+    }
+
+    /// The outcome of advancing one period (after a [`Step::Move`] whose command was
+    /// accepted): the clock advances, or the run aborts.
+    pub fn stepped(&mut self, outcome: Result<(), BackendError>) {
+        match outcome {
+            Ok(()) => {
+                self.t += self.dt;
+                self.report.ticks += 1;
+            }
+            Err(e) => self.abort(e.to_string(), "link lost"),
+        }
+    }
+
+    /// The outcome of the gripper commands (after [`Step::Grip`]), and the ground truth
+    /// when the backend has it (for the real error of a grasp reached).
+    pub fn gripped(
+        &mut self,
+        outcome: Result<(), BackendError>,
+        truth: Option<&mut dyn GroundTruth>,
+        sink: &mut dyn Sink,
+    ) -> crate::Result<()> {
+        let failed = outcome.err();
+        match self.phase {
+            Phase::Opening => {
+                self.phase = Phase::Running;
+                if let Some(e) = failed {
+                    self.abort(e.to_string(), "gripper failed");
+                }
+                Ok(())
+            }
+            Phase::Closing => {
+                if let (Some(e), RunStatus::Completed) = (&failed, &self.report.status) {
+                    self.report.status = RunStatus::Aborted {
+                        segment: self.segment,
+                        reason: e.to_string(),
+                    };
+                    self.run.ended_by = "gripper failed".into();
+                }
+                self.finish_segment(truth.map(|t| t.truth()), sink)
+            }
+            _ => Ok(()),
+        }
+    }
+
+    /// The report of a finished run, with the final configuration read (`Err`: the robot
+    /// could not be read, the report has none).
+    pub fn finish(mut self, last: Option<(&DVector<f64>, bool)>) -> RunReport {
+        self.report.duration = self.t;
+        if let Some((q, objects_measured)) = last {
+            self.take_state(q, objects_measured);
+            self.report.final_q = self.q.iter().copied().collect();
+        }
+        self.report
+    }
+
+    /// Take a reading: the robot's coordinates, and the objects' when measured (otherwise
+    /// the held ones are carried with their grippers).
+    fn take_state(&mut self, q: &DVector<f64>, objects_measured: bool) {
+        if q.len() != self.q.len() {
+            return;
+        }
+        self.q.copy_from(q);
+        if objects_measured || self.held.is_empty() {
+            return;
+        }
+        forward_kinematics(&self.cell.model, &mut self.data, &self.q);
+        for &(oq, link, offset) in &self.held {
+            let pose = self.data.pose(link) * offset;
+            crate::model::space::set_pose_in(&mut self.q, oq, &pose);
+        }
+    }
+
+    /// The sightings of the detections that arrived: the latest per camera and body.
+    fn absorb(&mut self, tags: &[TagCorners], sink: &mut dyn Sink) -> crate::Result<()> {
+        self.arrived.clear();
+        self.estimator.estimate(tags, &mut self.arrived);
+        let n = self.n_links;
+        for s in &self.arrived {
+            let slot = (s.link < n).then_some(s.camera * n + s.link);
+            if let Some(l) = slot.and_then(|i| self.latest.get_mut(i)) {
+                *l = Some(*s);
+                self.report.sightings += 1;
+            }
+        }
+        if !self.arrived.is_empty() {
+            sink.sightings(&self.arrived)?;
+        }
+        Ok(())
+    }
+
+    fn start_segment(&mut self, sink: &mut dyn Sink) -> crate::Result<()> {
+        let k = self.segment;
+        let ctrl = &self.controllers[k];
+        self.run = SegmentRun {
+            start: self.t,
+            fingers_moving: !self.fingers.is_empty(),
+            camera_tasks: ctrl
+                .levels
+                .iter()
+                .flatten()
+                .any(|task| task.measure == Measure::Camera),
+            ..SegmentRun::default()
+        };
+        sink.segment_start(self.t, k, &self.plan.segments[k].edge)?;
+        // Open the gripper before retreating from a grasp.
+        self.gripper_event(false);
+        if !self.grip.is_empty() {
+            self.grip_event(sink)?;
+            self.phase = Phase::Opening;
+        }
+        Ok(())
+    }
+
+    fn grip_event(&mut self, sink: &mut dyn Sink) -> crate::Result<()> {
+        if self.grip_texts.is_empty() {
+            return Ok(());
+        }
+        let text = self.grip_texts.join("; ");
+        sink.event(self.t, EventLevel::Info, &text)?;
+        self.report.events.push((self.t, text));
+        Ok(())
+    }
+
+    /// Close the grippers (even on a stop short of the grasp: the segment's end).
+    fn end_segment(&mut self, sink: &mut dyn Sink) -> crate::Result<()> {
+        self.gripper_event(true);
+        self.grip_event(sink)?;
+        self.phase = Phase::Closing;
+        Ok(())
+    }
+
+    fn finish_segment(
+        &mut self,
+        truth: Option<(&Model, DVector<f64>)>,
+        sink: &mut dyn Sink,
+    ) -> crate::Result<()> {
+        let k = self.segment;
+        let ctrl = &self.controllers[k];
+        let seg = &self.plan.segments[k];
+        let (from, to) = ctrl.states;
+        let grasp_err = truth
+            .and_then(|(m, q)| grasp_error(self.graph, to, m, &q))
+            .filter(|_| to != from);
+        let kind = |s: usize| self.graph.states.get(s).map(|s| s.kind);
+        let grasp_moment = grasp_err.as_ref().map(|_| match (kind(from), kind(to)) {
+            (Some(StateKind::Preplace), Some(StateKind::Grasped)) => GraspMoment::Held,
+            (Some(StateKind::Preplace), Some(StateKind::Intersec)) => GraspMoment::PutDown,
+            _ => GraspMoment::Grasp,
+        });
+        let aborted = !matches!(self.report.status, RunStatus::Completed);
+        let run = std::mem::take(&mut self.run);
+        sink.segment_end(self.t, k, &seg.edge, &self.report.status, &run.ended_by)?;
+        self.report.segments.push(SegmentResult {
+            index: k,
+            edge: seg.edge.clone(),
+            controller: ctrl.describe(),
+            start: run.start,
+            end: self.t,
+            ended_by: run.ended_by,
+            errors: run.last_errors,
+            grasp_error: grasp_err,
+            grasp_moment,
+            unseen: run.unseen,
+        });
+        if aborted || k + 1 >= self.plan.segments.len() {
+            self.phase = Phase::Done;
+        } else {
+            self.segment = k + 1;
+            self.phase = Phase::Starting;
+        }
+        Ok(())
+    }
+
+    /// Stop short: the run's status says why, the segment's end how.
+    fn abort(&mut self, reason: String, ended_by: &str) {
+        self.report.status = RunStatus::Aborted {
+            segment: self.segment,
+            reason,
+        };
+        self.stop_short(ended_by);
+    }
+
+    fn stop_short(&mut self, ended_by: &str) {
+        self.run.ended_by = ended_by.to_string();
+        self.phase = Phase::Stopping;
+    }
+
+    /// The segment ends normally.
+    fn end(&mut self, ended_by: &str) -> crate::Result<Step> {
+        self.run.ended_by = ended_by.to_string();
+        self.phase = Phase::Ending;
+        Ok(Step::Grip)
+    }
+
+    fn run_tick(
+        &mut self,
+        stamp: Result<f64, BackendError>,
+        truth: Option<&mut dyn GroundTruth>,
+    ) -> crate::Result<Step> {
+        let k = self.segment;
+        let (cell, plan, options) = (self.cell, self.plan, &self.options);
+        let ctrl = &self.controllers[k];
+        let seg = &plan.segments[k];
+        let (t, dt) = (self.t, self.dt);
+        // Read the robot; a quiet or lost link stops it.
+        let stamp = match stamp {
+            Ok(s) => s,
+            Err(e) => {
+                self.abort(e.to_string(), "link lost");
+                return Ok(Step::Stop);
+            }
+        };
+        if t - stamp > options.watchdog {
+            self.abort(
+                format!("watchdog: state {:.3} s old", t - stamp),
+                "watchdog",
+            );
+            return Ok(Step::Stop);
+        }
+        // The clock is read every 256 ticks: a few ns a tick.
+        if self.report.ticks.is_multiple_of(256)
+            && options
+                .deadline
+                .is_some_and(|d| std::time::Instant::now() >= d)
+        {
+            self.abort("the run's time limit was reached".into(), "time limit");
+            return Ok(Step::Stop);
+        }
+        if self.run.fingers_moving {
+            let off = self
+                .fingers
+                .iter()
+                .any(|&(qi, v)| (self.q[qi] - v).abs() > FINGER_TOLERANCE);
+            if off && self.run.waited < FINGER_WAIT {
+                // The segment starts later: its clock waits.
+                self.run.start += dt;
+                self.run.waited += dt;
+            } else {
+                self.run.fingers_moving = false;
+            }
+        }
+        let tp = (seg.start() + (t - self.run.start)).min(seg.end());
+        let tn = (tp + dt).min(seg.end());
+        let mut q_ref = plan.at_with(cell, &mut self.plan_data, tp);
+        let mut q_next = plan.at_with(cell, &mut self.plan_data, tn);
+        for &(qi, v) in &self.fingers {
+            q_ref[qi] = v;
+            q_next[qi] = v;
+        }
+        let model = &cell.model;
+        let (latest, fixed, rigid, n_links) =
+            (&self.latest, &self.fixed, &self.rigid, self.n_links);
+        let measured = &mut self.run.measured;
+        let max_age = options.max_age;
+        let mut measure = |task: &Task| {
+            let m = measured_relative(latest, n_links, fixed, rigid, task, t, max_age);
+            if m.is_some() {
+                measured.insert(task.name.clone());
+            }
+            m
+        };
+        let built = self.builder.build(
+            model,
+            &ctrl.levels,
+            &self.q,
+            Reference {
+                now: &q_ref,
+                next: &q_next,
+                dt,
+            },
+            &mut measure,
+            self.custom.as_deref_mut(),
+        );
+        let stack = match built {
+            Ok(s) => s,
+            Err(why) => {
+                self.abort(why, "task failed");
+                return Ok(Step::Stop);
+            }
+        };
+        let mut converged = !stack.waiting;
+        // Convergence is judged on the error low-passed over the dwell time: single
+        // frames carry the camera's noise.
+        let a = (dt / options.dwell.max(dt)).min(1.0);
+        for r in stack.readings.iter().filter(|r| r.camera) {
+            let e = DVector::from_column_slice(&r.error);
+            let f = self
+                .run
+                .filtered
+                .entry(r.name.clone())
+                .or_insert_with(|| e.clone());
+            if f.len() == e.len() {
+                *f = &*f * (1.0 - a) + &e * a;
+            }
+            if f.rows(0, 3.min(f.len())).norm() > options.threshold {
+                converged = false;
+            }
+        }
+        self.run.last_errors = stack
+            .readings
+            .iter()
+            .map(|r| (r.name.clone(), r.norm))
+            .collect();
+        // End of the segment: its time elapsed and, with camera tasks, converged.
+        if tp >= seg.end() - 1e-12 {
+            if !self.run.camera_tasks || !ctrl.converge {
+                return self.end("time");
+            }
+            if converged {
+                let since = *self.run.below_since.get_or_insert(t);
+                if t - since >= options.dwell - 1e-12 {
+                    return self.end("converged");
+                }
+            } else {
+                self.run.below_since = None;
+            }
+            if t - self.run.start - (seg.end() - seg.start()) > options.settle {
+                self.not_converged(truth);
+                return Ok(Step::Stop);
+            }
+        }
+        let nv = model.nv();
+        let vmax = &self.vmax;
+        self.qd = match options.solver {
+            Solver::NullSpace => {
+                let mut v = solve_nullspace(&stack.levels, nv, options.damping);
+                // Keep the direction, scale into the speed limits.
+                let s = (0..nv)
+                    .map(|i| {
+                        if vmax[i].is_finite() {
+                            v[i].abs() / vmax[i]
+                        } else {
+                            0.0
+                        }
+                    })
+                    .fold(1.0, f64::max);
+                v /= s;
+                v
+            }
+            Solver::Qp | Solver::Cascade => {
+                let (q, lower, upper, actuated) =
+                    (&self.q, &self.lower, &self.upper, &self.actuated);
+                let lo = DVector::from_fn(nv, |i, _| {
+                    if !actuated[i] {
+                        return 0.0;
+                    }
+                    let l = if vmax[i].is_finite() { -vmax[i] } else { -1e3 };
+                    qpos_bound(model, i, q, lower, dt, l, true)
+                });
+                let hi = DVector::from_fn(nv, |i, _| {
+                    if !actuated[i] {
+                        return 0.0;
+                    }
+                    let u = if vmax[i].is_finite() { vmax[i] } else { 1e3 };
+                    qpos_bound(model, i, q, upper, dt, u, false)
+                });
+                let solved = if options.solver == Solver::Qp {
+                    self.hqp
+                        .solve(&stack.hqp, &lo, &hi)
+                        .cloned()
+                        .map_err(|e| e.to_string())
+                } else {
+                    solve_cascade(&stack.levels, &lo, &hi).map_err(|e| e.to_string())
+                };
+                match solved {
+                    Ok(v) => v,
+                    Err(why) => {
+                        self.abort(format!("stack solver: {why}"), "solver failed");
+                        return Ok(Step::Stop);
+                    }
+                }
+            }
+        };
+        self.readings = stack.readings;
+        Ok(Step::Move)
+    }
+
+    /// The segment's time and settle time are up and its camera tasks have not converged:
+    /// say which never got a measurement, and why (a simulator can tell).
+    fn not_converged(&mut self, mut truth: Option<&mut dyn GroundTruth>) {
+        let k = self.segment;
+        let (ctrl, seg, options) = (&self.controllers[k], &self.plan.segments[k], &self.options);
+        let mut reason = format!(
+            "segment {k} `{}` did not converge within {} s",
+            seg.edge, options.settle
+        );
+        let never = ctrl.levels.iter().flatten().filter(|task| {
+            task.measure == Measure::Camera && !self.run.measured.contains(&task.name)
+        });
+        let mut unseen = Vec::new();
+        for task in never {
+            let found = unseen_bodies(
+                &self.cell.model,
+                self.sensors,
+                &self.latest,
+                self.n_links,
+                &self.rigid,
+                task,
+                self.run.start,
+                &mut truth,
+            );
+            let list: Vec<String> = found.iter().map(|u| u.to_string()).collect();
+            reason.push_str(&format!(
+                "; task `{}` never got a measurement: {}",
+                task.name,
+                if list.is_empty() {
+                    "its bodies were seen, but never both in one exposure of one camera (nor of two fixed ones)".to_string()
+                } else {
+                    list.join(", ")
+                }
+            ));
+            unseen.extend(found);
+        }
+        self.run.unseen.extend(unseen);
+        self.report.status = match options.on_failure {
+            OnFailure::Abort => RunStatus::Aborted { segment: k, reason },
+            OnFailure::HandBack => RunStatus::HandedBack {
+                segment: k,
+                reason,
+                q: self.q.iter().copied().collect(),
+            },
+        };
+        self.stop_short("not converged");
+    }
+
+    /// Close the grippers whose grasps the segment's end state holds and its start state
+    /// does not (at the end of an approach), or open those it lets go (at the start of a
+    /// retreat), into `self.grip`. By the states' grasps, not their kinds: on a handover
+    /// or with a second object, one gripper keeps holding while another approaches or
+    /// retreats, and must not be touched. Grasps of fixed handles close nothing.
+    fn gripper_event(&mut self, close: bool) {
+        self.grip.clear();
+        self.grip_texts.clear();
+        let (cell, graph) = (self.cell, self.graph);
+        let ctrl = &self.controllers[self.segment];
+        let seg = &self.plan.segments[self.segment];
+        let (Some(from), Some(to)) = (
+            graph.states.get(ctrl.states.0),
+            graph.states.get(ctrl.states.1),
+        ) else {
+            return;
+        };
+        let (before, after) = (from.grasps(), to.grasps());
+        let (gained, kept) = if close {
+            (&after, &before)
+        } else {
+            (&before, &after)
+        };
+        for &(gi, hi) in gained.iter().filter(|g| !kept.contains(g)) {
+            let (Some(gripper), Some(handle)) = (graph.grippers.get(gi), graph.handles.get(hi))
+            else {
+                continue;
+            };
+            if handle.fixed {
+                continue;
+            }
+            let index = cell.objects.iter().position(|o| o.name == handle.object);
+            let object = index.map(|i| &cell.objects[i]);
+            self.grip.push(GripCommand {
+                gripper: gripper.name.clone(),
+                link: gripper.link,
+                object: index,
+                close,
+            });
+            // The executor's own belief of what its grippers hold.
+            if let Some(o) = object {
+                self.held
+                    .retain(|h| h.0 != o.q_index || (!close && h.1 != gripper.link));
+                if close {
+                    forward_kinematics(&cell.model, &mut self.data, &self.q);
+                    let pose = crate::model::space::pose_in(&self.q, o.q_index);
+                    let offset = self.data.pose(gripper.link).inverse() * pose;
+                    self.held.push((o.q_index, gripper.link, offset));
+                }
+            }
+            // The fingers close on the object where the plan grasps it, and open again
+            // to the plan's value (see the `fingers` module).
+            let own = fingers::of_gripper(cell, gripper.link);
+            self.fingers.retain(|(qi, _)| !own.contains(qi));
+            if let (true, Some(o), Some(w)) = (close, object, seg.waypoints.last()) {
+                let at = DVector::from_column_slice(w);
+                self.fingers
+                    .extend(fingers::closed_on(cell, &own, o.link, &at));
+            }
+            self.grip_texts.push(if close {
+                format!("{} closes on {}", gripper.name, handle.name)
+            } else {
+                format!("{} opens, releasing {}", gripper.name, handle.name)
+            });
+        }
+    }
+}
+
+/// The real position and angle error of the grasp a segment reaches (simulators only).
+fn grasp_error(
+    graph: &Graph,
+    to: usize,
+    model: &Model,
+    q: &DVector<f64>,
+) -> Option<(String, f64, f64)> {
+    let s = graph.states.get(to)?;
+    if !matches!(s.kind, StateKind::Grasped | StateKind::Intersec) {
+        return None;
+    }
+    let (gi, hi) = s.grasp?;
+    let mut data = Data::new(model);
+    forward_kinematics(model, &mut data, q);
+    let (g, h) = (graph.grippers.get(gi)?, graph.handles.get(hi)?);
+    let tool = data.link_poses[g.link] * g.frame;
+    let handle = data.link_poses[h.link] * h.frame;
+    let rel = handle.inverse() * tool;
+    // Components the handle leaves free (a symmetric bit's spin) are not errors.
+    let e = pose_error(&handle, &tool);
+    let pos = rel.translation.vector.norm();
+    let ang = (0..3)
+        .filter(|&k| h.mask[3 + k])
+        .map(|k| e[3 + k] * e[3 + k])
+        .sum::<f64>()
+        .sqrt();
+    Some((h.name.clone(), pos, ang))
+}
+
+/// The latest relative pose of two bodies measured in one exposure.
+/// `latest[camera * n_links + link]` is each camera's last sighting of each body. One
+/// camera that saw both is preferred (no calibration in the chain): the latest exposure,
+/// then the most tags. Otherwise two cameras fixed in the cell (`fixed[camera]`: their
+/// calibrated world pose) that saw one body each, triggered together.
+/// A sighting of a link bolted to the task's link (`rigid[link]`: its rigid body's root
+/// and its pose there, [`Model::rigid_root`]) counts for it, its pose carried over the
+/// fixed joints.
+fn measured_relative(
+    latest: &[Option<Sighting>],
+    n_links: usize,
+    fixed: &[Option<Isometry3<f64>>],
+    rigid: &[(usize, Isometry3<f64>)],
+    task: &Task,
+    now: f64,
+    max_age: f64,
+) -> Option<Isometry3<f64>> {
+    let TaskKind::Relative { a, b, measured } = &task.kind else {
+        return None;
+    };
+    let b = measured.as_ref().unwrap_or(b);
+    let n = n_links.max(1);
+    let seen_link = |camera: usize, link: usize| {
+        latest
+            .get(camera * n + link)
+            .copied()
+            .flatten()
+            .filter(|s| link < n && now - s.time <= max_age)
+    };
+    let seen = |camera: usize, link: usize| -> Option<Sighting> {
+        let direct = seen_link(camera, link);
+        if direct.is_some() {
+            return direct;
+        }
+        let &(root, in_root) = rigid.get(link)?;
+        (0..n)
+            .filter(|&x| x != link && rigid.get(x).is_some_and(|r| r.0 == root))
+            .filter_map(|x| seen_link(camera, x).map(|s| (x, s)))
+            .max_by(|p, q| p.1.time.total_cmp(&q.1.time))
+            .map(|(x, mut s)| {
+                s.pose = s.pose * rigid[x].1.inverse() * in_root;
+                s
+            })
+    };
+    let cameras = latest.len() / n;
+    // (exposure, tags, a in the frame of the chain, b in it)
+    let mut best: Option<Pair> = None;
+    type Pair = (f64, usize, Isometry3<f64>, Isometry3<f64>);
+    fn consider(best: &mut Option<Pair>, candidate: Pair) {
+        let (time, tags) = (candidate.0, candidate.1);
+        let better = best.as_ref().is_none_or(|(bt, bn, _, _)| {
+            time > bt + 1e-9 || ((time - bt).abs() <= 1e-9 && tags > *bn)
+        });
+        if better {
+            *best = Some(candidate);
+        }
+    }
+    for c in 0..cameras {
+        if let (Some(sa), Some(sb)) = (seen(c, a.link), seen(c, b.link)) {
+            if (sa.time - sb.time).abs() <= 1e-9 {
+                consider(&mut best, (sa.time, sa.tags + sb.tags, sa.pose, sb.pose));
+            }
+        }
+    }
+    if best.is_none() {
+        for ca in 0..cameras {
+            for cb in 0..cameras {
+                let (Some(Some(wa)), Some(Some(wb))) = (fixed.get(ca), fixed.get(cb)) else {
+                    continue;
+                };
+                if let (Some(sa), Some(sb)) = (seen(ca, a.link), seen(cb, b.link)) {
+                    if ca != cb && (sa.time - sb.time).abs() <= 1e-9 {
+                        consider(
+                            &mut best,
+                            (sa.time, sa.tags + sb.tags, wa * sa.pose, wb * sb.pose),
+                        );
+                    }
+                }
+            }
+        }
+    }
+    let (_, _, pa, pb) = best?;
+    Some(a.offset.inverse() * pa.inverse() * pb * b.offset)
+}
+
+/// The bodies of a camera-measured relative task that a camera saw in no sighting since
+/// `since` (every camera's, when one saw none of them), with the backend's reasons.
+#[allow(clippy::too_many_arguments)] // what was seen, and who can say why not
+fn unseen_bodies(
+    model: &Model,
+    sensors: &Sensors,
+    latest: &[Option<Sighting>],
+    n_links: usize,
+    rigid: &[(usize, Isometry3<f64>)],
+    task: &Task,
+    since: f64,
+    truth: &mut Option<&mut dyn GroundTruth>,
+) -> Vec<UnseenBody> {
+    let TaskKind::Relative { a, b, measured } = &task.kind else {
+        return Vec::new();
+    };
+    let b = measured.as_ref().unwrap_or(b);
+    let name = |l: usize| {
+        model
+            .links()
+            .get(l)
+            .map_or(String::new(), |x| x.name.clone())
+    };
+    if sensors.cameras.is_empty() {
+        return [a.link, b.link]
+            .iter()
+            .map(|&l| UnseenBody {
+                task: task.name.clone(),
+                body: name(l),
+                camera: String::new(),
+                why: Vec::new(),
+            })
+            .collect();
+    }
+    let root = |l: usize| rigid.get(l).map_or(l, |r| r.0);
+    let saw = |c: usize, link: usize| {
+        (0..n_links).any(|x| {
+            root(x) == root(link)
+                && latest
+                    .get(c * n_links + x)
+                    .copied()
+                    .flatten()
+                    .is_some_and(|s| s.time >= since - 1e-9)
+        })
+    };
+    let mut out = Vec::new();
+    for (c, cam) in sensors.cameras.iter().enumerate() {
+        for link in [a.link, b.link] {
+            if !saw(c, link) {
+                out.push(UnseenBody {
+                    task: task.name.clone(),
+                    body: name(link),
+                    camera: cam.name.clone(),
+                    why: match truth {
+                        Some(g) => g.unseen(c, link),
+                        None => Vec::new(),
+                    },
+                });
+            }
+        }
+    }
+    out
+}
+
+/// A speed bound that also keeps a one-DoF coordinate inside its position limit within
+/// one period.
+fn qpos_bound(
+    model: &Model,
+    v: usize,
+    q: &DVector<f64>,
+    limit: &DVector<f64>,
+    dt: f64,
+    speed: f64,
+    lower: bool,
+) -> f64 {
+    // Position limits apply to coordinates whose q and v indices coincide in kind; find
+    // the joint of this velocity index.
+    for (_, j) in model.actuated_joints() {
+        if j.v_index == v && j.nq() == 1 && j.nv() == 1 {
+            let room = (limit[j.q_index] - q[j.q_index]) / dt;
+            if room.is_finite() {
+                return if lower {
+                    speed.max(room.min(0.0))
+                } else {
+                    speed.min(room.max(0.0))
+                };
+            }
+        }
+    }
+    speed
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::Anchor;
+    use nalgebra::{Translation3, UnitQuaternion, Vector3};
+
+    fn pose(x: f64, y: f64, z: f64, rx: f64, ry: f64, rz: f64) -> Isometry3<f64> {
+        Isometry3::from_parts(
+            Translation3::new(x, y, z),
+            UnitQuaternion::from_scaled_axis(Vector3::new(rx, ry, rz)),
+        )
+    }
+
+    fn seen(camera: usize, link: usize, time: f64, tags: usize, pose: Isometry3<f64>) -> Sighting {
+        Sighting {
+            time,
+            available: time,
+            camera,
+            link,
+            tag: 0,
+            tags,
+            pose,
+            rms: 0.0,
+        }
+    }
+
+    /// Links 1 (a) and 2 (b) of a three-link cell, two fixed cameras and a relative task.
+    #[test]
+    fn relative_poses_come_from_one_camera_or_two_calibrated_ones() {
+        let n = 3;
+        let (wa, wb) = (
+            pose(0.4, -0.2, 0.1, 0.1, 0.0, 0.3),
+            pose(0.5, 0.1, 0.2, 0.0, 0.2, -0.1),
+        );
+        let cams = [
+            pose(0.5, 0.0, 1.0, 3.1, 0.0, 0.0),
+            pose(0.5, -1.0, 0.2, -1.4, 0.0, 0.0),
+        ];
+        let fixed: Vec<Option<Isometry3<f64>>> = cams.iter().map(|c| Some(*c)).collect();
+        let anchor = |link| Anchor {
+            link,
+            offset: Isometry3::identity(),
+        };
+        let task = Task {
+            name: "b in a".into(),
+            kind: TaskKind::Relative {
+                a: anchor(1),
+                b: anchor(2),
+                measured: None,
+            },
+            gain: 1.0,
+            measure: Measure::Camera,
+        };
+        let truth = wa.inverse() * wb;
+        // Every link a body of its own.
+        let rigid: Vec<(usize, Isometry3<f64>)> =
+            (0..n).map(|l| (l, Isometry3::identity())).collect();
+        let close = |m: Option<Isometry3<f64>>, want: &Isometry3<f64>| {
+            let m = m.expect("a measurement");
+            (m.translation.vector - want.translation.vector).norm() < 1e-12
+                && m.rotation.angle_to(&want.rotation) < 1e-12
+        };
+        // Camera 0 sees a, camera 1 sees b in the same exposure: through both calibrations.
+        let mut latest = vec![None; 2 * n];
+        latest[1] = Some(seen(0, 1, 0.5, 1, cams[0].inverse() * wa));
+        latest[n + 2] = Some(seen(1, 2, 0.5, 1, cams[1].inverse() * wb));
+        assert!(close(
+            measured_relative(&latest, n, &fixed, &rigid, &task, 0.52, 0.1),
+            &truth
+        ));
+        // Not when one camera moves (no calibrated pose), nor across exposures, nor stale.
+        assert!(
+            measured_relative(&latest, n, &[fixed[0], None], &rigid, &task, 0.52, 0.1).is_none()
+        );
+        assert!(measured_relative(&latest, n, &fixed, &rigid, &task, 0.7, 0.1).is_none());
+        latest[n + 2] = Some(seen(1, 2, 0.5 + 1.0 / 30.0, 1, cams[1].inverse() * wb));
+        assert!(measured_relative(&latest, n, &fixed, &rigid, &task, 0.55, 0.1).is_none());
+        // One camera that sees both wins over the calibrated pair, even when it is off: its
+        // (here 1 cm wrong) relative pose is what comes out.
+        let off = pose(0.01, 0.0, 0.0, 0.0, 0.0, 0.0);
+        latest[n + 2] = Some(seen(1, 2, 0.5, 1, cams[1].inverse() * wb));
+        latest[1] = Some(seen(0, 1, 0.5, 1, cams[0].inverse() * wa));
+        latest[n + 1] = Some(seen(1, 1, 0.5, 1, cams[1].inverse() * wa * off));
+        assert!(close(
+            measured_relative(&latest, n, &fixed, &rigid, &task, 0.52, 0.1),
+            &(off.inverse() * truth)
+        ));
+    }
+}
