@@ -11,6 +11,11 @@
 //! the writer thread still compresses everything, and when it falls behind, the queue
 //! makes the loop wait, which the times then show.
 //!
+//! The executor itself: `Executor::tick` with its outcomes reported back, driving a
+//! perfect arm (commands integrated exactly) through the pick-and-place plan, open loop,
+//! as a robot's control timer would; averaged over the whole run, segment switches and
+//! gripper steps included.
+//!
 //! cargo bench -p strata-core --bench exec
 
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -175,8 +180,8 @@ fn record(c: &mut Criterion) {
     use strata_core::graph::{Graph, Gripper};
     use strata_core::plan::{Plan, Segment};
     use strata_core::record::{
-        Command, ExecutorChannels, JointState, RecordOptions, Recorder, SceneChannels, TaskError,
-        TaskLevel,
+        Command, ExecutorChannels, JointState, RecordOptions, Recorder, SceneChannels, TaskEntry,
+        TaskError,
     };
     let cell = tiago_cell();
     let model = &cell.model;
@@ -227,19 +232,19 @@ fn record(c: &mut Criterion) {
                     )
                     .unwrap();
                     let levels = [
-                        TaskLevel {
+                        TaskEntry {
                             level: 1,
                             task: "base",
                             error: &errors[..3],
                             norm: 0.002,
                         },
-                        TaskLevel {
+                        TaskEntry {
                             level: 2,
                             task: "gripper-rel-object",
                             error: &errors,
                             norm: 0.002,
                         },
-                        TaskLevel {
+                        TaskEntry {
                             level: 3,
                             task: "posture",
                             error: &v.as_slice()[3..],
@@ -314,5 +319,91 @@ fn record(c: &mut Criterion) {
     rec.finish().unwrap();
 }
 
-criterion_group!(benches, exec, record);
+#[path = "../examples/pick_and_place/mod.rs"]
+#[allow(dead_code)] // the examples' shared cell: this bench uses the problem only
+mod pick_and_place;
+
+/// `Executor::tick` on the pick-and-place plan, open loop, on a perfect arm.
+fn executor(c: &mut Criterion) {
+    use strata_core::exec::{compile, ExecOptions, Executor, Observation, Rules, Step};
+    use strata_core::plan::{solve, SolveOptions};
+    let robots = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../robots");
+    let (cell, problem) = pick_and_place::problem(&robots).unwrap();
+    let plan = solve(&cell, &problem, &SolveOptions::default()).unwrap();
+    let rules = Rules {
+        servo: false,
+        ..Rules::default()
+    };
+    let ctrl = compile(&cell, &problem.graph, &plan, &rules).unwrap();
+    let sensors = strata_core::vision::Sensors::default();
+    let options = ExecOptions::default();
+    let dt = 1e-3;
+    let joints: Vec<(usize, usize)> = cell
+        .robots
+        .iter()
+        .flat_map(|r| r.q_indices.iter().copied().zip(r.v_indices.iter().copied()))
+        .collect();
+    let start = || {
+        Executor::new(
+            &cell,
+            &problem.graph,
+            &plan,
+            &ctrl,
+            &sensors,
+            &options,
+            dt,
+            None,
+        )
+    };
+    let mut ex = start().unwrap();
+    let mut q = ex.belief().clone();
+    let mut arm = q.clone();
+    let mut t = 0.0;
+    let (mut ticks, mut runs) = (0usize, 0usize);
+    c.bench_function(
+        "pick_and_place/Executor::tick, open loop, perfect arm (UR5 + box, nv = 12)",
+        |b| {
+            b.iter(|| {
+                // The robot reads its joints into the executor's belief.
+                q.copy_from(ex.belief());
+                for &(qi, _) in &joints {
+                    q[qi] = arm[qi];
+                }
+                let obs = Observation {
+                    stamp: Ok(t),
+                    q: &q,
+                    objects_measured: false,
+                    tags: &[],
+                    truth: None,
+                };
+                match ex.tick(obs, &mut ()).unwrap() {
+                    Step::Move => {
+                        ex.commanded(Ok(()), &mut ()).unwrap();
+                        let v = ex.velocity();
+                        for &(qi, vi) in &joints {
+                            arm[qi] += v[vi] * dt;
+                        }
+                        ex.stepped(Ok(()));
+                        t += dt;
+                        ticks += 1;
+                    }
+                    Step::Stop => panic!("the run stopped: {:?}", ex.report().status),
+                    Step::Grip => ex.gripped(Ok(()), None, &mut ()).unwrap(),
+                    Step::Done => {
+                        ex = start().unwrap();
+                        arm.copy_from(ex.belief());
+                        t = 0.0;
+                        runs += 1;
+                    }
+                }
+            })
+        },
+    );
+    println!(
+        "({ticks} ticks over {runs} whole runs of {:.2} s)",
+        plan.duration()
+    );
+}
+
+criterion_group!(benches, exec, record, executor);
 criterion_main!(benches);

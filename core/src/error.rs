@@ -70,6 +70,31 @@ pub enum Error {
     /// A parameter is out of its domain (a negative size, a NaN, an unbounded sample...).
     #[error("{0}")]
     Invalid(String),
+    /// Two things of one kind share a name (or an id) that must be unique.
+    #[error("{kind} `{name}` is declared twice")]
+    Duplicate {
+        /// What kind of thing (`tag`, `task`, `state`, a part of the cell).
+        kind: &'static str,
+        /// The name (or id) given twice.
+        name: String,
+    },
+    /// A constraint graph that cannot be built, or cannot be used as asked: an edge
+    /// without its reverse, a state with no way back, a handle no gripper may hold.
+    #[error("graph: {0}")]
+    Graph(String),
+    /// A plan, or the controllers compiled for one, that does not fit what it is used
+    /// with (another cell, another graph, another plan), or is not a plan at all.
+    #[error("{0}")]
+    PlanMismatch(String),
+    /// A pose could not be estimated from a camera's pixels (degenerate or hidden
+    /// corners, an unobservable pose): the measurement is to be skipped, not the run.
+    #[error("{what}: {reason}")]
+    Estimation {
+        /// What was estimated: `tag pose`, `body pose`, `tag pose covariance`.
+        what: &'static str,
+        /// Why it could not be.
+        reason: String,
+    },
     /// A recording (an MCAP file) could not be created, written or finished.
     #[error("{}: {message}", path.display())]
     Record {

@@ -758,10 +758,10 @@ fn built_in_tasks_follow_the_plan() {
 /// by the built-in level; in Rust, `compile` refuses rules holding such a task.
 #[test]
 fn a_task_with_a_built_in_levels_name_is_refused() {
-    use strata_core::exec::rules::{compile, Rules, BUILT_IN_LEVELS};
+    use strata_core::exec::rules::{compile, Rules, BUILT_IN_TASKS};
     let (mut s, problem, plan) = run_scenario("scripts/pick_and_place.rhai");
     let tool = r#""ur5/wrist_3_link", at(0.0, 0.1373, 0.0)"#;
-    for name in BUILT_IN_LEVELS {
+    for name in BUILT_IN_TASKS {
         let code = format!(
             r#"let t = pose_task("{name}", {tool}, 10.0);
                rules(#{{ tasks: [t] }})"#
@@ -783,14 +783,13 @@ fn a_task_with_a_built_in_levels_name_is_refused() {
     let e = compile(cell, &problem.graph, plan, &rules).unwrap_err();
     assert!(
         e.to_string()
-            .contains("task `joint-limits`: the name is a built-in level's"),
+            .contains("task `joint-limits`: the name is a built-in task's"),
         "{e}"
     );
     rules.custom = vec![("tip".into(), 1, 1.0), ("tip".into(), 2, 1.0)];
     let e = compile(cell, &problem.graph, plan, &rules).unwrap_err();
     assert!(
-        e.to_string()
-            .contains("task `tip`: two tasks have that name"),
+        e.to_string().contains("task `tip` is declared twice"),
         "{e}"
     );
 }

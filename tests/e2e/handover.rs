@@ -7,7 +7,7 @@ use crate::planning::run_scenario;
 use nalgebra::{DVector, Isometry3};
 use strata_core::cell::Cell;
 use strata_core::collision::CollisionData;
-use strata_core::graph::{Graph, GraspRules, StateKind};
+use strata_core::graph::{Graph, Grasp, GraspRules, StateKind};
 use strata_core::model::{forward_kinematics, Data};
 use strata_core::plan::{solve, Plan, Problem, Segment, SolveOptions};
 
@@ -23,14 +23,17 @@ fn factory(g: &Graph, rules: &GraspRules) -> Graph {
     .unwrap()
 }
 
-/// Largest masked error of grasp `(gi, hi)` at `q` (`pre`: at the pre-grasp), computed
+/// Largest masked error of grasp `gi` holding `hi` at `q` (`pre`: at the pre-grasp), computed
 /// from the frames, not from the planner's constraint.
 pub(crate) fn grasp_error(
     cell: &Cell,
     graph: &Graph,
     kin: &mut Data,
     q: &DVector<f64>,
-    (gi, hi): (usize, usize),
+    Grasp {
+        gripper: gi,
+        handle: hi,
+    }: Grasp,
     pre: bool,
 ) -> f64 {
     forward_kinematics(&cell.model, kin, q);
@@ -104,7 +107,7 @@ pub(crate) fn check_dense(
     plan: &Plan,
     (kin, data): (&mut Data, &mut CollisionData),
     (k, seg): (usize, &Segment),
-    (along, held, first): (&[(usize, usize)], &[&str], &DVector<f64>),
+    (along, held, first): (&[Grasp], &[&str], &DVector<f64>),
     allowed: &dyn Fn(&str, &str) -> bool,
 ) {
     for i in 0..=200 {
@@ -133,7 +136,7 @@ fn check_sample(
     kin: &mut Data,
     (k, seg, t): (usize, &Segment, f64),
     q: &DVector<f64>,
-    along: &[(usize, usize)],
+    along: &[Grasp],
     held: &[&str],
     first: &DVector<f64>,
 ) {
@@ -186,14 +189,14 @@ fn check_two_gripper_plan(cell: &Cell, problem: &Problem, plan: &Plan) -> usize 
         let first = check_segment_ends(cell, graph, &mut kin, k, seg, edge);
         // Along the motion: the grasps of the state it lies in hold, every object they do
         // not hold stays where it is.
-        let along: Vec<(usize, usize)> = graph.states[edge.along]
+        let along: Vec<Grasp> = graph.states[edge.along]
             .grasps()
             .into_iter()
-            .filter(|&(_, h)| !graph.handles[h].fixed)
+            .filter(|&Grasp { handle: h, .. }| !graph.handles[h].fixed)
             .collect();
         let held: Vec<&str> = along
             .iter()
-            .map(|&(_, h)| graph.handles[h].object.as_str())
+            .map(|&Grasp { handle: h, .. }| graph.handles[h].object.as_str())
             .collect();
         assert_eq!(
             !seg.carried.is_empty(),
@@ -243,7 +246,7 @@ fn two_grippers_make_grasp_combinations() {
     let both = g
         .state("a/gripper grasps box/top : b/gripper grasps box/bottom")
         .unwrap();
-    assert_eq!(g.states[both].held, [(0, 0), (1, 1)]);
+    assert_eq!(g.states[both].held, [Grasp::new(0, 0), Grasp::new(1, 1)]);
     assert_eq!(g.states[both].grasp, None);
     let into: Vec<&str> = g
         .edges

@@ -4,6 +4,7 @@
 
 use crate::file;
 use nalgebra::{DVector, Isometry3};
+use strata_core::graph::Grasp;
 
 use strata_core::cell::Cell;
 use strata_core::model::{forward_kinematics, Data};
@@ -83,14 +84,14 @@ pub fn check_plan(cell: &Cell, problem: &Problem, plan: &Plan) {
             .or(graph.states[edge.to].grasp)
             .or(graph.states[edge.from].grasp);
         let held = seg.carried.first().map(|_| {
-            let (_, hi) = grasp.expect("a carrying segment concerns a grasp");
+            let Grasp { handle: hi, .. } = grasp.expect("a carrying segment concerns a grasp");
             graph.handles[hi].object.clone()
         });
         // Dense re-check: 200 samples per segment. The held object keeps the grasp it was
         // taken with: the gripper frame on the handle, in every component the handle's mask
         // constrains (a free rotation about the approach may take any value, but keeps
         // it); a resting object does not move (poses compared: q and −q are one rotation).
-        let along: Vec<(usize, usize)> = held.iter().filter_map(|_| grasp).collect();
+        let along: Vec<Grasp> = held.iter().filter_map(|_| grasp).collect();
         let held: Vec<&str> = held.iter().map(String::as_str).collect();
         let first = DVector::from_column_slice(&seg.waypoints[0]);
         let allowed =
@@ -329,7 +330,10 @@ fn free_angle(problem: &Problem, seg: &strata_core::plan::Segment) -> f64 {
     );
     let e = graph.edge(&seg.edge).unwrap();
     let edge = &graph.edges[e];
-    let (gi, hi) = graph.states[edge.along]
+    let Grasp {
+        gripper: gi,
+        handle: hi,
+    } = graph.states[edge.along]
         .grasp
         .or(graph.states[edge.to].grasp)
         .or(graph.states[edge.from].grasp)
@@ -482,10 +486,13 @@ fn deburring_tour_visits_every_hole_and_is_checked() {
         // to 1e-6; between them, joint interpolation strays by well under a millimetre).
         let into = graph.states[edge.to].kind == strata_core::graph::StateKind::Grasped;
         let out = graph.states[edge.from].kind == strata_core::graph::StateKind::Grasped;
-        let (gi, hi) = graph.states[edge.to]
+        let Grasp {
+            gripper: gi,
+            handle: hi,
+        } = graph.states[edge.to]
             .grasp
             .or(graph.states[edge.from].grasp)
-            .unwrap_or((0, 0));
+            .unwrap_or(Grasp::new(0, 0));
         let axis_error = |q: &DVector<f64>, kin: &mut Data| {
             forward_kinematics(&cell.model, kin, q);
             let tool = kin.link_poses[graph.grippers[gi].link] * graph.grippers[gi].frame;

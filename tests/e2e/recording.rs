@@ -157,6 +157,21 @@ fn recordings_carry_foxglove_channels_equal_to_the_engines_kinematics() {
                     assert_eq!(m.log_time, rec.start_ns + (t * 1e9).round() as u64);
                     states.insert(m.log_time, (t, DVector::from_vec(q)));
                 }
+                "/task_error" => {
+                    // Each task in priority order with its level: the first at 0, each
+                    // next at the same level or the one below.
+                    let levels: Vec<u64> = v["levels"]
+                        .as_array()
+                        .unwrap()
+                        .iter()
+                        .map(|l| l["level"].as_u64().unwrap())
+                        .collect();
+                    assert_eq!(levels.first(), Some(&0), "{v}");
+                    assert!(
+                        levels.windows(2).all(|w| w[1] == w[0] || w[1] == w[0] + 1),
+                        "{v}"
+                    );
+                }
                 "/tf" => tfs.push((m.log_time, v)),
                 "/log" => logs.push(v),
                 "/scene/shapes" => shapes = Some(v),

@@ -8,15 +8,16 @@ use crate::handover::{check_dense, check_segment_ends, state_error};
 use crate::planning::run_scenario;
 use strata_core::cell::Cell;
 use strata_core::graph::Graph;
+use strata_core::graph::Grasp;
 use strata_core::model::Data;
 use strata_core::plan::{solve, Plan, Problem, SolveOptions};
 
 /// The objects whose handles the grasps hold (handles on the environment left out).
-fn objects_of<'g>(graph: &'g Graph, grasps: &[(usize, usize)]) -> Vec<&'g str> {
+fn objects_of<'g>(graph: &'g Graph, grasps: &[Grasp]) -> Vec<&'g str> {
     let mut out: Vec<&str> = grasps
         .iter()
-        .filter(|&&(_, h)| !graph.handles[h].fixed)
-        .map(|&(_, h)| graph.handles[h].object.as_str())
+        .filter(|g| !graph.handles[g.handle].fixed)
+        .map(|g| graph.handles[g.handle].object.as_str())
         .collect();
     out.sort();
     out.dedup();
@@ -39,10 +40,10 @@ fn check_multi_carry_plan(cell: &Cell, problem: &Problem, plan: &Plan) -> usize 
         let first = check_segment_ends(cell, graph, &mut kin, k, seg, edge);
         let along = graph.states[edge.along].grasps();
         let held = objects_of(graph, &along);
-        let movable: Vec<(usize, usize)> = along
+        let movable: Vec<Grasp> = along
             .iter()
             .copied()
-            .filter(|&(_, h)| !graph.handles[h].fixed)
+            .filter(|&Grasp { handle: h, .. }| !graph.handles[h].fixed)
             .collect();
         let mut carried: Vec<&str> = seg
             .carried
@@ -65,7 +66,11 @@ fn check_multi_carry_plan(cell: &Cell, problem: &Problem, plan: &Plan) -> usize 
         let mut touching: Vec<(String, &str)> = Vec::new();
         for s in [edge.from, edge.to, edge.along] {
             let st = &graph.states[s];
-            for &(g, h) in st.grasps().iter().chain(st.grasp.iter()) {
+            for &Grasp {
+                gripper: g,
+                handle: h,
+            } in st.grasps().iter().chain(st.grasp.iter())
+            {
                 let robot = graph.grippers[g].name.split('/').next().unwrap();
                 touching.push((format!("{robot}/gripper"), graph.handles[h].object.as_str()));
             }

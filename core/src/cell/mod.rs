@@ -180,9 +180,10 @@ impl CellBuilder {
     fn fresh(&self, kind: &str, name: &str) -> Result<()> {
         check_name(kind, name)?;
         if self.taken(name) {
-            return Err(Error::Invalid(format!(
-                "the cell already has something called `{name}`"
-            )));
+            return Err(Error::Duplicate {
+                kind: "name in the cell",
+                name: name.to_string(),
+            });
         }
         Ok(())
     }

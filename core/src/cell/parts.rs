@@ -335,7 +335,10 @@ impl CellBuilder {
         crate::graph::check_frame("tag", &id.to_string(), &frame)?;
         self.check_link(link)?;
         if self.tags.iter().any(|t| t.id == id) {
-            return Err(Error::Invalid(format!("tag {id} is declared twice")));
+            return Err(Error::Duplicate {
+                kind: "tag",
+                name: id.to_string(),
+            });
         }
         self.tags.push(TagDecl {
             id,
@@ -577,7 +580,8 @@ mod tests {
         assert_eq!(e.to_string(), "tag 3: size must be positive, got NaN");
         b.tag(3, 0.05, "box", Isometry3::identity()).unwrap();
         let e = b.tag(3, 0.05, "table", Isometry3::identity()).unwrap_err();
-        assert_eq!(e.to_string(), "tag 3 is declared twice");
+        assert!(matches!(&e, Error::Duplicate { kind: "tag", name } if name == "3"));
+        assert_eq!(e.to_string(), "tag `3` is declared twice");
         let e = b
             .camera("top", "bxo", Isometry3::identity(), pinhole)
             .unwrap_err();

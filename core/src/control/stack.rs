@@ -19,6 +19,8 @@ pub type CustomTasks<'a> =
 pub struct TaskReading {
     /// The task.
     pub name: String,
+    /// Its priority level, by index in the controller's levels (0 is the highest).
+    pub priority: usize,
     /// Its error vector (for the joint-limit task: the smallest margin to a limit).
     pub error: Vec<f64>,
     /// The norm judged against thresholds: the position part of a pose error.
@@ -99,7 +101,7 @@ impl StackBuilder {
         let data = &mut self.data;
         let mut out = TickStack::default();
         let mut custom_error: Option<String> = None;
-        for level in levels {
+        for (priority, level) in levels.iter().enumerate() {
             let mut parts: Vec<Level> = Vec::new();
             for task in level {
                 if let TaskKind::JointLimits(c) = &task.kind {
@@ -119,6 +121,7 @@ impl StackBuilder {
                         .fold(f64::INFINITY, f64::min);
                     out.readings.push(TaskReading {
                         name: task.name.clone(),
+                        priority,
                         error: vec![margin],
                         norm: margin,
                         camera: false,
@@ -146,6 +149,7 @@ impl StackBuilder {
                             let target = &e * task.gain + (&r1 - &r0) / dt;
                             out.readings.push(TaskReading {
                                 name: task.name.clone(),
+                                priority,
                                 norm: e.norm(),
                                 error: e.iter().copied().collect(),
                                 camera: false,
@@ -178,6 +182,7 @@ impl StackBuilder {
                 };
                 out.readings.push(TaskReading {
                     name: task.name.clone(),
+                    priority,
                     error: e.iter().copied().collect(),
                     norm,
                     camera: task.measure == Measure::Camera,

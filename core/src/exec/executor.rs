@@ -16,6 +16,7 @@ use crate::control::task::{Measure, Task, TaskKind};
 use crate::control::{
     solve_cascade, solve_nullspace, CustomTasks, Hqp, Reference, StackBuilder, TaskReading,
 };
+use crate::graph::Grasp;
 use crate::graph::{Graph, StateKind};
 use crate::math::pose_error;
 use crate::model::{forward_kinematics, Data, Model};
@@ -235,7 +236,7 @@ impl<'a> Executor<'a> {
             )));
         }
         if controllers.len() != plan.segments.len() {
-            return Err(crate::Error::Invalid(format!(
+            return Err(crate::Error::PlanMismatch(format!(
                 "{} controllers for {} segments",
                 controllers.len(),
                 plan.segments.len()
@@ -247,7 +248,7 @@ impl<'a> Executor<'a> {
                 || name(ctrl.states.0) != Some(seg.from.as_str())
                 || name(ctrl.states.1) != Some(seg.to.as_str())
             {
-                return Err(crate::Error::Invalid(format!(
+                return Err(crate::Error::PlanMismatch(format!(
                     "controller {k} was compiled for another plan or graph: it runs `{}`, segment {k} is `{}`",
                     ctrl.edge, seg.edge
                 )));
@@ -847,7 +848,11 @@ impl<'a> Executor<'a> {
         } else {
             (&before, &after)
         };
-        for &(gi, hi) in gained.iter().filter(|g| !kept.contains(g)) {
+        for &Grasp {
+            gripper: gi,
+            handle: hi,
+        } in gained.iter().filter(|g| !kept.contains(g))
+        {
             let (Some(gripper), Some(handle)) = (graph.grippers.get(gi), graph.handles.get(hi))
             else {
                 continue;
@@ -903,7 +908,10 @@ fn grasp_error(
     if !matches!(s.kind, StateKind::Grasped | StateKind::Intersec) {
         return None;
     }
-    let (gi, hi) = s.grasp?;
+    let Grasp {
+        gripper: gi,
+        handle: hi,
+    } = s.grasp?;
     let mut data = Data::new(model);
     forward_kinematics(model, &mut data, q);
     let (g, h) = (graph.grippers.get(gi)?, graph.handles.get(hi)?);

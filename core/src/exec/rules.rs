@@ -9,6 +9,7 @@
 
 use crate::cell::Cell;
 use crate::control::task::{Measure, Task, TaskKind};
+use crate::graph::Grasp;
 use crate::graph::{placement, resting, Graph, StateKind};
 use crate::model::Anchor;
 use crate::plan::Plan;
@@ -52,9 +53,10 @@ impl SegmentController {
     }
 }
 
-/// The levels the rules build themselves, by the names overrides use: a task given to the
-/// rules may not take one of them, or the built-in level would be the one used.
-pub const BUILT_IN_LEVELS: [&str; 5] = [
+/// The tasks the rules build themselves, by the names overrides use (each on a priority
+/// level of its own): a task given to the rules may not take one of them, or the built-in
+/// task would be the one used.
+pub const BUILT_IN_TASKS: [&str; 5] = [
     "joint-limits",
     "base",
     "gripper-rel-object",
@@ -142,8 +144,8 @@ fn posture_coords(cell: &Cell) -> (Coords, Coords) {
 }
 
 impl Rules {
-    /// Fails if a task given to the rules has the name of a built-in level
-    /// ([`BUILT_IN_LEVELS`]) or of another task given to them.
+    /// Fails if a task given to the rules has the name of a built-in task
+    /// ([`BUILT_IN_TASKS`]) or of another task given to them.
     pub fn validate(&self) -> Result<()> {
         let names = self
             .custom
@@ -152,16 +154,17 @@ impl Rules {
             .chain(self.named.iter().map(|t| t.name.as_str()));
         let mut seen: Vec<&str> = Vec::new();
         for name in names {
-            if BUILT_IN_LEVELS.contains(&name) {
+            if BUILT_IN_TASKS.contains(&name) {
                 return Err(Error::Invalid(format!(
-                    "task `{name}`: the name is a built-in level's ({})",
-                    BUILT_IN_LEVELS.join(", ")
+                    "task `{name}`: the name is a built-in task's ({})",
+                    BUILT_IN_TASKS.join(", ")
                 )));
             }
             if seen.contains(&name) {
-                return Err(Error::Invalid(format!(
-                    "task `{name}`: two tasks have that name"
-                )));
+                return Err(Error::Duplicate {
+                    kind: "task",
+                    name: name.to_string(),
+                });
             }
             seen.push(name);
         }
@@ -184,7 +187,7 @@ pub fn compile(
     for (k, seg) in plan.segments.iter().enumerate() {
         let e = graph
             .edge(&seg.edge)
-            .map_err(|e| Error::Invalid(format!("segment {k}: {e}")))?;
+            .map_err(|e| Error::PlanMismatch(format!("segment {k}: {e}")))?;
         let edge = &graph.edges[e];
         let (from, to) = (&graph.states[edge.from], &graph.states[edge.to]);
         let grasp = to.grasp.or(from.grasp);
@@ -216,7 +219,7 @@ pub fn compile(
         let mut levels = Vec::new();
         for name in &names {
             let bad = |why: &str| {
-                Error::Invalid(format!("segment {k} `{}`: level `{name}`: {why}", seg.edge))
+                Error::Invalid(format!("segment {k} `{}`: task `{name}`: {why}", seg.edge))
             };
             let task = match name.as_str() {
                 "base" if !base.is_empty() => Task {
@@ -253,8 +256,11 @@ pub fn compile(
                     measure: Measure::Model,
                 },
                 "gripper-rel-object" => {
-                    let (gi, hi) = grasp.ok_or_else(|| bad("the edge concerns no grasp"))?;
-                    let c = graph.grasp_constraint((gi, hi), false);
+                    let Grasp {
+                        gripper: gi,
+                        handle: hi,
+                    } = grasp.ok_or_else(|| bad("the edge concerns no grasp"))?;
+                    let c = graph.grasp_constraint(Grasp::new(gi, hi), false);
                     Task {
                         name: name.clone(),
                         kind: TaskKind::Relative {
@@ -267,7 +273,8 @@ pub fn compile(
                     }
                 }
                 "object-rel-surface" => {
-                    let (_, hi) = grasp.ok_or_else(|| bad("the edge concerns no grasp"))?;
+                    let Grasp { handle: hi, .. } =
+                        grasp.ok_or_else(|| bad("the edge concerns no grasp"))?;
                     let h = &graph.handles[hi];
                     if h.fixed {
                         return Err(bad("the handle is on the environment"));
@@ -342,7 +349,7 @@ pub fn compile(
                     None => {
                         return Err(bad(&format!(
                             "unknown level: use {}, or a task given to the rules",
-                            BUILT_IN_LEVELS.join(", ")
+                            BUILT_IN_TASKS.join(", ")
                         )))
                     }
                 },

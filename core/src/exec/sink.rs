@@ -10,7 +10,7 @@ use crate::plan::Plan;
 use crate::record::foxglove::LogLevel;
 use crate::record::{
     CameraMeasurement, Command, Event, EventLevel, ExecutorChannels, JointState, Recorder,
-    SceneChannels, SegmentEvent, SegmentPhase, TaskError, TaskLevel,
+    SceneChannels, SegmentEvent, SegmentPhase, TaskEntry, TaskError,
 };
 use crate::vision::{Sensors, Sighting};
 use nalgebra::DVector;
@@ -151,12 +151,11 @@ impl Sink for RecordSink<'_, '_> {
                 velocity: tick.velocity.as_slice(),
             },
         )?;
-        let levels: Vec<TaskLevel<'_>> = tick
+        let levels: Vec<TaskEntry<'_>> = tick
             .tasks
             .iter()
-            .enumerate()
-            .map(|(i, r)| TaskLevel {
-                level: i + 1,
+            .map(|r| TaskEntry {
+                level: r.priority,
                 task: &r.name,
                 error: &r.error,
                 norm: r.norm,

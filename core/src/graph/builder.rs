@@ -2,6 +2,7 @@
 //! factory is not what they want: choose which grasps it has, forbid edges, rename states
 //! and edges. [`Graph::factory`] is built with it, so a grasp's chain is made in one place.
 
+use super::Grasp;
 use super::{ContactSurface, Edge, EdgeKind, Graph, Gripper, Handle, State, StateKind};
 use crate::{Error, Result};
 
@@ -104,10 +105,10 @@ impl GraphBuilder {
         if let Some(s) = self
             .states
             .iter()
-            .find(|s| s.grasp == Some((gi, hi)) && s.kind == StateKind::Grasped)
+            .find(|s| s.grasp == Some(Grasp::new(gi, hi)) && s.kind == StateKind::Grasped)
         {
-            return Err(Error::Invalid(format!(
-                "graph: the grasp of `{handle}` by `{gripper}` is already in the graph (state `{}`)",
+            return Err(Error::Graph(format!(
+                "the grasp of `{handle}` by `{gripper}` is already in the graph (state `{}`)",
                 s.name
             )));
         }
@@ -162,7 +163,7 @@ impl GraphBuilder {
     pub(super) fn check_faces(&self, hi: usize) -> Result<()> {
         let h = &self.handles[hi];
         if !h.fixed && !self.object_surfaces.iter().any(|s| s.owner == h.object) {
-            return Err(Error::Invalid(format!(
+            return Err(Error::Graph(format!(
                 "object `{}` (handle `{}`) has no contact surface to rest on: give it one with `contact`",
                 h.object, h.name
             )));
@@ -173,7 +174,7 @@ impl GraphBuilder {
     /// Refuse a handle on an object when nothing in the environment can hold objects.
     pub(super) fn check_env(&self, hi: usize) -> Result<()> {
         if self.env_surfaces.is_empty() && !self.handles[hi].fixed {
-            return Err(Error::Invalid(
+            return Err(Error::Graph(
                 "no environment contact surface: objects have nowhere to be placed".into(),
             ));
         }
@@ -188,11 +189,19 @@ impl GraphBuilder {
 
     /// HPP's id of a combination of grasps: `f` for none, else `gripper-handle` indices
     /// joined by `:`.
-    fn grasps_id(grasps: &[(usize, usize)]) -> String {
+    fn grasps_id(grasps: &[Grasp]) -> String {
         if grasps.is_empty() {
             return "f".into();
         }
-        let ids: Vec<String> = grasps.iter().map(|(g, h)| format!("{g}-{h}")).collect();
+        let ids: Vec<String> = grasps
+            .iter()
+            .map(
+                |Grasp {
+                     gripper: g,
+                     handle: h,
+                 }| format!("{g}-{h}"),
+            )
+            .collect();
         ids.join(":")
     }
 
@@ -211,7 +220,7 @@ impl GraphBuilder {
         let (g, h) = (&self.grippers[gi], &self.handles[hi]);
         let held = self.states[base].held.clone();
         let mut set = held.clone();
-        set.push((gi, hi));
+        set.push(Grasp::new(gi, hi));
         set.sort();
         let base_id = Self::grasps_id(&held);
         let target_id = Self::grasps_id(&set);
@@ -219,9 +228,9 @@ impl GraphBuilder {
         let back = format!("{} < {} | {target_id}", g.name, h.name);
         let fixed = h.fixed;
         let handover = !fixed
-            && held
-                .iter()
-                .any(|&(_, x)| !self.handles[x].fixed && self.handles[x].object == h.object);
+            && held.iter().any(|&Grasp { handle: x, .. }| {
+                !self.handles[x].fixed && self.handles[x].object == h.object
+            });
         let waypoints: &[(StateKind, &str)] = if fixed || handover {
             &[(StateKind::Pregrasp, "_pregrasp")]
         } else {
@@ -236,7 +245,7 @@ impl GraphBuilder {
             self.states.push(State {
                 name: format!("{from}{suffix}"),
                 kind,
-                grasp: Some((gi, hi)),
+                grasp: Some(Grasp::new(gi, hi)),
                 held: held.clone(),
             });
         }
@@ -244,12 +253,19 @@ impl GraphBuilder {
         let target = target.unwrap_or_else(|| {
             let names: Vec<String> = set
                 .iter()
-                .map(|&(a, b)| format!("{} grasps {}", self.grippers[a].name, self.handles[b].name))
+                .map(
+                    |&Grasp {
+                         gripper: a,
+                         handle: b,
+                     }| {
+                        format!("{} grasps {}", self.grippers[a].name, self.handles[b].name)
+                    },
+                )
                 .collect();
             self.states.push(State {
                 name: names.join(" : "),
                 kind: StateKind::Grasped,
-                grasp: (set.len() == 1).then_some((gi, hi)),
+                grasp: (set.len() == 1).then_some(Grasp::new(gi, hi)),
                 held: set.clone(),
             });
             self.states.len() - 1
@@ -281,12 +297,17 @@ impl GraphBuilder {
         // A loop where the robots can move with what they hold: not with a handle on the
         // environment held (the robot is on its task), nor with one object held by two
         // grippers (a closed chain: its motions are the waypoint edges in and out).
-        let closed = set.iter().enumerate().any(|(i, &(_, a))| {
+        let closed = set.iter().enumerate().any(|(i, &Grasp { handle: a, .. })| {
             set[i + 1..]
                 .iter()
-                .any(|&(_, b)| self.handles[a].object == self.handles[b].object)
+                .any(|&Grasp { handle: b, .. }| self.handles[a].object == self.handles[b].object)
         });
-        if made && !closed && set.iter().all(|&(_, x)| !self.handles[x].fixed) {
+        if made
+            && !closed
+            && set
+                .iter()
+                .all(|&Grasp { handle: x, .. }| !self.handles[x].fixed)
+        {
             self.add(
                 format!("Loop | {target_id}"),
                 String::new(),
@@ -343,8 +364,8 @@ impl GraphBuilder {
             return Ok(i);
         }
         if self.edges.iter().any(|e| e.name == name) {
-            return Err(Error::Invalid(format!(
-                "graph: edge `{name}` is forbidden (with its reverse)"
+            return Err(Error::Graph(format!(
+                "edge `{name}` is forbidden (with its reverse)"
             )));
         }
         Err(Error::unknown("edge", name, self.edge_names()))
@@ -352,13 +373,13 @@ impl GraphBuilder {
 
     fn check_names(&self) -> Result<()> {
         if let Some(n) = first_repeated(self.states.iter().map(|s| s.name.as_str())) {
-            return Err(Error::Invalid(format!(
-                "graph: two states are named `{n}`: names must be unique"
+            return Err(Error::Graph(format!(
+                "two states are named `{n}`: names must be unique"
             )));
         }
         if let Some(n) = first_repeated(self.edge_names()) {
-            return Err(Error::Invalid(format!(
-                "graph: two edges are named `{n}`: names must be unique"
+            return Err(Error::Graph(format!(
+                "two edges are named `{n}`: names must be unique"
             )));
         }
         Ok(())
@@ -377,8 +398,8 @@ impl GraphBuilder {
                     && r.reverse == i
             });
             if !ok {
-                return Err(Error::Invalid(format!(
-                    "graph: edge `{}` has no reverse from `{}` to `{}`",
+                return Err(Error::Graph(format!(
+                    "edge `{}` has no reverse from `{}` to `{}`",
                     e.name, self.states[e.to].name, self.states[e.from].name
                 )));
             }
@@ -393,8 +414,8 @@ impl GraphBuilder {
             .live()
             .any(|i| self.edges[i].from == 0 || self.edges[i].to == 0)
         {
-            return Err(Error::Invalid(format!(
-                "graph: state `{free}` has no edge: nothing can move"
+            return Err(Error::Graph(format!(
+                "state `{free}` has no edge: nothing can move"
             )));
         }
         let reached = self.reach(true);
@@ -407,7 +428,7 @@ impl GraphBuilder {
                 .map(|i| format!("`{}`", self.edges[i].name))
                 .collect();
             let mut msg = format!(
-                "graph: state `{}` cannot be reached from `{free}`",
+                "state `{}` cannot be reached from `{free}`",
                 self.states[s].name
             );
             if !cut.is_empty() {
@@ -421,12 +442,12 @@ impl GraphBuilder {
                 msg.push_str(&format!("; neither can {}", more.join(", ")));
             }
             msg.push_str(": leave the grasp out rather than cut its chain");
-            return Err(Error::Invalid(msg));
+            return Err(Error::Graph(msg));
         }
         let back = self.reach(false);
         if let Some(s) = (0..self.states.len()).find(|&s| !back[s]) {
-            return Err(Error::Invalid(format!(
-                "graph: from state `{}` there is no way back to `{free}`",
+            return Err(Error::Graph(format!(
+                "from state `{}` there is no way back to `{free}`",
                 self.states[s].name
             )));
         }
@@ -486,14 +507,10 @@ fn check_new_name<'a>(
     mut taken: impl Iterator<Item = &'a str>,
 ) -> Result<()> {
     if new.trim().is_empty() {
-        return Err(Error::Invalid(format!(
-            "graph: a {kind} name cannot be empty"
-        )));
+        return Err(Error::Graph(format!("a {kind} name cannot be empty")));
     }
     if taken.any(|n| n == new) {
-        return Err(Error::Invalid(format!(
-            "graph: a {kind} is already named `{new}`"
-        )));
+        return Err(Error::Graph(format!("a {kind} is already named `{new}`")));
     }
     Ok(())
 }

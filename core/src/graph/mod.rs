@@ -248,6 +248,30 @@ pub enum StateKind {
     Grasped,
 }
 
+/// A grasp: a gripper holding a handle, both by index in the graph's lists. Ordered by
+/// gripper, then handle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct Grasp {
+    /// The gripper, in [`Graph::grippers`].
+    pub gripper: usize,
+    /// The handle, in [`Graph::handles`].
+    pub handle: usize,
+}
+
+impl Grasp {
+    /// Gripper `gripper` holding handle `handle`.
+    pub fn new(gripper: usize, handle: usize) -> Grasp {
+        Grasp { gripper, handle }
+    }
+}
+
+/// Written as `[gripper, handle]`, as graphs have always been.
+impl serde::Serialize for Grasp {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        (self.gripper, self.handle).serialize(s)
+    }
+}
+
 /// A state (mode) of the graph.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct State {
@@ -256,19 +280,18 @@ pub struct State {
     pub name: String,
     /// What it means.
     pub kind: StateKind,
-    /// The grasp `(gripper, handle)` it concerns, by index: for a waypoint state the one
-    /// its chain takes or releases, for a grasped state its only grasp (none when it has
-    /// several: see `held`).
-    pub grasp: Option<(usize, usize)>,
+    /// The grasp it concerns: for a waypoint state the one its chain takes or releases,
+    /// for a grasped state its only grasp (none when it has several: see `held`).
+    pub grasp: Option<Grasp>,
     /// The grasps held throughout, by gripper index: all of a grasped state's; for a
     /// waypoint state, those of the state its chain starts from (`grasp` is not among them).
-    pub held: Vec<(usize, usize)>,
+    pub held: Vec<Grasp>,
 }
 
 impl State {
     /// The grasps whose constraints hold in the state: `held`, and `grasp` once the
     /// gripper is on its handle (grasp while placed, pre-place).
-    pub fn grasps(&self) -> Vec<(usize, usize)> {
+    pub fn grasps(&self) -> Vec<Grasp> {
         let mut out = self.held.clone();
         if let Some(g) = self.grasp {
             if matches!(self.kind, StateKind::Intersec | StateKind::Preplace) && !out.contains(&g) {
@@ -353,7 +376,7 @@ impl Graph {
         rules: &GraspRules,
     ) -> Result<Graph> {
         if grippers.is_empty() || handles.is_empty() {
-            return Err(Error::Invalid(
+            return Err(Error::Graph(
                 "a graph needs at least one gripper and one handle".into(),
             ));
         }
@@ -373,13 +396,13 @@ impl Graph {
                 .position(|x| *x == name)
                 .ok_or_else(|| Error::unknown(what, name, names.iter().copied()))
         };
-        let mut together: Vec<Vec<(usize, usize)>> = Vec::new();
+        let mut together: Vec<Vec<Grasp>> = Vec::new();
         for combo in &rules.forbid_together {
             let gn: Vec<&str> = b.grippers().iter().map(|g| g.name.as_str()).collect();
             let hn: Vec<&str> = b.handles().iter().map(|h| h.name.as_str()).collect();
             let mut set = Vec::new();
             for (g, h) in combo {
-                set.push((
+                set.push(Grasp::new(
                     index("gripper", gn.clone(), g)?,
                     index("handle", hn.clone(), h)?,
                 ));
@@ -404,11 +427,16 @@ impl Graph {
             k += 1;
             let held = b.states()[s].held.clone();
             for &(gi, hi) in &allowed {
-                if held.iter().any(|&(g, h)| g == gi || h == hi) {
+                if held.iter().any(
+                    |&Grasp {
+                         gripper: g,
+                         handle: h,
+                     }| g == gi || h == hi,
+                ) {
                     continue;
                 }
                 let mut set = held.clone();
-                set.push((gi, hi));
+                set.push(Grasp::new(gi, hi));
                 set.sort();
                 if together
                     .iter()
@@ -432,8 +460,8 @@ impl Graph {
     /// The grasp of `grasp = (gripper, handle)` as a constraint: the gripper frame on the
     /// handle frame (`pre`: backed off along the approach by both clearances), on the
     /// handle's mask.
-    pub fn grasp_constraint(&self, grasp: (usize, usize), pre: bool) -> RelativePose {
-        let (g, h) = (&self.grippers[grasp.0], &self.handles[grasp.1]);
+    pub fn grasp_constraint(&self, grasp: Grasp, pre: bool) -> RelativePose {
+        let (g, h) = (&self.grippers[grasp.gripper], &self.handles[grasp.handle]);
         RelativePose {
             name: format!(
                 "{} {} {}",
@@ -476,17 +504,17 @@ impl Graph {
             .handles
             .iter()
             .position(|x| x.name == handle)
-            .ok_or_else(|| Error::Invalid(format!("handle `{handle}` is not in the graph")))?;
+            .ok_or_else(|| Error::Graph(format!("handle `{handle}` is not in the graph")))?;
         let grasps: Vec<usize> = (0..self.states.len())
             .filter(|&s| {
                 self.states[s].kind == StateKind::Grasped
-                    && self.states[s].grasp.map(|x| x.1) == Some(hi)
+                    && self.states[s].grasp.map(|x| x.handle) == Some(hi)
             })
             .collect();
         match grasps[..] {
             [s] => Ok(s),
-            [] => Err(Error::Invalid(format!("no gripper may hold `{handle}`"))),
-            _ => Err(Error::Invalid(format!(
+            [] => Err(Error::Graph(format!("no gripper may hold `{handle}`"))),
+            _ => Err(Error::Graph(format!(
                 "several grippers may hold `{handle}`: name the state, e.g. `{}`",
                 self.states[grasps[0]].name
             ))),
@@ -523,19 +551,33 @@ impl Graph {
             }
             EdgeKind::Waypoint => {
                 let along = &self.states[e.along];
-                let carrier = along.held.iter().find(|&&(_, x)| !self.handles[x].fixed);
+                let carrier = along
+                    .held
+                    .iter()
+                    .find(|&&Grasp { handle: x, .. }| !self.handles[x].fixed);
                 let handover = matches!(target.kind, StateKind::Pregrasp | StateKind::Grasped)
                     && matches!(
                         self.states[e.from].kind,
                         StateKind::Pregrasp | StateKind::Grasped
                     )
                     && carrier.is_some();
-                if let (true, Some(&(ci, chi))) = (handover, carrier) {
+                if let (
+                    true,
+                    Some(&Grasp {
+                        gripper: ci,
+                        handle: chi,
+                    }),
+                ) = (handover, carrier)
+                {
                     out.push(format!(
                         "path: {} carried by {}",
                         self.handles[chi].object, self.grippers[ci].name
                     ));
-                } else if let Some((gi, hi)) = target.grasp.or(self.states[e.from].grasp) {
+                } else if let Some(Grasp {
+                    gripper: gi,
+                    handle: hi,
+                }) = target.grasp.or(self.states[e.from].grasp)
+                {
                     let (gr, h) = (&self.grippers[gi], &self.handles[hi]);
                     let placed = matches!(
                         self.states[e.along].kind,
@@ -558,7 +600,11 @@ impl Graph {
                 }
             }
         }
-        if let Some((gi, hi)) = target.grasp {
+        if let Some(Grasp {
+            gripper: gi,
+            handle: hi,
+        }) = target.grasp
+        {
             let (gr, h) = (&self.grippers[gi], &self.handles[hi]);
             out.push(match target.kind {
                 StateKind::Pregrasp => format!(
@@ -581,9 +627,14 @@ impl Graph {
             let all: Vec<String> = target
                 .held
                 .iter()
-                .map(|&(gi, hi)| {
-                    format!("{} holds {}", self.grippers[gi].name, self.handles[hi].name)
-                })
+                .map(
+                    |&Grasp {
+                         gripper: gi,
+                         handle: hi,
+                     }| {
+                        format!("{} holds {}", self.grippers[gi].name, self.handles[hi].name)
+                    },
+                )
                 .collect();
             out.push(format!("target: {}", all.join(" and ")));
         }

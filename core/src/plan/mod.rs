@@ -27,6 +27,7 @@ pub use rrt::{
 pub use tour::{solve_tour, Tour};
 
 use crate::cell::Cell;
+use crate::graph::Grasp;
 use crate::graph::{resting, Graph, StateKind};
 use crate::model::{forward_kinematics, Data};
 use crate::{Error, Result};
@@ -155,7 +156,10 @@ impl Problem {
                 "goal state `{state}`: a goal lies in `free` or in a grasped state where each gripper holds its own object"
             )));
         }
-        if s.held.iter().any(|&(_, h)| graph.handles[h].fixed) {
+        if s.held
+            .iter()
+            .any(|&Grasp { handle: h, .. }| graph.handles[h].fixed)
+        {
             return Err(Error::Invalid(format!(
                 "goal state `{state}` holds a handle on the environment (a tour's goal, not a problem's)"
             )));
@@ -163,7 +167,11 @@ impl Problem {
         let mut goal = goal;
         let mut data = Data::new(&cell.model);
         forward_kinematics(&cell.model, &mut data, &goal);
-        for &(g, h) in &s.held {
+        for &Grasp {
+            gripper: g,
+            handle: h,
+        } in &s.held
+        {
             let (gr, ha) = (&graph.grippers[g], &graph.handles[h]);
             let o = cell
                 .object(&ha.object)
@@ -185,7 +193,7 @@ impl Problem {
         let held: Vec<String> = graph.states[goal_state]
             .held
             .iter()
-            .map(|&(_, h)| graph.handles[h].object.clone())
+            .map(|&Grasp { handle: h, .. }| graph.handles[h].object.clone())
             .collect();
         let p = Problem {
             graph,
@@ -213,13 +221,13 @@ impl Problem {
 /// surface), one per object: a lifted object's grasp first, then the grasps held
 /// throughout; where two grippers hold one object, the first gripper's (both are
 /// satisfied, one carries).
-pub fn carried_all(graph: &Graph, state: usize) -> Vec<(usize, usize)> {
+pub fn carried_all(graph: &Graph, state: usize) -> Vec<Grasp> {
     let s = &graph.states[state];
-    let object = |&(_, h): &(usize, usize)| !graph.handles[h].fixed;
-    let mut out: Vec<(usize, usize)> = Vec::new();
-    let mut push = |g: (usize, usize)| {
-        let o = &graph.handles[g.1].object;
-        if !out.iter().any(|&(_, x)| &graph.handles[x].object == o) {
+    let object = |g: &Grasp| !graph.handles[g.handle].fixed;
+    let mut out: Vec<Grasp> = Vec::new();
+    let mut push = |g: Grasp| {
+        let o = &graph.handles[g.handle].object;
+        if !out.iter().any(|x| &graph.handles[x.handle].object == o) {
             out.push(g);
         }
     };
@@ -238,7 +246,7 @@ pub fn carried_all(graph: &Graph, state: usize) -> Vec<(usize, usize)> {
 }
 
 /// The first of [`carried_all`]: the carried grasp of a state that carries one object.
-pub fn carried(graph: &Graph, state: usize) -> Option<(usize, usize)> {
+pub fn carried(graph: &Graph, state: usize) -> Option<Grasp> {
     carried_all(graph, state).first().copied()
 }
 
@@ -246,8 +254,8 @@ pub fn carried(graph: &Graph, state: usize) -> Option<(usize, usize)> {
 /// satisfies both grasps).
 pub fn closed(graph: &Graph, state: usize) -> bool {
     let all = graph.states[state].grasps();
-    all.iter().enumerate().any(|(i, &(_, a))| {
-        all[i + 1..].iter().any(|&(_, b)| {
+    all.iter().enumerate().any(|(i, &Grasp { handle: a, .. })| {
+        all[i + 1..].iter().any(|&Grasp { handle: b, .. }| {
             !graph.handles[a].fixed && graph.handles[a].object == graph.handles[b].object
         })
     })
@@ -256,7 +264,7 @@ pub fn closed(graph: &Graph, state: usize) -> bool {
 /// The grasps whose objects move with their grippers along edge `e`: those of the state
 /// the edge lies in, or of its target when that carries (the last step of a grasp's
 /// chain).
-pub fn edge_carried_all(graph: &Graph, e: &crate::graph::Edge) -> Vec<(usize, usize)> {
+pub fn edge_carried_all(graph: &Graph, e: &crate::graph::Edge) -> Vec<Grasp> {
     let along = carried_all(graph, e.along);
     if !along.is_empty() || e.kind == crate::graph::EdgeKind::Transit {
         return along;
@@ -265,6 +273,6 @@ pub fn edge_carried_all(graph: &Graph, e: &crate::graph::Edge) -> Vec<(usize, us
 }
 
 /// The first of [`edge_carried_all`].
-pub fn edge_carried(graph: &Graph, e: &crate::graph::Edge) -> Option<(usize, usize)> {
+pub fn edge_carried(graph: &Graph, e: &crate::graph::Edge) -> Option<Grasp> {
     edge_carried_all(graph, e).first().copied()
 }

@@ -81,11 +81,11 @@ impl Segment {
 
     /// The checks of [`Plan::validate`] on `blends` and `knots` (segment `k`).
     fn validate_timing(&self, k: usize) -> crate::Result<()> {
-        use crate::Error::Invalid;
+        use crate::Error::PlanMismatch;
         let n = self.waypoints.len();
         if self.knots.is_empty() {
             if !self.blends.is_empty() {
-                return Err(Invalid(format!(
+                return Err(PlanMismatch(format!(
                     "segment {k} has {} blends and no knots: blends shape only a path timed along it by knots",
                     self.blends.len()
                 )));
@@ -93,7 +93,7 @@ impl Segment {
             return Ok(());
         }
         if self.blends.len() != n.saturating_sub(2) {
-            return Err(Invalid(format!(
+            return Err(PlanMismatch(format!(
                 "segment {k} has {n} waypoints and {} blends (one per waypoint but the first and the last)",
                 self.blends.len()
             )));
@@ -107,7 +107,7 @@ impl Segment {
             bounds::PLAN_ARC_LENGTH.check(&what(i, "arc length"), s)?;
             bounds::PLAN_PATH_SPEED.check(&what(i, "speed"), v)?;
             if i == 0 && [t, s] != [0.0; 2] {
-                return Err(Invalid(format!(
+                return Err(PlanMismatch(format!(
                     "segment {k}: knots[0] is [{t}, {s}, {v}]: a segment's timing starts at time 0 and arc length 0 (its start)"
                 )));
             }
@@ -116,7 +116,7 @@ impl Segment {
             }
             let [t0, s0, v0] = self.knots[i - 1];
             if t < t0 || s < s0 {
-                return Err(Invalid(format!(
+                return Err(PlanMismatch(format!(
                     "segment {k}: knots[{i}] is [{t}, {s}, {v}], before knots[{}] = [{t0}, {s0}, {v0}]: time and arc length must not decrease",
                     i - 1
                 )));
@@ -125,7 +125,7 @@ impl Segment {
             // time. Rounding in the timing is far below this tolerance.
             let covered = 0.5 * (v0 + v) * (t - t0);
             if (covered - (s - s0)).abs() > 1e-6 * (1.0 + (s - s0)) {
-                return Err(Invalid(format!(
+                return Err(PlanMismatch(format!(
                     "segment {k}: knots[{i}]: from knots[{}], {} of arc length at speeds from {v0} to {v} takes {} s, not {} s",
                     i - 1,
                     s - s0,
@@ -137,7 +137,7 @@ impl Segment {
         let [t, _, _] = self.knots[self.knots.len() - 1];
         let (start, end) = (self.times.first().copied().unwrap_or(0.0), self.end());
         if (start + t - end).abs() > 1e-9 * end.max(1.0) {
-            return Err(Invalid(format!(
+            return Err(PlanMismatch(format!(
                 "segment {k}: knots end {t} s after the segment's start ({start} s), its times at {end} s"
             )));
         }
@@ -148,7 +148,7 @@ impl Segment {
     /// reaches past half of a piece beside it, and the knots end where the path does.
     /// (Sampling does not need them: it caps blends at half a piece and clamps `s`.)
     fn fits_timing(&self, model: &Model, k: usize) -> crate::Result<()> {
-        use crate::Error::Invalid;
+        use crate::Error::PlanMismatch;
         // Counts and ranges first: the lengths below index the waypoints by them.
         self.validate_timing(k)?;
         if self.knots.is_empty() {
@@ -159,7 +159,7 @@ impl Segment {
             let half =
                 0.5 * topp::piece_length(model, w, i).min(topp::piece_length(model, w, i + 1));
             if b > half * (1.0 + 1e-9) {
-                return Err(Invalid(format!(
+                return Err(PlanMismatch(format!(
                     "segment {k}: blends[{i}] is {b}, more than half ({half}) of a piece beside waypoint {}",
                     i + 1
                 )));
@@ -168,7 +168,7 @@ impl Segment {
         let length = topp::path_length(model, w, &self.blends);
         let [_, s, _] = self.knots[self.knots.len() - 1];
         if (s - length).abs() > 1e-6 * (1.0 + length) {
-            return Err(Invalid(format!(
+            return Err(PlanMismatch(format!(
                 "segment {k}: knots end at arc length {s}, where the path through its waypoints is {length} long"
             )));
         }
@@ -406,9 +406,9 @@ impl Plan {
     /// A plan read back from [`Plan::to_json`], checked with [`Plan::validate`].
     pub fn from_json(text: &str) -> crate::Result<Plan> {
         let plan: Plan = serde_json::from_str(text)
-            .map_err(|e| crate::Error::Invalid(format!("not a plan: {e}")))?;
+            .map_err(|e| crate::Error::PlanMismatch(format!("not a plan: {e}")))?;
         plan.validate()
-            .map_err(|e| crate::Error::Invalid(format!("not a plan: {e}")))?;
+            .map_err(|e| crate::Error::PlanMismatch(format!("not a plan: {e}")))?;
         Ok(plan)
     }
 
@@ -425,9 +425,9 @@ impl Plan {
     /// consistent with the one before at constant `s̈`, the last at rest when the
     /// segment's times end. Errors name the segment and the field.
     pub fn validate(&self) -> crate::Result<()> {
-        use crate::Error::Invalid;
+        use crate::Error::PlanMismatch;
         if self.segments.is_empty() {
-            return Err(Invalid("it has no segments".into()));
+            return Err(PlanMismatch("it has no segments".into()));
         }
         for (what, v) in [
             ("planning_time", self.planning_time),
@@ -442,7 +442,7 @@ impl Plan {
         for (k, s) in self.segments.iter().enumerate() {
             let n = s.waypoints.len();
             if n == 0 || s.times.len() != n || s.fractions.len() + 1 != n {
-                return Err(Invalid(format!(
+                return Err(PlanMismatch(format!(
                     "segment {k} has {n} waypoints, {} times and {} fractions (one time per waypoint, one fraction per piece between them)",
                     s.times.len(),
                     s.fractions.len()
@@ -450,11 +450,11 @@ impl Plan {
             }
             for field in [("edge", &s.edge), ("from", &s.from), ("to", &s.to)] {
                 if field.1.trim().is_empty() {
-                    return Err(Invalid(format!("segment {k}: `{}` is empty", field.0)));
+                    return Err(PlanMismatch(format!("segment {k}: `{}` is empty", field.0)));
                 }
             }
             if k > 0 && s.from != self.segments[k - 1].to {
-                return Err(Invalid(format!(
+                return Err(PlanMismatch(format!(
                     "segment {k}: `from` is `{}`, but segment {} ends in `{}`",
                     s.from,
                     k - 1,
@@ -463,13 +463,13 @@ impl Plan {
             }
             for (i, w) in s.waypoints.iter().enumerate() {
                 if w.len() != nq {
-                    return Err(Invalid(format!(
+                    return Err(PlanMismatch(format!(
                         "segment {k}: waypoints[{i}] has {} values for {nq} coordinates",
                         w.len()
                     )));
                 }
                 if let Some(c) = w.iter().position(|v| !v.is_finite()) {
-                    return Err(Invalid(format!(
+                    return Err(PlanMismatch(format!(
                         "segment {k}: waypoints[{i}][{c}] (`{}`) is {}, not a finite number",
                         self.q_names[c], w[c]
                     )));
@@ -480,7 +480,7 @@ impl Plan {
                 bounds::PLAN_DURATION.check(&what(), t)?;
                 let before = if i == 0 { previous_end } else { s.times[i - 1] };
                 if i == 0 && t != before {
-                    return Err(Invalid(format!(
+                    return Err(PlanMismatch(format!(
                         "{}: the segment starts at {t} s, {}",
                         what(),
                         if k == 0 {
@@ -491,7 +491,7 @@ impl Plan {
                     )));
                 }
                 if t < before {
-                    return Err(Invalid(format!(
+                    return Err(PlanMismatch(format!(
                         "{}: {t} s comes before times[{}] = {before} s: times must not decrease",
                         what(),
                         i - 1
@@ -512,7 +512,7 @@ impl Plan {
                     || !norm.is_finite()
                     || norm < bounds::MIN_QUATERNION_NORM
                 {
-                    return Err(Invalid(format!(
+                    return Err(PlanMismatch(format!(
                         "segment {k}: carried[{i}] holds its object at {pose:?}: not a pose (x y z qx qy qz qw, finite, the quaternion not zero)"
                     )));
                 }
@@ -549,7 +549,7 @@ impl Plan {
                 } else {
                     ("starts", v0, before, 0)
                 };
-                return Err(Invalid(format!(
+                return Err(PlanMismatch(format!(
                 "segment {k}: knots[{i}]: the segment {which} at path speed {v}, where {}: the plan would jump in speed (it starts and ends at rest, and passes from a segment to the next at the speed they share)",
                 if other == 0.0 {
                     "the plan is at rest".to_string()
@@ -570,7 +570,7 @@ impl Plan {
     /// index past the cell's links and coordinates.
     pub fn check(&self, cell: &Cell) -> crate::Result<()> {
         let bad =
-            |m: String| crate::Error::Invalid(format!("the plan does not fit this cell: {m}"));
+            |m: String| crate::Error::PlanMismatch(format!("the plan does not fit this cell: {m}"));
         self.fits(cell).map_err(|e| bad(e.to_string()))?;
         self.validate().map_err(|e| bad(e.to_string()))?;
         for (k, s) in self.segments.iter().enumerate() {
@@ -613,7 +613,7 @@ impl Plan {
     /// the same coordinates, every waypoint a configuration of the cell, carried objects
     /// objects of the cell held by its links.
     pub(crate) fn fits(&self, cell: &Cell) -> crate::Result<()> {
-        let bad = |m: String| crate::Error::Invalid(m);
+        let bad = |m: String| crate::Error::PlanMismatch(m);
         if self.q_names != cell.model.q_names() {
             return Err(bad(format!(
                 "it has coordinates {:?}, the cell {:?}",
@@ -650,11 +650,11 @@ impl Plan {
         for (k, s) in self.segments.iter().enumerate() {
             let e = graph
                 .edge(&s.edge)
-                .map_err(|e| crate::Error::Invalid(format!("segment {k}: `edge`: {e}")))?;
+                .map_err(|e| crate::Error::PlanMismatch(format!("segment {k}: `edge`: {e}")))?;
             let e = &graph.edges[e];
             let (from, to) = (&graph.states[e.from].name, &graph.states[e.to].name);
             if *from != s.from || *to != s.to {
-                return Err(crate::Error::Invalid(format!(
+                return Err(crate::Error::PlanMismatch(format!(
                     "segment {k}: edge `{}` goes from `{from}` to `{to}` in the graph, the plan says from `{}` to `{}`",
                     s.edge, s.from, s.to
                 )));

@@ -36,6 +36,7 @@ mod assembly;
 mod target;
 mod upright;
 
+use crate::graph::Grasp;
 pub(in crate::plan) use assembly::assemble;
 use assembly::finish;
 
@@ -401,6 +402,16 @@ struct Node {
     leaf: Option<usize>,
 }
 
+/// A leaf of a free or grasped state (its objects at fixed resting poses, or held as
+/// they are held): where the trees can meet along the state's loop edge.
+#[derive(Debug, Clone)]
+struct Leaf {
+    /// The node that found it first: (tree, index).
+    first: (usize, usize),
+    /// Per tree, the nodes on it.
+    nodes: [Vec<usize>; 2],
+}
+
 /// A leaf of the other tree that a target should land on, so that the two trees can meet
 /// there (HPP connects by projecting onto the other tree's leaf).
 #[derive(Debug, Clone, Copy)]
@@ -408,10 +419,7 @@ enum Hint {
     /// Take `grasp` held as the other tree holds it: `err` is the gripper-in-handle error
     /// of the grasp constraint at one of its grasped nodes (its free components are the
     /// leaf of a symmetric handle).
-    Grasp {
-        grasp: (usize, usize),
-        err: [f64; 6],
-    },
+    Grasp { grasp: Grasp, err: [f64; 6] },
     /// Put the object down where the other tree has it resting: face `face` on surface
     /// `env`, `err` the placement error (at no lift) of that resting pose.
     Place {
@@ -507,17 +515,14 @@ pub(super) struct Planner<'a> {
     projector: ProjectorOptions,
     /// The leaf the grasp or release chain being generated aims at.
     hint: Option<Hint>,
-    /// Leaves of free and grasped states met so far: the first node on each, as (tree,
-    /// index).
-    leaves: Vec<(usize, usize)>,
-    /// Per tree, per leaf, the nodes on it.
-    leaf_nodes: [Vec<Vec<usize>>; 2],
+    /// Leaves of free and grasped states met so far.
+    leaves: Vec<Leaf>,
     /// Per state, `carried_all` (asked on every collision check and leaf comparison).
-    carried: Vec<Vec<(usize, usize)>>,
+    carried: Vec<Vec<Grasp>>,
     /// Per state, the objects it carries, by index in `cell.objects`.
     carried_objects: Vec<Vec<usize>>,
     /// Per edge, `edge_carried_all`.
-    pub(super) edge_carried: Vec<Vec<(usize, usize)>>,
+    pub(super) edge_carried: Vec<Vec<Grasp>>,
     /// Per edge: counts of the link pairs (lower index first) of its targets in collision
     /// and of its blocked motions.
     pair_counts: Vec<[HashMap<(usize, usize), usize>; 2]>,
@@ -556,11 +561,13 @@ fn plannable(graph: &Graph, state: usize) -> bool {
     }
     let objects: Vec<&str> = all
         .iter()
-        .map(|&(_, h)| graph.handles[h].object.as_str())
+        .map(|&Grasp { handle: h, .. }| graph.handles[h].object.as_str())
         .collect();
     let one = objects.iter().all(|o| *o == objects[0]);
     let distinct = (0..objects.len()).all(|i| !objects[i + 1..].contains(&objects[i]));
-    all.iter().all(|&(_, h)| !graph.handles[h].fixed) && (one || distinct)
+    all.iter()
+        .all(|&Grasp { handle: h, .. }| !graph.handles[h].fixed)
+        && (one || distinct)
 }
 
 impl<'a> Planner<'a> {
@@ -676,7 +683,6 @@ impl<'a> Planner<'a> {
             },
             hint: None,
             leaves: Vec::new(),
-            leaf_nodes: [Vec::new(), Vec::new()],
             carried: (0..graph.states.len())
                 .map(|s| carried_all(graph, s))
                 .collect(),
@@ -684,7 +690,7 @@ impl<'a> Planner<'a> {
                 .map(|s| {
                     carried_all(graph, s)
                         .iter()
-                        .map(|&(_, h)| {
+                        .map(|&Grasp { handle: h, .. }| {
                             let name = &graph.handles[h].object;
                             cell.objects
                                 .iter()
@@ -709,8 +715,8 @@ impl<'a> Planner<'a> {
     }
 
     /// The object of a grasp, as an index into `cell.objects`.
-    fn object_of_grasp(&self, grasp: (usize, usize)) -> usize {
-        let h = &self.graph.handles[grasp.1];
+    fn object_of_grasp(&self, grasp: Grasp) -> usize {
+        let h = &self.graph.handles[grasp.handle];
         self.cell
             .objects
             .iter()
@@ -720,33 +726,33 @@ impl<'a> Planner<'a> {
 
     /// Pose of the held object's link in the gripper's link, read from `q`: the leaf of a
     /// carried state (with a free rotation about the approach it is not the handle frame).
-    fn held_offset(&mut self, q: &DVector<f64>, grasp: (usize, usize)) -> Isometry3<f64> {
+    fn held_offset(&mut self, q: &DVector<f64>, grasp: Grasp) -> Isometry3<f64> {
         forward_kinematics(&self.cell.model, &mut self.kin, q);
         let obj = &self.cell.objects[self.object_of_grasp(grasp)];
-        let link = self.graph.grippers[grasp.0].link;
+        let link = self.graph.grippers[grasp.gripper].link;
         self.kin.link_poses[link].inverse() * space::pose_in(q, obj.q_index)
     }
 
     /// The held object's link as the gripper of `grasp` carries it at `q` (an anchor for
     /// placement constraints).
-    fn carrier(&mut self, q: &DVector<f64>, grasp: (usize, usize)) -> Anchor {
+    fn carrier(&mut self, q: &DVector<f64>, grasp: Grasp) -> Anchor {
         Anchor {
-            link: self.graph.grippers[grasp.0].link,
+            link: self.graph.grippers[grasp.gripper].link,
             offset: self.held_offset(q, grasp),
         }
     }
 
     /// The objects of `grasps` carried by their grippers as they are held in `from`.
-    fn attachments(&mut self, grasps: &[(usize, usize)], from: &DVector<f64>) -> Vec<Attachment> {
+    fn attachments(&mut self, grasps: &[Grasp], from: &DVector<f64>) -> Vec<Attachment> {
         grasps.iter().map(|&g| self.attachment(g, from)).collect()
     }
 
     /// The held object carried by its gripper as it is held in `from`.
-    fn attachment(&mut self, grasp: (usize, usize), from: &DVector<f64>) -> Attachment {
+    fn attachment(&mut self, grasp: Grasp, from: &DVector<f64>) -> Attachment {
         let offset = self.held_offset(from, grasp);
         let obj = self.object_of_grasp(grasp);
         Attachment {
-            link: self.graph.grippers[grasp.0].link,
+            link: self.graph.grippers[grasp.gripper].link,
             offset,
             geometries: (0..self.cell.model.geometries.len())
                 .filter(|&i| self.object_of[i] == Some(obj))
@@ -756,16 +762,21 @@ impl<'a> Planner<'a> {
 
     /// The grippers and handle bodies whose pairs go unchecked while `grasps` are
     /// approached or held.
-    fn skip_info(&self, grasps: &[(usize, usize)]) -> Vec<(usize, usize)> {
+    fn skip_info(&self, grasps: &[Grasp]) -> Vec<(usize, usize)> {
         grasps
             .iter()
-            .map(|&(g, h)| (g, self.graph.handles[h].link))
+            .map(
+                |&Grasp {
+                     gripper: g,
+                     handle: h,
+                 }| (g, self.graph.handles[h].link),
+            )
             .collect()
     }
 
     /// The grasps whose gripper–object pairs are unchecked in `state`: those it holds,
     /// with its chain's own once the gripper is on the handle.
-    pub(super) fn contact_grasps(&self, state: usize) -> Vec<(usize, usize)> {
+    pub(super) fn contact_grasps(&self, state: usize) -> Vec<Grasp> {
         let s = &self.graph.states[state];
         let mut out = s.held.clone();
         if let Some(g) = s.grasp {
@@ -779,8 +790,8 @@ impl<'a> Planner<'a> {
     /// Whether the object held by `grasp` can be put down on `face` at all: not when the
     /// gripper comes to the handle from that face's side (within 45° of its outward
     /// normal), through the surface the face would rest on.
-    fn face_open(&self, grasp: (usize, usize), face: usize) -> bool {
-        let h = &self.graph.handles[grasp.1];
+    fn face_open(&self, grasp: Grasp, face: usize) -> bool {
+        let h = &self.graph.handles[grasp.handle];
         let gripper_side = -(h.frame.rotation * h.approach);
         let normal = self.graph.object_surfaces[face].frame.rotation * nalgebra::Vector3::z();
         gripper_side.dot(&normal) < std::f64::consts::FRAC_1_SQRT_2
@@ -788,8 +799,8 @@ impl<'a> Planner<'a> {
 
     /// Whether `grasp` can be taken with its object resting as at `q`: not from the side
     /// of the face it rests on (see [`Self::face_open`]).
-    fn grasp_open(&mut self, grasp: (usize, usize), q: &DVector<f64>) -> bool {
-        let object = &self.graph.handles[grasp.1].object;
+    fn grasp_open(&mut self, grasp: Grasp, q: &DVector<f64>) -> bool {
+        let object = &self.graph.handles[grasp.handle].object;
         match resting(&self.cell.model, self.graph, &mut self.kin, q, object) {
             Ok(rest) => self.face_open(grasp, rest.face),
             Err(_) => true,
@@ -857,7 +868,7 @@ impl<'a> Planner<'a> {
     /// free components, another object's support surface, or (see `unstack`) a place out
     /// of the way of a stacked object.
     fn regrasp_helps(&self, state: usize) -> bool {
-        let Some((_, h)) = self.graph.states[state].grasp else {
+        let Some(Grasp { handle: h, .. }) = self.graph.states[state].grasp else {
             return false;
         };
         let object = &self.graph.handles[h].object;
@@ -870,7 +881,7 @@ impl<'a> Planner<'a> {
                         .graph
                         .states
                         .iter()
-                        .any(|s| s.grasp.is_some_and(|(_, y)| y == x))
+                        .any(|s| s.grasp.is_some_and(|Grasp { handle: y, .. }| y == x))
             })
             .count();
         let faces = self
@@ -910,11 +921,11 @@ impl<'a> Planner<'a> {
     }
 
     /// Put a carried object where its gripper holds it, held as in `from`.
-    fn carry(&mut self, q: &mut DVector<f64>, grasp: (usize, usize), from: &DVector<f64>) {
+    fn carry(&mut self, q: &mut DVector<f64>, grasp: Grasp, from: &DVector<f64>) {
         let offset = self.held_offset(from, grasp);
         forward_kinematics(&self.cell.model, &mut self.kin, q);
         let obj = &self.cell.objects[self.object_of_grasp(grasp)];
-        let pose = self.kin.link_poses[self.graph.grippers[grasp.0].link] * offset;
+        let pose = self.kin.link_poses[self.graph.grippers[grasp.gripper].link] * offset;
         space::set_pose_in(q, obj.q_index, &pose);
     }
 
@@ -922,7 +933,7 @@ impl<'a> Planner<'a> {
     pub(super) fn carry_all(
         &mut self,
         q: &mut DVector<f64>,
-        grasps: &[(usize, usize)],
+        grasps: &[Grasp],
         from: &DVector<f64>,
     ) {
         for &g in grasps {
@@ -1348,7 +1359,8 @@ impl<'a> Planner<'a> {
             let ed = &graph.edges[e];
             let (rf, rt) = (rank(graph, ed.from), rank(graph, ed.to));
             let target_grasp = graph.states[ed.to].grasp;
-            if target_grasp.is_some_and(|(_, h)| graph.handles[h].fixed) || !plannable(graph, ed.to)
+            if target_grasp.is_some_and(|Grasp { handle: h, .. }| graph.handles[h].fixed)
+                || !plannable(graph, ed.to)
             {
                 continue;
             }
@@ -1409,11 +1421,12 @@ impl<'a> Planner<'a> {
             let known = self
                 .leaves
                 .iter()
-                .position(|&(t, i)| self.same_leaf(&trees[t][i], &node));
+                .position(|l| self.same_leaf(&trees[l.first.0][l.first.1], &node));
             Some(known.unwrap_or_else(|| {
-                self.leaves.push((tree, trees[tree].len()));
-                self.leaf_nodes[0].push(Vec::new());
-                self.leaf_nodes[1].push(Vec::new());
+                self.leaves.push(Leaf {
+                    first: (tree, trees[tree].len()),
+                    nodes: [Vec::new(), Vec::new()],
+                });
                 self.leaves.len() - 1
             }))
         };
@@ -1421,7 +1434,7 @@ impl<'a> Planner<'a> {
         trees[tree].push(node);
         let n = trees[tree].len() - 1;
         if let Some(l) = leaf {
-            self.leaf_nodes[tree][l].push(n);
+            self.leaves[l].nodes[tree].push(n);
         }
         n
     }
@@ -1489,7 +1502,11 @@ impl<'a> Planner<'a> {
             if ed.kind != EdgeKind::Waypoint || graph.states[ed.to].kind != StateKind::Pregrasp {
                 continue;
             }
-            let Some((gi, hi)) = graph.states[ed.to].grasp else {
+            let Some(Grasp {
+                gripper: gi,
+                handle: hi,
+            }) = graph.states[ed.to].grasp
+            else {
                 continue;
             };
             if graph.handles[hi].fixed {
@@ -1519,7 +1536,7 @@ impl<'a> Planner<'a> {
             let why = if st.attempts == 0 {
                 let object = &graph.handles[hi].object;
                 let rest = resting(&self.cell.model, graph, &mut self.kin, start, object).ok();
-                let oi = self.object_of_grasp((gi, hi));
+                let oi = self.object_of_grasp(Grasp::new(gi, hi));
                 let above = if k == 0 && st.skipped > 0 {
                     self.resting_on(start, oi, 0)
                 } else {
@@ -1533,7 +1550,9 @@ impl<'a> Planner<'a> {
                         skipped: st.skipped,
                     },
                     (Some(r), None)
-                        if k == 0 && st.skipped > 0 && !self.face_open((gi, hi), r.face) =>
+                        if k == 0
+                            && st.skipped > 0
+                            && !self.face_open(Grasp::new(gi, hi), r.face) =>
                     {
                         GraspBlocked::ApproachThroughSupport {
                             object: object.clone(),
@@ -1705,7 +1724,7 @@ pub fn solve(cell: &Cell, problem: &Problem, options: &SolveOptions) -> Result<P
             let Some(l) = trees[tree][n].leaf else {
                 continue;
             };
-            let mut cands: Vec<(f64, usize)> = p.leaf_nodes[other][l]
+            let mut cands: Vec<(f64, usize)> = p.leaves[l].nodes[other]
                 .iter()
                 .map(|&m| (p.robot_distance(&trees[other][m].q, &trees[tree][n].q), m))
                 .collect();

@@ -10,6 +10,7 @@
 use super::rrt::{assemble, EdgeStats, PlanFailure, Planner, SolveOptions};
 use super::Plan;
 use crate::cell::Cell;
+use crate::graph::Grasp;
 use crate::graph::{Graph, RelativePose, StateKind};
 use crate::{Error, Result};
 use nalgebra::DVector;
@@ -33,7 +34,7 @@ pub struct Tour {
 /// The edges of a fixed handle's chain: free → pre-grasp, pre-grasp → grasp, and back.
 #[derive(Debug, Clone, Copy)]
 struct Chain {
-    grasp: (usize, usize),
+    grasp: Grasp,
     pregrasp: usize,
     state: usize,
     e01: usize,
@@ -47,7 +48,7 @@ fn chain(graph: &Graph, state: usize) -> Result<Chain> {
     let name = &s.name;
     let grasp = s
         .grasp
-        .filter(|&(_, h)| s.kind == StateKind::Grasped && graph.handles[h].fixed)
+        .filter(|&Grasp { handle: h, .. }| s.kind == StateKind::Grasped && graph.handles[h].fixed)
         .ok_or_else(|| {
             Error::Invalid(format!(
                 "visit `{name}`: a tour visits grasps of handles on the environment (`obstacle.handle`)"
@@ -164,14 +165,14 @@ impl Planner<'_> {
     ) -> Option<Vec<DVector<f64>>> {
         let grasp = self.graph.grasp_constraint(c.grasp, false);
         let pre = self.graph.grasp_constraint(c.grasp, true);
-        let h = &self.graph.handles[c.grasp.1];
+        let h = &self.graph.handles[c.grasp.handle];
         // The approach keeps every constrained component but the one along the approach.
         let axis = (0..3).find(|&k| (h.approach[k].abs() - 1.0).abs() < 1e-9);
         let line = axis.map(|k| {
             let mut l = grasp.clone();
             l.name = format!(
                 "{} on the approach of {}",
-                self.graph.grippers[c.grasp.0].name, h.name
+                self.graph.grippers[c.grasp.gripper].name, h.name
             );
             l.mask[k] = false;
             l

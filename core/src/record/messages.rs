@@ -126,9 +126,9 @@ impl Command<'_> {
     }
 }
 
-/// One priority level of a [`TaskError`].
+/// One task of a [`TaskError`], with the priority level it is in.
 #[derive(Debug, Clone, Copy, Serialize)]
-pub struct TaskLevel<'a> {
+pub struct TaskEntry<'a> {
     /// Priority (0 is the highest).
     pub level: usize,
     /// The task's description.
@@ -148,8 +148,9 @@ pub struct TaskError<'a> {
     pub segment: usize,
     /// The segment's edge.
     pub edge: &'a str,
-    /// The stack's levels.
-    pub levels: &'a [TaskLevel<'a>],
+    /// The stack's tasks, in priority order (`levels`, as the recordings have always
+    /// named the list).
+    pub levels: &'a [TaskEntry<'a>],
 }
 
 impl TaskError<'_> {

@@ -34,7 +34,7 @@ pub mod scene;
 
 pub use messages::{
     CameraMeasurement, Command, Event, EventLevel, ExecutorChannels, JointState, SegmentEvent,
-    SegmentPhase, TaskError, TaskLevel,
+    SegmentPhase, TaskEntry, TaskError,
 };
 pub use scene::{SceneChannels, SCENE_RATE};
 

@@ -337,7 +337,7 @@ fn messages_match_their_schemas() {
     }
     let names = names();
     let (p, v) = state(3);
-    let levels = [TaskLevel {
+    let levels = [TaskEntry {
         level: 0,
         task: "pose of hand",
         error: &[0.1, 0.2],

@@ -53,7 +53,10 @@ pub fn estimate_body_pose(
     let biggest = tags
         .iter()
         .max_by(|a, b| a.size.total_cmp(&b.size))
-        .ok_or_else(|| Error::Invalid("body pose: no tags seen".into()))?;
+        .ok_or_else(|| Error::Estimation {
+            what: "body pose",
+            reason: "no tags seen".into(),
+        })?;
     let mut pose = match initial {
         Some(p) => p,
         None => {
@@ -61,8 +64,9 @@ pub fn estimate_body_pose(
                 * biggest.offset.inverse()
         }
     };
-    let (mut cost, n) = residuals(intr, tags, &pose).ok_or_else(|| {
-        Error::Invalid("body pose: the start puts a corner behind the camera".into())
+    let (mut cost, n) = residuals(intr, tags, &pose).ok_or_else(|| Error::Estimation {
+        what: "body pose",
+        reason: "the start puts a corner behind the camera".into(),
     })?;
     let mut lambda = 1e-6;
     let mut iterations = 0;

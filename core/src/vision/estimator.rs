@@ -52,7 +52,10 @@ impl Estimator {
         let mut tag_body = Vec::with_capacity(sensors.tags.len());
         for (k, t) in sensors.tags.iter().enumerate() {
             if sensors.tags[..k].iter().any(|u| u.id == t.id) {
-                return Err(Error::Invalid(format!("tag {} is declared twice", t.id)));
+                return Err(Error::Duplicate {
+                    kind: "tag",
+                    name: t.id.to_string(),
+                });
             }
             let Some(&(root, in_root)) = rigid.get(t.link) else {
                 return Err(Error::Invalid(format!(

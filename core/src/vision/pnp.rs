@@ -135,12 +135,16 @@ pub fn tag_pose_covariance(
             "tag pose covariance: need a positive size and a non-negative σ, got {size} and {sigma}"
         )));
     }
-    let j = stacked_jacobian(intr, &tag_corners(size), pose).ok_or_else(|| {
-        Error::Invalid("tag pose covariance: a corner is behind the camera".into())
+    let j = stacked_jacobian(intr, &tag_corners(size), pose).ok_or_else(|| Error::Estimation {
+        what: "tag pose covariance",
+        reason: "a corner is behind the camera".into(),
     })?;
     let inv = (j.transpose() * j)
         .cholesky()
-        .ok_or_else(|| Error::Invalid("tag pose covariance: the pose is unobservable".into()))?
+        .ok_or_else(|| Error::Estimation {
+            what: "tag pose covariance",
+            reason: "the pose is unobservable".into(),
+        })?
         .inverse();
     Ok(inv * (sigma * sigma))
 }
@@ -149,9 +153,10 @@ pub fn tag_pose_covariance(
 /// normal equations are singular.
 fn check_corners(pixels: &[Vector2<f64>; 4]) -> Result<()> {
     if pixels.iter().any(|p| !(p.x.is_finite() && p.y.is_finite())) {
-        return Err(Error::Invalid(format!(
-            "tag pose: corner pixels must be finite, got {pixels:?}"
-        )));
+        return Err(Error::Estimation {
+            what: "tag pose",
+            reason: format!("corner pixels must be finite, got {pixels:?}"),
+        });
     }
     let mut spread: f64 = 0.0;
     for i in 0..4 {
@@ -164,10 +169,13 @@ fn check_corners(pixels: &[Vector2<f64>; 4]) -> Result<()> {
         let area2 = (b - a).perp(&(c - a)).abs();
         // `<=` so coincident corners (zero spread) are degenerate too.
         if area2 <= COLLINEAR_TOLERANCE * spread {
-            return Err(Error::Invalid(format!(
-                "tag pose: degenerate corners (three of them collinear or coincident): {:?}",
-                pixels.map(|p| (p.x, p.y))
-            )));
+            return Err(Error::Estimation {
+                what: "tag pose",
+                reason: format!(
+                    "degenerate corners (three of them collinear or coincident): {:?}",
+                    pixels.map(|p| (p.x, p.y))
+                ),
+            });
         }
     }
     Ok(())
@@ -201,8 +209,9 @@ fn homography_pose(
         b[2 * i] = q.x;
         b[2 * i + 1] = q.y;
     }
-    let h = a.full_piv_lu().solve(&b).ok_or_else(|| {
-        Error::Invalid("tag pose: the corner homography is singular (degenerate corners)".into())
+    let h = a.full_piv_lu().solve(&b).ok_or_else(|| Error::Estimation {
+        what: "tag pose",
+        reason: "the corner homography is singular (degenerate corners)".into(),
     })?;
     let hn = Matrix3::new(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], 1.0);
     let denormalise = Matrix3::new(
@@ -224,7 +233,10 @@ fn homography_pose(
         hm.column(2).into_owned(),
     );
     let scale = (h1.norm() + h2.norm()) / 2.0;
-    let degenerate = || Error::Invalid("tag pose: the corner homography is degenerate".into());
+    let degenerate = || Error::Estimation {
+        what: "tag pose",
+        reason: "the corner homography is degenerate".into(),
+    };
     // Also guards the SVD below, which would not terminate on NaNs.
     if !(hm.iter().all(|x| x.is_finite()) && scale > 0.0 && h3.z != 0.0) {
         return Err(degenerate());
@@ -249,10 +261,13 @@ fn homography_pose(
         UnitQuaternion::from_rotation_matrix(&r),
     );
     if tag_corners(size).iter().any(|c| (pose * c).z <= MIN_DEPTH) {
-        return Err(Error::Invalid(format!(
-            "tag pose: no tag in front of the camera images at these corners: {:?}",
-            pixels.map(|p| (p.x, p.y))
-        )));
+        return Err(Error::Estimation {
+            what: "tag pose",
+            reason: format!(
+                "no tag in front of the camera images at these corners: {:?}",
+                pixels.map(|p| (p.x, p.y))
+            ),
+        });
     }
     Ok(pose)
 }
@@ -295,8 +310,10 @@ fn refine(
     pixels: &[Vector2<f64>; 4],
     start: Isometry3<f64>,
 ) -> Result<PnpEstimate> {
-    let behind =
-        || Error::Invalid("tag pose: the initial pose puts a corner behind the camera".into());
+    let behind = || Error::Estimation {
+        what: "tag pose",
+        reason: "the initial pose puts a corner behind the camera".into(),
+    };
     let mut pose = start;
     let mut r = residuals(intr, corners, pixels, &pose).ok_or_else(behind)?;
     let mut cost = r.norm_squared();
@@ -316,7 +333,10 @@ fn refine(
         }
         let delta: Vector6<f64> = damped
             .cholesky()
-            .ok_or_else(|| Error::Invalid("tag pose: the normal equations are singular".into()))?
+            .ok_or_else(|| Error::Estimation {
+                what: "tag pose",
+                reason: "the normal equations are singular".into(),
+            })?
             .solve(&g);
         // |r − Jδ|² = |r|² − (2δᵀg − δᵀJᵀJδ): the decrease the linear model promises.
         let gain = 2.0 * delta.dot(&g) - delta.dot(&(jtj * delta));
@@ -354,11 +374,14 @@ fn refine(
             }
         }
     }
-    Err(Error::Invalid(format!(
-        "tag pose: no convergence in {PNP_MAX_ITERATIONS} iterations (RMS residual {:.3} px); \
+    Err(Error::Estimation {
+        what: "tag pose",
+        reason: format!(
+            "no convergence in {PNP_MAX_ITERATIONS} iterations (RMS residual {:.3} px); \
          the corners may be mislabelled or the initial pose far off",
-        (cost / 8.0).sqrt()
-    )))
+            (cost / 8.0).sqrt()
+        ),
+    })
 }
 
 #[cfg(test)]

@@ -1,7 +1,8 @@
 //! Execution as script values: rules and tasks, the simulator, runs.
 
 use super::cell::CellRef;
-use super::plan::{check_keys, opt_num, GraphRef, PlanRef};
+use super::graph::GraphRef;
+use super::plan::{check_keys, opt_num, PlanRef};
 use super::values::{Config, Matrix, Pose};
 use super::{number, numbers, script_error, whole, Fallible};
 use crate::docs::Registry;
@@ -146,12 +147,12 @@ fn rules(m: &Map) -> Fallible<RulesRef> {
                 ))
             })?;
             if tasks.iter().any(|o| o.name == u.name)
-                || strata_core::exec::rules::BUILT_IN_LEVELS.contains(&u.name.as_str())
+                || strata_core::exec::rules::BUILT_IN_TASKS.contains(&u.name.as_str())
             {
                 return Err(script_error(format!(
-                    "tasks[{k}]: the name `{}` is taken (built-in levels: {})",
+                    "tasks[{k}]: the name `{}` is taken (built-in tasks: {})",
                     u.name,
-                    strata_core::exec::rules::BUILT_IN_LEVELS.join(", ")
+                    strata_core::exec::rules::BUILT_IN_TASKS.join(", ")
                 )));
             }
             tasks.push(u);
@@ -706,7 +707,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
     reg.section("Execution: rules, simulator, runs");
     reg.doc("rules() -> Rules", "The default rule of Mirabel et al.'s *Performing manufacturing tasks with a mobile manipulator*: base trajectory, camera-measured relative pose on approach and lift edges, posture.")
         .register_fn("rules", || rules(&Map::new()));
-    reg.doc("rules(options: map) -> Rules", "The default rule with `servo` (false: open loop), `servo_gain`, `posture_gain`, `system_gain` (1/s), `tasks` (your own, from `task(...)`) and `overrides`: #{ edge or state: [level names] } from joint-limits, base, gripper-rel-object, object-rel-surface, posture and your tasks' names (a task may not take a built-in level's name).")
+    reg.doc("rules(options: map) -> Rules", "The default rule with `servo` (false: open loop), `servo_gain`, `posture_gain`, `system_gain` (1/s), `tasks` (your own, from `task(...)`) and `overrides`: #{ edge or state: [task names, one per priority level] } from joint-limits, base, gripper-rel-object, object-rel-surface, posture and your tasks' names (a task may not take a built-in task's name).")
         .register_fn("rules", |m: Map| rules(&m));
     reg.engine().register_type_with_name::<UserTask>("Task");
     reg.doc(

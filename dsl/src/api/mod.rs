@@ -2,6 +2,7 @@
 
 mod cell;
 mod exec;
+mod graph;
 mod parts;
 mod plan;
 mod sensors;
@@ -10,7 +11,8 @@ mod values;
 
 pub use cell::{CellRef, ObjectRef, RobotRef};
 pub use exec::{RulesRef, RunRef, NO_RERUN};
-pub use plan::{bench, Goal, GraphBuilderRef, GraphRef, PlanRef, ProblemRef};
+pub use graph::{GraphBuilderRef, GraphRef};
+pub use plan::{bench, Goal, PlanRef, ProblemRef};
 pub use values::{Config, Matrix, Pose, Shape};
 
 use crate::docs::{FnDoc, Registry};

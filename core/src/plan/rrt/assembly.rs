@@ -275,7 +275,7 @@ impl Planner<'_> {
     fn arc_free(
         &mut self,
         edge: usize,
-        carry: &[(usize, usize)],
+        carry: &[Grasp],
         pts: &[DVector<f64>],
         w: &[Vec<f64>],
         j: usize,

@@ -5,20 +5,21 @@
 //! onto the target state's constraints, from the node's arm or the sample's.
 
 use super::*;
+use crate::graph::Grasp;
 
 impl Planner<'_> {
     /// Whether the grasp `state`'s chain takes is of an object none of its held grasps holds
     /// while it holds some: the grasp of a second object, not a handover.
     pub(super) fn other_object(&self, state: usize) -> bool {
         let s = &self.graph.states[state];
-        let Some((_, h)) = s.grasp else {
+        let Some(Grasp { handle: h, .. }) = s.grasp else {
             return false;
         };
         let object = &self.graph.handles[h].object;
         !s.held.is_empty()
             && s.held
                 .iter()
-                .all(|&(_, x)| &self.graph.handles[x].object != object)
+                .all(|&Grasp { handle: x, .. }| &self.graph.handles[x].object != object)
     }
 
     /// Whether every object but `except` (an index in `cell.objects`) and those `state`
@@ -56,10 +57,11 @@ impl Planner<'_> {
         let (from, to) = (&self.graph.states[ed.from], &self.graph.states[ed.to]);
         let other = 1 - tree;
         // The leaves of `kind` (and `grasp`) only the other tree has, by a node on each.
-        let theirs = |p: &Self, kind: StateKind, grasp: Option<(usize, usize)>, object: usize| {
-            (0..p.leaves.len())
-                .filter(|&l| p.leaf_nodes[tree][l].is_empty())
-                .filter_map(|l| p.leaf_nodes[other][l].first().copied())
+        let theirs = |p: &Self, kind: StateKind, grasp: Option<Grasp>, object: usize| {
+            p.leaves
+                .iter()
+                .filter(|l| l.nodes[tree].is_empty())
+                .filter_map(|l| l.nodes[other].first().copied())
                 .filter(|&m| {
                     let n = &trees[other][m];
                     let s = &p.graph.states[n.state];
@@ -72,7 +74,7 @@ impl Planner<'_> {
         match (from.kind, to.kind) {
             (StateKind::Free, StateKind::Pregrasp) => {
                 let grasp = to.grasp?;
-                let h = &self.graph.handles[grasp.1];
+                let h = &self.graph.handles[grasp.handle];
                 if h.fixed || h.mask.iter().all(|&m| m) {
                     return None;
                 }
@@ -165,7 +167,7 @@ impl Planner<'_> {
                 .any(|s| s.kind == StateKind::Pregrasp && !s.held.is_empty())
         };
         self.keep = if handover {
-            edge_carried(self.graph, e).map(|g| g.0)
+            edge_carried(self.graph, e).map(|g| g.gripper)
         } else {
             None
         };
@@ -218,10 +220,13 @@ impl Planner<'_> {
             | (StateKind::Grasped, StateKind::Pregrasp)
                 if from.kind != StateKind::Grasped || (rising && self.other_object(e.to)) =>
             {
-                let (gi, hi) = to.grasp.expect("waypoints have a grasp");
+                let Grasp {
+                    gripper: gi,
+                    handle: hi,
+                } = to.grasp.expect("waypoints have a grasp");
                 let h = &self.graph.handles[hi];
                 let pre = to.kind == StateKind::Pregrasp;
-                let mut c = self.graph.grasp_constraint((gi, hi), pre);
+                let mut c = self.graph.grasp_constraint(Grasp::new(gi, hi), pre);
                 // Free components keep their value at `near` on the approach (same leaf).
                 // Mostly from the node's own arm: the projection then ends on the IK
                 // solution nearest it (the arm's branch), so the grasp and the release
@@ -266,7 +271,7 @@ impl Planner<'_> {
             (StateKind::Intersec, StateKind::Preplace) => {
                 // Lift straight off the surface it rests on by the handle's clearance.
                 let grasp = to.grasp.expect("waypoints have a grasp");
-                let h = &self.graph.handles[grasp.1];
+                let h = &self.graph.handles[grasp.handle];
                 let rest =
                     resting(&self.cell.model, self.graph, &mut self.kin, near, &h.object).ok()?;
                 let lift = h.clearance;
@@ -277,7 +282,7 @@ impl Planner<'_> {
                 // random, lifted by the clearance; x, y and yaw follow the sample. The
                 // released grasp is the pre-place's (a state holding several has none).
                 let grasp = to.grasp.or(from.grasp)?;
-                let h = &self.graph.handles[grasp.1];
+                let h = &self.graph.handles[grasp.handle];
                 // From the node's arm mostly, as for a pre-grasp: the release then stays on
                 // the arm's branch.
                 let start = if self.rng.random_bool(LOCAL_IK_PROBABILITY) {
@@ -386,7 +391,7 @@ impl Planner<'_> {
                 let grasp = to.grasp.expect("waypoints have a grasp");
                 let c = self.graph.grasp_constraint(grasp, true);
                 let mut start = near.clone();
-                for &i in &self.gripper_q[grasp.0] {
+                for &i in &self.gripper_q[grasp.gripper] {
                     start[i] = rand[i];
                 }
                 if let Some(k) = self.keep {
@@ -406,11 +411,11 @@ impl Planner<'_> {
                 if rising
                     && from
                         .grasp
-                        .is_some_and(|(_, h)| !self.graph.handles[h].fixed) =>
+                        .is_some_and(|Grasp { handle: h, .. }| !self.graph.handles[h].fixed) =>
             {
                 // The handover's approach: onto the handle, free components as at `near`.
                 let grasp = from.grasp.expect("waypoints have a grasp");
-                let mask = self.graph.handles[grasp.1].mask;
+                let mask = self.graph.handles[grasp.handle].mask;
                 let mut c = self.graph.grasp_constraint(grasp, false);
                 c.mask = [true; 6];
                 forward_kinematics(&self.cell.model, &mut self.kin, near);
@@ -420,7 +425,9 @@ impl Planner<'_> {
                 self.project(near, vec![c], rhs)?
             }
             (StateKind::Grasped, StateKind::Pregrasp)
-                if to.grasp.is_some_and(|(_, h)| !self.graph.handles[h].fixed) =>
+                if to
+                    .grasp
+                    .is_some_and(|Grasp { handle: h, .. }| !self.graph.handles[h].fixed) =>
             {
                 // The release that ends a handover: back off along the approach, the other
                 // gripper holding the object.
@@ -429,7 +436,7 @@ impl Planner<'_> {
             (StateKind::Pregrasp, StateKind::Grasped)
                 if from
                     .grasp
-                    .is_some_and(|(_, h)| !self.graph.handles[h].fixed) =>
+                    .is_some_and(|Grasp { handle: h, .. }| !self.graph.handles[h].fixed) =>
             {
                 // And retreat as far again.
                 self.back_off(near, from.grasp.expect("waypoints have a grasp"), 2.0)?
@@ -443,7 +450,7 @@ impl Planner<'_> {
         // Into a state where two grippers hold the object, the one that carried it along
         // the edge carries it on (the other has just been solved for against it).
         let to = self.graph.edges[edge].to;
-        let carriers: Vec<(usize, usize)> = if closed(self.graph, to) {
+        let carriers: Vec<Grasp> = if closed(self.graph, to) {
             edge_carried(self.graph, &self.graph.edges[edge])
                 .into_iter()
                 .collect()
@@ -470,9 +477,14 @@ impl Planner<'_> {
                 vec![self.rng.random_range(0..self.graph.grippers.len())]
             }
             (StateKind::Grasped, StateKind::Grasped) if e.from == e.to => {
-                from.held.iter().map(|g| g.0).collect()
+                from.held.iter().map(|g| g.gripper).collect()
             }
-            _ => to.grasp.or(from.grasp).map(|g| g.0).into_iter().collect(),
+            _ => to
+                .grasp
+                .or(from.grasp)
+                .map(|g| g.gripper)
+                .into_iter()
+                .collect(),
         };
         let mut q: Vec<usize> = grippers
             .iter()
@@ -485,12 +497,7 @@ impl Planner<'_> {
 
     /// The gripper backed off from the handle of `grasp` along its approach, `factor` times
     /// the pre-grasp distance, free components (of a symmetric handle) as at `near`.
-    fn back_off(
-        &mut self,
-        near: &DVector<f64>,
-        grasp: (usize, usize),
-        factor: f64,
-    ) -> Option<DVector<f64>> {
+    fn back_off(&mut self, near: &DVector<f64>, grasp: Grasp, factor: f64) -> Option<DVector<f64>> {
         let mut c = self.graph.grasp_constraint(grasp, true);
         c.target.translation.vector *= factor;
         let mask = std::mem::replace(&mut c.mask, [true; 6]);
@@ -505,7 +512,7 @@ impl Planner<'_> {
     fn along_normal(
         &mut self,
         near: &DVector<f64>,
-        grasp: (usize, usize),
+        grasp: Grasp,
         contact: (usize, usize),
         height: f64,
     ) -> Option<DVector<f64>> {
@@ -528,11 +535,11 @@ impl Planner<'_> {
     fn lifted(
         &mut self,
         q: &DVector<f64>,
-        grasp: (usize, usize),
+        grasp: Grasp,
         carrier: Anchor,
     ) -> Option<(usize, usize)> {
-        let lift = self.graph.handles[grasp.1].clearance;
-        let object = &self.graph.handles[grasp.1].object;
+        let lift = self.graph.handles[grasp.handle].clearance;
+        let object = &self.graph.handles[grasp.handle].object;
         forward_kinematics(&self.cell.model, &mut self.kin, q);
         for (fi, face) in self
             .graph

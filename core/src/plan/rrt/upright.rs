@@ -82,7 +82,7 @@ impl Planner<'_> {
                     offset: Isometry3::identity(),
                 },
                 b: Anchor {
-                    link: self.graph.grippers[g.0].link,
+                    link: self.graph.grippers[g.gripper].link,
                     offset,
                 },
                 target: Isometry3::from_parts(Default::default(), turn * now),
