@@ -178,10 +178,31 @@ pub fn write_replacing(path: &Path, bytes: &[u8]) -> io::Result<()> {
 /// there, without following a symbolic link: refused when `path` is a link; an existing
 /// file is removed (so a hard link elsewhere keeps its content) and a new one created
 /// exclusively (`O_CREAT | O_EXCL`, which never follows a link: a link put there in the
-/// meantime makes it fail).
+/// meantime makes it fail). A character device or a pipe there (`/dev/null`, a named
+/// pipe a viewer reads) is written into as it is.
 pub fn create_replacing(path: &Path) -> io::Result<File> {
     clear_for_writing(path)?;
+    if is_stream(path) {
+        return OpenOptions::new().write(true).open(path);
+    }
     OpenOptions::new().write(true).create_new(true).open(path)
+}
+
+/// Whether `path` is, itself (not through a link), a character device or a named pipe.
+fn is_stream(path: &Path) -> bool {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::FileTypeExt;
+        std::fs::symlink_metadata(path).is_ok_and(|m| {
+            let t = m.file_type();
+            t.is_char_device() || t.is_fifo()
+        })
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = path;
+        false
+    }
 }
 
 /// Make way for a new file at `path`, for a writer that opens it itself: refused when
@@ -204,6 +225,20 @@ mod tests {
         let _ = std::fs::remove_dir_all(&d);
         std::fs::create_dir_all(&d).unwrap();
         std::fs::canonicalize(d).unwrap()
+    }
+
+    /// A recording can stream into `/dev/null` (the benches do); a regular file is
+    /// replaced, not appended to.
+    #[cfg(unix)]
+    #[test]
+    fn devices_are_written_into_and_files_replaced() {
+        let mut f = create_replacing(Path::new("/dev/null")).unwrap();
+        f.write_all(b"nothing").unwrap();
+        let d = scratch("devices");
+        let p = d.join("run.mcap");
+        std::fs::write(&p, "old content").unwrap();
+        create_replacing(&p).unwrap().write_all(b"new").unwrap();
+        assert_eq!(std::fs::read(&p).unwrap(), b"new");
     }
 
     #[test]

@@ -159,7 +159,6 @@ struct SegmentRun {
     below_since: Option<f64>,
     /// Camera-measured errors low-passed over the dwell time.
     filtered: HashMap<String, DVector<f64>>,
-    last_errors: Vec<(String, f64)>,
     /// Camera-measured tasks that got a measurement in this segment.
     measured: HashSet<String>,
     unseen: Vec<UnseenBody>,
@@ -185,6 +184,9 @@ pub struct Executor<'a> {
     /// Per link: its rigid body's root and its pose there.
     rigid: Vec<(usize, Isometry3<f64>)>,
     n_links: usize,
+    /// Per handle of the graph: its object, by index in the cell's objects (None: on the
+    /// environment), resolved once.
+    handle_object: Vec<Option<usize>>,
     data: Data,
     plan_data: Data,
     builder: StackBuilder,
@@ -199,6 +201,9 @@ pub struct Executor<'a> {
     /// coordinate, gripper link, object's pose in the link).
     held: Vec<(usize, usize, Isometry3<f64>)>,
     qd: DVector<f64>,
+    /// The plan's reference now and one period later.
+    q_ref: DVector<f64>,
+    q_next: DVector<f64>,
     readings: Vec<TaskReading>,
     /// Finger coordinates closed on held objects: (coordinate, value), in the reference
     /// from a gripper's close to its release.
@@ -288,6 +293,11 @@ impl<'a> Executor<'a> {
             fixed,
             rigid: (0..n_links).map(|l| model.rigid_root(l)).collect(),
             n_links,
+            handle_object: graph
+                .handles
+                .iter()
+                .map(|h| cell.objects.iter().position(|o| o.name == h.object))
+                .collect(),
             data,
             plan_data: Data::new(model),
             hqp: Hqp::new(nv),
@@ -297,6 +307,8 @@ impl<'a> Executor<'a> {
             q: q0,
             held: Vec::new(),
             qd: DVector::zeros(nv),
+            q_ref: DVector::zeros(model.nq()),
+            q_next: DVector::zeros(model.nq()),
             readings: Vec::new(),
             fingers: Vec::new(),
             grip: Vec::new(),
@@ -559,7 +571,10 @@ impl<'a> Executor<'a> {
             start: run.start,
             end: self.t,
             ended_by: run.ended_by,
-            errors: run.last_errors,
+            errors: std::mem::take(&mut self.readings)
+                .into_iter()
+                .map(|r| (r.name, r.norm))
+                .collect(),
             grasp_error: grasp_err,
             grasp_moment,
             unseen: run.unseen,
@@ -643,11 +658,11 @@ impl<'a> Executor<'a> {
         }
         let tp = (seg.start() + (t - self.run.start)).min(seg.end());
         let tn = (tp + dt).min(seg.end());
-        let mut q_ref = plan.at_with(cell, &mut self.plan_data, tp);
-        let mut q_next = plan.at_with(cell, &mut self.plan_data, tn);
+        plan.at_into(cell, &mut self.plan_data, tp, &mut self.q_ref);
+        plan.at_into(cell, &mut self.plan_data, tn, &mut self.q_next);
         for &(qi, v) in &self.fingers {
-            q_ref[qi] = v;
-            q_next[qi] = v;
+            self.q_ref[qi] = v;
+            self.q_next[qi] = v;
         }
         let model = &cell.model;
         let (latest, fixed, rigid, n_links) =
@@ -666,8 +681,8 @@ impl<'a> Executor<'a> {
             &ctrl.levels,
             &self.q,
             Reference {
-                now: &q_ref,
-                next: &q_next,
+                now: &self.q_ref,
+                next: &self.q_next,
                 dt,
             },
             &mut measure,
@@ -685,24 +700,26 @@ impl<'a> Executor<'a> {
         // frames carry the camera's noise.
         let a = (dt / options.dwell.max(dt)).min(1.0);
         for r in stack.readings.iter().filter(|r| r.camera) {
-            let e = DVector::from_column_slice(&r.error);
-            let f = self
-                .run
-                .filtered
-                .entry(r.name.clone())
-                .or_insert_with(|| e.clone());
+            let e = &r.error;
+            let f = match self.run.filtered.get_mut(&r.name) {
+                Some(f) => f,
+                None => self
+                    .run
+                    .filtered
+                    .entry(r.name.clone())
+                    .or_insert_with(|| DVector::from_column_slice(e)),
+            };
             if f.len() == e.len() {
-                *f = &*f * (1.0 - a) + &e * a;
+                for (fi, ei) in f.iter_mut().zip(e) {
+                    *fi = *fi * (1.0 - a) + ei * a;
+                }
             }
             if f.rows(0, 3.min(f.len())).norm() > options.threshold {
                 converged = false;
             }
         }
-        self.run.last_errors = stack
-            .readings
-            .iter()
-            .map(|r| (r.name.clone(), r.norm))
-            .collect();
+        // The segment's report keeps the errors of its last tick evaluated.
+        self.readings = stack.readings;
         // End of the segment: its time elapsed and, with camera tasks, converged.
         if tp >= seg.end() - 1e-12 {
             if !self.run.camera_tasks || !ctrl.converge {
@@ -773,7 +790,6 @@ impl<'a> Executor<'a> {
                 }
             }
         };
-        self.readings = stack.readings;
         Ok(Step::Move)
     }
 
@@ -860,8 +876,8 @@ impl<'a> Executor<'a> {
             if handle.fixed {
                 continue;
             }
-            let index = cell.objects.iter().position(|o| o.name == handle.object);
-            let object = index.map(|i| &cell.objects[i]);
+            let index = self.handle_object.get(hi).copied().flatten();
+            let object = index.and_then(|i| cell.objects.get(i));
             self.grip.push(GripCommand {
                 gripper: gripper.name.clone(),
                 link: gripper.link,
