@@ -151,8 +151,10 @@ fn controllers_follow_the_synthesis_rule() {
     let (plan, _) = plan.parts();
     let ctrl = compile(cell, &tour.graph, plan, &Rules::default()).unwrap();
     for c in &ctrl {
+        // Servoed approaches and retreats rank the camera task above the base's: the base
+        // moves when the arm cannot absorb the error (whole-body, the default).
         let expect = if c.edge.ends_with("_12") || c.edge.ends_with("_21") {
-            "base | gripper-rel-object | posture"
+            "gripper-rel-object | base | posture"
         } else {
             "base | posture"
         };
@@ -832,4 +834,75 @@ fn controllers_compiled_for_another_plan_are_refused() {
         )),
         "{e}"
     );
+}
+
+/// The draws of a base localised up to 10 cm and 0.05 rad off: the cameras'
+/// correction of the model, held between images, and the base moving on servoed
+/// approaches (whole-body, the default) put every hole within 2 mm. With the base held to
+/// its plan the arm alone runs into its joint limits; the run's final errors still list
+/// every hole, marked reached or not.
+#[test]
+fn servoing_absorbs_a_base_localised_10_cm_off() {
+    let (mut s, _, _) = run_scenario("scripts/deburring.rhai");
+    for (k, faults) in [
+        "#{ base_error: [0.10, -0.05, 0.05], camera_noise_px: 1.0, latency: 0.03, seed: 2 }",
+        "#{ base_error: [-0.08, 0.06, -0.04], camera_noise_px: 0.5, latency: 0.03, seed: 3 }",
+        "#{ base_error: [-0.0884, 0.0015, -0.0463], camera_noise_px: 0.434, latency: 0.003, drop_rate: 0.027, seed: 2 }",
+    ]
+    .iter()
+    .enumerate()
+    {
+        let run = s
+            .eval(
+                "servo",
+                &format!("cell.execute(plan, rules(), sim({faults}))"),
+            )
+            .unwrap()
+            .cast::<RunRef>();
+        assert_eq!(run.report.status, RunStatus::Completed, "draw {k}");
+        let errors = run.report.grasp_errors();
+        assert_eq!(errors.len(), 4);
+        for e in &errors {
+            assert!(e.reached, "draw {k}: {}", e.handle);
+            assert!(e.position < 2e-3, "draw {k}: {} {}", e.handle, e.position);
+        }
+        // The base moved on the approaches: the controller ranks the camera task above it.
+        let approach = &run.report.segments[1];
+        assert_eq!(approach.controller, "gripper-rel-object | base | posture");
+    }
+    let held = s
+        .eval(
+            "held",
+            "let held = cell.execute(plan, rules(#{ whole_body: false }), sim(#{ base_error: [-0.0884, 0.0015, -0.0463], camera_noise_px: 0.434, latency: 0.003, drop_rate: 0.027, seed: 2 })); held",
+        )
+        .unwrap()
+        .cast::<RunRef>();
+    assert_eq!(
+        held.report.segments[1].controller,
+        "base | gripper-rel-object | posture"
+    );
+    // The arm alone runs into its limits on the first approach.
+    assert!(
+        matches!(&held.report.status, RunStatus::Aborted { segment: 1, reason } if reason.contains("did not converge")),
+        "{:?}",
+        held.report.status
+    );
+    let errors = held.report.grasp_errors();
+    assert_eq!(errors.len(), 4, "every hole the plan visits");
+    assert!(errors.iter().all(|e| !e.reached));
+    // Measured where the segment ran (the first hole, missed), not where it never did.
+    for e in &errors {
+        let ran = held.report.segments.iter().any(|s| s.index == e.segment);
+        assert_eq!(ran, !e.position.is_nan(), "{}", e.handle);
+    }
+    assert!(errors[0].position > 2e-3, "{}", errors[0].position);
+    // A script printing a table over them gets a row per hole.
+    let rows = s
+        .eval(
+            "table",
+            "let t = []; for e in held.final_errors() { t.push(`${e.handle} ${e.reached} ${e.position}`); } t.len()",
+        )
+        .unwrap()
+        .cast::<i64>();
+    assert_eq!(rows, 4);
 }

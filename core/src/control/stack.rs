@@ -7,7 +7,7 @@
 use super::task::{Measure, Task, TaskKind, Value};
 use super::{HqpLevel, Level};
 use crate::model::{forward_kinematics, Data, Model};
-use nalgebra::{DMatrix, DVector, Isometry3};
+use nalgebra::{DMatrix, DVector};
 
 /// Evaluates custom tasks: `(task id, configuration) → (value, Jacobian)`, or a message
 /// that stops the run.
@@ -78,8 +78,10 @@ impl StackBuilder {
         }
     }
 
-    /// The stack of `levels` at `q` against `reference`. `measure` gives a camera-measured task's current value (None: no
-    /// measurement yet); `custom` evaluates custom tasks. Fails with the message of the last
+    /// The stack of `levels` at `q` against `reference`. `measure` gives a camera-measured
+    /// task's current value from the kinematics at `q` and its value there in the model
+    /// (None: no measurement yet);
+    /// `custom` evaluates custom tasks. Fails with the message of the last
     /// custom task that failed.
     pub fn build(
         &mut self,
@@ -87,7 +89,7 @@ impl StackBuilder {
         levels: &[Vec<Task>],
         q: &DVector<f64>,
         reference: Reference<'_>,
-        measure: &mut dyn FnMut(&Task) -> Option<Isometry3<f64>>,
+        measure: &mut dyn FnMut(&Task, &Data, &Value) -> Option<Value>,
         mut custom: Option<&mut CustomTasks<'_>>,
     ) -> Result<TickStack, String> {
         let nv = model.nv();
@@ -165,7 +167,7 @@ impl StackBuilder {
                 }
                 let current = match task.measure {
                     Measure::Model => Some(task.value(data, q)),
-                    Measure::Camera => measure(task).map(Value::Pose),
+                    Measure::Camera => measure(task, data, &task.value(data, q)),
                 };
                 let Some(current) = current else {
                     out.waiting = true;

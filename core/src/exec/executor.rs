@@ -12,7 +12,7 @@ use super::{
     Solver, UnseenBody,
 };
 use crate::cell::Cell;
-use crate::control::task::{Measure, Task, TaskKind};
+use crate::control::task::{Measure, Task, TaskKind, Value};
 use crate::control::{
     solve_cascade, solve_nullspace, CustomTasks, Hqp, Reference, StackBuilder, TaskReading,
 };
@@ -201,6 +201,19 @@ pub struct Executor<'a> {
     /// coordinate, gripper link, object's pose in the link).
     held: Vec<(usize, usize, Isometry3<f64>)>,
     qd: DVector<f64>,
+    /// The configurations read over the last `max_age`, with their stamps: what the model
+    /// said when an image was exposed.
+    history: History,
+    /// Forward kinematics at an exposure.
+    exposure_data: Data,
+    /// What the cameras say the model has wrong, per pair of bodies a camera-measured task
+    /// relates (`a`'s and `b`'s rigid roots). A pair of a body fixed in the cell and a
+    /// robot's keeps it for the run (a base localised off stays off); any other pair (an
+    /// object, whose grasp may slip) for its segment.
+    corrections: HashMap<(usize, usize), Correction>,
+    /// Per link: whether its body is fixed in the cell, and whether it is an object's.
+    fixed_body: Vec<bool>,
+    object_body: Vec<bool>,
     /// The plan's reference now and one period later.
     q_ref: DVector<f64>,
     q_next: DVector<f64>,
@@ -307,6 +320,23 @@ impl<'a> Executor<'a> {
             q: q0,
             held: Vec::new(),
             qd: DVector::zeros(nv),
+            history: History::new(
+                (options.max_age / dt).ceil() as usize + 2,
+                &DVector::zeros(model.nq()),
+            ),
+            exposure_data: Data::new(model),
+            corrections: HashMap::new(),
+            fixed_body: (0..n_links)
+                .map(|l| !model.link_moves(model.rigid_root(l).0))
+                .collect(),
+            object_body: (0..n_links)
+                .map(|l| {
+                    let root = model.rigid_root(l).0;
+                    cell.objects
+                        .iter()
+                        .any(|o| model.rigid_root(o.link).0 == root)
+                })
+                .collect(),
             q_ref: DVector::zeros(model.nq()),
             q_next: DVector::zeros(model.nq()),
             readings: Vec::new(),
@@ -321,6 +351,7 @@ impl<'a> Executor<'a> {
                 sightings: 0,
                 final_q: Vec::new(),
                 events: Vec::new(),
+                grasps: planned_grasps(graph, plan, controllers),
             },
             t: 0.0,
             segment: 0,
@@ -505,6 +536,13 @@ impl<'a> Executor<'a> {
     fn start_segment(&mut self, sink: &mut dyn Sink) -> crate::Result<()> {
         let k = self.segment;
         let ctrl = &self.controllers[k];
+        // Corrections that last: a body fixed in the cell seen against a robot's.
+        let (fixed_body, object_body) = (&self.fixed_body, &self.object_body);
+        let lasting = |(a, b): (usize, usize)| fixed_body[a] && !object_body[b];
+        self.corrections.retain(|&key, _| lasting(key));
+        for c in self.corrections.values_mut() {
+            c.count = c.count.min(CORRECTION_CARRIED);
+        }
         self.run = SegmentRun {
             start: self.t,
             fingers_moving: !self.fingers.is_empty(),
@@ -555,12 +593,9 @@ impl<'a> Executor<'a> {
         let grasp_err = truth
             .and_then(|(m, q)| grasp_error(self.graph, to, m, &q))
             .filter(|_| to != from);
-        let kind = |s: usize| self.graph.states.get(s).map(|s| s.kind);
-        let grasp_moment = grasp_err.as_ref().map(|_| match (kind(from), kind(to)) {
-            (Some(StateKind::Preplace), Some(StateKind::Grasped)) => GraspMoment::Held,
-            (Some(StateKind::Preplace), Some(StateKind::Intersec)) => GraspMoment::PutDown,
-            _ => GraspMoment::Grasp,
-        });
+        let grasp_moment = grasp_err
+            .as_ref()
+            .map(|_| grasp_moment(self.graph, from, to));
         let aborted = !matches!(self.report.status, RunStatus::Completed);
         let run = std::mem::take(&mut self.run);
         sink.segment_end(self.t, k, &seg.edge, &self.report.status, &run.ended_by)?;
@@ -634,6 +669,7 @@ impl<'a> Executor<'a> {
             );
             return Ok(Step::Stop);
         }
+        self.history.push(stamp, &self.q);
         // The clock is read every 256 ticks: a few ns a tick.
         if self.report.ticks.is_multiple_of(256)
             && options
@@ -667,14 +703,61 @@ impl<'a> Executor<'a> {
         let model = &cell.model;
         let (latest, fixed, rigid, n_links) =
             (&self.latest, &self.fixed, &self.rigid, self.n_links);
-        let measured = &mut self.run.measured;
+        let (measured, corrections) = (&mut self.run.measured, &mut self.corrections);
+        let (fixed_body, object_body) = (&self.fixed_body, &self.object_body);
+        let lasting = |(a, b): (usize, usize)| fixed_body[a] && !object_body[b];
+        let (history, exposure_data) = (&self.history, &mut self.exposure_data);
         let max_age = options.max_age;
-        let mut measure = |task: &Task| {
-            let m = measured_relative(latest, n_links, fixed, rigid, task, t, max_age);
-            if m.is_some() {
+        // A camera measures a task's pose at an exposure, some frames ago, and only when one
+        // image holds both its bodies; what it corrects (a base localised off, a part
+        // misplaced, a calibration) changes slowly. So the correction of the model that
+        // the measurement implies is kept, averaged over the measurements, and the task's
+        // value every tick is the model's now, corrected: the correction holds between
+        // images (while the drill hides the hole's tag as it goes in) and carries no
+        // latency. Only a measurement younger than `max_age` updates it. A relative task's
+        // value is `A⁻¹ · B` with `a` on the part and `b` on the robot: a base localised off
+        // by `E` makes it `A⁻¹ · E · B`, a constant correction on the left in the cell
+        // frame whatever the robot's posture, for every hole of the part; an object
+        // slipped by `S` in the gripper makes it `A⁻¹ · B · S`, a constant on the right
+        // (see `Correction`).
+        let mut measure = |task: &Task, data: &Data, model_now: &Value| -> Option<Value> {
+            let (Value::Pose(now), TaskKind::Relative { a, b, measured: m }) =
+                (model_now, &task.kind)
+            else {
+                return None;
+            };
+            // By the bodies the camera sees: a held object's, not the gripper's it is
+            // modelled on.
+            let seen = m.as_ref().unwrap_or(b);
+            let key = (rigid[a.link].0, rigid[seen.link].0);
+            if let Some((te, pose)) =
+                measured_relative(latest, n_links, fixed, rigid, task, t, max_age)
+            {
+                let newer = corrections.get(&key).is_none_or(|c| te > c.time);
+                if let (true, Some(qe)) = (newer, history.at(te)) {
+                    forward_kinematics(model, exposure_data, qe);
+                    if let Value::Pose(then) = task.value(exposure_data, qe) {
+                        let frame = a.pose(exposure_data);
+                        match corrections.get_mut(&key) {
+                            Some(c) => c.add(te, &frame, &then, &pose),
+                            None => {
+                                let window = if lasting(key) {
+                                    CORRECTION_WINDOW
+                                } else {
+                                    SEGMENT_WINDOW
+                                };
+                                corrections
+                                    .insert(key, Correction::new(te, window, &frame, &then, &pose));
+                            }
+                        }
+                    }
+                }
+            }
+            let c = corrections.get(&key)?;
+            if !measured.contains(&task.name) {
                 measured.insert(task.name.clone());
             }
-            m
+            Some(Value::Pose(c.correct(&a.pose(data), now)))
         };
         let built = self.builder.build(
             model,
@@ -913,6 +996,192 @@ impl<'a> Executor<'a> {
     }
 }
 
+/// The measurements a correction is averaged over, at most: the mean of all of them until
+/// then (a correction is a constant: a base localised off, a part misplaced, a slip), then
+/// a running average over about this many, so that one that changes slowly (a
+/// calibration error that depends on the posture) is followed. At 30 frames/s, 6.7 s.
+const CORRECTION_WINDOW: usize = 200;
+
+/// The measurements a correction of an object is averaged over, at most: its estimates
+/// get better as the gripper closes in, and a grasp changes it. At 30 frames/s, 0.33 s.
+const SEGMENT_WINDOW: usize = 10;
+
+/// What a lasting correction counts for when a new segment starts: as many measurements
+/// at most, so that the new segment's own soon outweigh it.
+const CORRECTION_CARRIED: usize = 10;
+
+/// What the cameras say the model has wrong about a pair of bodies, on either side of the
+/// relative pose `a⁻¹ · b`: an error on `a`'s side or beyond the robot's base (a base
+/// localised off, a part misplaced) is a constant pose on the left, in the cell frame; an
+/// error at `b`'s end (an object slipped in the gripper, a tool held off) is a constant
+/// on the right. Both are kept, and the one that has predicted the measurements better
+/// corrects the model.
+#[derive(Debug, Clone, Copy)]
+struct Correction {
+    /// Exposure of the latest measurement.
+    time: f64,
+    /// Measurements averaged.
+    count: usize,
+    /// How many it averages over at most.
+    window: usize,
+    /// The left correction, in the cell frame: `A · measured · model⁻¹ · A⁻¹`.
+    world: Isometry3<f64>,
+    /// The right correction, in `b`'s frame: `model⁻¹ · measured`.
+    local: Isometry3<f64>,
+    /// Mean squared distance by which each predicted the next measurement (m²).
+    world_miss: f64,
+    local_miss: f64,
+}
+
+impl Correction {
+    /// From a first measurement `measured` of a relative pose the model had at `model`,
+    /// `a`'s frame then at `frame`, averaged over `window` measurements at most.
+    fn new(
+        time: f64,
+        window: usize,
+        frame: &Isometry3<f64>,
+        model: &Isometry3<f64>,
+        measured: &Isometry3<f64>,
+    ) -> Correction {
+        Correction {
+            time,
+            count: 1,
+            window,
+            world: frame * measured * model.inverse() * frame.inverse(),
+            local: model.inverse() * measured,
+            world_miss: 0.0,
+            local_miss: 0.0,
+        }
+    }
+
+    fn add(
+        &mut self,
+        time: f64,
+        frame: &Isometry3<f64>,
+        model: &Isometry3<f64>,
+        measured: &Isometry3<f64>,
+    ) {
+        let miss = |p: &Isometry3<f64>| {
+            (p.translation.vector - measured.translation.vector).norm_squared()
+        };
+        let world_miss = miss(&self.predict_world(frame, model));
+        let local_miss = miss(&(model * self.local));
+        self.count += 1;
+        self.time = time;
+        let w = 1.0 / (self.count.min(self.window) as f64);
+        let seen_world = frame * measured * model.inverse() * frame.inverse();
+        let seen_local = model.inverse() * measured;
+        self.world = blend(&self.world, &seen_world, w);
+        self.local = blend(&self.local, &seen_local, w);
+        let m = 1.0 / ((self.count - 1).min(self.window) as f64);
+        self.world_miss += (world_miss - self.world_miss) * m;
+        self.local_miss += (local_miss - self.local_miss) * m;
+    }
+
+    fn predict_world(&self, frame: &Isometry3<f64>, model: &Isometry3<f64>) -> Isometry3<f64> {
+        frame.inverse() * self.world * frame * model
+    }
+
+    /// The relative pose the model has at `model`, `a`'s frame at `frame`, corrected.
+    fn correct(&self, frame: &Isometry3<f64>, model: &Isometry3<f64>) -> Isometry3<f64> {
+        if self.count >= 3 && self.local_miss < self.world_miss {
+            model * self.local
+        } else {
+            self.predict_world(frame, model)
+        }
+    }
+}
+
+/// `a` moved toward `b` by `w` (0: `a`, 1: `b`): translations interpolated, rotations along
+/// the shortest arc.
+fn blend(a: &Isometry3<f64>, b: &Isometry3<f64>, w: f64) -> Isometry3<f64> {
+    let t = a.translation.vector.lerp(&b.translation.vector, w);
+    let r = a
+        .rotation
+        .try_slerp(&b.rotation, w, 1e-9)
+        .unwrap_or(b.rotation);
+    Isometry3::from_parts(t.into(), r)
+}
+
+/// The configurations of the last ticks with their stamps, in a ring allocated once.
+#[derive(Debug, Clone)]
+struct History {
+    stamps: Vec<f64>,
+    qs: Vec<DVector<f64>>,
+    /// Where the next goes.
+    next: usize,
+    len: usize,
+}
+
+impl History {
+    fn new(capacity: usize, q: &DVector<f64>) -> History {
+        let capacity = capacity.max(1);
+        History {
+            stamps: vec![f64::NEG_INFINITY; capacity],
+            qs: vec![q.clone(); capacity],
+            next: 0,
+            len: 0,
+        }
+    }
+
+    fn push(&mut self, stamp: f64, q: &DVector<f64>) {
+        let n = self.stamps.len();
+        self.stamps[self.next] = stamp;
+        if self.qs[self.next].len() == q.len() {
+            self.qs[self.next].copy_from(q);
+        }
+        self.next = (self.next + 1) % n;
+        self.len = (self.len + 1).min(n);
+    }
+
+    /// The configuration read last at or before `stamp`, if the ring reaches back to it.
+    fn at(&self, stamp: f64) -> Option<&DVector<f64>> {
+        let n = self.stamps.len();
+        (1..=self.len)
+            .map(|k| (self.next + n - k) % n)
+            .find(|&i| self.stamps[i] <= stamp + 1e-9)
+            .map(|i| &self.qs[i])
+    }
+}
+
+/// Which moment of a grasp a segment from state `from` to state `to` reaches.
+fn grasp_moment(graph: &Graph, from: usize, to: usize) -> GraspMoment {
+    let kind = |s: usize| graph.states.get(s).map(|s| s.kind);
+    match (kind(from), kind(to)) {
+        (Some(StateKind::Preplace), Some(StateKind::Grasped)) => GraspMoment::Held,
+        (Some(StateKind::Preplace), Some(StateKind::Intersec)) => GraspMoment::PutDown,
+        _ => GraspMoment::Grasp,
+    }
+}
+
+/// The grasps a plan reaches at its segments' ends: where the end state holds one grasp
+/// and the start state is another (the same states [`grasp_error`] measures).
+fn planned_grasps(
+    graph: &Graph,
+    plan: &Plan,
+    controllers: &[SegmentController],
+) -> Vec<super::PlannedGrasp> {
+    plan.segments
+        .iter()
+        .zip(controllers)
+        .enumerate()
+        .filter_map(|(k, (seg, ctrl))| {
+            let (from, to) = ctrl.states;
+            let s = graph.states.get(to)?;
+            if from == to || !matches!(s.kind, StateKind::Grasped | StateKind::Intersec) {
+                return None;
+            }
+            let h = graph.handles.get(s.grasp?.handle)?;
+            Some(super::PlannedGrasp {
+                segment: k,
+                edge: seg.edge.clone(),
+                handle: h.name.clone(),
+                moment: grasp_moment(graph, from, to),
+            })
+        })
+        .collect()
+}
+
 /// The real position and angle error of the grasp a segment reaches (simulators only).
 fn grasp_error(
     graph: &Graph,
@@ -945,7 +1214,8 @@ fn grasp_error(
     Some((h.name.clone(), pos, ang))
 }
 
-/// The latest relative pose of two bodies measured in one exposure.
+/// The latest relative pose of two bodies measured in one exposure, with the exposure's
+/// time.
 /// `latest[camera * n_links + link]` is each camera's last sighting of each body. One
 /// camera that saw both is preferred (no calibration in the chain): the latest exposure,
 /// then the most tags. Otherwise two cameras fixed in the cell (`fixed[camera]`: their
@@ -961,7 +1231,7 @@ fn measured_relative(
     task: &Task,
     now: f64,
     max_age: f64,
-) -> Option<Isometry3<f64>> {
+) -> Option<(f64, Isometry3<f64>)> {
     let TaskKind::Relative { a, b, measured } = &task.kind else {
         return None;
     };
@@ -1026,8 +1296,8 @@ fn measured_relative(
             }
         }
     }
-    let (_, _, pa, pb) = best?;
-    Some(a.offset.inverse() * pa.inverse() * pb * b.offset)
+    let (time, _, pa, pb) = best?;
+    Some((time, a.offset.inverse() * pa.inverse() * pb * b.offset))
 }
 
 /// The bodies of a camera-measured relative task that a camera saw in no sighting since
@@ -1189,7 +1459,7 @@ mod tests {
         latest[1] = Some(seen(0, 1, 0.5, 1, cams[0].inverse() * wa));
         latest[n + 2] = Some(seen(1, 2, 0.5, 1, cams[1].inverse() * wb));
         assert!(close(
-            measured_relative(&latest, n, &fixed, &rigid, &task, 0.52, 0.1),
+            measured_relative(&latest, n, &fixed, &rigid, &task, 0.52, 0.1).map(|m| m.1),
             &truth
         ));
         // Not when one camera moves (no calibrated pose), nor across exposures, nor stale.
@@ -1206,8 +1476,90 @@ mod tests {
         latest[1] = Some(seen(0, 1, 0.5, 1, cams[0].inverse() * wa));
         latest[n + 1] = Some(seen(1, 1, 0.5, 1, cams[1].inverse() * wa * off));
         assert!(close(
-            measured_relative(&latest, n, &fixed, &rigid, &task, 0.52, 0.1),
+            measured_relative(&latest, n, &fixed, &rigid, &task, 0.52, 0.1).map(|m| m.1),
             &(off.inverse() * truth)
         ));
+    }
+
+    /// The ring gives the configuration read last at or before a stamp, and nothing older
+    /// than it holds.
+    #[test]
+    fn the_history_answers_by_stamp_within_its_capacity() {
+        let mut h = History::new(3, &DVector::zeros(1));
+        assert!(h.at(0.0).is_none());
+        for k in 0..5 {
+            h.push(k as f64 * 0.1, &DVector::from_element(1, k as f64));
+        }
+        // Holds stamps 0.2, 0.3, 0.4.
+        assert_eq!(h.at(0.35).map(|q| q[0]), Some(3.0));
+        assert_eq!(h.at(0.4).map(|q| q[0]), Some(4.0));
+        assert_eq!(h.at(0.2).map(|q| q[0]), Some(2.0));
+        assert!(h.at(0.15).is_none());
+    }
+
+    /// A base localised off by `E` gives the same left correction at every posture and a
+    /// right one that changes; an object slipped by `S` the other way round. Each is then
+    /// the one used, and corrects the model exactly.
+    #[test]
+    fn corrections_take_the_side_where_the_error_is_constant() {
+        let hole = pose(1.5, 0.2, 0.9, 0.0, 0.1, 0.0);
+        let e = pose(0.08, -0.05, 0.0, 0.0, 0.0, 0.05);
+        let slip = pose(0.01, 0.0, 0.005, 0.05, 0.0, 0.0);
+        let tools: Vec<Isometry3<f64>> = (0..6)
+            .map(|k| {
+                pose(
+                    1.3 + 0.02 * k as f64,
+                    0.1 * k as f64,
+                    0.8,
+                    0.2 * k as f64,
+                    0.0,
+                    -0.3,
+                )
+            })
+            .collect();
+        let apart = |p: &Isometry3<f64>, q: &Isometry3<f64>| {
+            (p.translation.vector - q.translation.vector).norm() + p.rotation.angle_to(&q.rotation)
+        };
+        for (k, base_error) in [true, false].into_iter().enumerate() {
+            let mut c: Option<Correction> = None;
+            for (i, tool) in tools.iter().enumerate() {
+                // The model's relative pose, and the one the camera measures.
+                let model = hole.inverse() * tool;
+                let measured = if base_error {
+                    hole.inverse() * e * tool
+                } else {
+                    hole.inverse() * tool * slip
+                };
+                match &mut c {
+                    None => c = Some(Correction::new(i as f64, 200, &hole, &model, &measured)),
+                    Some(c) => {
+                        // Before it learns from this image, it predicts it.
+                        if i >= 3 {
+                            assert!(
+                                apart(&c.correct(&hole, &model), &measured) < 1e-9,
+                                "case {k}, image {i}"
+                            );
+                        }
+                        c.add(i as f64, &hole, &model, &measured)
+                    }
+                }
+            }
+            let c = c.unwrap();
+            if base_error {
+                assert!(
+                    c.world_miss < 1e-20 && c.local_miss > 1e-6,
+                    "{} {}",
+                    c.world_miss,
+                    c.local_miss
+                );
+            } else {
+                assert!(
+                    c.local_miss < 1e-20 && c.world_miss > 1e-6,
+                    "{} {}",
+                    c.world_miss,
+                    c.local_miss
+                );
+            }
+        }
     }
 }

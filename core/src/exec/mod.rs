@@ -216,6 +216,23 @@ pub struct GraspError {
     pub position: f64,
     /// Angle between them, on the components the handle constrains (rad).
     pub angle: f64,
+    /// Whether the segment ran to its end (not aborted, not handed back, not left to run).
+    /// `position` and `angle` are NaN where there is no ground truth or the segment did
+    /// not run.
+    pub reached: bool,
+}
+
+/// A grasp the plan reaches at the end of one of its segments.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct PlannedGrasp {
+    /// The segment.
+    pub segment: usize,
+    /// Its edge.
+    pub edge: String,
+    /// The handle.
+    pub handle: String,
+    /// Which moment of the grasp.
+    pub moment: GraspMoment,
 }
 
 /// How a run ended.
@@ -260,6 +277,8 @@ pub struct RunReport {
     /// Gripper events `(time s, text)` in order, as the recording's `/event` channel has
     /// them: "a/gripper closes on box/top", "... opens, releasing ...".
     pub events: Vec<(f64, String)>,
+    /// Every grasp the plan reaches, run or not, in order.
+    pub grasps: Vec<PlannedGrasp>,
 }
 
 impl RunReport {
@@ -274,20 +293,25 @@ impl RunReport {
             .collect()
     }
 
-    /// [`RunReport::final_errors`] with the segment, its edge and the moment of each.
+    /// Every grasp the plan reaches, with its segment, its edge, the moment, whether the
+    /// run got there and the real error there (ground truth; NaN without one, or when the
+    /// segment did not run): as many entries whatever the run's status.
     pub fn grasp_errors(&self) -> Vec<GraspError> {
-        self.segments
+        self.grasps
             .iter()
-            .filter_map(|s| {
-                let (handle, position, angle) = s.grasp_error.clone()?;
-                Some(GraspError {
-                    segment: s.index,
-                    edge: s.edge.clone(),
-                    handle,
-                    moment: s.grasp_moment.unwrap_or(GraspMoment::Grasp),
-                    position,
-                    angle,
-                })
+            .map(|g| {
+                let run = self.segments.iter().find(|s| s.index == g.segment);
+                let measured = run.and_then(|s| s.grasp_error.as_ref());
+                GraspError {
+                    segment: g.segment,
+                    edge: g.edge.clone(),
+                    handle: g.handle.clone(),
+                    moment: g.moment,
+                    position: measured.map_or(f64::NAN, |m| m.1),
+                    angle: measured.map_or(f64::NAN, |m| m.2),
+                    reached: run
+                        .is_some_and(|s| matches!(s.ended_by.as_str(), "time" | "converged")),
+                }
             })
             .collect()
     }

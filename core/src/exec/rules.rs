@@ -80,6 +80,11 @@ pub struct Rules {
     pub limits_gain: f64,
     /// Put the `joint-limits` inequality level first in every default controller.
     pub joint_limits: bool,
+    /// Whole-body servoing (the default): on a servoed segment, the camera-measured task
+    /// ranks above the `base` task, so the base moves when the arm alone cannot absorb the
+    /// error (a base localised centimetres off drives the arm into its limits); elsewhere
+    /// the base follows its plan first. Off, the base holds its plan everywhere.
+    pub whole_body: bool,
     /// Per edge or state name: the controller's levels by name, highest first (`base`,
     /// `gripper-rel-object`, `object-rel-surface`, `posture`).
     pub overrides: Vec<(String, Vec<String>)>,
@@ -98,6 +103,7 @@ impl Default for Rules {
             posture_gain: 10.0,
             servo: true,
             limits_gain: 5.0,
+            whole_body: true,
             joint_limits: false,
             overrides: Vec::new(),
             custom: Vec::new(),
@@ -202,15 +208,20 @@ pub fn compile(
                 if rules.joint_limits {
                     n.push("joint-limits".to_string());
                 }
-                if !base.is_empty() {
+                let servoed = match (rules.servo, level2(from.kind, to.kind)) {
+                    (true, Level2::GripperRelObject) => Some("gripper-rel-object"),
+                    (true, Level2::ObjectRelSurface) => Some("object-rel-surface"),
+                    _ => None,
+                };
+                let base_first = !(rules.whole_body && servoed.is_some());
+                if !base.is_empty() && base_first {
                     n.push("base".to_string());
                 }
-                if rules.servo {
-                    match level2(from.kind, to.kind) {
-                        Level2::GripperRelObject => n.push("gripper-rel-object".into()),
-                        Level2::ObjectRelSurface => n.push("object-rel-surface".into()),
-                        Level2::None => {}
-                    }
+                if let Some(s) = servoed {
+                    n.push(s.into());
+                }
+                if !base.is_empty() && !base_first {
+                    n.push("base".to_string());
                 }
                 n.push("posture".into());
                 n

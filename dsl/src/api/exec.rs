@@ -132,6 +132,7 @@ fn rules(m: &Map) -> Fallible<RulesRef> {
             "tasks",
             "joint_limits",
             "limits_gain",
+            "whole_body",
         ],
     )?;
     let mut tasks: Vec<UserTask> = Vec::new();
@@ -202,6 +203,12 @@ fn rules(m: &Map) -> Fallible<RulesRef> {
                     script_error(format!("joint_limits: expected true or false, got {t}"))
                 })?,
                 None => d.joint_limits,
+            },
+            whole_body: match m.get("whole_body") {
+                Some(v) => v.as_bool().map_err(|t| {
+                    script_error(format!("whole_body: expected true or false, got {t}"))
+                })?,
+                None => d.whole_body,
             },
             limits_gain: gain("limits_gain", d.limits_gain)?,
             system_gain: gain("system_gain", d.system_gain)?,
@@ -707,7 +714,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
     reg.section("Execution: rules, simulator, runs");
     reg.doc("rules() -> Rules", "The default rule of Mirabel et al.'s *Performing manufacturing tasks with a mobile manipulator*: base trajectory, camera-measured relative pose on approach and lift edges, posture.")
         .register_fn("rules", || rules(&Map::new()));
-    reg.doc("rules(options: map) -> Rules", "The default rule with `servo` (false: open loop), `servo_gain`, `posture_gain`, `system_gain` (1/s), `tasks` (your own, from `task(...)`) and `overrides`: #{ edge or state: [task names, one per priority level] } from joint-limits, base, gripper-rel-object, object-rel-surface, posture and your tasks' names (a task may not take a built-in task's name).")
+    reg.doc("rules(options: map) -> Rules", "The default rule with `servo` (false: open loop), `whole_body` (true, the default: on servoed segments the camera task ranks above the base's, so the base moves when the arm cannot absorb the error; false: the base holds its plan), `joint_limits` (true: the joint-limit inequality level first), `servo_gain`, `posture_gain`, `system_gain`, `limits_gain` (1/s), `tasks` (your own, from `task(...)`) and `overrides`: #{ edge or state: [task names, one per priority level] } from joint-limits, base, gripper-rel-object, object-rel-surface, posture and your tasks' names (a task may not take a built-in task's name).")
         .register_fn("rules", |m: Map| rules(&m));
     reg.engine().register_type_with_name::<UserTask>("Task");
     reg.doc(
@@ -905,7 +912,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         q: nalgebra::DVector::from_column_slice(&r.report.final_q),
         names: r.names.clone(),
     });
-    reg.doc("run.final_errors() -> array", "The real gripper-to-handle error (ground truth) at the end of every segment that reaches a grasp, in order: #{handle, position (m), angle (rad), at, edge, segment}. `at` is the moment: `grasp` (end of the approach, the gripper on the handle as it closes, the object still resting), `held` (end of the lift, the object off its surface), `put down` (end of the put-down, before the gripper opens). A pick-and-place gives three per grasp, a fixed handle (a hole) or a handover one (`grasp`).")
+    reg.doc("run.final_errors() -> array", "The real gripper-to-handle error (ground truth) at the end of every segment the plan reaches a grasp at, in order, whatever the run's status: #{handle, position (m), angle (rad), at, edge, segment, reached}. `reached` is false where the segment was aborted or never ran; there `position` and `angle` are NaN when the segment did not run. `at` is the moment: `grasp` (end of the approach, the gripper on the handle as it closes, the object still resting), `held` (end of the lift, the object off its surface), `put down` (end of the put-down, before the gripper opens). A pick-and-place gives three per grasp, a fixed handle (a hole) or a handover one (`grasp`).")
         .register_fn("final_errors", |r: &mut RunRef| -> Array {
             r.report.grasp_errors().into_iter().map(|e| {
                 let mut m = Map::new();
@@ -915,6 +922,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
                 m.insert("at".into(), e.moment.as_str().into());
                 m.insert("edge".into(), e.edge.into());
                 m.insert("segment".into(), (e.segment as i64).into());
+                m.insert("reached".into(), e.reached.into());
                 Dynamic::from_map(m)
             }).collect()
         });
