@@ -196,3 +196,47 @@ fn a_stale_state_stops_the_tick() {
     assert_eq!(report.segments[0].ended_by, "watchdog");
     assert_eq!(report.ticks, 0);
 }
+
+/// A servoed approach whose camera never sees anything (no cameras declared) stops short
+/// of its grasp after the settle time: the gripper is not closed on nothing, and the
+/// report lists the grasps of the plan as not reached.
+#[test]
+fn an_aborted_approach_closes_no_gripper() {
+    use strata_core::exec::{execute, Faults, Simulator};
+    let (_, problem, plan) = run_scenario("scripts/pick_and_place.rhai");
+    let (problem, cell) = problem.reach().unwrap();
+    let (plan, _) = plan.parts();
+    let ctrl = compile(cell, &problem.graph, plan, &Rules::default()).unwrap();
+    let sensors = Sensors::default();
+    let q0 = plan.at(cell, 0.0);
+    let mut sim = Simulator::new(cell, sensors.clone(), Faults::default(), &q0, 1e-3).unwrap();
+    let options = ExecOptions {
+        settle: 0.2,
+        ..ExecOptions::default()
+    };
+    let r = execute(
+        cell,
+        &problem.graph,
+        plan,
+        &ctrl,
+        &sensors,
+        &mut sim,
+        &options,
+        None,
+        None,
+    )
+    .unwrap();
+    let RunStatus::Aborted { segment, reason } = &r.status else {
+        panic!("{:?}", r.status);
+    };
+    assert!(
+        plan.segments[*segment].edge.ends_with("| f_12"),
+        "{}",
+        plan.segments[*segment].edge
+    );
+    assert!(reason.contains("never got a measurement"), "{reason}");
+    assert!(r.events.is_empty(), "{:?}", r.events);
+    let grasps = r.grasp_errors();
+    assert_eq!(grasps.len(), 3, "grasp, held, put down");
+    assert!(grasps.iter().all(|g| !g.reached));
+}

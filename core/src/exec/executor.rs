@@ -573,10 +573,17 @@ impl<'a> Executor<'a> {
         Ok(())
     }
 
-    /// Close the grippers (even on a stop short of the grasp: the segment's end).
+    /// The segment's end: close the grippers it reaches a grasp with, unless the run stopped
+    /// short of it.
     fn end_segment(&mut self, sink: &mut dyn Sink) -> crate::Result<()> {
-        self.gripper_event(true);
-        self.grip_event(sink)?;
+        if matches!(self.report.status, RunStatus::Completed) {
+            self.gripper_event(true);
+            self.grip_event(sink)?;
+        } else {
+            // Stopped short of the grasp: nothing to close on.
+            self.grip.clear();
+            self.grip_texts.clear();
+        }
         self.phase = Phase::Closing;
         Ok(())
     }
