@@ -536,10 +536,9 @@ impl<'a> Executor<'a> {
     fn start_segment(&mut self, sink: &mut dyn Sink) -> crate::Result<()> {
         let k = self.segment;
         let ctrl = &self.controllers[k];
-        // Corrections that last: a body fixed in the cell seen against a robot's.
         let (fixed_body, object_body) = (&self.fixed_body, &self.object_body);
-        let lasting = |(a, b): (usize, usize)| fixed_body[a] && !object_body[b];
-        self.corrections.retain(|&key, _| lasting(key));
+        self.corrections
+            .retain(|&key, _| lasting(fixed_body, object_body, key));
         for c in self.corrections.values_mut() {
             c.count = c.count.min(CORRECTION_CARRIED);
         }
@@ -712,7 +711,6 @@ impl<'a> Executor<'a> {
             (&self.latest, &self.fixed, &self.rigid, self.n_links);
         let (measured, corrections) = (&mut self.run.measured, &mut self.corrections);
         let (fixed_body, object_body) = (&self.fixed_body, &self.object_body);
-        let lasting = |(a, b): (usize, usize)| fixed_body[a] && !object_body[b];
         let (history, exposure_data) = (&self.history, &mut self.exposure_data);
         let max_age = options.max_age;
         // A camera measures a task's pose at an exposure, some frames ago, and only when one
@@ -748,7 +746,7 @@ impl<'a> Executor<'a> {
                         match corrections.get_mut(&key) {
                             Some(c) => c.add(te, &frame, &then, &pose),
                             None => {
-                                let window = if lasting(key) {
+                                let window = if lasting(fixed_body, object_body, key) {
                                     CORRECTION_WINDOW
                                 } else {
                                     SEGMENT_WINDOW
@@ -1016,6 +1014,12 @@ const SEGMENT_WINDOW: usize = 10;
 /// What a lasting correction counts for when a new segment starts: as many measurements
 /// at most, so that the new segment's own soon outweigh it.
 const CORRECTION_CARRIED: usize = 10;
+
+/// Whether the correction of a pair of bodies (by their rigid roots) lasts for the run: a
+/// body fixed in the cell seen against a robot's (not an object's, whose grasp may slip).
+fn lasting(fixed_body: &[bool], object_body: &[bool], (a, b): (usize, usize)) -> bool {
+    fixed_body[a] && !object_body[b]
+}
 
 /// What the cameras say the model has wrong about a pair of bodies, on either side of the
 /// relative pose `a⁻¹ · b`: an error on `a`'s side or beyond the robot's base (a base

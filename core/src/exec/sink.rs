@@ -60,10 +60,15 @@ impl<'r, 'c> RecordSink<'r, 'c> {
     fn ns(&self, t: f64) -> u64 {
         self.recorder.log_time(t)
     }
-}
 
-impl Sink for RecordSink<'_, '_> {
-    fn segment_start(&mut self, t: f64, index: usize, edge: &str) -> crate::Result<()> {
+    fn segment_event(
+        &mut self,
+        t: f64,
+        index: usize,
+        edge: &str,
+        event: SegmentPhase,
+        reason: &str,
+    ) -> crate::Result<()> {
         let at = self.ns(t);
         self.recorder.write(
             self.channels.segment,
@@ -72,10 +77,16 @@ impl Sink for RecordSink<'_, '_> {
                 t,
                 index,
                 edge,
-                event: SegmentPhase::Start,
-                reason: "",
+                event,
+                reason,
             },
-        )?;
+        )
+    }
+}
+
+impl Sink for RecordSink<'_, '_> {
+    fn segment_start(&mut self, t: f64, index: usize, edge: &str) -> crate::Result<()> {
+        self.segment_event(t, index, edge, SegmentPhase::Start, "")?;
         let text = format!("segment {index} start: {edge}");
         self.scene
             .log(self.recorder, t, LogLevel::Info, "segment", &text)
@@ -218,16 +229,6 @@ impl Sink for RecordSink<'_, '_> {
         };
         let text = format!("segment {index} {word}: {edge} ({ended_by})");
         self.scene.log(self.recorder, t, level, "segment", &text)?;
-        self.recorder.write(
-            self.channels.segment,
-            at,
-            &SegmentEvent {
-                t,
-                index,
-                edge,
-                event: phase,
-                reason: ended_by,
-            },
-        )
+        self.segment_event(t, index, edge, phase, ended_by)
     }
 }

@@ -50,6 +50,17 @@ pub fn estimate_body_pose(
     tags: &[BundleTag],
     initial: Option<Isometry3<f64>>,
 ) -> Result<BundleEstimate> {
+    // A detector's NaN would pass through the fit started from a tracked pose.
+    if tags.iter().any(|t| {
+        t.pixels
+            .iter()
+            .any(|p| !(p.x.is_finite() && p.y.is_finite()))
+    }) {
+        return Err(Error::Estimation {
+            what: "body pose",
+            reason: "corner pixels must be finite".into(),
+        });
+    }
     let biggest = tags
         .iter()
         .max_by(|a, b| a.size.total_cmp(&b.size))

@@ -150,3 +150,63 @@ impl Estimator {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::vision::{project_tag, Camera, Pinhole, Tag};
+    use nalgebra::{Translation3, UnitQuaternion, Vector3};
+
+    /// A tag projected from a known pose is estimated back at that pose (to 1e-6); corners
+    /// of an unknown camera or tag, or not finite, give no sighting and no panic.
+    #[test]
+    fn projected_corners_are_estimated_back_and_bad_ones_skipped() {
+        let model =
+            Model::from_urdf_str(r#"<robot name="tagged"><link name="body"/></robot>"#).unwrap();
+        let intrinsics = Pinhole::new(1000.0, 1000.0, 640.0, 480.0, 1280, 960).unwrap();
+        let camera = Camera {
+            name: "c".into(),
+            intrinsics,
+            link: 0,
+            offset: Isometry3::identity(),
+        };
+        let tag = Tag {
+            id: 7,
+            size: 0.05,
+            link: 0,
+            offset: Isometry3::identity(),
+        };
+        let sensors = Sensors {
+            cameras: vec![camera],
+            tags: vec![tag],
+        };
+        let mut e = Estimator::new(&model, &sensors).unwrap();
+        let truth = Isometry3::from_parts(
+            Translation3::new(0.03, -0.02, 0.6),
+            UnitQuaternion::from_scaled_axis(Vector3::new(0.2, -0.1, 0.05)),
+        );
+        let px = project_tag(&Isometry3::identity(), &intrinsics, &truth, 0.05).unwrap();
+        let seen = |camera, id, pixels| TagCorners {
+            time: 0.1,
+            available: 0.13,
+            camera,
+            id,
+            pixels,
+        };
+        let mut out = Vec::new();
+        e.estimate(&[seen(0, 7, px)], &mut out);
+        assert_eq!(out.len(), 1);
+        let s = out[0];
+        assert!((s.pose.translation.vector - truth.translation.vector).norm() < 1e-6);
+        assert!(s.pose.rotation.angle_to(&truth.rotation) < 1e-6);
+        assert_eq!((s.tag, s.tags, s.camera, s.available), (7, 1, 0, 0.13));
+        let mut nan = px;
+        nan[2].x = f64::NAN;
+        out.clear();
+        e.estimate(
+            &[seen(3, 7, px), seen(0, 99, px), seen(0, 7, nan)],
+            &mut out,
+        );
+        assert!(out.is_empty(), "{out:?}");
+    }
+}
