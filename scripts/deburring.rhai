@@ -53,13 +53,19 @@ for k in 0..spots.len() {
 // lower, the gripper's fingers would hide its back corners (the simulator models occlusion).
 tiago.tag(1, "drill_tip", 0.08, at(-0.06, 0.0, 0.045).rpy(0.0, -0.6, 0.0));
 let faults = #{ base_error: [0.05, -0.03, 0.02], camera_noise_px: 0.5, latency: 0.03, camera_rate: 30.0, seed: 1 };
+// Three controllers: open loop (the posture task alone), servoed with the base holding
+// its plan, and servoed with the whole body (the default: the base moves too when the arm
+// cannot absorb the error). `strata sweep` runs each over random draws of the faults.
 let open_loop = cell.execute(plan, rules(#{ servo: false }), sim(faults));
+let base_held = cell.execute(plan, rules(#{ whole_body: false }), sim(faults));
 let servoed = cell.execute(plan, rules(), sim(faults));
 print(open_loop);
+print(base_held);
 print(servoed);
-print("hole      open loop   servoed (tool-to-hole position error)");
+print("hole          open loop   base held   whole body (tool-to-hole position error)");
 let a = open_loop.final_errors();
+let h = base_held.final_errors();
 let b = servoed.final_errors();
 for k in 0..a.len() {
-    print(`${a[k].handle}   ${fmt(a[k].position * 1000.0, 2)} mm    ${fmt(b[k].position * 1000.0, 2)} mm`);
+    print(`${a[k].handle}   ${fmt(a[k].position * 1000.0, 2)} mm    ${fmt(h[k].position * 1000.0, 2)} mm     ${fmt(b[k].position * 1000.0, 2)} mm`);
 }

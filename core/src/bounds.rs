@@ -164,6 +164,8 @@ pub const SIM_LATENCY: Range = Range::closed(0.0, 10.0, "s");
 pub const SIM_CAMERA_RATE: Range = Range::above(0.0, 1_000.0, "Hz");
 /// Probability that a camera frame is lost.
 pub const SIM_DROP_RATE: Range = Range::closed(0.0, 1.0, "");
+/// How long a relocalisation holds the robot still to measure.
+pub const RELOCALISE_TIME: Range = Range::above(0.0, 60.0, "s");
 /// Time the link to the robot is lost.
 pub const SIM_LINK_LOST_AT: Range = Range::closed(0.0, 86_400.0, "s");
 

@@ -38,6 +38,7 @@ pub mod plan;
 pub mod record;
 pub mod solve;
 pub mod srdf;
+pub mod sweep;
 pub mod vision;
 
 pub use error::{Error, Result};

@@ -87,8 +87,70 @@ enum Command {
         #[arg(long = "path", value_name = "DIR")]
         paths: Vec<PathBuf>,
     },
+    /// Run a script with every `cell.execute` repeated over random draws of the
+    /// simulator's faults, in parallel, printing the success rate with its 95 % interval
+    /// and each grasp's error distribution; `strata sweep merge` joins shards' rows.
+    #[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+    Sweep {
+        #[command(subcommand)]
+        merge: Option<SweepCommand>,
+        #[command(flatten)]
+        job: SweepJob,
+    },
     /// Print the DSL reference (Markdown) generated from the registered functions.
     Doc,
+}
+
+/// What counts as a successful run.
+#[derive(clap::Args)]
+struct Judge {
+    /// Largest gripper-to-handle distance at every grasp for a run to succeed (m).
+    #[arg(
+        long,
+        default_value_t = 0.002,
+        value_name = "M",
+        allow_hyphen_values = true
+    )]
+    tolerance: f64,
+    /// Largest angle at every grasp for a run to succeed (rad; default: not judged).
+    #[arg(long, value_name = "RAD", allow_hyphen_values = true)]
+    angle_tolerance: Option<f64>,
+}
+
+impl Judge {
+    fn tolerance(&self) -> Result<strata_core::sweep::Tolerance, String> {
+        let ok = |v: f64| v.is_finite() && v > 0.0;
+        if !ok(self.tolerance) {
+            return Err(format!(
+                "--tolerance {}: give a positive distance in m",
+                self.tolerance
+            ));
+        }
+        if let Some(a) = self.angle_tolerance.filter(|a| !ok(*a)) {
+            return Err(format!(
+                "--angle-tolerance {a}: give a positive angle in rad"
+            ));
+        }
+        Ok(strata_core::sweep::Tolerance {
+            position: self.tolerance,
+            angle: self.angle_tolerance.unwrap_or(f64::INFINITY),
+        })
+    }
+}
+
+#[derive(Subcommand)]
+enum SweepCommand {
+    /// Join the rows of a sweep's shards and print the summary of the whole sweep.
+    Merge {
+        /// The shards' CSV files.
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+        /// Write the joined rows, in draw order, here.
+        #[arg(long, value_name = "FILE.csv")]
+        out: Option<PathBuf>,
+        #[command(flatten)]
+        judge: Judge,
+    },
 }
 
 fn script_dir(p: &std::path::Path) -> PathBuf {
@@ -102,7 +164,11 @@ fn check_arguments(command: &Command) -> Result<(), String> {
         Command::Run { paths, .. }
         | Command::Check { paths, .. }
         | Command::Repl { paths, .. }
-        | Command::Bench { paths, .. } => paths.as_slice(),
+        | Command::Bench { paths, .. }
+        | Command::Sweep {
+            job: SweepJob { paths, .. },
+            ..
+        } => paths.as_slice(),
         _ => &[],
     };
     for p in paths {
@@ -320,6 +386,11 @@ fn main() -> ExitCode {
                 }
             }
         }
+        Command::Sweep {
+            merge: Some(SweepCommand::Merge { files, out, judge }),
+            ..
+        } => report(merge(&files, out.as_deref(), &judge)),
+        Command::Sweep { merge: None, job } => sweep(job),
         Command::Doc => {
             let s = Session::new(SessionOptions::default());
             print!("{}", strata_dsl::docs::reference_markdown(&s.docs));
@@ -386,4 +457,144 @@ fn piped(mut r: repl::Repl) -> ExitCode {
     } else {
         ExitCode::SUCCESS
     }
+}
+
+/// An outcome as the exit status, its error on stderr.
+fn report(r: Result<(), String>) -> ExitCode {
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// What `strata sweep SCRIPT` was given.
+#[derive(clap::Args)]
+struct SweepJob {
+    /// The script.
+    #[arg(required = true)]
+    script: Option<PathBuf>,
+    /// Draws in the whole sweep (every shard).
+    #[arg(long, required = true)]
+    runs: Option<usize>,
+    /// The faults drawn, e.g. `base_error = [uniform(-0.1, 0.1), uniform(-0.1, 0.1),
+    /// uniform(-0.05, 0.05)]; camera_noise_px = uniform(0, 1)`: see the book's "Fault
+    /// sweeps".
+    #[arg(long, required = true, allow_hyphen_values = true)]
+    faults: Option<String>,
+    /// The sweep's seed: draw d is the same for the same seed on any machine.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Run only share K of N (from 0): the draws d with d mod N = K.
+    #[arg(long, value_name = "K/N")]
+    shard: Option<String>,
+    /// Write one CSV row per run here (for `strata sweep merge`, or pandas).
+    #[arg(long, value_name = "FILE.csv")]
+    out: Option<PathBuf>,
+    #[command(flatten)]
+    judge: Judge,
+    /// Threads (default: one per core).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// More folders the script may open files in (repeatable).
+    #[arg(long = "path", value_name = "DIR")]
+    paths: Vec<PathBuf>,
+}
+
+/// Run the script in sweep mode, then write its rows.
+fn sweep(job: SweepJob) -> ExitCode {
+    use strata_core::sweep::{FaultSpace, Shard, Sweep};
+    let (Some(script), Some(runs), Some(faults)) = (&job.script, job.runs, &job.faults) else {
+        eprintln!("error: give the script, --runs and --faults");
+        return ExitCode::FAILURE;
+    };
+    let setup = || -> Result<Sweep, String> {
+        let space = FaultSpace::parse(faults).map_err(|e| format!("--faults: {e}"))?;
+        let shard = match &job.shard {
+            Some(s) => Shard::parse(s).map_err(|e| format!("--shard: {e}"))?,
+            None => Shard::default(),
+        };
+        Sweep::new(space, runs, job.seed, shard).map_err(|e| format!("--runs: {e}"))
+    };
+    let (sweep, tolerance) = match setup().and_then(|s| Ok((s, job.judge.tolerance()?))) {
+        Ok(x) => x,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    if job.threads > 1024 {
+        eprintln!("error: --threads {}: at most 1024", job.threads);
+        return ExitCode::FAILURE;
+    }
+    let mut s = Session::new(SessionOptions {
+        script_dir: script_dir(script),
+        paths: job.paths.clone(),
+        sweep: Some(strata_dsl::api::SweepState {
+            sweep,
+            threads: job.threads,
+            tolerance,
+            executes: 0,
+            rows: Vec::new(),
+        }),
+        ..Default::default()
+    });
+    let outcome = s.run_file(script);
+    // The rows so far are written whatever the script did afterwards: a failure late in a
+    // long sweep loses nothing.
+    let rows = s.sweep().map(|st| st.rows).unwrap_or_default();
+    let mut code = ExitCode::SUCCESS;
+    if let Err(d) = outcome {
+        let source = strata_dsl::session::read_script(script).unwrap_or_default();
+        eprintln!("{}", d.render(&source));
+        code = ExitCode::FAILURE;
+    } else if rows.is_empty() {
+        eprintln!("error: the script ran no `cell.execute`: there is nothing to sweep");
+        code = ExitCode::FAILURE;
+    }
+    if let Some(out) = &job.out {
+        if let Err(e) = write_rows(out, &rows) {
+            eprintln!("error: {e}");
+            code = ExitCode::FAILURE;
+        }
+    }
+    code
+}
+
+fn write_rows(out: &std::path::Path, rows: &[strata_core::sweep::Row]) -> Result<(), String> {
+    strata_core::fs::write_replacing(out, strata_core::sweep::to_csv(rows).as_bytes())
+        .map_err(|e| format!("--out {}: {e}", out.display()))?;
+    eprintln!("sweep: {} rows written to {}", rows.len(), out.display());
+    Ok(())
+}
+
+/// Largest rows file `strata sweep merge` reads (a million rows of a long plan).
+const MAX_ROWS_BYTES: u64 = 4 << 30;
+
+/// `strata sweep merge`: join the shards' rows, print the whole sweep's summary.
+fn merge(files: &[PathBuf], out: Option<&std::path::Path>, judge: &Judge) -> Result<(), String> {
+    let tolerance = judge.tolerance()?;
+    let mut rows = Vec::new();
+    for f in files {
+        let text = strata_core::bounds::read_text(f, MAX_ROWS_BYTES, "a sweep's rows")
+            .map_err(|e| e.to_string())?;
+        rows.extend(
+            strata_core::sweep::from_csv(&text, &f.display().to_string())
+                .map_err(|e| e.to_string())?,
+        );
+    }
+    if rows.is_empty() {
+        return Err("the files have no rows: nothing to merge".into());
+    }
+    let summary = strata_core::sweep::summarize(&rows, &tolerance).map_err(|e| e.to_string())?;
+    for s in &summary {
+        print!("{s}");
+    }
+    if let Some(out) = out {
+        rows.sort_by_key(|r| (r.execute, r.draw));
+        write_rows(out, &rows)?;
+    }
+    Ok(())
 }

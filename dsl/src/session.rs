@@ -33,6 +33,9 @@ pub struct SessionOptions {
     /// --timeout`): the script is stopped when they are spent, and each `solve` gets at
     /// most what is left.
     pub timeout: Option<f64>,
+    /// Sweep mode (`strata sweep`): every `cell.execute` also runs over these fault draws;
+    /// the rows are read back with [`Session::sweep`].
+    pub sweep: Option<api::SweepState>,
 }
 
 /// Read a script or an import: a regular file of at most
@@ -112,6 +115,7 @@ impl Session {
                     t,
                 )
             }),
+            sweep: options.sweep.clone(),
         }));
         let mut engine = Engine::new();
         let limits = options.limits.unwrap_or_default();
@@ -151,6 +155,11 @@ impl Session {
             output,
             interactive: false,
         }
+    }
+
+    /// In sweep mode, the sweep and its rows so far.
+    pub fn sweep(&self) -> Option<api::SweepState> {
+        self.shared.borrow().sweep.clone()
     }
 
     /// The file access policy in force.

@@ -343,7 +343,7 @@ fn run_records_every_execution_to_rerun() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// Issue 10: arguments that cannot be what the user meant are refused, naming the
+/// Arguments that cannot be what the user meant are refused, naming the
 /// argument, before anything runs; a seed range is bounded before anything is allocated.
 #[test]
 fn bad_arguments_are_refused_naming_them() {
@@ -393,6 +393,32 @@ fn bad_arguments_are_refused_naming_them() {
         (vec!["bench", hello, "--seeds", "5..1"], "the range is empty (5 > 1)"),
         (vec!["bench", hello, "--seeds", ""], "write A..B or A,B,C"),
         (vec!["bench", hello, "--seeds", "1,,2"], "write A..B or A,B,C"),
+        (
+            vec!["sweep", hello, "--runs", "3", "--faults", "base_eror = uniform(0, 1)"],
+            "--faults: faults, column 1: `base_eror` is not a fault a sweep draws",
+        ),
+        (
+            vec!["sweep", hello, "--runs", "3", "--faults", "drop_rate = uniform(0, 2)"],
+            "`drop_rate` would be drawn in [0, 2], outside [0, 1]",
+        ),
+        (
+            vec!["sweep", hello, "--runs", "3", "--faults", "latency = 0", "--shard", "3/3"],
+            "--shard: shard `3/3`: K counts from 0 to N - 1 = 2",
+        ),
+        (
+            vec!["sweep", hello, "--runs", "0", "--faults", "latency = 0"],
+            "a sweep has 1 to 1000000 runs, not 0",
+        ),
+        (
+            vec!["sweep", hello, "--runs", "3", "--faults", "latency = 0", "--tolerance", "-1"],
+            "--tolerance -1: give a positive distance",
+        ),
+        (
+            vec!["sweep", hello, "--runs", "3", "--faults", "latency = 0"],
+            "the script ran no `cell.execute`: there is nothing to sweep",
+        ),
+        (vec!["sweep", "merge", hello], "line 1: not a sweep's rows"),
+        (vec!["sweep", "merge", "/nonexistent.csv"], "/nonexistent.csv"),
     ] {
         let (ok, out, err) = strata(&args);
         assert!(!ok, "{args:?} was accepted: {out}");
@@ -485,9 +511,9 @@ fn repl_in_a_terminal_completes_methods_shows_values_and_explains_errors() {
     send("\r");
     let shown = wait_for("strata> ");
     assert!(shown.contains("=> [3.14159265, 3.14159265"), "{shown}");
-    // After `cell.r`, a Cell's only method starting with r (every name starting with r
-    // would offer `rpy`, `rules`, ... first).
-    send("cell.r\t");
+    // After `cell.ro`, a Cell's only method starting with ro (every name starting with ro
+    // would offer `rotation`, ... first).
+    send("cell.ro\t");
     wait_for("cell.robot");
     send("(\"ur5b\", \"robots/ur5_gripper.urdf\")\r");
     let shown = wait_for("strata> ");
@@ -578,7 +604,7 @@ fn long_options(text: &str) -> Vec<String> {
     out
 }
 
-/// The book's command-line table (issue 11, item 14) has a row for every subcommand,
+/// The book's command-line table has a row for every subcommand,
 /// with exactly the options its `--help` lists.
 #[test]
 fn the_books_command_table_matches_the_help() {
@@ -596,7 +622,7 @@ fn the_books_command_table_matches_the_help() {
         .collect();
     assert_eq!(
         commands,
-        ["run", "check", "repl", "inspect", "bench", "doc"]
+        ["run", "check", "repl", "inspect", "bench", "sweep", "doc"]
     );
     for c in commands {
         let row = book
@@ -609,4 +635,158 @@ fn the_books_command_table_matches_the_help() {
         let options = sub_help.split("Options:").nth(1).unwrap_or_default();
         assert_eq!(long_options(usage), long_options(options), "`strata {c}`");
     }
+}
+
+/// The faults of the deburring sweeps: the whole range of the book's table.
+const DEBURRING_FAULTS: &str = "base_error = [uniform(-0.1, 0.1), uniform(-0.1, 0.1), uniform(-0.05, 0.05)]; camera_noise_px = uniform(0, 1); latency = uniform(0, 0.05); drop_rate = uniform(0, 0.3)";
+
+/// The lines of a sweep's summaries in `out` (the script's own prints left out).
+fn summaries(out: &str) -> Vec<String> {
+    let mut keep = false;
+    out.lines()
+        .filter(|l| {
+            if l.starts_with("sweep, execute") {
+                keep = true;
+            } else if !l.starts_with("  ") {
+                keep = false;
+            }
+            keep
+        })
+        .map(str::to_string)
+        .collect()
+}
+
+/// A sweep split into shards and merged gives the rows and the summary of the sweep run
+/// whole, on any number of threads.
+#[test]
+fn sweep_shards_merge_into_the_whole_sweep() {
+    let dir = std::env::temp_dir().join(format!("strata-sweep-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = |n: &str| dir.join(n).to_str().unwrap().to_string();
+    let sweep = |extra: &[&str], out: &str| {
+        let mut args = vec![
+            "sweep",
+            "scripts/deburring.rhai",
+            "--runs",
+            "5",
+            "--seed",
+            "11",
+            "--faults",
+            DEBURRING_FAULTS,
+            "--out",
+            out,
+        ];
+        args.extend_from_slice(extra);
+        let (ok, out, err) = strata(&args);
+        assert!(ok, "{err}");
+        out
+    };
+    let whole = sweep(&["--threads", "1"], &file("whole.csv"));
+    sweep(&["--shard", "0/2"], &file("a.csv"));
+    sweep(&["--shard", "1/2", "--threads", "2"], &file("b.csv"));
+    let (ok, merged, err) = strata(&[
+        "sweep",
+        "merge",
+        &file("b.csv"),
+        &file("a.csv"),
+        "--out",
+        &file("merged.csv"),
+    ]);
+    assert!(ok, "{err}");
+    let read = |n: &str| std::fs::read_to_string(dir.join(n)).unwrap();
+    assert_eq!(read("merged.csv"), read("whole.csv"));
+    assert_eq!(summaries(&merged), summaries(&whole));
+    // The three `cell.execute`s of the script, each over the 5 draws; shard 0 has draws 0,
+    // 2 and 4.
+    let rows = strata_core::sweep::from_csv(&read("whole.csv"), "whole.csv").unwrap();
+    assert_eq!(rows.len(), 15);
+    let a = strata_core::sweep::from_csv(&read("a.csv"), "a.csv").unwrap();
+    assert_eq!(
+        a.iter().map(|r| (r.execute, r.draw)).collect::<Vec<_>>(),
+        [
+            (1, 0),
+            (1, 2),
+            (1, 4),
+            (2, 0),
+            (2, 2),
+            (2, 4),
+            (3, 0),
+            (3, 2),
+            (3, 4)
+        ]
+    );
+    // A shard alone says which draws it lacks; the same shard twice is refused.
+    let (ok, alone, _) = strata(&["sweep", "merge", &file("a.csv")]);
+    assert!(
+        ok && alone.contains("2 of the sweep's 5 draws have no row (draws 1, 3)"),
+        "{alone}"
+    );
+    let (ok, _, err) = strata(&["sweep", "merge", &file("a.csv"), &file("a.csv")]);
+    assert!(
+        !ok && err.contains("draw 0 of execute 1 is given twice"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Deburring over 50 draws of the whole error range (base ±10 cm and ±0.05 rad, up to
+/// 1 px of noise, 50 ms of latency, 30 % of frames dropped): at least 95 % of the runs
+/// servoed with the whole body complete with every hole within 2 mm; with the base holding
+/// its plan fewer do, open loop none. The summary printed agrees with the rows written.
+#[test]
+fn deburring_succeeds_over_the_whole_error_range() {
+    let dir = std::env::temp_dir().join(format!("strata-sweep50-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("rows.csv");
+    let (ok, text, err) = strata(&[
+        "sweep",
+        "scripts/deburring.rhai",
+        "--runs",
+        "50",
+        "--faults",
+        DEBURRING_FAULTS,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let rows =
+        strata_core::sweep::from_csv(&std::fs::read_to_string(&out).unwrap(), "rows.csv").unwrap();
+    let s = strata_core::sweep::summarize(&rows, &Default::default()).unwrap();
+    let (open_loop, base_held, servoed) = (&s[0], &s[1], &s[2]);
+    assert_eq!((open_loop.rows, base_held.rows, servoed.rows), (50, 50, 50));
+    assert_eq!(open_loop.successes, 0, "{open_loop}");
+    assert!(servoed.successes >= 48, "{servoed}");
+    assert!(base_held.successes + 10 < servoed.successes, "{base_held}");
+    assert!(servoed.grasps.iter().all(|g| g.reached >= 48), "{servoed}");
+    assert!(text.contains(&format!(
+        "sweep, execute 3: {} of 50 runs succeeded",
+        servoed.successes
+    )));
+    // Every base error was drawn in its range, each draw with its own simulator seed.
+    for r in &rows {
+        let v = |c: &str| r.values.iter().find(|(n, _)| n == c).unwrap().1;
+        assert!(v("base_error[0]").abs() <= 0.1 && v("base_error[2]").abs() <= 0.05);
+        assert!((0.0..=0.3).contains(&v("drop_rate")));
+    }
+    let mut seeds: Vec<u64> = rows.iter().map(|r| r.sim_seed).collect();
+    seeds.sort_unstable();
+    seeds.dedup();
+    assert_eq!(seeds.len(), 50);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Every `--faults` the book writes is one the sweep accepts.
+#[test]
+fn the_books_fault_spaces_parse() {
+    let mut n = 0;
+    for page in ["book/src/execution.md", "book/src/cli.md"] {
+        let text = std::fs::read_to_string(root().join(page)).unwrap();
+        for part in text.split("--faults '").skip(1) {
+            let spec = part.split('\'').next().unwrap_or_default();
+            strata_core::sweep::FaultSpace::parse(spec)
+                .unwrap_or_else(|e| panic!("{page}: `{spec}`: {e}"));
+            n += 1;
+        }
+    }
+    assert!(n >= 2, "{n}");
 }

@@ -479,7 +479,8 @@ fn every_benchmark_on_the_performance_page_can_be_rerun() {
         assert!(
             sec.contains("`cargo bench -p ")
                 || sec.contains("`strata bench ")
-                || sec.contains("`strata run "),
+                || sec.contains("`strata run ")
+                || sec.contains("`strata sweep "),
             "`{title}`: no command to measure it again"
         );
     }

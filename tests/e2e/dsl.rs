@@ -177,6 +177,7 @@ fn check_reports_every_problem_with_its_place() {
         "pick_and_place_symmetric.rhai",
         "box_flip.rhai",
         "deburring.rhai",
+        "relocalisation.rhai",
         "handover.rhai",
         "two_boxes.rhai",
         "pick_and_place_upright.rhai",

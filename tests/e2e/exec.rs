@@ -6,7 +6,9 @@ use crate::file;
 use crate::planning::run_scenario;
 use nalgebra::{DVector, Isometry3, Translation3, UnitQuaternion, Vector3};
 use strata_core::control::task::{Measure, Task, TaskKind, Value};
-use strata_core::exec::{compile, execute, ExecOptions, Faults, Rules, RunStatus, Simulator};
+use strata_core::exec::{
+    compile, execute, ExecOptions, Faults, GraspMoment, Rules, RunStatus, Simulator,
+};
 use strata_core::model::{forward_kinematics, Anchor, Data, Model};
 use strata_core::vision::Sensors;
 use strata_dsl::api::RunRef;
@@ -421,8 +423,11 @@ fn box_flip_with_slip_ends_upright_when_servoed() {
     // The book shows what the script prints.
     let book = std::fs::read_to_string(file("book/src/execution.md")).unwrap();
     let out = s.take_output();
-    let lines: Vec<&String> = out.iter().filter(|l| l.contains("off the goal")).collect();
-    assert_eq!(lines.len(), 2, "{out:?}");
+    let lines: Vec<&String> = out
+        .iter()
+        .filter(|l| l.contains("off the goal") || l.starts_with("box/") || l.starts_with("grasp "))
+        .collect();
+    assert_eq!(lines.len(), 2 + 1 + 9, "{out:?}");
     for line in lines {
         assert!(book.contains(line.as_str()), "the book lacks `{line}`");
     }
@@ -452,6 +457,26 @@ fn box_flip_with_slip_ends_upright_when_servoed() {
     // 0.3 rad for three about one axis, less when the axes differ).
     assert!(po > 0.02 && ao > 0.2, "open loop {po} m, {ao} rad");
     assert!(ps < 2e-3 && as_ < 0.02, "servoed {ps} m, {as_} rad");
+    // With occlusion on: the wrist camera keeps the box in view.
+    let faults = s.scope.get_value::<rhai::Map>("faults").unwrap();
+    assert!(faults["occlusion"].as_bool().unwrap());
+    // Each put-down takes the slip out: the box within 1 mm and 0.01 rad of where the plan
+    // puts it; held, it is the slip off (1 cm, 0.1 rad); open loop the slips add up.
+    let (eo, es) = (open.report.grasp_errors(), servo.report.grasp_errors());
+    assert_eq!((eo.len(), es.len()), (9, 9));
+    for (k, (o, e)) in eo.iter().zip(&es).enumerate() {
+        let grasps = (k / 3 + 1) as f64;
+        assert!((o.object_position - 0.01 * grasps).abs() < 1e-3, "{o:?}");
+        match e.moment {
+            GraspMoment::PutDown => {
+                assert!(e.object_position < 1e-3 && e.object_angle < 0.01, "{e:?}")
+            }
+            _ => assert!(
+                (e.object_position - 0.01).abs() < 1e-3 && (e.object_angle - 0.1).abs() < 0.005,
+                "{e:?}"
+            ),
+        }
+    }
     // Upside down: the box's z axis points down.
     let q = DVector::from_column_slice(&servo.report.final_q);
     let p = cell.object_pose(&q, "box").unwrap();
@@ -905,4 +930,68 @@ fn servoing_absorbs_a_base_localised_10_cm_off() {
         .unwrap()
         .cast::<i64>();
     assert_eq!(rows, 4);
+}
+
+/// Relocalisation: held still where the first approach starts, the robot's camera measures
+/// the base error the simulator was given (8 cm, 0.04 rad) to 2 mm and 2 mrad; the task
+/// replanned on the cell as measured reaches every hole within 2 mm open loop, where the
+/// plan made before misses by centimetres. The book shows the script's table.
+#[test]
+fn relocalisation_measures_the_base_and_the_replanned_task_reaches_the_holes() {
+    let (mut s, _, _) = run_scenario("scripts/relocalisation.rhai");
+    let out = s.take_output();
+    let book = std::fs::read_to_string(file("book/src/execution.md")).unwrap();
+    let table: Vec<&String> = out
+        .iter()
+        .filter(|l| {
+            l.starts_with("hole ")
+                || l.starts_with("part/hole_")
+                || l.starts_with("Relocalisation:")
+        })
+        .collect();
+    assert_eq!(table.len(), 6, "{out:?}");
+    for line in table {
+        assert!(book.contains(line.as_str()), "the book lacks `{line}`");
+    }
+    let e: Vec<f64> = s
+        .eval("t", "measured.error")
+        .unwrap()
+        .into_typed_array::<f64>()
+        .unwrap();
+    let truth = [0.06, -0.05, 0.04];
+    assert!(
+        (e[0] - truth[0]).abs() < 2e-3 && (e[1] - truth[1]).abs() < 2e-3,
+        "{e:?}"
+    );
+    assert!((e[2] - truth[2]).abs() < 2e-3, "{e:?}");
+    let open = s.scope.get_value::<RunRef>("open_loop").unwrap();
+    let relocalised = s.scope.get_value::<RunRef>("relocalised").unwrap();
+    assert_eq!(relocalised.report.status, RunStatus::Completed);
+    for (o, r) in open
+        .report
+        .grasp_errors()
+        .iter()
+        .zip(relocalised.report.grasp_errors())
+    {
+        assert!(o.position > 0.03, "{o:?}");
+        assert!(r.reached && r.position < 2e-3, "{r:?}");
+    }
+    // What cannot be relocalised is refused, naming why.
+    for (code, want) in [
+        (
+            "cell.relocalise(plan, sim(faults), #{ at: -1.0 })",
+            "`at` -1 s is not in the plan",
+        ),
+        (
+            "cell.relocalise(plan, sim(faults), #{ duration: 0.0 })",
+            "relocalisation time must be in (0, 60] s",
+        ),
+        (
+            "cell.relocalise(plan, sim(faults))",
+            "no camera on a robot saw a tag on a body fixed in the cell",
+        ),
+    ] {
+        let e = s.eval("bad", code).map(|_| ()).unwrap_err().message;
+        assert!(e.contains(want), "{code}: {e}");
+    }
 }

@@ -10,8 +10,9 @@ use std::path::{Path, PathBuf};
 /// model's shapes; the SRDF (allowed collisions); vision (cameras, tags, pose estimates);
 /// the constraint graph and the parts it is made of (grippers, handles, contact surfaces);
 /// the cell, built from all of these, which owns its parts; planning on a cell and its
-/// graph; control, needed only while a plan runs; recording; and execution, which runs a
-/// plan with controllers and cameras and writes what happens into a recording.
+/// graph; control, needed only while a plan runs; recording; execution, which runs a
+/// plan with controllers and cameras and writes what happens into a recording; and fault
+/// sweeps, which run executions over random draws of the simulator's faults.
 const ORDER: &[&str] = &[
     "error",
     "fs",
@@ -28,6 +29,7 @@ const ORDER: &[&str] = &[
     "control",
     "record",
     "exec",
+    "sweep",
 ];
 
 fn src() -> PathBuf {

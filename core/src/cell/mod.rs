@@ -136,6 +136,9 @@ pub struct Cell {
     pub cameras: Vec<crate::vision::Camera>,
     /// Fiducial tags on bodies.
     pub tags: Vec<crate::vision::Tag>,
+    /// The correction relocalisation has applied to the mobile bases' odometry frame (see
+    /// [`Cell::relocalised`]): identity for a cell as declared.
+    pub localisation: Isometry3<f64>,
 }
 
 /// The collision geometries of an object or obstacle `owner` made of `shapes` (each at its
@@ -465,6 +468,7 @@ impl CellBuilder {
             contacts: Vec::new(),
             cameras: Vec::new(),
             tags: Vec::new(),
+            localisation: Isometry3::identity(),
         };
         self.resolve_parts(&mut cell)?;
         Ok(cell)
@@ -472,6 +476,32 @@ impl CellBuilder {
 }
 
 impl Cell {
+    /// The cell as a relocalisation measured it: every mobile base's odometry frame moved
+    /// by `correction`, a pose in the world frame (the base really is at `correction ∘`
+    /// the pose its odometry gives). Plans made on it from the same readings go where the
+    /// parts really are; a simulator of it keeps the world as it was (see
+    /// [`crate::exec::Simulator::new`]). Fails for a cell without a mobile base.
+    pub fn relocalised(&self, correction: &Isometry3<f64>) -> Result<Cell> {
+        let mut cell = self.clone();
+        let planar: Vec<usize> = self
+            .model
+            .actuated_joints()
+            .filter(|(_, j)| j.kind == JointKind::Planar)
+            .map(|(ji, _)| ji)
+            .collect();
+        if planar.is_empty() {
+            return Err(Error::Invalid(
+                "relocalisation: the cell has no mobile base to relocalise".into(),
+            ));
+        }
+        for ji in planar {
+            let origin = cell.model.joints()[ji].origin;
+            cell.model = cell.model.with_joint_origin(ji, correction * origin);
+        }
+        cell.localisation = correction * self.localisation;
+        Ok(cell)
+    }
+
     /// The cameras and tags declared on the cell, as the executor and the simulator take
     /// them.
     pub fn sensors(&self) -> crate::vision::Sensors {

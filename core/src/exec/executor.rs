@@ -181,6 +181,10 @@ pub struct Executor<'a> {
     actuated: Vec<bool>,
     /// Cameras fixed in the cell, at their calibrated (model) pose.
     fixed: Vec<Option<Isometry3<f64>>>,
+    /// Cameras on a moving link: the rigid body they are bolted to (its root link) and
+    /// their pose in its root's frame. A body bolted to the same one is where the mount
+    /// says, in every image (the gripper of an eye-in-hand camera).
+    mounts: Vec<Option<(usize, Isometry3<f64>)>>,
     /// Per link: its rigid body's root and its pose there.
     rigid: Vec<(usize, Isometry3<f64>)>,
     n_links: usize,
@@ -288,6 +292,16 @@ impl<'a> Executor<'a> {
             .iter()
             .map(|c| (!model.link_moves(c.link)).then(|| c.pose(data.pose(c.link))))
             .collect();
+        let mounts = sensors
+            .cameras
+            .iter()
+            .map(|c| {
+                model.link_moves(c.link).then(|| {
+                    let (root, in_root) = model.rigid_root(c.link);
+                    (root, in_root * c.offset)
+                })
+            })
+            .collect();
         let n_links = model.links().len();
         Ok(Executor {
             cell,
@@ -304,6 +318,7 @@ impl<'a> Executor<'a> {
             builder: StackBuilder::new(model, actuated.clone()),
             actuated,
             fixed,
+            mounts,
             rigid: (0..n_links).map(|l| model.rigid_root(l)).collect(),
             n_links,
             handle_object: graph
@@ -597,11 +612,16 @@ impl<'a> Executor<'a> {
         let seg = &self.plan.segments[k];
         let (from, to) = ctrl.states;
         let grasp_err = truth
-            .and_then(|(m, q)| grasp_error(self.graph, to, m, &q))
+            .as_ref()
+            .and_then(|(m, q)| grasp_error(self.graph, to, m, q))
             .filter(|_| to != from);
         let grasp_moment = grasp_err
             .as_ref()
             .map(|_| grasp_moment(self.graph, from, to));
+        let object_err = match (&grasp_err, &truth) {
+            (Some(_), Some((_, q))) => self.object_error(to, q, seg.end()),
+            _ => None,
+        };
         let aborted = !matches!(self.report.status, RunStatus::Completed);
         let run = std::mem::take(&mut self.run);
         sink.segment_end(self.t, k, &seg.edge, &self.report.status, &run.ended_by)?;
@@ -618,6 +638,7 @@ impl<'a> Executor<'a> {
                 .collect(),
             grasp_error: grasp_err,
             grasp_moment,
+            object_error: object_err,
             unseen: run.unseen,
         });
         if aborted || k + 1 >= self.plan.segments.len() {
@@ -627,6 +648,29 @@ impl<'a> Executor<'a> {
             self.phase = Phase::Starting;
         }
         Ok(())
+    }
+
+    /// The object of the grasp state `to`: its real pose (in `truth_q`) against the plan's
+    /// at plan time `t`, as distance and angle.
+    fn object_error(
+        &self,
+        to: usize,
+        truth_q: &DVector<f64>,
+        t: f64,
+    ) -> Option<(String, f64, f64)> {
+        let hi = self.graph.states.get(to)?.grasp?.handle;
+        let o = self
+            .cell
+            .objects
+            .get(self.handle_object.get(hi).copied().flatten()?)?;
+        let planned = self.plan.at(self.cell, t);
+        let real = crate::model::space::pose_in(truth_q, o.q_index);
+        let want = crate::model::space::pose_in(&planned, o.q_index);
+        Some((
+            o.name.clone(),
+            (real.translation.vector - want.translation.vector).norm(),
+            real.rotation.angle_to(&want.rotation),
+        ))
     }
 
     /// Stop short: the run's status says why, the segment's end how.
@@ -707,8 +751,14 @@ impl<'a> Executor<'a> {
             self.q_next[qi] = v;
         }
         let model = &cell.model;
-        let (latest, fixed, rigid, n_links) =
-            (&self.latest, &self.fixed, &self.rigid, self.n_links);
+        let (latest, fixed, mounts, rigid, n_links) = (
+            &self.latest,
+            &self.fixed,
+            &self.mounts,
+            &self.rigid,
+            self.n_links,
+        );
+        let cameras = &self.sensors.cameras;
         let (measured, corrections) = (&mut self.run.measured, &mut self.corrections);
         let (fixed_body, object_body) = (&self.fixed_body, &self.object_body);
         let (history, exposure_data) = (&self.history, &mut self.exposure_data);
@@ -735,8 +785,22 @@ impl<'a> Executor<'a> {
             // modelled on.
             let seen = m.as_ref().unwrap_or(b);
             let key = (rigid[a.link].0, rigid[seen.link].0);
+            // A camera's pose at an exposure: calibrated when fixed in the cell, else the
+            // model's at the configuration read then (a camera on the wrist).
+            let mut camera_at = |c: usize, te: f64| -> Option<Isometry3<f64>> {
+                if let Some(Some(w)) = fixed.get(c) {
+                    return Some(*w);
+                }
+                let cam = cameras.get(c)?;
+                forward_kinematics(model, exposure_data, history.at(te)?);
+                Some(cam.pose(exposure_data.pose(cam.link)))
+            };
+            let rig = Rig {
+                mounts,
+                camera_at: &mut camera_at,
+            };
             if let Some((te, pose)) =
-                measured_relative(latest, n_links, fixed, rigid, task, t, max_age)
+                measured_relative(latest, n_links, rig, rigid, task, t, max_age)
             {
                 let newer = corrections.get(&key).is_none_or(|c| te > c.time);
                 if let (true, Some(qe)) = (newer, history.at(te)) {
@@ -1013,7 +1077,7 @@ const SEGMENT_WINDOW: usize = 10;
 
 /// What a lasting correction counts for when a new segment starts: as many measurements
 /// at most, so that the new segment's own soon outweigh it.
-const CORRECTION_CARRIED: usize = 10;
+const CORRECTION_CARRIED: usize = 40;
 
 /// Whether the correction of a pair of bodies (by their rigid roots) lasts for the run: a
 /// body fixed in the cell seen against a robot's (not an object's, whose grasp may slip).
@@ -1095,7 +1159,7 @@ impl Correction {
 
     /// The relative pose the model has at `model`, `a`'s frame at `frame`, corrected.
     fn correct(&self, frame: &Isometry3<f64>, model: &Isometry3<f64>) -> Isometry3<f64> {
-        if self.count >= 3 && self.local_miss < self.world_miss {
+        if self.count >= 3 && self.local_miss < 0.25 * self.world_miss {
             model * self.local
         } else {
             self.predict_world(frame, model)
@@ -1229,15 +1293,16 @@ fn grasp_error(
 /// time.
 /// `latest[camera * n_links + link]` is each camera's last sighting of each body. One
 /// camera that saw both is preferred (no calibration in the chain): the latest exposure,
-/// then the most tags. Otherwise two cameras fixed in the cell (`fixed[camera]`: their
-/// calibrated world pose) that saw one body each, triggered together.
-/// A sighting of a link bolted to the task's link (`rigid[link]`: its rigid body's root
+/// then the most tags; a camera on a moving link "sees" a body bolted to its own link in
+/// every image, where the mount puts it (`rig.mounts`). Otherwise two cameras that saw
+/// one body each, triggered together, chained through their poses at the exposure
+/// (`rig.camera_at`: calibrated, or from the configuration read then). A sighting of a link bolted to the task's link (`rigid[link]`: its rigid body's root
 /// and its pose there, [`Model::rigid_root`]) counts for it, its pose carried over the
 /// fixed joints.
 fn measured_relative(
     latest: &[Option<Sighting>],
     n_links: usize,
-    fixed: &[Option<Isometry3<f64>>],
+    rig: Rig<'_>,
     rigid: &[(usize, Isometry3<f64>)],
     task: &Task,
     now: f64,
@@ -1270,6 +1335,12 @@ fn measured_relative(
                 s
             })
     };
+    // A body bolted to the camera's own: where the mount puts it, at any exposure.
+    let mounted = |camera: usize, link: usize| -> Option<Isometry3<f64>> {
+        let &(root, cam_in_root) = rig.mounts.get(camera)?.as_ref()?;
+        let &(link_root, in_root) = rigid.get(link)?;
+        (root == link_root).then(|| cam_in_root.inverse() * in_root)
+    };
     let cameras = latest.len() / n;
     // (exposure, tags, a in the frame of the chain, b in it)
     let mut best: Option<Pair> = None;
@@ -1284,31 +1355,60 @@ fn measured_relative(
         }
     }
     for c in 0..cameras {
-        if let (Some(sa), Some(sb)) = (seen(c, a.link), seen(c, b.link)) {
-            if (sa.time - sb.time).abs() <= 1e-9 {
+        match (seen(c, a.link), seen(c, b.link)) {
+            (Some(sa), Some(sb)) if (sa.time - sb.time).abs() <= 1e-9 => {
                 consider(&mut best, (sa.time, sa.tags + sb.tags, sa.pose, sb.pose));
             }
+            (Some(sa), None) => {
+                if let Some(pb) = mounted(c, b.link) {
+                    consider(&mut best, (sa.time, sa.tags, sa.pose, pb));
+                }
+            }
+            (None, Some(sb)) => {
+                if let Some(pa) = mounted(c, a.link) {
+                    consider(&mut best, (sb.time, sb.tags, pa, sb.pose));
+                }
+            }
+            _ => {}
         }
     }
     if best.is_none() {
+        // Two cameras, one body each, in the same exposure (they are triggered together):
+        // chained through the cameras' poses then.
         for ca in 0..cameras {
-            for cb in 0..cameras {
-                let (Some(Some(wa)), Some(Some(wb))) = (fixed.get(ca), fixed.get(cb)) else {
+            let Some(sa) = seen(ca, a.link) else {
+                continue;
+            };
+            for cb in (0..cameras).filter(|&cb| cb != ca) {
+                let Some(sb) = seen(cb, b.link) else {
                     continue;
                 };
-                if let (Some(sa), Some(sb)) = (seen(ca, a.link), seen(cb, b.link)) {
-                    if ca != cb && (sa.time - sb.time).abs() <= 1e-9 {
-                        consider(
-                            &mut best,
-                            (sa.time, sa.tags + sb.tags, wa * sa.pose, wb * sb.pose),
-                        );
-                    }
+                if (sa.time - sb.time).abs() > 1e-9 {
+                    continue;
                 }
+                let (Some(wa), Some(wb)) =
+                    ((rig.camera_at)(ca, sa.time), (rig.camera_at)(cb, sb.time))
+                else {
+                    continue;
+                };
+                consider(
+                    &mut best,
+                    (sa.time, sa.tags + sb.tags, wa * sa.pose, wb * sb.pose),
+                );
             }
         }
     }
     let (time, _, pa, pb) = best?;
     Some((time, a.offset.inverse() * pa.inverse() * pb * b.offset))
+}
+
+/// What a relative measurement needs of the cameras besides their images.
+struct Rig<'r> {
+    /// Per camera on a moving link: its rigid body's root and its pose there.
+    mounts: &'r [Option<(usize, Isometry3<f64>)>],
+    /// A camera's world pose at an exposure, if known: calibrated for one fixed in the
+    /// cell, from the configuration read then for one on a moving link.
+    camera_at: &'r mut dyn FnMut(usize, f64) -> Option<Isometry3<f64>>,
 }
 
 /// The bodies of a camera-measured relative task that a camera saw in no sighting since
@@ -1469,17 +1569,29 @@ mod tests {
         let mut latest = vec![None; 2 * n];
         latest[1] = Some(seen(0, 1, 0.5, 1, cams[0].inverse() * wa));
         latest[n + 2] = Some(seen(1, 2, 0.5, 1, cams[1].inverse() * wb));
-        assert!(close(
-            measured_relative(&latest, n, &fixed, &rigid, &task, 0.52, 0.1).map(|m| m.1),
-            &truth
-        ));
-        // Not when one camera moves (no calibrated pose), nor across exposures, nor stale.
-        assert!(
-            measured_relative(&latest, n, &[fixed[0], None], &rigid, &task, 0.52, 0.1).is_none()
-        );
-        assert!(measured_relative(&latest, n, &fixed, &rigid, &task, 0.7, 0.1).is_none());
+        let none = [None, None];
+        let measure = |latest: &[Option<Sighting>], known: [bool; 2], now: f64| {
+            let mut at = |c: usize, _: f64| fixed[c].filter(|_| known[c]);
+            measured_relative(
+                latest,
+                n,
+                Rig {
+                    mounts: &none,
+                    camera_at: &mut at,
+                },
+                &rigid,
+                &task,
+                now,
+                0.1,
+            )
+            .map(|m| m.1)
+        };
+        assert!(close(measure(&latest, [true; 2], 0.52), &truth));
+        // Not when one camera's pose is not known, nor across exposures, nor stale.
+        assert!(measure(&latest, [true, false], 0.52).is_none());
+        assert!(measure(&latest, [true; 2], 0.7).is_none());
         latest[n + 2] = Some(seen(1, 2, 0.5 + 1.0 / 30.0, 1, cams[1].inverse() * wb));
-        assert!(measured_relative(&latest, n, &fixed, &rigid, &task, 0.55, 0.1).is_none());
+        assert!(measure(&latest, [true; 2], 0.55).is_none());
         // One camera that sees both wins over the calibrated pair, even when it is off: its
         // (here 1 cm wrong) relative pose is what comes out.
         let off = pose(0.01, 0.0, 0.0, 0.0, 0.0, 0.0);
@@ -1487,9 +1599,30 @@ mod tests {
         latest[1] = Some(seen(0, 1, 0.5, 1, cams[0].inverse() * wa));
         latest[n + 1] = Some(seen(1, 1, 0.5, 1, cams[1].inverse() * wa * off));
         assert!(close(
-            measured_relative(&latest, n, &fixed, &rigid, &task, 0.52, 0.1).map(|m| m.1),
+            measure(&latest, [true; 2], 0.52),
             &(off.inverse() * truth)
         ));
+        // A camera bolted to b's body (at `mount` in it) that sees a: b is where the mount
+        // says; the camera's own pose does not enter.
+        let mount = pose(0.0, 0.05, 0.03, 0.4, 0.0, 0.0);
+        let mut latest = vec![None; 2 * n];
+        latest[n + 1] = Some(seen(1, 1, 0.5, 1, (wb * mount).inverse() * wa));
+        let mounts = [None, Some((2, mount))];
+        let mut unknown = |_: usize, _: f64| None;
+        let m = measured_relative(
+            &latest,
+            n,
+            Rig {
+                mounts: &mounts,
+                camera_at: &mut unknown,
+            },
+            &rigid,
+            &task,
+            0.52,
+            0.1,
+        );
+        assert!(close(m.map(|m| m.1), &truth));
+        assert!((m.map_or(0.0, |m| m.0) - 0.5).abs() < 1e-12);
     }
 
     /// The ring gives the configuration read last at or before a stamp, and nothing older

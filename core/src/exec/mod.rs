@@ -13,12 +13,14 @@
 mod backend;
 mod executor;
 mod fingers;
+mod relocalise;
 pub mod rules;
 pub mod sim;
 mod sink;
 
 pub use backend::{Backend, BackendError, Cameras, GripCommand, GroundTruth, Robot, TagUnseen};
 pub use executor::{Executor, Observation, Sink, Step, TickRecord};
+pub use relocalise::{relocalise, Relocalisation};
 pub use rules::{compile, Rules, SegmentController};
 pub use sim::{Faults, Simulator};
 pub use sink::RecordSink;
@@ -165,6 +167,11 @@ pub struct SegmentResult {
     pub grasp_error: Option<(String, f64, f64)>,
     /// With `grasp_error`: which moment of the grasp's chain the segment's end is.
     pub grasp_moment: Option<GraspMoment>,
+    /// When the grasp is of an object: how far the object really is from where the plan
+    /// has it at the segment's end, `(object, position m, angle rad)` (ground truth). A
+    /// slip in the gripper shows in `grasp_error`; whether the task still puts the object
+    /// where it belongs shows here.
+    pub object_error: Option<(String, f64, f64)>,
     /// When it did not converge: the bodies its camera-measured tasks never got a
     /// measurement of, per camera, and why.
     pub unseen: Vec<UnseenBody>,
@@ -216,6 +223,11 @@ pub struct GraspError {
     pub position: f64,
     /// Angle between them, on the components the handle constrains (rad).
     pub angle: f64,
+    /// For a handle on an object: the object's distance from where the plan has it (m);
+    /// NaN for a handle on the environment or where the segment did not run.
+    pub object_position: f64,
+    /// The object's angle from where the plan has it (rad); NaN likewise.
+    pub object_angle: f64,
     /// Whether the segment ran to its end (not aborted, not handed back, not left to run).
     /// `position` and `angle` are NaN where there is no ground truth or the segment did
     /// not run.
@@ -302,6 +314,7 @@ impl RunReport {
             .map(|g| {
                 let run = self.segments.iter().find(|s| s.index == g.segment);
                 let measured = run.and_then(|s| s.grasp_error.as_ref());
+                let object = run.and_then(|s| s.object_error.as_ref());
                 GraspError {
                     segment: g.segment,
                     edge: g.edge.clone(),
@@ -309,6 +322,8 @@ impl RunReport {
                     moment: g.moment,
                     position: measured.map_or(f64::NAN, |m| m.1),
                     angle: measured.map_or(f64::NAN, |m| m.2),
+                    object_position: object.map_or(f64::NAN, |m| m.1),
+                    object_angle: object.map_or(f64::NAN, |m| m.2),
                     reached: run
                         .is_some_and(|s| matches!(s.ended_by.as_str(), "time" | "converged")),
                 }

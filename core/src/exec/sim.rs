@@ -192,12 +192,14 @@ impl Simulator {
                 .origin;
             truth = truth.with_joint_origin(j, origin * extra);
         }
-        if faults.base_error != [0.0; 3] {
+        // A relocalised cell's bases were moved by its correction: the world stays where
+        // it was, so the error is what remains of it.
+        if faults.base_error != [0.0; 3] || cell.localisation != Isometry3::identity() {
             let [dx, dy, dth] = faults.base_error;
             let e = Isometry3::from_parts(
                 Translation3::new(dx, dy, 0.0),
                 UnitQuaternion::from_axis_angle(&Vector3::z_axis(), dth),
-            );
+            ) * cell.localisation.inverse();
             let mut found = false;
             for (ji, j) in cell.model.actuated_joints() {
                 if j.kind == JointKind::Planar {

@@ -107,6 +107,50 @@ pub struct SimRef {
     origin_errors: Vec<(String, Isometry3<f64>)>,
 }
 
+impl SimRef {
+    /// Its faults, with the encoder offsets and joint-origin errors resolved on `cell`.
+    fn faults_on(&self, cell: &Cell) -> Fallible<Faults> {
+        let mut faults = self.faults.clone();
+        for (name, off) in &self.joint_offsets {
+            faults
+                .offset_encoder(&cell.model, name, *off)
+                .map_err(script_error)?;
+        }
+        for (name, pose) in &self.origin_errors {
+            faults
+                .misplace_joint(&cell.model, name, *pose)
+                .map_err(script_error)?;
+        }
+        Ok(faults)
+    }
+}
+
+/// What a relocalisation measured, as a script value.
+#[derive(Clone)]
+pub struct RelocalisationRef(pub(crate) Rc<strata_core::exec::Relocalisation>);
+
+/// `cell.relocalise(plan, sim, options)`: hold the robot still at the plan's start on the
+/// simulator and measure where its base really is.
+fn relocalise(c: &CellRef, p: &PlanRef, s: &SimRef, m: &Map) -> Fallible<RelocalisationRef> {
+    check_keys(m, "relocalise", &["duration", "at"])?;
+    let duration = opt_num(m, "duration", 1.0)?;
+    let at = opt_num(m, "at", 0.0)?;
+    if !(0.0..=p.plan.duration()).contains(&at) {
+        return Err(script_error(format!(
+            "relocalise: `at` {at} s is not in the plan (0 to {:.3} s)",
+            p.plan.duration()
+        )));
+    }
+    let cell = &p.cell;
+    let sensors = super::sensors::sensors(c, cell)?;
+    let q0 = p.plan.at(cell, at);
+    let mut sim = Simulator::new(cell, sensors.clone(), s.faults_on(cell)?, &q0, 1.0 / s.rate)
+        .map_err(script_error)?;
+    let r = strata_core::exec::relocalise(cell, &sensors, &mut sim, &q0, duration)
+        .map_err(script_error)?;
+    Ok(RelocalisationRef(Rc::new(r)))
+}
+
 /// The outcome of a run.
 #[derive(Clone)]
 pub struct RunRef {
@@ -565,17 +609,7 @@ fn run(
     };
     let cell = &p.cell;
     let sensors = super::sensors::sensors(c, cell)?;
-    let mut faults = s.faults.clone();
-    for (name, off) in &s.joint_offsets {
-        faults
-            .offset_encoder(&cell.model, name, *off)
-            .map_err(script_error)?;
-    }
-    for (name, pose) in &s.origin_errors {
-        faults
-            .misplace_joint(&cell.model, name, *pose)
-            .map_err(script_error)?;
-    }
+    let faults = s.faults_on(cell)?;
     let mut rules = (*r.0).clone();
     for t in r.2.iter() {
         if let Some(task) = t.resolve(cell)? {
@@ -584,6 +618,7 @@ fn run(
     }
     let controllers = compile(cell, &graph, &p.plan, &rules).map_err(script_error)?;
     let q0 = p.plan.at(cell, 0.0);
+    let swept = p.shared.borrow().sweep.is_some().then(|| faults.clone());
     let mut backend =
         Simulator::new(cell, sensors.clone(), faults, &q0, 1.0 / s.rate).map_err(script_error)?;
     // Recordings asked by the script (inside its folders), or by `strata run --record` /
@@ -662,12 +697,71 @@ fn run(
     let record = path
         .filter(|p| Some(p) != scratch.as_ref().map(|s| &s.0))
         .map(|p| p.display().to_string());
+    if let Some(faults) = swept {
+        let job = strata_core::sweep::Job {
+            cell,
+            graph: &graph,
+            plan: &p.plan,
+            controllers: &controllers,
+            sensors: &sensors,
+            faults: &faults,
+            dt: 1.0 / s.rate,
+            options: &options,
+        };
+        sweep(&shared, job, &mut custom, !tasks.is_empty())?;
+    }
     Ok(RunRef {
         report: Rc::new(report),
         record,
         rerun,
         names: Rc::new(cell.model.q_names().to_vec()),
     })
+}
+
+/// Sweep mode: run this `cell.execute` over the sweep's draws (in parallel, or one after
+/// the other when the rules have script closures, which only the script's thread can call)
+/// and print what they did.
+fn sweep(
+    shared: &std::cell::RefCell<super::Shared>,
+    job: strata_core::sweep::Job<'_>,
+    custom: &mut strata_core::exec::CustomTasks<'_>,
+    closures: bool,
+) -> Fallible<()> {
+    use strata_core::sweep;
+    let Some(st) = shared.borrow().sweep.clone() else {
+        return Ok(());
+    };
+    let execute = st.executes + 1;
+    let draws = st.sweep.draws();
+    let started = std::time::Instant::now();
+    let rows = if closures {
+        draws
+            .iter()
+            .map(|&d| sweep::run_draw(&st.sweep, execute, job, d, Some(&mut *custom)))
+            .collect()
+    } else {
+        sweep::run(&st.sweep, execute, job, st.threads).map_err(script_error)?
+    };
+    let summary = sweep::summarize(&rows, &st.tolerance).map_err(script_error)?;
+    eprintln!(
+        "sweep, execute {execute}: {} draws in {:.1} s{}",
+        rows.len(),
+        started.elapsed().as_secs_f64(),
+        if closures {
+            " (one after the other: the rules have script closures)"
+        } else {
+            ""
+        }
+    );
+    for s in summary {
+        print!("{s}");
+    }
+    let mut sh = shared.borrow_mut();
+    if let Some(state) = sh.sweep.as_mut() {
+        state.executes = execute;
+        state.rows.extend(rows);
+    }
+    Ok(())
 }
 
 #[cfg(feature = "rerun")]
@@ -708,7 +802,8 @@ pub(super) fn register(reg: &mut Registry<'_>) {
     reg.engine()
         .register_type_with_name::<RulesRef>("Rules")
         .register_type_with_name::<SimRef>("Sim")
-        .register_type_with_name::<RunRef>("Run");
+        .register_type_with_name::<RunRef>("Run")
+        .register_type_with_name::<RelocalisationRef>("Relocalisation");
     super::stacks::register(reg);
     super::sensors::register(reg);
     reg.section("Execution: rules, simulator, runs");
@@ -832,6 +927,43 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         .register_fn("sim", |m: Map| sim(&m));
     reg.doc("sim() -> Sim", "A perfect simulator at 1 kHz.")
         .register_fn("sim", || sim(&Map::new()));
+    reg.doc("cell.relocalise(plan: Plan, sim: Sim) -> Relocalisation", "Relocalisation: hold the robot still at the plan's start on the simulator (the world as `sim` makes it) for 1 s and measure, from every image of a camera on the robot that shows a tag on a body fixed in the cell, where the mobile base really is (`error`: [dx, dy, dθ]). `problem.relocalised(r)` replans on the cell so corrected.")
+        .register_fn("relocalise", |c: &mut CellRef, p: PlanRef, s: SimRef| relocalise(c, &p, &s, &Map::new()));
+    reg.doc("cell.relocalise(plan: Plan, sim: Sim, options: map) -> Relocalisation", "Options: `duration` (s, (0, 60], default 1): how long the robot is held still; `at` (s, in the plan, default 0): where, the plan's configuration then (where the cameras see the part: the start of an approach).")
+        .register_fn("relocalise", |c: &mut CellRef, p: PlanRef, s: SimRef, m: Map| relocalise(c, &p, &s, &m));
+    reg.doc("relocalisation.error: array", "The measured base error [dx, dy, dθ] (m, m, rad): the base really is at this pose composed with the one its odometry gives.")
+        .register_get("error", |r: &mut RelocalisationRef| -> Array { r.0.error.iter().map(|&v| Dynamic::from_float(v)).collect() });
+    reg.doc("relocalisation.spread: array", "The standard deviation of one image's [dx, dy, dθ]; the average's is this over √measurements.")
+        .register_get("spread", |r: &mut RelocalisationRef| -> Array { r.0.spread.iter().map(|&v| Dynamic::from_float(v)).collect() });
+    reg.doc(
+        "relocalisation.measurements: int",
+        "How many measurements (camera, body, image) were averaged.",
+    )
+    .register_get("measurements", |r: &mut RelocalisationRef| {
+        r.0.measurements as i64
+    });
+    reg.doc(
+        "relocalisation.correction: Pose",
+        "The correction as a pose in the world frame.",
+    )
+    .register_get("correction", |r: &mut RelocalisationRef| {
+        Pose(r.0.correction)
+    });
+    reg.doc(
+        "relocalisation.to_string() -> string",
+        "`Relocalisation: base off by (dx, dy) m, dθ rad, from N measurements of BODIES`.",
+    )
+    .register_fn("to_string", |r: &mut RelocalisationRef| {
+        let e = r.0.error;
+        format!(
+            "Relocalisation: base off by ({:.4}, {:.4}) m, {:.4} rad, from {} measurements of {}",
+            e[0],
+            e[1],
+            e[2],
+            r.0.measurements,
+            r.0.bodies.join(", ")
+        )
+    });
     reg.doc("cell.execute(plan: Plan, rules: Rules, sim: Sim) -> Run", "Run the plan on the simulator, one controller per segment (compiled by the rules), with the cell's cameras and tags. A plan read with `cell.load_plan` runs on the graph it was checked against.")
         .register_fn("execute", |ctx: NativeCallContext, c: &mut CellRef, p: PlanRef, r: RulesRef, s: SimRef| run(&ctx, c, Job { plan: &p, graph: None }, &r, &s, &Map::new()));
     reg.doc("cell.execute(plan: Plan, rules: Rules, sim: Sim, options: map) -> Run", "Options: `threshold` (m, (0, 1]), `dwell`, `settle` (s, [0, 60]), `solver` (\"nullspace\" or \"qp\"), `on_failure` (\"abort\" or \"hand_back\"), `watchdog` (s, (0, 60]), `record` (MCAP file), `rerun` (Rerun `.rrd` file; needs a build with the `rerun` feature).")
@@ -912,13 +1044,15 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         q: nalgebra::DVector::from_column_slice(&r.report.final_q),
         names: r.names.clone(),
     });
-    reg.doc("run.final_errors() -> array", "The real gripper-to-handle error (ground truth) at the end of every segment the plan reaches a grasp at, in order, whatever the run's status: #{handle, position (m), angle (rad), at, edge, segment, reached}. `reached` is false where the segment was aborted or never ran; there `position` and `angle` are NaN when the segment did not run. `at` is the moment: `grasp` (end of the approach, the gripper on the handle as it closes, the object still resting), `held` (end of the lift, the object off its surface), `put down` (end of the put-down, before the gripper opens). A pick-and-place gives three per grasp, a fixed handle (a hole) or a handover one (`grasp`).")
+    reg.doc("run.final_errors() -> array", "The real gripper-to-handle error (ground truth) at the end of every segment the plan reaches a grasp at, in order, whatever the run's status: #{handle, position (m), angle (rad), object_position (m), object_angle (rad), at, edge, segment, reached}. `object_position` and `object_angle` say how far a grasped object really is from where the plan has it there (NaN for a handle on the environment). `reached` is false where the segment was aborted or never ran; there `position` and `angle` are NaN when the segment did not run. `at` is the moment: `grasp` (end of the approach, the gripper on the handle as it closes, the object still resting), `held` (end of the lift, the object off its surface), `put down` (end of the put-down, before the gripper opens). A pick-and-place gives three per grasp, a fixed handle (a hole) or a handover one (`grasp`).")
         .register_fn("final_errors", |r: &mut RunRef| -> Array {
             r.report.grasp_errors().into_iter().map(|e| {
                 let mut m = Map::new();
                 m.insert("handle".into(), e.handle.into());
                 m.insert("position".into(), e.position.into());
                 m.insert("angle".into(), e.angle.into());
+                m.insert("object_position".into(), e.object_position.into());
+                m.insert("object_angle".into(), e.object_angle.into());
                 m.insert("at".into(), e.moment.as_str().into());
                 m.insert("edge".into(), e.edge.into());
                 m.insert("segment".into(), (e.segment as i64).into());

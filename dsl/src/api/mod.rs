@@ -101,6 +101,25 @@ pub struct Shared {
     pub runs: usize,
     /// When the whole run must end (`strata run --timeout`), and its length in seconds.
     pub deadline: Option<(std::time::Instant, f64)>,
+    /// In sweep mode (`strata sweep`), the sweep every `cell.execute` is run over and the
+    /// rows so far.
+    pub sweep: Option<SweepState>,
+}
+
+/// A sweep in progress: what to run, on how many threads, judged how, and the rows of
+/// every `cell.execute` so far.
+#[derive(Debug, Clone)]
+pub struct SweepState {
+    /// The draws.
+    pub sweep: strata_core::sweep::Sweep,
+    /// Threads (0: one per core).
+    pub threads: usize,
+    /// What counts as a success.
+    pub tolerance: strata_core::sweep::Tolerance,
+    /// `cell.execute` calls swept so far.
+    pub executes: usize,
+    /// Their rows.
+    pub rows: Vec<strata_core::sweep::Row>,
 }
 
 impl Shared {
