@@ -544,15 +544,21 @@ fn sweep(job: SweepJob) -> ExitCode {
     let outcome = s.run_file(script);
     // The rows so far are written whatever the script did afterwards: a failure late in a
     // long sweep loses nothing.
-    let rows = s.sweep().map(|st| st.rows).unwrap_or_default();
+    let (rows, executes) = s
+        .sweep()
+        .map(|st| (st.rows, st.executes))
+        .unwrap_or_default();
     let mut code = ExitCode::SUCCESS;
     if let Err(d) = outcome {
         let source = strata_dsl::session::read_script(script).unwrap_or_default();
         eprintln!("{}", d.render(&source));
         code = ExitCode::FAILURE;
-    } else if rows.is_empty() {
+    } else if executes == 0 {
         eprintln!("error: the script ran no `cell.execute`: there is nothing to sweep");
         code = ExitCode::FAILURE;
+    } else if rows.is_empty() {
+        // An array of more tasks than draws: this one has none, and that is no failure.
+        eprintln!("sweep: this shard has none of the {runs} draws");
     }
     if let Some(out) = &job.out {
         if let Err(e) = write_rows(out, &rows) {

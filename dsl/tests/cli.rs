@@ -406,6 +406,10 @@ fn bad_arguments_are_refused_naming_them() {
             "--shard: shard `3/3`: K counts from 0 to N - 1 = 2",
         ),
         (
+            vec!["sweep", hello, "--runs", "3", "--faults", "latency = 0", "--shard", "0/0"],
+            "--shard: shard `0/0`: N is the number of shares, at least 1",
+        ),
+        (
             vec!["sweep", hello, "--runs", "0", "--faults", "latency = 0"],
             "a sweep has 1 to 1000000 runs, not 0",
         ),
@@ -724,6 +728,23 @@ fn sweep_shards_merge_into_the_whole_sweep() {
     let (ok, _, err) = strata(&["sweep", "merge", &file("a.csv"), &file("a.csv")]);
     assert!(
         !ok && err.contains("draw 0 of execute 1 is given twice"),
+        "{err}"
+    );
+    // A shard's own summary is of its draws; an array task with no draw succeeds.
+    let shard = sweep(&["--shard", "1/2"], &file("b2.csv"));
+    assert!(!shard.contains("have no row"), "{shard}");
+    let (ok, _, err) = strata(&[
+        "sweep",
+        "scripts/deburring.rhai",
+        "--runs",
+        "5",
+        "--faults",
+        "latency = 0",
+        "--shard",
+        "7/8",
+    ]);
+    assert!(
+        ok && err.contains("this shard has none of the 5 draws"),
         "{err}"
     );
     let _ = std::fs::remove_dir_all(&dir);

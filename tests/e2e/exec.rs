@@ -988,7 +988,7 @@ fn relocalisation_measures_the_base_and_the_replanned_task_reaches_the_holes() {
         ),
         (
             "cell.relocalise(plan, sim(faults))",
-            "no camera on a robot saw a tag on a body fixed in the cell",
+            "no camera on a mobile robot saw a tag on a body fixed in the cell",
         ),
     ] {
         let e = s.eval("bad", code).map(|_| ()).unwrap_err().message;

@@ -1355,21 +1355,18 @@ fn measured_relative(
         }
     }
     for c in 0..cameras {
-        match (seen(c, a.link), seen(c, b.link)) {
-            (Some(sa), Some(sb)) if (sa.time - sb.time).abs() <= 1e-9 => {
+        let (sa, sb) = (seen(c, a.link), seen(c, b.link));
+        if let (Some(sa), Some(sb)) = (sa, sb) {
+            if (sa.time - sb.time).abs() <= 1e-9 {
                 consider(&mut best, (sa.time, sa.tags + sb.tags, sa.pose, sb.pose));
+                continue;
             }
-            (Some(sa), None) => {
-                if let Some(pb) = mounted(c, b.link) {
-                    consider(&mut best, (sa.time, sa.tags, sa.pose, pb));
-                }
-            }
-            (None, Some(sb)) => {
-                if let Some(pa) = mounted(c, a.link) {
-                    consider(&mut best, (sb.time, sb.tags, pa, sb.pose));
-                }
-            }
-            _ => {}
+        }
+        if let (Some(sa), Some(pb)) = (sa, mounted(c, b.link)) {
+            consider(&mut best, (sa.time, sa.tags, sa.pose, pb));
+        }
+        if let (Some(pa), Some(sb)) = (mounted(c, a.link), sb) {
+            consider(&mut best, (sb.time, sb.tags, pa, sb.pose));
         }
     }
     if best.is_none() {

@@ -3,7 +3,7 @@
 
 use super::backend::Backend;
 use crate::cell::Cell;
-use crate::model::{forward_kinematics, Data};
+use crate::model::{forward_kinematics, Data, JointKind};
 use crate::vision::{Estimator, Sensors};
 use crate::{Error, Result};
 use nalgebra::{DVector, Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -11,9 +11,10 @@ use nalgebra::{DVector, Isometry3, Translation3, UnitQuaternion, Vector3};
 /// What a relocalisation measured.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Relocalisation {
-    /// The correction of the mobile bases' odometry frame, in the world: the base really
-    /// is at `correction ∘` the pose its odometry gives. Planar (a translation in x, y and
-    /// a turn about z), as a base moves.
+    /// The correction of the mobile bases' odometry frame of the cell measured on, in the
+    /// world: the base really is at `correction ∘` the pose that cell's model gives it
+    /// (for a cell already relocalised, on top of its `localisation`). Planar (a
+    /// translation in x, y and a turn about z), as a base moves.
     pub correction: Isometry3<f64>,
     /// The same as `[dx, dy, dθ]` (m, m, rad).
     pub error: [f64; 3],
@@ -41,14 +42,22 @@ pub fn relocalise(
 ) -> Result<Relocalisation> {
     crate::bounds::RELOCALISE_TIME.check("relocalisation time", duration)?;
     let model = &cell.model;
-    let on_robot: Vec<bool> = sensors
-        .cameras
-        .iter()
-        .map(|c| model.link_moves(c.link))
-        .collect();
+    // Only a camera carried by a mobile base sees its error: one on a fixed arm's wrist
+    // would pull the average toward none.
+    let on_base = |mut link: usize| {
+        while let Some(j) = model.links().get(link).and_then(|l| l.parent_joint) {
+            let joint = &model.joints()[j];
+            if joint.kind == JointKind::Planar {
+                return true;
+            }
+            link = joint.parent;
+        }
+        false
+    };
+    let on_robot: Vec<bool> = sensors.cameras.iter().map(|c| on_base(c.link)).collect();
     if !on_robot.iter().any(|&m| m) {
         return Err(Error::Invalid(
-            "relocalisation: no camera is on a robot (declare one with `robot.camera`)".into(),
+            "relocalisation: no camera is on a mobile robot (declare one with `robot.camera` on a link its base carries)".into(),
         ));
     }
     let mut estimator = Estimator::new(model, sensors)?;
@@ -96,7 +105,7 @@ pub fn relocalise(
     backend.stop();
     if samples.is_empty() {
         return Err(Error::Invalid(format!(
-            "relocalisation: in {duration} s no camera on a robot saw a tag on a body fixed in the cell"
+            "relocalisation: in {duration} s no camera on a mobile robot saw a tag on a body fixed in the cell"
         )));
     }
     let n = samples.len() as f64;

@@ -61,8 +61,11 @@ impl Shard {
                 .parse()
                 .map_err(|_| bad("N is not a whole number"))?,
         );
-        if n == 0 || k >= n {
-            return Err(bad(&format!("K counts from 0 to N - 1 = {}", n.max(1) - 1)));
+        if n == 0 {
+            return Err(bad("N is the number of shares, at least 1"));
+        }
+        if k >= n {
+            return Err(bad(&format!("K counts from 0 to N - 1 = {}", n - 1)));
         }
         Ok(Shard { index: k, count: n })
     }
@@ -90,6 +93,12 @@ impl Sweep {
         if runs == 0 || runs > MAX_RUNS {
             return Err(Error::Invalid(format!(
                 "a sweep has 1 to {MAX_RUNS} runs, not {runs}"
+            )));
+        }
+        if shard.count == 0 || shard.index >= shard.count {
+            return Err(Error::Invalid(format!(
+                "shard {}/{}: K counts from 0 to N - 1",
+                shard.index, shard.count
             )));
         }
         Ok(Sweep {

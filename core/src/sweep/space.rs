@@ -51,7 +51,7 @@ impl Key {
     }
 
     /// How many numbers the fault has.
-    pub fn len(self) -> usize {
+    pub fn numbers(self) -> usize {
         match self {
             Key::BaseError => 3,
             Key::Slip => 6,
@@ -137,6 +137,20 @@ impl Dist {
     }
 }
 
+impl std::fmt::Display for Dist {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Dist::Fixed(v) => write!(f, "{v}"),
+            Dist::Uniform(a, b) => write!(f, "uniform({a}, {b})"),
+            Dist::Normal(m, s) => write!(f, "normal({m}, {s})"),
+            Dist::Choice(v) => {
+                let v: Vec<String> = v.iter().map(|x| x.to_string()).collect();
+                write!(f, "choice({})", v.join(", "))
+            }
+        }
+    }
+}
+
 /// One drawn fault: its key and one distribution per number.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Axis {
@@ -209,24 +223,24 @@ impl FaultSpace {
                     d.push(p.dist()?);
                 }
                 p.expect(']')?;
-                if d.len() != key.len() {
+                if d.len() != key.numbers() {
                     return Err(p.error(
                         start,
                         &format!(
                             "`{name}` has {} numbers, the list gives {}",
-                            key.len(),
+                            key.numbers(),
                             d.len()
                         ),
                     ));
                 }
                 d
             } else {
-                vec![p.dist()?; key.len()]
+                vec![p.dist()?; key.numbers()]
             };
             let range = key.range();
             for (i, d) in dists.iter().enumerate() {
                 let (lo, hi) = d.support();
-                let what = if key.len() > 1 {
+                let what = if key.numbers() > 1 {
                     format!("`{name}[{i}]`")
                 } else {
                     format!("`{name}`")
@@ -257,13 +271,26 @@ impl FaultSpace {
                 "faults: nothing to draw; write e.g. `base_error = uniform(-0.1, 0.1); camera_noise_px = uniform(0, 1)`".into(),
             ));
         }
-        Ok(FaultSpace {
-            text: text.trim().to_string(),
-            axes,
-        })
+        // Written back from what was parsed, so that shards given the same faults with
+        // other spacing or number formats are one sweep.
+        let text = axes
+            .iter()
+            .map(|a| {
+                let all_same = a.dists.windows(2).all(|w| w[0] == w[1]);
+                if a.dists.len() == 1 || all_same {
+                    format!("{} = {}", a.key.name(), a.dists[0])
+                } else {
+                    let d: Vec<String> = a.dists.iter().map(|d| d.to_string()).collect();
+                    format!("{} = [{}]", a.key.name(), d.join(", "))
+                }
+            })
+            .collect::<Vec<_>>()
+            .join("; ");
+        Ok(FaultSpace { text, axes })
     }
 
-    /// The text it was parsed from.
+    /// Its text, written back from what was parsed: `base_error = [uniform(-0.1, 0.1),
+    /// ...]; camera_noise_px = uniform(0, 1)`.
     pub fn text(&self) -> &str {
         &self.text
     }
@@ -278,10 +305,10 @@ impl FaultSpace {
         let mut out = Vec::new();
         for a in &self.axes {
             let n = a.key.name();
-            if a.key.len() == 1 {
+            if a.key.numbers() == 1 {
                 out.push(n.to_string());
             } else {
-                out.extend((0..a.key.len()).map(|i| format!("{n}[{i}]")));
+                out.extend((0..a.key.numbers()).map(|i| format!("{n}[{i}]")));
             }
         }
         out
@@ -313,7 +340,7 @@ impl FaultSpace {
         f.seed = draw.sim_seed;
         let mut v = draw.values.iter();
         for a in &self.axes {
-            for i in 0..a.key.len() {
+            for i in 0..a.key.numbers() {
                 if let Some(&x) = v.next() {
                     a.key.set(&mut f, i, x);
                 }
@@ -540,6 +567,28 @@ mod tests {
         assert!(seen[0] && seen[1]);
         // The mean of 2000 uniform draws on [-0.1, 0.1]: σ of the mean 0.058/√2000 = 0.0013.
         assert!((sum / 2000.0).abs() < 0.0052, "mean {}", sum / 2000.0);
+    }
+
+    #[test]
+    fn the_same_faults_written_otherwise_are_the_same_space() {
+        let a = FaultSpace::parse(
+            "base_error=[uniform(-0.1,0.1),uniform(-1e-1, 0.10),0.0];latency = 0.030",
+        )
+        .unwrap();
+        let b = FaultSpace::parse(
+            " base_error = [uniform(-0.1, 0.1), uniform(-0.1, 0.1), 0]; latency = 3e-2 ;",
+        )
+        .unwrap();
+        assert_eq!(a.text(), b.text());
+        assert_eq!(
+            a.text(),
+            "base_error = [uniform(-0.1, 0.1), uniform(-0.1, 0.1), 0]; latency = 0.03"
+        );
+        assert_eq!(FaultSpace::parse(a.text()).unwrap(), a);
+        assert_eq!(
+            FaultSpace::parse("slip = uniform(0, 0.01)").unwrap().text(),
+            "slip = uniform(0, 0.01)"
+        );
     }
 
     #[test]

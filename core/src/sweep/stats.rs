@@ -116,13 +116,13 @@ pub fn summarize(rows: &[Row], tol: &Tolerance) -> Result<Vec<Summary>> {
                 r.draw, r.execute, r.runs, r.seed, r.faults
             )));
         }
-        if r.draw >= r.runs {
+        if r.runs == 0 || r.runs > super::MAX_RUNS || r.draw >= r.runs {
             return Err(Error::Invalid(format!(
                 "draw {} of execute {}: a sweep of {} runs has draws 0 to {}",
                 r.draw,
                 r.execute,
                 r.runs,
-                r.runs - 1
+                r.runs.saturating_sub(1)
             )));
         }
     }

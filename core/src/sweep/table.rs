@@ -343,6 +343,14 @@ pub fn from_csv(text: &str, file: &str) -> Result<Vec<Row>> {
             values: Vec::new(),
             grasps: Vec::new(),
         };
+        if row.runs == 0 || row.runs > super::MAX_RUNS || row.draw >= row.runs {
+            return Err(bad(format!(
+                "draw {} of a sweep of {} runs: a sweep has 1 to {} runs, its draws from 0",
+                row.draw,
+                row.runs,
+                super::MAX_RUNS
+            )));
+        }
         if !["completed", "aborted", "handed_back", "error"].contains(&row.status.as_str()) {
             return Err(bad(format!(
                 "`status`: `{}` is not a run's status",
@@ -474,5 +482,14 @@ mod tests {
         assert!(e(&text.replace("completed", "finished")).contains("line 2: `status`"));
         assert!(e(&text.replace(",21.125,", ",fast,")).contains("`duration_s`: `fast`"));
         assert!(e("\"open").contains("never closed"));
+        // A sweep of no runs, or a draw past its end, from a file edited by hand.
+        let zero = text.replacen("\n1,0,4,", "\n1,0,0,", 1);
+        assert!(
+            e(&zero).contains("line 2: draw 0 of a sweep of 0 runs"),
+            "{}",
+            e(&zero)
+        );
+        let past = text.replacen("\n1,0,4,", "\n1,4,4,", 1);
+        assert!(e(&past).contains("draw 4 of a sweep of 4 runs"));
     }
 }

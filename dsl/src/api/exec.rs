@@ -146,8 +146,11 @@ fn relocalise(c: &CellRef, p: &PlanRef, s: &SimRef, m: &Map) -> Fallible<Relocal
     let q0 = p.plan.at(cell, at);
     let mut sim = Simulator::new(cell, sensors.clone(), s.faults_on(cell)?, &q0, 1.0 / s.rate)
         .map_err(script_error)?;
-    let r = strata_core::exec::relocalise(cell, &sensors, &mut sim, &q0, duration)
+    let mut r = strata_core::exec::relocalise(cell, &sensors, &mut sim, &q0, duration)
         .map_err(script_error)?;
+    // Measured on the plan's cell, which may itself be relocalised: kept as the whole
+    // correction from the cell as declared, whatever problem it is applied to.
+    r.correction *= cell.localisation;
     Ok(RelocalisationRef(Rc::new(r)))
 }
 
@@ -742,7 +745,13 @@ fn sweep(
     } else {
         sweep::run(&st.sweep, execute, job, st.threads).map_err(script_error)?
     };
-    let summary = sweep::summarize(&rows, &st.tolerance).map_err(script_error)?;
+    let mut summary = sweep::summarize(&rows, &st.tolerance).map_err(script_error)?;
+    // A shard lacks the other shards' draws by design: only a merge says what is missing.
+    if st.sweep.shard.count > 1 {
+        for s in &mut summary {
+            s.missing.clear();
+        }
+    }
     eprintln!(
         "sweep, execute {execute}: {} draws in {:.1} s{}",
         rows.len(),

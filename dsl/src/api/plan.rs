@@ -460,9 +460,10 @@ pub(super) fn register(reg: &mut Registry<'_>) {
          end: Config|
          -> Fallible<ProblemRef> { tour(c, &g, &start, &visits, Some(&end)) },
     );
-    reg.doc("problem.relocalised(r: Relocalisation) -> Problem", "The same problem on the cell as the relocalisation measured it: the mobile base's odometry frame corrected, the same start and goals. A plan solved from it goes where the parts really are; `cell.execute` runs it on a simulator of the world as it was.")
+    reg.doc("problem.relocalised(r: Relocalisation) -> Problem", "The same problem on the cell as the relocalisation measured it: the mobile base's odometry frame corrected, the same start and goals (configurations: an object a gripper holds in them stays where the configuration puts it, not where the corrected gripper is). A plan solved from it goes where the parts really are; `cell.execute` runs it on a simulator of the world as it was.")
         .register_fn("relocalised", |p: &mut ProblemRef, r: super::exec::RelocalisationRef| -> Fallible<ProblemRef> {
-            let cell = p.cell.relocalised(&r.0.correction).map_err(script_error)?;
+            let relative = r.0.correction * p.cell.localisation.inverse();
+            let cell = p.cell.relocalised(&relative).map_err(script_error)?;
             Ok(ProblemRef { problem: p.problem.clone(), cell: Rc::new(cell), shared: p.shared.clone() })
         });
     reg.doc("problem.solve(options: map) -> Plan", "Plan: options `seed`, `timeout` (s, (0, 86400]), `max_iterations` ([1, 1e8]), `optimize` (shorten the path: random and partial shortcuts, pruning; default true), `shortcuts` (random shortcuts per round, [0, 1e6]), `acceleration` (limit of every joint, rad/s² or m/s², [0.001, 1000], default 3), `velocity_scale` (fraction of the URDF velocity limits, [0.001, 1], default 1), `blend` (largest deviation of a corner's arc from the corner, rad or m in joint space, [0, 1], default 0.1; 0 stops at every waypoint). Each segment is timed time-optimally along its path, its corners blended by arcs checked for collisions (halved, then kept, where they collide): it stops only at its ends and kept corners. Fails with a report per edge.")
