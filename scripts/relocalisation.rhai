@@ -33,14 +33,17 @@ tiago.tag(1, "drill_tip", 0.08, at(-0.06, 0.0, 0.045).rpy(0.0, -0.6, 0.0));
 let faults = #{ base_error: [0.06, -0.05, 0.04], camera_noise_px: 0.5, latency: 0.03, camera_rate: 30.0, seed: 1 };
 
 // Where the first approach starts the camera sees the part's tags: held still there for
-// a second, the robot measures where its base really is.
-let measured = cell.relocalise(plan, sim(faults), #{ at: plan.segments[0].end });
+// 3 s (90 images), the robot measures where its base really is.
+let at = plan.segments[0].end;
+let measured = cell.relocalise(plan, sim(faults), #{ at: at, duration: 3.0 });
 print(measured);
-// The same task, planned on the cell as measured, from the same odometry readings.
-let replanned = problem.relocalised(measured).solve(#{ seed: 1, timeout: 60.0 });
+// `relocalise`: each run first measures so on its own simulator, then runs the task
+// planned again on the cell as measured (from the same odometry readings); in
+// `strata sweep`, every draw does.
+let relocalise = #{ problem: problem, at: at, duration: 3.0, seed: 1 };
 let open_loop = cell.execute(plan, rules(#{ servo: false }), sim(faults));
-let relocalised = cell.execute(replanned, rules(#{ servo: false }), sim(faults));
-let both = cell.execute(replanned, rules(), sim(faults));
+let relocalised = cell.execute(plan, rules(#{ servo: false }), sim(faults), #{ relocalise: relocalise });
+let both = cell.execute(plan, rules(), sim(faults), #{ relocalise: relocalise });
 print("hole          open loop   relocalised, open loop   relocalised and servoed");
 let a = open_loop.final_errors();
 let b = relocalised.final_errors();

@@ -811,3 +811,26 @@ fn the_books_fault_spaces_parse() {
     }
     assert!(n >= 2, "{n}");
 }
+
+/// A sweep relocalises every draw on its own simulator: over base errors of up to 10 cm
+/// the relocalised open-loop runs reach every hole within 2 mm, the plan made before none.
+#[test]
+fn a_sweep_relocalises_every_draw() {
+    let (ok, out, err) = strata(&[
+        "sweep",
+        "scripts/relocalisation.rhai",
+        "--runs",
+        "4",
+        "--faults",
+        "base_error = [uniform(-0.1, 0.1), uniform(-0.1, 0.1), uniform(-0.05, 0.05)]; camera_noise_px = 0.5",
+    ]);
+    assert!(ok, "{err}");
+    assert!(
+        out.contains("sweep, execute 1: 0 of 4 runs succeeded"),
+        "{out}"
+    );
+    assert!(
+        out.contains("sweep, execute 2: 4 of 4 runs succeeded"),
+        "{out}"
+    );
+}

@@ -976,6 +976,23 @@ fn relocalisation_measures_the_base_and_the_replanned_task_reaches_the_holes() {
         assert!(o.position > 0.03, "{o:?}");
         assert!(r.reached && r.position < 2e-3, "{r:?}");
     }
+    // The same by hand: the problem relocalised by the measurement, solved with the same
+    // seed, run on the same faults, is the very run the option made.
+    let by_hand = s
+        .eval(
+            "by hand",
+            "cell.execute(problem.relocalised(measured).solve(#{ seed: 1 }), rules(#{ servo: false }), sim(faults))",
+        )
+        .unwrap()
+        .cast::<RunRef>();
+    let (h, o) = (
+        by_hand.report.grasp_errors(),
+        relocalised.report.grasp_errors(),
+    );
+    assert_eq!(h.len(), o.len());
+    for (h, o) in h.iter().zip(&o) {
+        assert!((h.position - o.position).abs() < 1e-12, "{h:?} {o:?}");
+    }
     // What cannot be relocalised is refused, naming why.
     for (code, want) in [
         (
@@ -989,6 +1006,14 @@ fn relocalisation_measures_the_base_and_the_replanned_task_reaches_the_holes() {
         (
             "cell.relocalise(plan, sim(faults))",
             "no camera on a mobile robot saw a tag on a body fixed in the cell",
+        ),
+        (
+            "cell.execute(plan, rules(), sim(faults), #{ relocalise: #{ problem: 1 } })",
+            "relocalise: `problem` must be the Problem",
+        ),
+        (
+            "cell.execute(plan, rules(), sim(faults), #{ relocalise: #{ problem: problem, at: 1e9 } })",
+            "relocalise: `at` 1000000000 s is not in the plan",
         ),
     ] {
         let e = s.eval("bad", code).map(|_| ()).unwrap_err().message;

@@ -117,6 +117,21 @@ impl Sweep {
     }
 }
 
+/// A run made for its own draw (a relocalisation and a plan made from what it measured):
+/// the cell as measured, its plan, and their controllers.
+#[derive(Debug, Clone)]
+pub struct Prepared {
+    /// The cell.
+    pub cell: Cell,
+    /// The plan, made on it.
+    pub plan: Plan,
+    /// One controller per segment.
+    pub controllers: Vec<SegmentController>,
+}
+
+/// Makes a draw's run from the draw's faults.
+pub type Prepare<'a> = dyn Fn(&Faults) -> Result<Prepared> + Sync + 'a;
+
 /// What one `cell.execute` needs, borrowed for every draw.
 #[derive(Clone, Copy)]
 pub struct Job<'a> {
@@ -136,6 +151,9 @@ pub struct Job<'a> {
     pub dt: f64,
     /// How segments end.
     pub options: &'a ExecOptions,
+    /// When each draw makes its own run (relocalised and replanned) instead of running
+    /// `plan` on `cell`.
+    pub prepare: Option<&'a Prepare<'a>>,
 }
 
 /// Run draw `draw` of `sweep` as `execute`: a fresh simulator with the draw's faults, no
@@ -149,21 +167,26 @@ pub fn run_draw(
 ) -> Row {
     let d = sweep.space.draw(sweep.seed, draw);
     let faults = sweep.space.apply(&d, job.faults);
-    let q0 = job.plan.at(job.cell, 0.0);
-    let outcome =
-        Simulator::new(job.cell, job.sensors.clone(), faults, &q0, job.dt).and_then(|mut sim| {
-            execute(
-                job.cell,
-                job.graph,
-                job.plan,
-                job.controllers,
-                job.sensors,
-                &mut sim,
-                job.options,
-                None,
-                custom,
-            )
-        });
+    let prepared = job.prepare.map(|f| f(&faults)).transpose();
+    let outcome = prepared.and_then(|prepared| {
+        let (cell, plan, controllers) = match &prepared {
+            Some(p) => (&p.cell, &p.plan, &p.controllers[..]),
+            None => (job.cell, job.plan, job.controllers),
+        };
+        let q0 = plan.at(cell, 0.0);
+        let mut sim = Simulator::new(cell, job.sensors.clone(), faults.clone(), &q0, job.dt)?;
+        execute(
+            cell,
+            job.graph,
+            plan,
+            controllers,
+            job.sensors,
+            &mut sim,
+            job.options,
+            None,
+            custom,
+        )
+    });
     Row::new(
         execute_index,
         &sweep.space,

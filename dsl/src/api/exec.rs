@@ -493,6 +493,99 @@ fn sim(m: &Map) -> Fallible<SimRef> {
     })
 }
 
+/// `relocalise: #{ problem, at, duration, seed, timeout }` of `cell.execute`.
+struct Replan {
+    goal: Rc<super::plan::Goal>,
+    at: f64,
+    duration: f64,
+    solve: strata_core::plan::SolveOptions,
+}
+
+fn replan_option(m: &Map, plan: &strata_core::plan::Plan) -> Fallible<Option<Replan>> {
+    let Some(v) = m.get("relocalise") else {
+        return Ok(None);
+    };
+    let r = v.read_lock::<Map>().ok_or_else(|| {
+        script_error("relocalise: expected #{ problem, at, duration, seed, timeout }")
+    })?;
+    check_keys(
+        &r,
+        "relocalise",
+        &["problem", "at", "duration", "seed", "timeout"],
+    )?;
+    let problem = r
+        .get("problem")
+        .and_then(|p| p.clone().try_cast::<super::plan::ProblemRef>())
+        .ok_or_else(|| {
+            script_error(
+                "relocalise: `problem` must be the Problem to plan again on the cell as measured",
+            )
+        })?;
+    let at = opt_num(&r, "at", 0.0)?;
+    if !(0.0..=plan.duration()).contains(&at) {
+        return Err(script_error(format!(
+            "relocalise: `at` {at} s is not in the plan (0 to {:.3} s)",
+            plan.duration()
+        )));
+    }
+    let duration = strata_core::bounds::RELOCALISE_TIME
+        .check("relocalise `duration`", opt_num(&r, "duration", 1.0)?)
+        .map_err(script_error)?;
+    let mut solve = Map::new();
+    for k in ["seed", "timeout"] {
+        if let Some(v) = r.get(k) {
+            solve.insert(k.into(), v.clone());
+        }
+    }
+    Ok(Some(Replan {
+        goal: problem.problem.clone(),
+        at,
+        duration,
+        solve: super::plan::options(&solve)?,
+    }))
+}
+
+/// What [`prepare_run`] takes of a [`Replan`], shareable between a sweep's threads.
+struct Remake<'a> {
+    goal: &'a super::plan::Goal,
+    at: f64,
+    duration: f64,
+    solve: &'a strata_core::plan::SolveOptions,
+}
+
+/// One run relocalised and replanned: the robot held still at the plan's configuration at
+/// `at` on a simulator with `faults`, the cell corrected by what its cameras measured, the
+/// goal planned again on it, its controllers compiled.
+#[allow(clippy::too_many_arguments)] // what a run is made of
+fn prepare_run(
+    cell: &Cell,
+    graph: &strata_core::graph::Graph,
+    plan: &strata_core::plan::Plan,
+    rules: &Rules,
+    sensors: &strata_core::vision::Sensors,
+    faults: &Faults,
+    dt: f64,
+    rp: &Remake<'_>,
+) -> strata_core::Result<strata_core::sweep::Prepared> {
+    let q_at = plan.at(cell, rp.at);
+    let mut sim = Simulator::new(cell, sensors.clone(), faults.clone(), &q_at, dt)?;
+    let r = strata_core::exec::relocalise(cell, sensors, &mut sim, &q_at, rp.duration)?;
+    let measured = cell.relocalised(&r.correction)?;
+    let plan = match rp.goal {
+        super::plan::Goal::Reach(p) => strata_core::plan::solve(&measured, p, rp.solve),
+        super::plan::Goal::Tour(t) => strata_core::plan::solve_tour(&measured, t, rp.solve),
+    }
+    .map_err(|e| {
+        strata_core::Error::Invalid(format!("planning again after the relocalisation: {e}"))
+    })?;
+    let controllers = compile(&measured, graph, &plan, rules)?;
+    Ok(strata_core::sweep::Prepared {
+        cell: measured,
+        plan,
+        controllers,
+    })
+}
+
 /// Files a run records to, as the script names them (inside its folders).
 struct RecordFiles {
     mcap: Option<String>,
@@ -512,6 +605,7 @@ fn exec_options(m: &Map) -> Fallible<(ExecOptions, RecordFiles)> {
             "record",
             "rerun",
             "watchdog",
+            "relocalise",
         ],
     )?;
     let d = ExecOptions::default();
@@ -610,7 +704,7 @@ fn run(
             )
         })?,
     };
-    let cell = &p.cell;
+    let cell: &Cell = &p.cell;
     let sensors = super::sensors::sensors(c, cell)?;
     let faults = s.faults_on(cell)?;
     let mut rules = (*r.0).clone();
@@ -620,10 +714,43 @@ fn run(
         }
     }
     let controllers = compile(cell, &graph, &p.plan, &rules).map_err(script_error)?;
-    let q0 = p.plan.at(cell, 0.0);
+    let dt = 1.0 / s.rate;
+    // With `relocalise`, every run (the script's, and each draw of a sweep) first measures
+    // where the base is on its own simulator, then runs a plan made on the cell as measured.
+    let replan = replan_option(m, &p.plan)?;
+    let (graph_ref, rules_ref, sensors_ref, plan_ref) = (&*graph, &rules, &sensors, &*p.plan);
+    let prepare = replan.as_ref().map(|rp| {
+        let how = Remake {
+            goal: &rp.goal,
+            at: rp.at,
+            duration: rp.duration,
+            solve: &rp.solve,
+        };
+        move |f: &Faults| {
+            prepare_run(
+                cell,
+                graph_ref,
+                plan_ref,
+                rules_ref,
+                sensors_ref,
+                f,
+                dt,
+                &how,
+            )
+        }
+    });
+    let prepared = match &prepare {
+        Some(f) => Some(f(&faults).map_err(script_error)?),
+        None => None,
+    };
+    let (cell, plan, controllers_run) = match &prepared {
+        Some(x) => (&x.cell, &x.plan, &x.controllers[..]),
+        None => (cell, &*p.plan, &controllers[..]),
+    };
+    let q0 = plan.at(cell, 0.0);
     let swept = p.shared.borrow().sweep.is_some().then(|| faults.clone());
     let mut backend =
-        Simulator::new(cell, sensors.clone(), faults, &q0, 1.0 / s.rate).map_err(script_error)?;
+        Simulator::new(cell, sensors.clone(), faults, &q0, dt).map_err(script_error)?;
     // Recordings asked by the script (inside its folders), or by `strata run --record` /
     // `--rerun` for every run, numbered from the second on (`run.mcap`, `run-2.mcap`, ...).
     let numbered = strata_core::record::numbered_path;
@@ -678,8 +805,8 @@ fn run(
     let report = execute(
         cell,
         &graph,
-        &p.plan,
-        &controllers,
+        plan,
+        controllers_run,
         &sensors,
         &mut backend,
         &options,
@@ -692,7 +819,7 @@ fn run(
     }
     let rerun = match (&rrd, &path) {
         (Some(out), Some(mcap)) => {
-            write_rrd(cell, &graph, &p.plan, mcap, out)?;
+            write_rrd(cell, &graph, plan, mcap, out)?;
             Some(out.display().to_string())
         }
         _ => None,
@@ -702,14 +829,17 @@ fn run(
         .map(|p| p.display().to_string());
     if let Some(faults) = swept {
         let job = strata_core::sweep::Job {
-            cell,
+            cell: &p.cell,
             graph: &graph,
             plan: &p.plan,
             controllers: &controllers,
             sensors: &sensors,
             faults: &faults,
-            dt: 1.0 / s.rate,
+            dt,
             options: &options,
+            prepare: prepare
+                .as_ref()
+                .map(|f| f as &strata_core::sweep::Prepare<'_>),
         };
         sweep(&shared, job, &mut custom, !tasks.is_empty())?;
     }
@@ -975,7 +1105,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
     });
     reg.doc("cell.execute(plan: Plan, rules: Rules, sim: Sim) -> Run", "Run the plan on the simulator, one controller per segment (compiled by the rules), with the cell's cameras and tags. A plan read with `cell.load_plan` runs on the graph it was checked against.")
         .register_fn("execute", |ctx: NativeCallContext, c: &mut CellRef, p: PlanRef, r: RulesRef, s: SimRef| run(&ctx, c, Job { plan: &p, graph: None }, &r, &s, &Map::new()));
-    reg.doc("cell.execute(plan: Plan, rules: Rules, sim: Sim, options: map) -> Run", "Options: `threshold` (m, (0, 1]), `dwell`, `settle` (s, [0, 60]), `solver` (\"nullspace\" or \"qp\"), `on_failure` (\"abort\" or \"hand_back\"), `watchdog` (s, (0, 60]), `record` (MCAP file), `rerun` (Rerun `.rrd` file; needs a build with the `rerun` feature).")
+    reg.doc("cell.execute(plan: Plan, rules: Rules, sim: Sim, options: map) -> Run", "Options: `threshold` (m, (0, 1]), `dwell`, `settle` (s, [0, 60]), `solver` (\"nullspace\" or \"qp\"), `on_failure` (\"abort\" or \"hand_back\"), `watchdog` (s, (0, 60]), `record` (MCAP file), `rerun` (Rerun `.rrd` file; needs a build with the `rerun` feature), `relocalise` (`#{ problem, at, duration, seed, timeout }`: before the run, measure the base as `cell.relocalise` does on this run's simulator, plan `problem` again on the cell as measured with `seed` and `timeout`, and run that plan; in `strata sweep`, each draw does so).")
         .register_fn("execute", |ctx: NativeCallContext, c: &mut CellRef, p: PlanRef, r: RulesRef, s: SimRef, m: Map| run(&ctx, c, Job { plan: &p, graph: None }, &r, &s, &m));
     reg.doc("cell.execute(plan: Plan, graph: Graph, rules: Rules, sim: Sim) -> Run", "Run the plan on `graph` (a plan loaded on a cell with no graph of its own, or made on another graph): every segment's edge must be one of the graph's.")
         .register_fn("execute", |ctx: NativeCallContext, c: &mut CellRef, p: PlanRef, g: GraphRef, r: RulesRef, s: SimRef| run(&ctx, c, Job { plan: &p, graph: Some(&g) }, &r, &s, &Map::new()));

@@ -19,7 +19,7 @@ use strata_core::plan::{
 /// A manipulation problem.
 #[derive(Clone)]
 pub struct ProblemRef {
-    problem: Rc<Goal>,
+    pub(crate) problem: Rc<Goal>,
     cell: Rc<Cell>,
     shared: Rc<RefCell<Shared>>,
 }
@@ -154,7 +154,7 @@ fn within_deadline(p: &ProblemRef, mut o: SolveOptions) -> Fallible<SolveOptions
     Ok(o)
 }
 
-fn options(m: &Map) -> Fallible<SolveOptions> {
+pub(super) fn options(m: &Map) -> Fallible<SolveOptions> {
     check_keys(
         m,
         "solve",
