@@ -717,7 +717,11 @@ fn run(
     let dt = 1.0 / s.rate;
     // With `relocalise`, every run (the script's, and each draw of a sweep) first measures
     // where the base is on its own simulator, then runs a plan made on the cell as measured.
-    let replan = replan_option(m, &p.plan)?;
+    let mut replan = replan_option(m, &p.plan)?;
+    // Planning again gets at most what is left of `strata run --timeout`.
+    if let (Some(rp), Some(left)) = (replan.as_mut(), p.shared.borrow().remaining()?) {
+        rp.solve.timeout = rp.solve.timeout.min(left);
+    }
     let (graph_ref, rules_ref, sensors_ref, plan_ref) = (&*graph, &rules, &sensors, &*p.plan);
     let prepare = replan.as_ref().map(|rp| {
         let how = Remake {
