@@ -160,6 +160,15 @@ pub fn adjoint(m: &Isometry3<f64>) -> nalgebra::Matrix6<f64> {
     ad
 }
 
+/// The pose of a planar motion: a translation `(x, y, 0)` and a turn `theta` about z, as a
+/// mobile base moves (and as its localisation errs).
+pub fn planar(x: f64, y: f64, theta: f64) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        nalgebra::Translation3::new(x, y, 0.0),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), theta),
+    )
+}
+
 /// The point `T(s) = T_a exp(s log(T_a⁻¹ T_b))` of the SE(3) geodesic between two poses.
 pub fn interpolate_se3(a: &Isometry3<f64>, b: &Isometry3<f64>, s: f64) -> Isometry3<f64> {
     a * exp_se3(&(pose_error(a, b) * s))

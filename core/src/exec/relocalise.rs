@@ -6,7 +6,7 @@ use crate::cell::Cell;
 use crate::model::{forward_kinematics, Data, JointKind};
 use crate::vision::{Estimator, Sensors};
 use crate::{Error, Result};
-use nalgebra::{DVector, Isometry3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{DVector, Isometry3, Vector3};
 
 /// What a relocalisation measured.
 #[derive(Debug, Clone, PartialEq)]
@@ -127,10 +127,7 @@ pub fn relocalise(
         (samples.iter().map(|s| d(s).powi(2)).sum::<f64>() / n).sqrt()
     });
     Ok(Relocalisation {
-        correction: Isometry3::from_parts(
-            Translation3::new(error[0], error[1], 0.0),
-            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), error[2]),
-        ),
+        correction: crate::math::planar(error[0], error[1], error[2]),
         error,
         measurements: samples.len(),
         spread,

@@ -196,10 +196,7 @@ impl Simulator {
         // it was, so the error is what remains of it.
         if faults.base_error != [0.0; 3] || cell.localisation != Isometry3::identity() {
             let [dx, dy, dth] = faults.base_error;
-            let e = Isometry3::from_parts(
-                Translation3::new(dx, dy, 0.0),
-                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), dth),
-            ) * cell.localisation.inverse();
+            let e = crate::math::planar(dx, dy, dth) * cell.localisation.inverse();
             let mut found = false;
             for (ji, j) in cell.model.actuated_joints() {
                 if j.kind == JointKind::Planar {

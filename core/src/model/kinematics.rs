@@ -78,10 +78,7 @@ fn joint_motion(model: &Model, ji: usize, q: &DVector<f64>) -> Isometry3<f64> {
         }
         JointKind::Planar => {
             let i = j.q_index;
-            let local = Isometry3::from_parts(
-                Translation3::new(q[i], q[i + 1], 0.0),
-                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), q[i + 2]),
-            );
+            let local = crate::math::planar(q[i], q[i + 1], q[i + 2]);
             let p = Isometry3::from_parts(Translation3::identity(), j.plane);
             p * local * p.inverse()
         }

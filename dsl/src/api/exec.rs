@@ -865,23 +865,29 @@ fn sweep(
     closures: bool,
 ) -> Fallible<()> {
     use strata_core::sweep;
-    let Some(st) = shared.borrow().sweep.clone() else {
+    // The sweep's settings, not the rows of the executes before.
+    let Some((sweep_of, threads, tolerance, executes)) = shared
+        .borrow()
+        .sweep
+        .as_ref()
+        .map(|st| (st.sweep.clone(), st.threads, st.tolerance, st.executes))
+    else {
         return Ok(());
     };
-    let execute = st.executes + 1;
-    let draws = st.sweep.draws();
+    let execute = executes + 1;
+    let draws = sweep_of.draws();
     let started = std::time::Instant::now();
     let rows = if closures {
         draws
             .iter()
-            .map(|&d| sweep::run_draw(&st.sweep, execute, job, d, Some(&mut *custom)))
+            .map(|&d| sweep::run_draw(&sweep_of, execute, job, d, Some(&mut *custom)))
             .collect()
     } else {
-        sweep::run(&st.sweep, execute, job, st.threads).map_err(script_error)?
+        sweep::run(&sweep_of, execute, job, threads).map_err(script_error)?
     };
-    let mut summary = sweep::summarize(&rows, &st.tolerance).map_err(script_error)?;
+    let mut summary = sweep::summarize(&rows, &tolerance).map_err(script_error)?;
     // A shard lacks the other shards' draws by design: only a merge says what is missing.
-    if st.sweep.shard.count > 1 {
+    if sweep_of.shard.count > 1 {
         for s in &mut summary {
             s.missing.clear();
         }
