@@ -301,7 +301,7 @@ fn record(c: &mut Criterion) {
     };
     let mut rec = Recorder::create(null).unwrap();
     let mut scene =
-        SceneChannels::register(&mut rec, &cell, &graph, &plan, &Default::default()).unwrap();
+        SceneChannels::register(&mut rec, &cell, &graph, &plan, &Default::default(), 0.0).unwrap();
     let mut t = 0.0;
     c.bench_function(
         &format!(

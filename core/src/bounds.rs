@@ -166,6 +166,8 @@ pub const SIM_CAMERA_RATE: Range = Range::above(0.0, 1_000.0, "Hz");
 pub const SIM_DROP_RATE: Range = Range::closed(0.0, 1.0, "");
 /// How long a relocalisation holds the robot still to measure.
 pub const RELOCALISE_TIME: Range = Range::above(0.0, 60.0, "s");
+/// How many times a run plans again after hand-backs.
+pub const REPLAN_RETRIES: Range = Range::closed(0.0, 10.0, "");
 /// Time the link to the robot is lost.
 pub const SIM_LINK_LOST_AT: Range = Range::closed(0.0, 86_400.0, "s");
 

@@ -834,3 +834,50 @@ fn a_sweep_relocalises_every_draw() {
         "{out}"
     );
 }
+
+/// A sweep plans again every draw's hand-back: over base errors of up to 10 cm, the draws
+/// whose first approach does not converge with the base holding its plan (aborted without
+/// `replan`) complete with it, each after one hand-back, as the rows and the summary say.
+#[test]
+fn a_sweep_plans_again_every_hand_back() {
+    let out_csv = std::env::temp_dir().join(format!("strata-replan-{}.csv", std::process::id()));
+    let (ok, out, err) = strata(&[
+        "sweep",
+        "scripts/replanning.rhai",
+        "--runs",
+        "4",
+        "--seed",
+        "1",
+        "--faults",
+        "base_error = [uniform(-0.1, 0.1), uniform(-0.1, 0.1), uniform(-0.05, 0.05)]; camera_noise_px = 0.5",
+        "--out",
+        out_csv.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let text = std::fs::read_to_string(&out_csv).unwrap();
+    let _ = std::fs::remove_file(&out_csv);
+    let rows = strata_core::sweep::from_csv(&text, "rows.csv").unwrap();
+    let of = |e: usize| rows.iter().filter(move |r| r.execute == e);
+    let aborted: Vec<usize> = of(1)
+        .filter(|r| r.status == "aborted")
+        .map(|r| r.draw)
+        .collect();
+    assert!(!aborted.is_empty(), "{out}");
+    for r in of(2) {
+        assert_eq!(r.status, "completed", "{r:?}");
+        assert_eq!(r.replans, usize::from(aborted.contains(&r.draw)), "{r:?}");
+    }
+    assert!(
+        out.contains(
+            "sweep, execute 2: 4 of 4 runs succeeded (100.0 %, 95 % interval 51.0 % to 100.0 %)"
+        ),
+        "{out}"
+    );
+    assert!(
+        out.contains(&format!(
+            "runs: completed 4; {n} planned again after a hand-back ({n} hand-backs)",
+            n = aborted.len()
+        )),
+        "{out}"
+    );
+}

@@ -178,6 +178,7 @@ fn check_reports_every_problem_with_its_place() {
         "box_flip.rhai",
         "deburring.rhai",
         "relocalisation.rhai",
+        "replanning.rhai",
         "handover.rhai",
         "two_boxes.rhai",
         "pick_and_place_upright.rhai",

@@ -1020,3 +1020,155 @@ fn relocalisation_measures_the_base_and_the_replanned_task_reaches_the_holes() {
         assert!(e.contains(want), "{code}: {e}");
     }
 }
+
+/// Handing back: with the base 8 cm off and holding its plan, the first approach does not
+/// converge; planned again, the robot backs off to where that approach started, its camera
+/// measures the base error the simulator was given (to 2 mm and 2 mrad), and the rest of
+/// the tour, planned from there on the cell as measured, reaches every hole within 2 mm.
+/// The joined report numbers the segments of both plans on, lists each hole once, and
+/// records the hand-back; a recording of it holds both plans' ticks. The book shows the
+/// script's table.
+#[test]
+fn a_segment_that_hands_back_is_planned_again_from_the_measured_state() {
+    // The temporary folder is one of the cell's, for the recording.
+    let scratch = std::env::temp_dir();
+    let mut s = strata_dsl::Session::new(strata_dsl::SessionOptions {
+        script_dir: file("scripts"),
+        paths: vec![scratch.clone()],
+        capture_output: true,
+        ..Default::default()
+    });
+    let script = file("scripts/replanning.rhai");
+    if let Err(d) = s.run_file(&script) {
+        panic!("{}", d.render(&std::fs::read_to_string(&script).unwrap()));
+    }
+    let plan = s
+        .scope
+        .get_value::<strata_dsl::api::PlanRef>("plan")
+        .unwrap();
+    let out = s.take_output();
+    let book = std::fs::read_to_string(file("book/src/execution.md")).unwrap();
+    let table: Vec<&String> = out
+        .iter()
+        .filter(|l| {
+            l.starts_with("hole ") || l.starts_with("part/hole_") || l.starts_with("hand-back at")
+        })
+        .collect();
+    assert_eq!(table.len(), 6, "{out:?}");
+    for line in table {
+        assert!(book.contains(line.as_str()), "the book lacks `{line}`");
+    }
+    let aborted = s.scope.get_value::<RunRef>("aborted").unwrap();
+    assert!(
+        matches!(&aborted.report.status, RunStatus::Aborted { segment: 1, reason } if reason.contains("did not converge")),
+        "{:?}",
+        aborted.report.status
+    );
+    let run = s.scope.get_value::<RunRef>("replanned").unwrap();
+    let r = &run.report;
+    assert_eq!(r.status, RunStatus::Completed);
+    assert_eq!(r.replanned.len(), 1, "{:?}", r.replanned);
+    let again = &r.replanned[0];
+    assert_eq!(again.segment, 1);
+    assert_eq!(again.edge, plan.parts().0.segments[1].edge);
+    let truth = [-0.08, 0.02, -0.03];
+    for (e, t) in again.error.iter().zip(truth) {
+        assert!((e - t).abs() < 2e-3, "{:?}", again.error);
+    }
+    // The first plan's two segments (the second handed back), then every segment of the
+    // new one, numbered on.
+    assert_eq!(r.segments.len(), 2 + again.segments, "{}", r.segments.len());
+    for (k, seg) in r.segments.iter().enumerate() {
+        assert_eq!(seg.index, k);
+    }
+    assert_eq!(r.segments[1].ended_by, "not converged");
+    // After the hand-back the robot backs off and holds still before the new plan runs.
+    assert!(
+        r.segments[2].start > r.segments[1].end + 1.0,
+        "{:?}",
+        (r.segments[1].end, r.segments[2].start)
+    );
+    let holes: Vec<_> = r.grasp_errors();
+    assert_eq!(
+        holes.iter().map(|e| e.handle.as_str()).collect::<Vec<_>>(),
+        ["part/hole_1", "part/hole_2", "part/hole_3", "part/hole_4"]
+    );
+    for e in &holes {
+        assert!(e.reached && e.position < 2e-3, "{e:?}");
+        assert!(e.segment >= 2, "{e:?}");
+    }
+    // Its duration is the simulator's clock: both runs, the back-off and the hold.
+    let last = r.segments.last().unwrap().end;
+    assert!((r.duration - last).abs() < 0.1, "{} {last}", r.duration);
+    // Without retries, the same hand-back ends the run, saying why, every hole listed.
+    let none = s
+        .eval(
+            "no retries",
+            "cell.execute(plan, held, sim(faults), #{ replan: #{ problem: problem, retries: 0 } })",
+        )
+        .unwrap()
+        .cast::<RunRef>();
+    match &none.report.status {
+        RunStatus::HandedBack {
+            segment: 1, reason, ..
+        } => {
+            assert!(
+                reason.contains("not planned again: 0 retries made"),
+                "{reason}"
+            )
+        }
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(none.report.grasp_errors().len(), 4);
+    assert!(none.report.grasp_errors().iter().all(|e| !e.reached));
+    // Recorded: one file, both plans' ticks on one clock.
+    let path = scratch.join(format!("strata-replan-{}.mcap", std::process::id()));
+    s.scope.push("path", path.display().to_string());
+    let recorded = s
+        .eval(
+            "recorded",
+            "cell.execute(plan, held, sim(faults), #{ replan: replan, record: path })",
+        )
+        .unwrap()
+        .cast::<RunRef>();
+    let bytes = std::fs::read(&path).unwrap();
+    let _ = std::fs::remove_file(&path);
+    let (mut ticks, mut starts, mut last) = (0, 0, 0.0_f64);
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        match m.channel.topic.as_str() {
+            "/joint_state" => {
+                ticks += 1;
+                last = last.max(v["t"].as_f64().unwrap());
+            }
+            "/segment" if v["event"] == "start" => starts += 1,
+            _ => {}
+        }
+    }
+    assert_eq!(ticks, recorded.report.ticks);
+    assert_eq!(starts, recorded.report.segments.len());
+    assert!(last > recorded.report.replanned[0].time + 1.0, "{last}");
+    // What cannot be planned again is refused, naming why.
+    for (code, want) in [
+        (
+            "cell.execute(plan, held, sim(faults), #{ replan: #{ retries: 1 } })",
+            "replan: give `problem`",
+        ),
+        (
+            "cell.execute(plan, held, sim(faults), #{ replan: #{ problem: problem, retries: 11 } })",
+            "replan `retries` must be in [0, 10]",
+        ),
+        (
+            "cell.execute(plan, held, sim(faults), #{ on_failure: \"abort\", replan: replan })",
+            "`on_failure` must be \"hand_back\"",
+        ),
+        (
+            "cell.execute(plan, held, sim(faults), #{ replan: #{ problem: problem, duration: 0.0 } })",
+            "replan `duration` must be in (0, 60] s",
+        ),
+    ] {
+        let e = s.eval("bad", code).map(|_| ()).unwrap_err().message;
+        assert!(e.contains(want), "{code}: {e}");
+    }
+}

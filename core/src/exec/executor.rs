@@ -229,6 +229,9 @@ pub struct Executor<'a> {
     grip_texts: Vec<String>,
     report: RunReport,
     t: f64,
+    /// The backend's clock when the run started: a run after a hand-back, or on a real
+    /// robot, starts where the clock is, and measurements are stamped on that clock.
+    t0: f64,
     segment: usize,
     phase: Phase,
     run: SegmentRun,
@@ -367,8 +370,10 @@ impl<'a> Executor<'a> {
                 final_q: Vec::new(),
                 events: Vec::new(),
                 grasps: planned_grasps(graph, plan, controllers),
+                replanned: Vec::new(),
             },
             t: 0.0,
+            t0: 0.0,
             segment: 0,
             phase: if plan.segments.is_empty() {
                 Phase::Done
@@ -395,9 +400,20 @@ impl<'a> Executor<'a> {
         &self.grip
     }
 
-    /// Run time (s): ticks advanced times the period.
+    /// The backend's time (s): where its clock was at the start, plus the ticks advanced
+    /// times the period.
     pub fn time(&self) -> f64 {
         self.t
+    }
+
+    /// Start the run's clock at the backend's time `t0` (its first reading's stamp), before
+    /// the first tick: segment starts, events and the recording are then on the backend's
+    /// clock, as its camera measurements are.
+    pub fn start_clock(&mut self, t0: f64) {
+        if self.report.ticks == 0 && t0.is_finite() {
+            self.t = t0;
+            self.t0 = t0;
+        }
     }
 
     /// The run so far.
@@ -505,7 +521,7 @@ impl<'a> Executor<'a> {
     /// The report of a finished run, with the final configuration read (`Err`: the robot
     /// could not be read, the report has none).
     pub fn finish(mut self, last: Option<(&DVector<f64>, bool)>) -> RunReport {
-        self.report.duration = self.t;
+        self.report.duration = self.t - self.t0;
         if let Some((q, objects_measured)) = last {
             self.take_state(q, objects_measured);
             self.report.final_q = self.q.iter().copied().collect();

@@ -14,6 +14,7 @@ mod backend;
 mod executor;
 mod fingers;
 mod relocalise;
+mod replan;
 pub mod rules;
 pub mod sim;
 mod sink;
@@ -21,6 +22,7 @@ mod sink;
 pub use backend::{Backend, BackendError, Cameras, GripCommand, GroundTruth, Robot, TagUnseen};
 pub use executor::{Executor, Observation, Sink, Step, TickRecord};
 pub use relocalise::{relocalise, Relocalisation};
+pub use replan::{execute_replanning, Replan, Replanned};
 pub use rules::{compile, Rules, SegmentController};
 pub use sim::{Faults, Simulator};
 pub use sink::RecordSink;
@@ -289,8 +291,12 @@ pub struct RunReport {
     /// Gripper events `(time s, text)` in order, as the recording's `/event` channel has
     /// them: "a/gripper closes on box/top", "... opens, releasing ...".
     pub events: Vec<(f64, String)>,
-    /// Every grasp the plan reaches, run or not, in order.
+    /// Every grasp the plan reaches, run or not, in order. After hand-backs planned
+    /// again ([`execute_replanning`]): the grasps reached before each, then the last
+    /// plan's.
     pub grasps: Vec<PlannedGrasp>,
+    /// Each hand-back planned again, in order (none for a run of one plan).
+    pub replanned: Vec<Replanned>,
 }
 
 impl RunReport {
@@ -350,12 +356,25 @@ pub fn execute(
     let dt = backend.dt();
     let custom = custom.map(|c| Box::new(c) as Box<CustomTasks<'_>>);
     let mut ex = Executor::new(cell, graph, plan, controllers, sensors, options, dt, custom)?;
-    let mut sink: Box<dyn Sink + '_> = match recorder {
-        Some(r) => Box::new(RecordSink::new(r, cell, graph, plan, sensors, dt)?),
-        None => Box::new(()),
-    };
     let measured = backend.measures_objects();
     let mut q = ex.belief().clone();
+    // A backend's clock need not be at 0 (a run after a hand-back, a real robot): the run's
+    // starts at its first reading, so that measurements stamped on it have their age.
+    if let Ok(t0) = backend.read(&mut q) {
+        ex.start_clock(t0);
+    }
+    let mut sink: Box<dyn Sink + '_> = match recorder {
+        Some(r) => Box::new(RecordSink::new(
+            r,
+            cell,
+            graph,
+            plan,
+            sensors,
+            dt,
+            ex.time(),
+        )?),
+        None => Box::new(()),
+    };
     let mut tags = Vec::new();
     loop {
         q.copy_from(ex.belief());

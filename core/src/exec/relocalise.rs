@@ -68,13 +68,18 @@ pub fn relocalise(
     let mut samples: Vec<[f64; 3]> = Vec::new();
     let mut bodies: Vec<usize> = Vec::new();
     let ticks = (duration / backend.dt()).ceil() as usize;
+    let mut still = None;
     for _ in 0..ticks {
         let fail = |e: super::BackendError| Error::Invalid(format!("relocalisation: {e}"));
-        backend.read(&mut q).map_err(fail)?;
+        let now = backend.read(&mut q).map_err(fail)?;
+        let since = *still.get_or_insert(now);
         corners.clear();
         if let Some(c) = backend.cameras() {
             c.observe(&mut corners);
         }
+        // Images exposed before the robot was held still (still arriving, late) saw it
+        // where it was then, not at the configuration read now.
+        corners.retain(|c| c.time >= since - 1e-9);
         sightings.clear();
         estimator.estimate(&corners, &mut sightings);
         if !sightings.is_empty() {

@@ -31,7 +31,9 @@ pub struct RecordSink<'r, 'c> {
 }
 
 impl<'r, 'c> RecordSink<'r, 'c> {
-    /// Registers the channels of a run of `plan` on `recorder`, with a control period `dt`.
+    /// Registers the channels of a run of `plan` on `recorder`, with a control period `dt`,
+    /// starting at run time `start` (the backend's clock).
+    #[allow(clippy::too_many_arguments)] // what a recording of a run shows
     pub fn new(
         recorder: &'r mut Recorder,
         cell: &'c Cell,
@@ -39,9 +41,10 @@ impl<'r, 'c> RecordSink<'r, 'c> {
         plan: &Plan,
         sensors: &Sensors,
         dt: f64,
+        start: f64,
     ) -> crate::Result<RecordSink<'r, 'c>> {
         let channels = ExecutorChannels::register(recorder)?;
-        let scene = SceneChannels::register(recorder, cell, graph, plan, sensors)?;
+        let scene = SceneChannels::register(recorder, cell, graph, plan, sensors, start)?;
         let model = &cell.model;
         Ok(RecordSink {
             recorder,

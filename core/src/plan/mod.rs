@@ -90,6 +90,54 @@ impl PlanFailure {
     }
 }
 
+/// What a problem asks: reach a goal configuration, or visit states in order.
+#[derive(Debug, Clone)]
+pub enum Goal {
+    /// From start to a goal configuration.
+    Reach(Problem),
+    /// A tour of grasp states of fixed handles.
+    Tour(Tour),
+}
+
+impl Goal {
+    /// The graph it is posed on.
+    pub fn graph(&self) -> &Graph {
+        match self {
+            Goal::Reach(p) => &p.graph,
+            Goal::Tour(t) => &t.graph,
+        }
+    }
+
+    /// Plan it in `cell`.
+    pub fn solve(
+        &self,
+        cell: &Cell,
+        options: &SolveOptions,
+    ) -> std::result::Result<Plan, PlanFailure> {
+        match self {
+            Goal::Reach(p) => solve(cell, p, options),
+            Goal::Tour(t) => solve_tour(cell, t, options),
+        }
+    }
+
+    /// What is left of it from `q`, once the first `visited` grasps of a tour are done: the
+    /// same goal from `q` (a reach problem), or the visits after those (a tour), to the
+    /// same end.
+    pub fn rest(&self, q: DVector<f64>, visited: usize) -> Goal {
+        match self {
+            Goal::Reach(p) => Goal::Reach(Problem {
+                start: q,
+                ..p.clone()
+            }),
+            Goal::Tour(t) => Goal::Tour(Tour {
+                start: q,
+                visits: t.visits.iter().skip(visited).copied().collect(),
+                ..t.clone()
+            }),
+        }
+    }
+}
+
 /// A manipulation problem: a cell, its graph, a start and a goal configuration.
 #[derive(Debug, Clone)]
 pub struct Problem {

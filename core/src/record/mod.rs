@@ -124,6 +124,7 @@ pub struct ChannelSummary {
 struct Channel {
     topic: String,
     mcap_id: u16,
+    schema_id: u16,
     sequence: u32,
 }
 
@@ -270,22 +271,34 @@ impl Recorder {
         self.start_ns.saturating_add(seconds_to_ns(t))
     }
 
+    /// Whether a channel on `topic` is registered.
+    pub fn has_channel(&self, topic: &str) -> bool {
+        self.channels.iter().any(|c| c.topic == topic)
+    }
+
     /// Registers a channel on `topic` whose messages are JSON described by `json_schema`,
-    /// a JSON Schema named `schema_name`. A topic can be registered once.
+    /// a JSON Schema named `schema_name`. Registering a topic again with the same schema
+    /// gives its channel (a run planned again after a hand-back records on in the same
+    /// file); with another schema, it fails.
     pub fn channel(
         &mut self,
         topic: &str,
         schema_name: &str,
         json_schema: &serde_json::Value,
     ) -> Result<ChannelId> {
-        if self.channels.iter().any(|c| c.topic == topic) {
-            return Err(self.error(format!("topic `{topic}` already has a channel")));
-        }
-        let id = u16::try_from(self.channels.len())
-            .map_err(|_| self.error("too many channels".to_string()))?;
         let schema = serde_json::to_vec(json_schema)
             .map_err(|e| self.error(format!("schema `{schema_name}`: {e}")))?;
         let key = (schema_name.to_string(), "jsonschema", schema);
+        if let Some(c) = self.channels.iter().find(|c| c.topic == topic) {
+            return match self.schemas.get(&key) {
+                Some(&sid) if sid == c.schema_id => Ok(ChannelId(c.mcap_id)),
+                _ => Err(self.error(format!(
+                    "topic `{topic}` already has a channel, of another schema"
+                ))),
+            };
+        }
+        let id = u16::try_from(self.channels.len())
+            .map_err(|_| self.error("too many channels".to_string()))?;
         let schema_id = match self.schemas.get(&key) {
             Some(&id) => id,
             None => {
@@ -310,6 +323,7 @@ impl Recorder {
         self.channels.push(Channel {
             topic: topic.to_string(),
             mcap_id: id,
+            schema_id,
             sequence: 0,
         });
         Ok(ChannelId(id))

@@ -165,17 +165,22 @@ impl serde::Serialize for Transforms<'_, '_> {
 }
 
 impl<'a> SceneChannels<'a> {
-    /// Registers the channels of a run of `plan` in `cell` on `rec`, and writes what does
-    /// not change: the collision shapes, the planned paths, the URDFs.
+    /// Registers the channels of a run of `plan` in `cell` on `rec`, and writes at run time
+    /// `start` what does not change: the collision shapes, the planned paths, the URDFs. A
+    /// run planned again after a hand-back registers again from its own start: its cell
+    /// and plan replace the ones before.
     pub fn register(
         rec: &mut Recorder,
         cell: &'a Cell,
         graph: &'a Graph,
         plan: &Plan,
         sensors: &Sensors,
+        start: f64,
     ) -> Result<Self> {
         let model = &cell.model;
         let n_links = model.links().len();
+        // Registered again: the URDFs and the metadata are in the file already.
+        let again = rec.has_channel(topic::TF);
         let tf = rec.channel(
             topic::TF,
             super::foxglove::FrameTransforms::SCHEMA_NAME,
@@ -237,11 +242,12 @@ impl<'a> SceneChannels<'a> {
             piece_ticks: 0,
             poses: Vec::new(),
         };
-        let start = Time::from_ns(rec.log_time(0.0));
+        let at = rec.log_time(start);
+        let start = Time::from_ns(at);
         let entities = scene.shapes(start);
         rec.write(
             shapes,
-            rec.log_time(0.0),
+            at,
             &SceneUpdate {
                 deletions: Default::default(),
                 entities: &entities,
@@ -250,13 +256,15 @@ impl<'a> SceneChannels<'a> {
         let entities = scene.planned(plan, start);
         rec.write(
             planned,
-            rec.log_time(0.0),
+            at,
             &SceneUpdate {
                 deletions: Default::default(),
                 entities: &entities,
             },
         )?;
-        scene.robots(rec)?;
+        if !again {
+            scene.robots(rec)?;
+        }
         Ok(scene)
     }
 

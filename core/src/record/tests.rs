@@ -277,9 +277,14 @@ fn channel_misuse_is_an_error_not_a_panic() {
         .channel("/event", "other", &json!({ "type": "object" }))
         .unwrap_err();
     assert!(
-        err.to_string().contains("`/event` already has a channel"),
+        err.to_string()
+            .contains("`/event` already has a channel, of another schema"),
         "{err}"
     );
+    // The same topic and schema again: the same channel (a run replanned records on).
+    let again = ExecutorChannels::register(&mut rec).unwrap();
+    assert_eq!(again.event, ch.event);
+    assert_eq!(again.joint_state, ch.joint_state);
     let err = rec.write_raw(ChannelId(99), 0, b"{}").unwrap_err();
     assert!(err.to_string().contains("no channel 99"), "{err}");
     rec.write(

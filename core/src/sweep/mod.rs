@@ -23,7 +23,10 @@ pub use stats::{quantile, succeeded, summarize, wilson, GraspStats, Summary, Tol
 pub use table::{from_csv, to_csv, GraspCell, Row};
 
 use crate::cell::Cell;
-use crate::exec::{execute, CustomTasks, ExecOptions, Faults, SegmentController, Simulator};
+use crate::exec::{
+    execute, execute_replanning, CustomTasks, ExecOptions, Faults, Replan, SegmentController,
+    Simulator,
+};
 use crate::graph::Graph;
 use crate::plan::Plan;
 use crate::vision::Sensors;
@@ -154,6 +157,8 @@ pub struct Job<'a> {
     /// When each draw makes its own run (relocalised and replanned) instead of running
     /// `plan` on `cell`.
     pub prepare: Option<&'a Prepare<'a>>,
+    /// When a segment that hands back is planned again ([`execute_replanning`]).
+    pub replan: Option<&'a Replan<'a>>,
 }
 
 /// Run draw `draw` of `sweep` as `execute`: a fresh simulator with the draw's faults, no
@@ -175,17 +180,31 @@ pub fn run_draw(
         };
         let q0 = plan.at(cell, 0.0);
         let mut sim = Simulator::new(cell, job.sensors.clone(), faults.clone(), &q0, job.dt)?;
-        execute(
-            cell,
-            job.graph,
-            plan,
-            controllers,
-            job.sensors,
-            &mut sim,
-            job.options,
-            None,
-            custom,
-        )
+        match job.replan {
+            Some(replan) => execute_replanning(
+                cell,
+                job.graph,
+                plan,
+                controllers,
+                job.sensors,
+                &mut sim,
+                job.options,
+                None,
+                custom,
+                replan,
+            ),
+            None => execute(
+                cell,
+                job.graph,
+                plan,
+                controllers,
+                job.sensors,
+                &mut sim,
+                job.options,
+                None,
+                custom,
+            ),
+        }
     });
     Row::new(
         execute_index,

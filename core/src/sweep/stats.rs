@@ -90,6 +90,8 @@ pub struct Summary {
     pub interval: (f64, f64),
     /// How many runs ended how, in order of first appearance.
     pub statuses: Vec<(String, usize)>,
+    /// Runs that planned again after a hand-back, and their hand-backs planned again.
+    pub replanned: (usize, usize),
     /// The first reason of each kind a run stopped for (with its draw), at most five.
     pub reasons: Vec<(usize, String)>,
     /// Every grasp, in plan order.
@@ -207,6 +209,10 @@ pub fn summarize(rows: &[Row], tol: &Tolerance) -> Result<Vec<Summary>> {
             successes,
             interval: wilson(successes, mine.len()),
             statuses,
+            replanned: (
+                mine.iter().filter(|r| r.replans > 0).count(),
+                mine.iter().map(|r| r.replans).sum(),
+            ),
             reasons,
             grasps,
             tolerance: *tol,
@@ -241,7 +247,11 @@ impl std::fmt::Display for Summary {
             .iter()
             .map(|(s, n)| format!("{s} {n}"))
             .collect();
-        writeln!(f, "  runs: {}", statuses.join(", "))?;
+        let again = match self.replanned {
+            (0, _) => String::new(),
+            (runs, n) => format!("; {runs} planned again after a hand-back ({n} hand-backs)"),
+        };
+        writeln!(f, "  runs: {}{again}", statuses.join(", "))?;
         if !self.missing.is_empty() {
             let shown: Vec<String> = self
                 .missing
@@ -346,6 +356,7 @@ mod tests {
                 format!("segment 1: did not converge within 5 s, {draw}0 mm off")
             },
             duration: 1.0,
+            replans: 0,
             values: vec![("latency".into(), 0.03)],
             grasps: vec![GraspCell {
                 label: "part/hole_1".into(),

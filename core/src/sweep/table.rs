@@ -41,6 +41,8 @@ pub struct Row {
     pub reason: String,
     /// Run time (s).
     pub duration: f64,
+    /// Hand-backs planned again during the run.
+    pub replans: usize,
     /// The drawn numbers: `(column, value)`.
     pub values: Vec<(String, f64)>,
     /// Every grasp of the plan, in order.
@@ -62,16 +64,22 @@ impl Row {
             .into_iter()
             .zip(draw.values.iter().copied())
             .collect();
-        let (status, reason, duration, grasps) = match outcome {
+        let (status, reason, duration, replans, grasps) = match outcome {
             Ok(r) => {
                 let (status, reason) = match &r.status {
                     RunStatus::Completed => ("completed", String::new()),
                     RunStatus::Aborted { reason, .. } => ("aborted", reason.clone()),
                     RunStatus::HandedBack { reason, .. } => ("handed_back", reason.clone()),
                 };
-                (status, reason, r.duration, grasp_cells(r))
+                (
+                    status,
+                    reason,
+                    r.duration,
+                    r.replanned.len(),
+                    grasp_cells(r),
+                )
             }
-            Err(e) => ("error", e.to_string(), 0.0, Vec::new()),
+            Err(e) => ("error", e.to_string(), 0.0, 0, Vec::new()),
         };
         Row {
             execute,
@@ -83,6 +91,7 @@ impl Row {
             status: status.to_string(),
             reason,
             duration,
+            replans,
             values,
             grasps,
         }
@@ -117,7 +126,7 @@ fn grasp_cells(r: &RunReport) -> Vec<GraspCell> {
     out
 }
 
-const FIXED: [&str; 9] = [
+const FIXED: [&str; 10] = [
     "execute",
     "draw",
     "runs",
@@ -127,6 +136,7 @@ const FIXED: [&str; 9] = [
     "status",
     "reason",
     "duration_s",
+    "replans",
 ];
 const POSITION: &str = ".position_m";
 const ANGLE: &str = ".angle_rad";
@@ -176,6 +186,7 @@ pub fn to_csv(rows: &[Row]) -> String {
             r.status.clone(),
             r.reason.clone(),
             r.duration.to_string(),
+            r.replans.to_string(),
         ];
         for c in &values {
             cells.push(
@@ -340,6 +351,7 @@ pub fn from_csv(text: &str, file: &str) -> Result<Vec<Row>> {
             status: r[6].clone(),
             reason: r[7].clone(),
             duration: num(FIXED[8], &r[8])?,
+            replans: int(9)? as usize,
             values: Vec::new(),
             grasps: Vec::new(),
         };
@@ -416,6 +428,7 @@ mod tests {
             status: status.into(),
             reason: reason.into(),
             duration: 21.125,
+            replans: 0,
             values: vec![
                 ("base_error[0]".into(), 0.1 / 3.0),
                 ("latency".into(), 0.03),
@@ -443,6 +456,7 @@ mod tests {
             && a.draw == b.draw
             && a.faults == b.faults
             && a.reason == b.reason
+            && a.replans == b.replans
             && a.values == b.values
             && a.grasps.len() == b.grasps.len()
             && a.grasps.iter().zip(&b.grasps).all(|(g, h)| {
@@ -455,7 +469,7 @@ mod tests {
 
     #[test]
     fn rows_read_back_exactly_quotes_and_all() {
-        let rows = vec![
+        let mut rows = vec![
             row(0, "completed", "", 0.000_351_234_567_891_2),
             row(
                 3,
@@ -464,8 +478,9 @@ mod tests {
                 f64::NAN,
             ),
         ];
+        rows[0].replans = 2;
         let text = to_csv(&rows);
-        assert!(text.starts_with("execute,draw,runs,seed,sim_seed,faults,status,reason,duration_s,base_error[0],latency,part/hole_1.position_m,"));
+        assert!(text.starts_with("execute,draw,runs,seed,sim_seed,faults,status,reason,duration_s,replans,base_error[0],latency,part/hole_1.position_m,"));
         let back = from_csv(&text, "rows.csv").unwrap();
         assert_eq!(back.len(), 2);
         assert!(rows.iter().zip(&back).all(|(a, b)| same(a, b)));

@@ -545,6 +545,63 @@ fn replan_option(m: &Map, plan: &strata_core::plan::Plan) -> Fallible<Option<Rep
     }))
 }
 
+/// `replan: #{ problem, retries, duration, seed, timeout }` of `cell.execute`.
+struct Retry {
+    goal: Rc<super::plan::Goal>,
+    retries: usize,
+    hold: f64,
+    solve: strata_core::plan::SolveOptions,
+}
+
+fn retry_option(m: &Map, relocalise: Option<&Replan>) -> Fallible<Option<Retry>> {
+    let Some(v) = m.get("replan") else {
+        return Ok(None);
+    };
+    let what = "replan: expected #{ problem, retries, duration, seed, timeout }";
+    let r = v.read_lock::<Map>().ok_or_else(|| script_error(what))?;
+    check_keys(
+        &r,
+        "replan",
+        &["problem", "retries", "duration", "seed", "timeout"],
+    )?;
+    let goal = match r.get("problem") {
+        Some(p) => p
+            .clone()
+            .try_cast::<super::plan::ProblemRef>()
+            .map(|p| p.problem.clone())
+            .ok_or_else(|| script_error("replan: `problem` must be the Problem the plan was made for: what is left of it is planned again"))?,
+        None => relocalise.map(|rp| rp.goal.clone()).ok_or_else(|| {
+            script_error("replan: give `problem`, the Problem the plan was made for (or a `relocalise` option that names it)")
+        })?,
+    };
+    if let Some(Ok(f)) = m.get("on_failure").map(|v| v.clone().into_string()) {
+        if f != "hand_back" {
+            return Err(script_error(format!(
+                "replan plans again when a segment hands back: `on_failure` must be \"hand_back\" (the default with `replan`), not {f:?}"
+            )));
+        }
+    }
+    let retries = match r.get("retries") {
+        Some(v) => super::whole(v, "replan `retries`", strata_core::bounds::REPLAN_RETRIES)?,
+        None => 2,
+    } as usize;
+    let hold = strata_core::bounds::RELOCALISE_TIME
+        .check("replan `duration`", opt_num(&r, "duration", 1.0)?)
+        .map_err(script_error)?;
+    let mut solve = Map::new();
+    for k in ["seed", "timeout"] {
+        if let Some(v) = r.get(k) {
+            solve.insert(k.into(), v.clone());
+        }
+    }
+    Ok(Some(Retry {
+        goal,
+        retries,
+        hold,
+        solve: super::plan::options(&solve)?,
+    }))
+}
+
 /// What [`prepare_run`] takes of a [`Replan`], shareable between a sweep's threads.
 struct Remake<'a> {
     goal: &'a super::plan::Goal,
@@ -606,6 +663,7 @@ fn exec_options(m: &Map) -> Fallible<(ExecOptions, RecordFiles)> {
             "rerun",
             "watchdog",
             "relocalise",
+            "replan",
         ],
     )?;
     let d = ExecOptions::default();
@@ -718,10 +776,26 @@ fn run(
     // With `relocalise`, every run (the script's, and each draw of a sweep) first measures
     // where the base is on its own simulator, then runs a plan made on the cell as measured.
     let mut replan = replan_option(m, &p.plan)?;
+    let mut retry = retry_option(m, replan.as_ref())?;
     // Planning again gets at most what is left of `strata run --timeout`.
-    if let (Some(rp), Some(left)) = (replan.as_mut(), p.shared.borrow().remaining()?) {
-        rp.solve.timeout = rp.solve.timeout.min(left);
+    if let Some(left) = p.shared.borrow().remaining()? {
+        if let Some(rp) = replan.as_mut() {
+            rp.solve.timeout = rp.solve.timeout.min(left);
+        }
+        if let Some(rt) = retry.as_mut() {
+            rt.solve.timeout = rt.solve.timeout.min(left);
+        }
     }
+    if retry.is_some() {
+        options.on_failure = OnFailure::HandBack;
+    }
+    let retry = retry.as_ref().map(|rt| strata_core::exec::Replan {
+        goal: &rt.goal,
+        rules: &rules,
+        solve: &rt.solve,
+        hold: rt.hold,
+        retries: rt.retries,
+    });
     let (graph_ref, rules_ref, sensors_ref, plan_ref) = (&*graph, &rules, &sensors, &*p.plan);
     let prepare = replan.as_ref().map(|rp| {
         let how = Remake {
@@ -806,17 +880,31 @@ fn run(
         let (v, j) = eval_user(ctx, &tasks[id], q, &names)?;
         Ok((v, cell.on_cell_columns(j)))
     };
-    let report = execute(
-        cell,
-        &graph,
-        plan,
-        controllers_run,
-        &sensors,
-        &mut backend,
-        &options,
-        recorder.as_mut(),
-        Some(&mut custom),
-    )
+    let report = match &retry {
+        Some(rt) => strata_core::exec::execute_replanning(
+            cell,
+            &graph,
+            plan,
+            controllers_run,
+            &sensors,
+            &mut backend,
+            &options,
+            recorder.as_mut(),
+            Some(&mut custom),
+            rt,
+        ),
+        None => execute(
+            cell,
+            &graph,
+            plan,
+            controllers_run,
+            &sensors,
+            &mut backend,
+            &options,
+            recorder.as_mut(),
+            Some(&mut custom),
+        ),
+    }
     .map_err(script_error)?;
     if let Some(r) = recorder {
         r.finish().map_err(script_error)?;
@@ -844,6 +932,7 @@ fn run(
             prepare: prepare
                 .as_ref()
                 .map(|f| f as &strata_core::sweep::Prepare<'_>),
+            replan: retry.as_ref(),
         };
         sweep(&shared, job, &mut custom, !tasks.is_empty())?;
     }
@@ -1115,7 +1204,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
     });
     reg.doc("cell.execute(plan: Plan, rules: Rules, sim: Sim) -> Run", "Run the plan on the simulator, one controller per segment (compiled by the rules), with the cell's cameras and tags. A plan read with `cell.load_plan` runs on the graph it was checked against.")
         .register_fn("execute", |ctx: NativeCallContext, c: &mut CellRef, p: PlanRef, r: RulesRef, s: SimRef| run(&ctx, c, Job { plan: &p, graph: None }, &r, &s, &Map::new()));
-    reg.doc("cell.execute(plan: Plan, rules: Rules, sim: Sim, options: map) -> Run", "Options: `threshold` (m, (0, 1]), `dwell`, `settle` (s, [0, 60]), `solver` (\"nullspace\" or \"qp\"), `on_failure` (\"abort\" or \"hand_back\"), `watchdog` (s, (0, 60]), `record` (MCAP file), `rerun` (Rerun `.rrd` file; needs a build with the `rerun` feature), `relocalise` (`#{ problem, at, duration, seed, timeout }`: before the run, measure the base as `cell.relocalise` does on this run's simulator, plan `problem` again on the cell as measured with `seed` and `timeout`, and run that plan; in `strata sweep`, each draw does so).")
+    reg.doc("cell.execute(plan: Plan, rules: Rules, sim: Sim, options: map) -> Run", "Options: `threshold` (m, (0, 1]), `dwell`, `settle` (s, [0, 60]), `solver` (\"nullspace\" or \"qp\"), `on_failure` (\"abort\" or \"hand_back\"), `watchdog` (s, (0, 60]), `record` (MCAP file), `rerun` (Rerun `.rrd` file; needs a build with the `rerun` feature), `relocalise` (`#{ problem, at, duration, seed, timeout }`: before the run, measure the base as `cell.relocalise` does on this run's simulator, plan `problem` again on the cell as measured with `seed` and `timeout`, and run that plan; in `strata sweep`, each draw does so), `replan` (`#{ problem, retries, duration, seed, timeout }`: when a segment does not converge, hand back instead of aborting: hold the robot still where it stopped for `duration` s (default 1) to relocalise, plan what is left of `problem` (the one the plan was made for; by default the `relocalise` option's) from there on the cell as measured, and run that, at most `retries` times ([0, 10], default 2); `run.replanned` lists each).")
         .register_fn("execute", |ctx: NativeCallContext, c: &mut CellRef, p: PlanRef, r: RulesRef, s: SimRef, m: Map| run(&ctx, c, Job { plan: &p, graph: None }, &r, &s, &m));
     reg.doc("cell.execute(plan: Plan, graph: Graph, rules: Rules, sim: Sim) -> Run", "Run the plan on `graph` (a plan loaded on a cell with no graph of its own, or made on another graph): every segment's edge must be one of the graph's.")
         .register_fn("execute", |ctx: NativeCallContext, c: &mut CellRef, p: PlanRef, g: GraphRef, r: RulesRef, s: SimRef| run(&ctx, c, Job { plan: &p, graph: Some(&g) }, &r, &s, &Map::new()));
@@ -1235,6 +1324,29 @@ pub(super) fn register(reg: &mut Registry<'_>) {
             })
             .collect()
     });
+    reg.doc(
+        "run.replanned: array",
+        "Each hand-back planned again (the `replan` option of `cell.execute`), in order: #{segment, edge, reason, time (s), error: [dx, dy, dθ] (the base's error the relocalisation there measured, on top of the cell's correction; m, m, rad), measurements, planning (s), segments (of the new plan)}. Empty for a run of one plan.",
+    )
+    .register_get("replanned", |r: &mut RunRef| -> Array {
+        r.report
+            .replanned
+            .iter()
+            .map(|x| {
+                let mut m = Map::new();
+                m.insert("segment".into(), (x.segment as i64).into());
+                m.insert("edge".into(), x.edge.clone().into());
+                m.insert("reason".into(), x.reason.clone().into());
+                m.insert("time".into(), x.time.into());
+                let e: Array = x.error.iter().map(|&v| Dynamic::from_float(v)).collect();
+                m.insert("error".into(), e.into());
+                m.insert("measurements".into(), (x.measurements as i64).into());
+                m.insert("planning".into(), x.planning.into());
+                m.insert("segments".into(), (x.segments as i64).into());
+                Dynamic::from_map(m)
+            })
+            .collect()
+    });
     reg.doc("to_string(rules: Rules) -> string", "A summary of the rule.")
         .register_fn("to_string", |r: &mut RulesRef| {
             let x = &r.0;
@@ -1242,8 +1354,13 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         });
     reg.doc("to_string(run: Run) -> string", "A summary.")
         .register_fn("to_string", |r: &mut RunRef| {
+            let again = match r.report.replanned.len() {
+                0 => String::new(),
+                1 => " (planned again after 1 hand-back)".to_string(),
+                n => format!(" (planned again after {n} hand-backs)"),
+            };
             format!(
-                "Run: {} segments, {:.2} s, {} camera measurements, {}",
+                "Run: {} segments, {:.2} s, {} camera measurements, {}{again}",
                 r.report.segments.len(),
                 r.report.duration,
                 r.report.sightings,

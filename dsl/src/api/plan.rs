@@ -35,13 +35,7 @@ pub struct PlanRef {
     pub(crate) graph: Option<Rc<Graph>>,
 }
 
-/// What a problem asks: reach a goal configuration, or visit states in order.
-pub enum Goal {
-    /// From start to a goal configuration.
-    Reach(Problem),
-    /// A tour of grasp states of fixed handles.
-    Tour(Tour),
-}
+pub use strata_core::plan::Goal;
 
 impl ProblemRef {
     /// The reach problem and its cell (for embedding and tests), if it is one.
