@@ -1070,6 +1070,7 @@ fn a_segment_that_hands_back_is_planned_again_from_the_measured_state() {
     assert_eq!(r.replanned.len(), 1, "{:?}", r.replanned);
     let again = &r.replanned[0];
     assert_eq!(again.segment, 1);
+    assert!(again.backed_off, "{again:?}");
     assert_eq!(again.edge, plan.parts().0.segments[1].edge);
     let truth = [-0.08, 0.02, -0.03];
     for (e, t) in again.error.iter().zip(truth) {
@@ -1133,7 +1134,7 @@ fn a_segment_that_hands_back_is_planned_again_from_the_measured_state() {
         .cast::<RunRef>();
     let bytes = std::fs::read(&path).unwrap();
     let _ = std::fs::remove_file(&path);
-    let (mut ticks, mut starts, mut last) = (0, 0, 0.0_f64);
+    let (mut ticks, mut starts, mut last) = (0, Vec::new(), 0.0_f64);
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
         let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
@@ -1142,12 +1143,19 @@ fn a_segment_that_hands_back_is_planned_again_from_the_measured_state() {
                 ticks += 1;
                 last = last.max(v["t"].as_f64().unwrap());
             }
-            "/segment" if v["event"] == "start" => starts += 1,
+            "/segment" if v["event"] == "start" => starts.push(v["index"].as_u64().unwrap()),
             _ => {}
         }
     }
     assert_eq!(ticks, recorded.report.ticks);
-    assert_eq!(starts, recorded.report.segments.len());
+    // Numbered as the report numbers them: on from one plan to the next.
+    let want: Vec<u64> = recorded
+        .report
+        .segments
+        .iter()
+        .map(|s| s.index as u64)
+        .collect();
+    assert_eq!(starts, want);
     assert!(last > recorded.report.replanned[0].time + 1.0, "{last}");
     // What cannot be planned again is refused, naming why.
     for (code, want) in [

@@ -171,6 +171,8 @@ fn a_stale_state_stops_the_tick() {
         None,
     )
     .unwrap();
+    // The run starts at backend time 0 (else its clock starts at the first reading).
+    ex.start_clock(0.0);
     let q = ex.belief().clone();
     let obs = |stamp: f64| Observation {
         stamp: Ok(stamp),

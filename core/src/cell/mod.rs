@@ -502,6 +502,17 @@ impl Cell {
         Ok(cell)
     }
 
+    /// Per velocity coordinate, whether a robot drives it (objects' are not).
+    pub fn actuated(&self) -> Vec<bool> {
+        let mut actuated = vec![false; self.model.nv()];
+        for r in &self.robots {
+            for &v in &r.v_indices {
+                actuated[v] = true;
+            }
+        }
+        actuated
+    }
+
     /// The cameras and tags declared on the cell, as the executor and the simulator take
     /// them.
     pub fn sensors(&self) -> crate::vision::Sensors {

@@ -232,6 +232,10 @@ pub struct Executor<'a> {
     /// The backend's clock when the run started: a run after a hand-back, or on a real
     /// robot, starts where the clock is, and measurements are stamped on that clock.
     t0: f64,
+    clock_started: bool,
+    /// What the recording numbers the first segment (a plan made after a hand-back
+    /// continues the numbering of the run).
+    first: usize,
     segment: usize,
     phase: Phase,
     run: SegmentRun,
@@ -281,12 +285,7 @@ impl<'a> Executor<'a> {
         }
         let model = &cell.model;
         let nv = model.nv();
-        let mut actuated = vec![false; nv];
-        for r in &cell.robots {
-            for &v in &r.v_indices {
-                actuated[v] = true;
-            }
-        }
+        let actuated = cell.actuated();
         let mut data = Data::new(model);
         let q0 = plan.at(cell, 0.0);
         forward_kinematics(model, &mut data, &q0);
@@ -374,6 +373,8 @@ impl<'a> Executor<'a> {
             },
             t: 0.0,
             t0: 0.0,
+            clock_started: false,
+            first: 0,
             segment: 0,
             phase: if plan.segments.is_empty() {
                 Phase::Done
@@ -410,10 +411,17 @@ impl<'a> Executor<'a> {
     /// the first tick: segment starts, events and the recording are then on the backend's
     /// clock, as its camera measurements are.
     pub fn start_clock(&mut self, t0: f64) {
-        if self.report.ticks == 0 && t0.is_finite() {
+        if !self.clock_started && self.report.ticks == 0 && t0.is_finite() {
             self.t = t0;
             self.t0 = t0;
+            self.clock_started = true;
         }
+    }
+
+    /// Number the segments in what the sink is given from `first` (the report keeps the
+    /// plan's own numbers).
+    pub fn number_from(&mut self, first: usize) {
+        self.first = first;
     }
 
     /// The run so far.
@@ -429,7 +437,9 @@ impl<'a> Executor<'a> {
         if self.phase == Phase::Starting {
             self.start_segment(sink)?;
         }
-        if obs.stamp.is_ok() {
+        if let Ok(stamp) = obs.stamp {
+            // The clock starts at the first reading that arrives.
+            self.start_clock(stamp);
             self.take_state(obs.q, obs.objects_measured);
         }
         self.absorb(obs.tags, sink)?;
@@ -467,7 +477,7 @@ impl<'a> Executor<'a> {
         let k = self.segment;
         sink.tick(&TickRecord {
             t: self.t,
-            segment: k,
+            segment: self.first + k,
             edge: &self.plan.segments[k].edge,
             q: &self.q,
             velocity: &self.qd,
@@ -583,7 +593,7 @@ impl<'a> Executor<'a> {
                 .any(|task| task.measure == Measure::Camera),
             ..SegmentRun::default()
         };
-        sink.segment_start(self.t, k, &self.plan.segments[k].edge)?;
+        sink.segment_start(self.t, self.first + k, &self.plan.segments[k].edge)?;
         // Open the gripper before retreating from a grasp.
         self.gripper_event(false);
         if !self.grip.is_empty() {
@@ -640,7 +650,13 @@ impl<'a> Executor<'a> {
         };
         let aborted = !matches!(self.report.status, RunStatus::Completed);
         let run = std::mem::take(&mut self.run);
-        sink.segment_end(self.t, k, &seg.edge, &self.report.status, &run.ended_by)?;
+        sink.segment_end(
+            self.t,
+            self.first + k,
+            &seg.edge,
+            &self.report.status,
+            &run.ended_by,
+        )?;
         self.report.segments.push(SegmentResult {
             index: k,
             edge: seg.edge.clone(),

@@ -353,9 +353,47 @@ pub fn execute(
     recorder: Option<&mut Recorder>,
     custom: Option<&mut CustomTasks<'_>>,
 ) -> crate::Result<RunReport> {
+    let run = Run {
+        cell,
+        graph,
+        plan,
+        controllers,
+        sensors,
+        options,
+    };
+    execute_numbered(&run, backend, recorder, custom, 0)
+}
+
+/// What one run of a plan is made of.
+pub(crate) struct Run<'a> {
+    pub cell: &'a Cell,
+    pub graph: &'a Graph,
+    pub plan: &'a Plan,
+    pub controllers: &'a [SegmentController],
+    pub sensors: &'a Sensors,
+    pub options: &'a ExecOptions,
+}
+
+/// [`execute`], the recording numbering the segments from `first`.
+pub(crate) fn execute_numbered(
+    run: &Run<'_>,
+    backend: &mut dyn Backend,
+    recorder: Option<&mut Recorder>,
+    custom: Option<&mut CustomTasks<'_>>,
+    first: usize,
+) -> crate::Result<RunReport> {
+    let Run {
+        cell,
+        graph,
+        plan,
+        controllers,
+        sensors,
+        options,
+    } = *run;
     let dt = backend.dt();
     let custom = custom.map(|c| Box::new(c) as Box<CustomTasks<'_>>);
     let mut ex = Executor::new(cell, graph, plan, controllers, sensors, options, dt, custom)?;
+    ex.number_from(first);
     let measured = backend.measures_objects();
     let mut q = ex.belief().clone();
     // A backend's clock need not be at 0 (a run after a hand-back, a real robot): the run's

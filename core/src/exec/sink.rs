@@ -43,6 +43,7 @@ impl<'r, 'c> RecordSink<'r, 'c> {
         dt: f64,
         start: f64,
     ) -> crate::Result<RecordSink<'r, 'c>> {
+        recorder.set_origin(start);
         let channels = ExecutorChannels::register(recorder)?;
         let scene = SceneChannels::register(recorder, cell, graph, plan, sensors, start)?;
         let model = &cell.model;

@@ -121,20 +121,25 @@ impl Goal {
     }
 
     /// What is left of it from `q`, once the first `visited` grasps of a tour are done: the
-    /// same goal from `q` (a reach problem), or the visits after those (a tour), to the
-    /// same end.
-    pub fn rest(&self, q: DVector<f64>, visited: usize) -> Goal {
-        match self {
-            Goal::Reach(p) => Goal::Reach(Problem {
-                start: q,
-                ..p.clone()
-            }),
+    /// same goal from `q` (a reach problem, checked as [`Problem::new`] checks a start:
+    /// every object resting), or the visits after those (a tour), to the same end. Fails
+    /// for a `q` that does not fit the cell or its limits.
+    pub fn rest(&self, cell: &Cell, q: DVector<f64>, visited: usize) -> Result<Goal> {
+        cell.model.check_configuration(&q)?;
+        Ok(match self {
+            Goal::Reach(p) => Goal::Reach(Problem::checked(
+                cell,
+                p.graph.clone(),
+                q,
+                p.goal.clone(),
+                p.goal_state,
+            )?),
             Goal::Tour(t) => Goal::Tour(Tour {
                 start: q,
                 visits: t.visits.iter().skip(visited).copied().collect(),
                 ..t.clone()
             }),
-        }
+        })
     }
 }
 
@@ -231,7 +236,7 @@ impl Problem {
         Self::checked(cell, graph, start, goal, si)
     }
 
-    fn checked(
+    pub(crate) fn checked(
         cell: &Cell,
         graph: Graph,
         start: DVector<f64>,

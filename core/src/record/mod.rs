@@ -169,6 +169,11 @@ struct Written {
 pub struct Recorder {
     path: PathBuf,
     start_ns: u64,
+    // The run time that `start_ns` is: the first run's start (a backend's clock need not
+    // start at 0).
+    origin: Option<f64>,
+    // Scene registrations so far: each names its executed-path pieces apart.
+    scenes: usize,
     channels: Vec<Channel>,
     // (name, encoding, data) → schema id, so that channels sharing a schema share its record.
     schemas: BTreeMap<(String, &'static str, Vec<u8>), u16>,
@@ -246,6 +251,8 @@ impl Recorder {
         Ok(Recorder {
             path: path.to_path_buf(),
             start_ns: options.start_ns.unwrap_or_else(unix_now_ns),
+            origin: None,
+            scenes: 0,
             channels: Vec::new(),
             schemas: BTreeMap::new(),
             queue: Some(queue),
@@ -261,14 +268,29 @@ impl Recorder {
         &self.path
     }
 
-    /// Unix time (ns) of the run's start: the log time of run time 0.
+    /// Unix time (ns) of the run's start: the log time of its first run time.
     pub fn start_ns(&self) -> u64 {
         self.start_ns
     }
 
+    /// Take run time `t` as the recording's start, unless one was taken: the first run's
+    /// start on its backend's clock (0 on the simulator, the robot's time on a robot).
+    pub fn set_origin(&mut self, t: f64) {
+        if self.origin.is_none() && t.is_finite() {
+            self.origin = Some(t);
+        }
+    }
+
     /// The log time (Unix ns) of run time `t` (s).
     pub fn log_time(&self, t: f64) -> u64 {
-        self.start_ns.saturating_add(seconds_to_ns(t))
+        self.start_ns
+            .saturating_add(seconds_to_ns(t - self.origin.unwrap_or(0.0)))
+    }
+
+    /// How many scenes were registered before this one (see [`scene::SceneChannels`]).
+    pub(crate) fn next_scene(&mut self) -> usize {
+        self.scenes += 1;
+        self.scenes - 1
     }
 
     /// Whether a channel on `topic` is registered.

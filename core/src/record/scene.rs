@@ -101,6 +101,9 @@ pub struct SceneChannels<'a> {
     /// The current piece of each gripper's executed path, its number, its scene ticks.
     piece: Vec<Vec<Vector3>>,
     pieces: usize,
+    // Which registration on the recorder this is, and its run time.
+    scene_run: usize,
+    start: f64,
     piece_ticks: usize,
     poses: Vec<Pose>,
 }
@@ -179,8 +182,10 @@ impl<'a> SceneChannels<'a> {
     ) -> Result<Self> {
         let model = &cell.model;
         let n_links = model.links().len();
-        // Registered again: the URDFs and the metadata are in the file already.
+        // Registered again: the URDFs and the metadata are in the file already, and the
+        // executed path's pieces are named apart from the earlier runs'.
         let again = rec.has_channel(topic::TF);
+        let scene_run = rec.next_scene();
         let tf = rec.channel(
             topic::TF,
             super::foxglove::FrameTransforms::SCHEMA_NAME,
@@ -239,6 +244,8 @@ impl<'a> SceneChannels<'a> {
             next_tick: 0.0,
             piece: vec![Vec::new(); graph.grippers.len()],
             pieces: 0,
+            scene_run,
+            start,
             piece_ticks: 0,
             poses: Vec::new(),
         };
@@ -263,7 +270,7 @@ impl<'a> SceneChannels<'a> {
             },
         )?;
         if !again {
-            scene.robots(rec)?;
+            scene.robots(rec, at)?;
         }
         Ok(scene)
     }
@@ -322,7 +329,11 @@ impl<'a> SceneChannels<'a> {
                 let mut e = SceneEntity::new(
                     stamp,
                     crate::cell::WORLD,
-                    &format!("{}/{}", g.name, self.pieces),
+                    &if self.scene_run == 0 {
+                        format!("{}/{}", g.name, self.pieces)
+                    } else {
+                        format!("{}/{}.{}", g.name, self.scene_run, self.pieces)
+                    },
                     false,
                 );
                 e.lines.push(strip(p.clone(), EXECUTED));
@@ -546,7 +557,7 @@ impl<'a> SceneChannels<'a> {
 
     /// Each robot's URDF: an attachment, a message for Foxglove's URDF layer, its path in
     /// the metadata. A URDF that cannot be read any more is a warning in the log.
-    fn robots(&self, rec: &mut Recorder) -> Result<()> {
+    fn robots(&self, rec: &mut Recorder, at: u64) -> Result<()> {
         let mut meta = BTreeMap::new();
         meta.insert("cell".to_string(), self.cell.name.clone());
         meta.insert("start_unix_ns".to_string(), rec.start_ns().to_string());
@@ -566,13 +577,13 @@ impl<'a> SceneChannels<'a> {
                         robot.name,
                         path.display()
                     );
-                    self.log(rec, 0.0, LogLevel::Warning, "record", &why)?;
+                    self.log(rec, self.start, LogLevel::Warning, "record", &why)?;
                     continue;
                 }
             };
             let topic = format!("/{}/robot_description", robot.name);
             let ch = rec.channel(&topic, RobotDescription::SCHEMA_NAME, &schema)?;
-            rec.write(ch, rec.log_time(0.0), &RobotDescription { data: &text })?;
+            rec.write(ch, at, &RobotDescription { data: &text })?;
             rec.attach(
                 &format!("{}.urdf", robot.name),
                 "application/xml",

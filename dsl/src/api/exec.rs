@@ -628,11 +628,7 @@ fn prepare_run(
     let mut sim = Simulator::new(cell, sensors.clone(), faults.clone(), &q_at, dt)?;
     let r = strata_core::exec::relocalise(cell, sensors, &mut sim, &q_at, rp.duration)?;
     let measured = cell.relocalised(&r.correction)?;
-    let plan = match rp.goal {
-        super::plan::Goal::Reach(p) => strata_core::plan::solve(&measured, p, rp.solve),
-        super::plan::Goal::Tour(t) => strata_core::plan::solve_tour(&measured, t, rp.solve),
-    }
-    .map_err(|e| {
+    let plan = rp.goal.solve(&measured, rp.solve).map_err(|e| {
         strata_core::Error::Invalid(format!("planning again after the relocalisation: {e}"))
     })?;
     let controllers = compile(&measured, graph, &plan, rules)?;
@@ -1204,7 +1200,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
     });
     reg.doc("cell.execute(plan: Plan, rules: Rules, sim: Sim) -> Run", "Run the plan on the simulator, one controller per segment (compiled by the rules), with the cell's cameras and tags. A plan read with `cell.load_plan` runs on the graph it was checked against.")
         .register_fn("execute", |ctx: NativeCallContext, c: &mut CellRef, p: PlanRef, r: RulesRef, s: SimRef| run(&ctx, c, Job { plan: &p, graph: None }, &r, &s, &Map::new()));
-    reg.doc("cell.execute(plan: Plan, rules: Rules, sim: Sim, options: map) -> Run", "Options: `threshold` (m, (0, 1]), `dwell`, `settle` (s, [0, 60]), `solver` (\"nullspace\" or \"qp\"), `on_failure` (\"abort\" or \"hand_back\"), `watchdog` (s, (0, 60]), `record` (MCAP file), `rerun` (Rerun `.rrd` file; needs a build with the `rerun` feature), `relocalise` (`#{ problem, at, duration, seed, timeout }`: before the run, measure the base as `cell.relocalise` does on this run's simulator, plan `problem` again on the cell as measured with `seed` and `timeout`, and run that plan; in `strata sweep`, each draw does so), `replan` (`#{ problem, retries, duration, seed, timeout }`: when a segment does not converge, hand back instead of aborting: hold the robot still where it stopped for `duration` s (default 1) to relocalise, plan what is left of `problem` (the one the plan was made for; by default the `relocalise` option's) from there on the cell as measured, and run that, at most `retries` times ([0, 10], default 2); `run.replanned` lists each).")
+    reg.doc("cell.execute(plan: Plan, rules: Rules, sim: Sim, options: map) -> Run", "Options: `threshold` (m, (0, 1]), `dwell`, `settle` (s, [0, 60]), `solver` (\"nullspace\" or \"qp\"), `on_failure` (\"abort\" or \"hand_back\"), `watchdog` (s, (0, 60]), `record` (MCAP file), `rerun` (Rerun `.rrd` file; needs a build with the `rerun` feature), `relocalise` (`#{ problem, at, duration, seed, timeout }`: before the run, measure the base as `cell.relocalise` does on this run's simulator, plan `problem` again on the cell as measured with `seed` and `timeout`, and run that plan; in `strata sweep`, each draw does so), `replan` (`#{ problem, retries, duration, seed, timeout }`: when a segment does not converge, hand back instead of aborting: back off to where the segment started as planned, hold still there for `duration` s (default 1) to relocalise, plan what is left of `problem` (the one the plan was made for; by default the `relocalise` option's) from there on the cell as measured, and run that, at most `retries` times ([0, 10], default 2); `run.replanned` lists each).")
         .register_fn("execute", |ctx: NativeCallContext, c: &mut CellRef, p: PlanRef, r: RulesRef, s: SimRef, m: Map| run(&ctx, c, Job { plan: &p, graph: None }, &r, &s, &m));
     reg.doc("cell.execute(plan: Plan, graph: Graph, rules: Rules, sim: Sim) -> Run", "Run the plan on `graph` (a plan loaded on a cell with no graph of its own, or made on another graph): every segment's edge must be one of the graph's.")
         .register_fn("execute", |ctx: NativeCallContext, c: &mut CellRef, p: PlanRef, g: GraphRef, r: RulesRef, s: SimRef| run(&ctx, c, Job { plan: &p, graph: Some(&g) }, &r, &s, &Map::new()));
@@ -1326,7 +1322,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
     });
     reg.doc(
         "run.replanned: array",
-        "Each hand-back planned again (the `replan` option of `cell.execute`), in order: #{segment, edge, reason, time (s), error: [dx, dy, dθ] (the base's error the relocalisation there measured, on top of the cell's correction; m, m, rad), measurements, planning (s), segments (of the new plan)}. Empty for a run of one plan.",
+        "Each hand-back planned again (the `replan` option of `cell.execute`), in order: #{segment, edge, reason, time (s), backed_off (whether the robot backed off to the segment's start; else it relocalised where it stopped), error: [dx, dy, dθ] (the base's error the relocalisation there measured, on top of the cell's correction; m, m, rad), measurements, planning (s), segments (of the new plan)}. Empty for a run of one plan.",
     )
     .register_get("replanned", |r: &mut RunRef| -> Array {
         r.report
@@ -1338,6 +1334,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
                 m.insert("edge".into(), x.edge.clone().into());
                 m.insert("reason".into(), x.reason.clone().into());
                 m.insert("time".into(), x.time.into());
+                m.insert("backed_off".into(), x.backed_off.into());
                 let e: Array = x.error.iter().map(|&v| Dynamic::from_float(v)).collect();
                 m.insert("error".into(), e.into());
                 m.insert("measurements".into(), (x.measurements as i64).into());

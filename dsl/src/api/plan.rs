@@ -12,9 +12,7 @@ use std::cell::RefCell;
 use std::rc::Rc;
 use strata_core::cell::Cell;
 use strata_core::graph::Graph;
-use strata_core::plan::{
-    quality, solve, solve_tour, tools, Plan, PlanFailure, Problem, Quality, SolveOptions, Tour,
-};
+use strata_core::plan::{quality, tools, Plan, PlanFailure, Problem, Quality, SolveOptions, Tour};
 
 /// A manipulation problem.
 #[derive(Clone)]
@@ -48,10 +46,7 @@ impl ProblemRef {
 
     /// The graph it is posed on.
     pub fn graph(&self) -> Rc<Graph> {
-        Rc::new(match &*self.problem {
-            Goal::Reach(p) => p.graph.clone(),
-            Goal::Tour(t) => t.graph.clone(),
-        })
+        Rc::new(self.problem.graph().clone())
     }
 
     /// The tour and its cell, if it is one.
@@ -261,10 +256,7 @@ fn load_plan(c: &CellRef, file: &str, graph: Option<&GraphRef>) -> Fallible<Plan
 /// return the plan of the script's own seed.
 fn solve_checked(p: &ProblemRef, opts: &SolveOptions) -> Result<Plan, PlanFailure> {
     let seeds = p.shared.borrow().bench_seeds.clone();
-    let run = |o: &SolveOptions| match &*p.problem {
-        Goal::Reach(problem) => solve(&p.cell, problem, o),
-        Goal::Tour(tour) => solve_tour(&p.cell, tour, o),
-    };
+    let run = |o: &SolveOptions| p.problem.solve(&p.cell, o);
     if let Some(seeds) = seeds {
         let tools = tools(&p.graph());
         let measure = |plan: &Plan| quality(&p.cell, plan, &tools);
