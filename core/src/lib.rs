@@ -32,6 +32,7 @@ pub mod error;
 pub mod exec;
 pub mod fs;
 pub mod graph;
+pub mod lie;
 pub mod math;
 pub mod model;
 pub mod plan;

@@ -6,7 +6,7 @@ use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
 /// The top-level modules of strata-core, lowest first: errors, files and the ranges of
-/// values under everything; the math, a generic solver and the model; collision over the
+/// values under everything; the math, a generic solver, Lie brackets and steering of driftless systems, and the model; collision over the
 /// model's shapes; the SRDF (allowed collisions); vision (cameras, tags, pose estimates);
 /// the constraint graph and the parts it is made of (grippers, handles, contact surfaces);
 /// the cell, built from all of these, which owns its parts; planning on a cell and its
@@ -19,6 +19,7 @@ const ORDER: &[&str] = &[
     "bounds",
     "math",
     "solve",
+    "lie",
     "model",
     "collision",
     "srdf",
