@@ -21,6 +21,7 @@ mod recording;
 mod sandbox;
 mod shortening;
 mod stacking;
+mod stratified;
 mod tick;
 mod timing;
 mod two_boxes;

@@ -3,6 +3,7 @@
 mod cell;
 mod exec;
 mod graph;
+mod lie;
 mod parts;
 mod plan;
 mod sensors;
@@ -147,5 +148,6 @@ pub fn register(engine: &mut Engine, shared: Rc<RefCell<Shared>>) -> Vec<FnDoc> 
     cell::register(&mut reg, shared);
     plan::register(&mut reg);
     exec::register(&mut reg);
+    lie::register(&mut reg);
     docs
 }

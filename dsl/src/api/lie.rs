@@ -1,0 +1,492 @@
+//! Vector fields, Lie brackets, the P. Hall basis, driftless steering and stratified
+//! systems from a script: the fields are closures, evaluated by the engine's `lie` core.
+
+use super::plan::{check_keys, opt_num};
+use super::{numbers, script_error, whole, Fallible};
+use crate::docs::Registry;
+use rhai::{Array, Dynamic, FnPtr, Map, NativeCallContext};
+use std::rc::Rc;
+use strata_core::lie::{
+    bracket, rank, Contact, HallBasis, LieAlgebra, Member, Sampled, SteerOptions, StratifiedSystem,
+    VectorField,
+};
+
+/// A vector field: a closure from the state (an array of numbers) to its velocity.
+#[derive(Clone)]
+pub struct FieldRef {
+    name: String,
+    dim: usize,
+    f: FnPtr,
+}
+
+/// A driftless system: fields, the generators of its brackets.
+#[derive(Clone)]
+pub struct SystemRef {
+    fields: Rc<Vec<FieldRef>>,
+}
+
+/// A stratified system: contacts with their gap coordinates, fields on strata, one
+/// switching field per contact.
+#[derive(Clone)]
+pub struct StrataRef {
+    names: Rc<Vec<String>>,
+    contacts: Rc<Vec<Contact>>,
+    members: Rc<Vec<(FieldRef, Vec<usize>)>>,
+    switches: Rc<Vec<FieldRef>>,
+}
+
+/// A gait (or a driftless plan): pieces, errors per pass, where it ends.
+#[derive(Clone)]
+pub struct GaitRef {
+    pieces: Rc<Array>,
+    errors: Rc<Vec<f64>>,
+    end: Rc<Vec<f64>>,
+    mode_changes: usize,
+}
+
+/// The most coordinates a field's state may have.
+const MAX_DIM: i64 = 1000;
+
+fn sampled<'a>(ctx: &'a NativeCallContext<'a>, f: &'a FieldRef) -> Sampled<'a> {
+    Sampled::new(&f.name, f.dim, move |x: &[f64]| {
+        let arg: Array = x.iter().map(|&v| Dynamic::from_float(v)).collect();
+        let out: Dynamic =
+            f.f.call_within_context(ctx, (arg,))
+                .map_err(|e| strata_core::Error::Invalid(format!("field `{}`: {e}", f.name)))?;
+        let a = out.read_lock::<Array>().ok_or_else(|| {
+            strata_core::Error::Invalid(format!(
+                "field `{}`: the closure must return an array of {} numbers",
+                f.name, f.dim
+            ))
+        })?;
+        numbers(&a, &format!("field `{}`", f.name))
+            .map_err(|e| strata_core::Error::Invalid(e.to_string()))
+    })
+}
+
+fn state(a: &Array, n: usize, what: &str) -> Fallible<Vec<f64>> {
+    let v = numbers(a, what)?;
+    if v.len() != n {
+        return Err(script_error(format!(
+            "{what}: {} numbers for a state of {n}",
+            v.len()
+        )));
+    }
+    Ok(v)
+}
+
+fn field(name: &str, dim: i64, f: FnPtr) -> Fallible<FieldRef> {
+    if !(1..=MAX_DIM).contains(&dim) {
+        return Err(script_error(format!(
+            "field `{name}`: a state of 1 to {MAX_DIM} coordinates, not {dim}"
+        )));
+    }
+    Ok(FieldRef {
+        name: name.to_string(),
+        dim: dim as usize,
+        f,
+    })
+}
+
+fn fields_of(a: &Array, what: &str) -> Fallible<Vec<FieldRef>> {
+    let fields: Vec<FieldRef> = a
+        .iter()
+        .enumerate()
+        .map(|(i, d)| {
+            d.read_lock::<FieldRef>()
+                .map(|f| f.clone())
+                .ok_or_else(|| script_error(format!("{what}[{i}]: expected a Field")))
+        })
+        .collect::<Fallible<_>>()?;
+    if fields.is_empty() {
+        return Err(script_error(format!("{what}: no field")));
+    }
+    if let Some(f) = fields.iter().find(|f| f.dim != fields[0].dim) {
+        return Err(script_error(format!(
+            "{what}: field `{}` is on R^{}, `{}` on R^{}",
+            f.name, f.dim, fields[0].name, fields[0].dim
+        )));
+    }
+    Ok(fields)
+}
+
+/// The basis element written `text` (`X1`, `[X1,[X1,X2]]`) among `m` generators.
+fn element(text: &str, m: usize) -> Fallible<(HallBasis, usize)> {
+    let degree = text.matches('X').count().max(1);
+    let basis = HallBasis::new(m, degree).map_err(script_error)?;
+    let clean: String = text.chars().filter(|c| !c.is_whitespace()).collect();
+    (0..basis.len())
+        .find(|&i| basis.text(i) == clean)
+        .map(|i| (basis, i))
+        .ok_or_else(|| {
+            script_error(format!(
+                "`{text}` is not an element of the P. Hall basis of {m} generators (see `hall_basis({m}, {degree})`)"
+            ))
+        })
+}
+
+fn steer_options(m: &Map, what: &str) -> Fallible<(usize, SteerOptions, f64)> {
+    check_keys(m, what, &["order", "tol", "passes", "lift"])?;
+    let d = SteerOptions::default();
+    let order = match m.get("order") {
+        Some(v) => whole(v, &format!("{what} `order`"), ORDER)? as usize,
+        None => 2,
+    };
+    let passes = match m.get("passes") {
+        Some(v) => whole(v, &format!("{what} `passes`"), PASSES)? as usize,
+        None => d.passes,
+    };
+    let tol = opt_num(m, "tol", d.tol)?;
+    if tol <= 0.0 {
+        return Err(script_error(format!(
+            "{what} `tol` must be positive, got {tol}"
+        )));
+    }
+    let lift = opt_num(m, "lift", 0.05)?;
+    Ok((order, SteerOptions { tol, passes, ..d }, lift))
+}
+
+const ORDER: strata_core::bounds::Range = strata_core::bounds::Range::closed(1.0, 8.0, "");
+const PASSES: strata_core::bounds::Range = strata_core::bounds::Range::closed(1.0, 50.0, "");
+
+fn to_array(v: &[f64]) -> Array {
+    v.iter().map(|&x| Dynamic::from_float(x)).collect()
+}
+
+fn system_plan(
+    ctx: &NativeCallContext,
+    s: &SystemRef,
+    start: &Array,
+    goal: &Array,
+    m: &Map,
+) -> Fallible<GaitRef> {
+    let (order, options, _) = steer_options(m, "plan")?;
+    let n = s.fields[0].dim;
+    let (x0, xg) = (state(start, n, "start")?, state(goal, n, "goal")?);
+    let owned: Vec<Sampled<'_>> = s.fields.iter().map(|f| sampled(ctx, f)).collect();
+    let f: Vec<&dyn VectorField> = owned.iter().map(|f| f as &dyn VectorField).collect();
+    let lie = LieAlgebra::new(HallBasis::new(f.len(), order).map_err(script_error)?)
+        .map_err(script_error)?;
+    let steering = strata_core::lie::steer(
+        &f,
+        &lie,
+        &nalgebra::DVector::from_vec(x0),
+        &nalgebra::DVector::from_vec(xg),
+        &options,
+    )
+    .map_err(script_error)?;
+    let end = steering
+        .passes
+        .last()
+        .map(|p| p.reached.iter().copied().collect())
+        .unwrap_or_default();
+    let pieces = steering
+        .pieces()
+        .iter()
+        .map(|p| {
+            let mut m = Map::new();
+            m.insert("field".into(), s.fields[p.field].name.clone().into());
+            m.insert("time".into(), p.time.into());
+            Dynamic::from_map(m)
+        })
+        .collect();
+    Ok(GaitRef {
+        pieces: Rc::new(pieces),
+        errors: Rc::new(steering.errors()),
+        end: Rc::new(end),
+        mode_changes: 0,
+    })
+}
+
+fn stratified(m: &Map) -> Fallible<StrataRef> {
+    check_keys(
+        m,
+        "stratified",
+        &["names", "contacts", "fields", "switches"],
+    )?;
+    let list = |key: &str| -> Fallible<Array> {
+        m.get(key)
+            .and_then(|v| v.read_lock::<Array>().map(|a| a.clone()))
+            .ok_or_else(|| script_error(format!("stratified: `{key}` must be an array")))
+    };
+    let names: Vec<String> = list("names")?
+        .iter()
+        .map(|d| {
+            d.clone().into_string().map_err(|_| {
+                script_error("stratified: `names` are the state's coordinates, as strings")
+            })
+        })
+        .collect::<Fallible<_>>()?;
+    let coordinate = |name: &str, what: &str| -> Fallible<usize> {
+        names.iter().position(|n| n == name).ok_or_else(|| {
+            script_error(format!(
+                "{what}: `{name}` is not one of the state's coordinates {names:?}"
+            ))
+        })
+    };
+    let mut contacts = Vec::new();
+    for (i, c) in list("contacts")?.iter().enumerate() {
+        let c = c
+            .read_lock::<Map>()
+            .ok_or_else(|| script_error(format!("contacts[{i}]: expected #{{ name, gap }}")))?;
+        check_keys(&c, "contact", &["name", "gap"])?;
+        let get = |k: &str| -> Fallible<String> {
+            c.get(k)
+                .and_then(|v| v.clone().into_string().ok())
+                .ok_or_else(|| script_error(format!("contacts[{i}].{k}: expected a string")))
+        };
+        let name = get("name")?;
+        let gap = coordinate(&get("gap")?, &format!("contact `{name}`"))?;
+        contacts.push(Contact { name, gap });
+    }
+    let contact = |name: &str, what: &str| -> Fallible<usize> {
+        contacts
+            .iter()
+            .position(|c| c.name == name)
+            .ok_or_else(|| script_error(format!("{what}: `{name}` is not a contact")))
+    };
+    let mut members = Vec::new();
+    for (i, f) in list("fields")?.iter().enumerate() {
+        let f = f.read_lock::<Map>().ok_or_else(|| {
+            script_error(format!(
+                "fields[{i}]: expected #{{ field, stratum: [contacts] }}"
+            ))
+        })?;
+        check_keys(&f, "field", &["field", "stratum"])?;
+        let field = f
+            .get("field")
+            .and_then(|v| v.read_lock::<FieldRef>().map(|x| x.clone()))
+            .ok_or_else(|| script_error(format!("fields[{i}].field: expected a Field")))?;
+        let on = f
+            .get("stratum")
+            .and_then(|v| v.read_lock::<Array>().map(|a| a.clone()))
+            .ok_or_else(|| {
+                script_error(format!(
+                    "fields[{i}].stratum: the contacts active while it flows, an array of names"
+                ))
+            })?;
+        let mut stratum = Vec::new();
+        for c in on.iter() {
+            let name = c.clone().into_string().map_err(|_| {
+                script_error(format!("fields[{i}].stratum: contact names, as strings"))
+            })?;
+            stratum.push(contact(&name, &format!("field `{}`", field.name))?);
+        }
+        stratum.sort_unstable();
+        stratum.dedup();
+        members.push((field, stratum));
+    }
+    let switches = fields_of(&list("switches")?, "switches")?;
+    let n = names.len();
+    if let Some((f, _)) = members.iter().find(|(f, _)| f.dim != n) {
+        return Err(script_error(format!(
+            "field `{}` is on R^{}, the state has {n} coordinates",
+            f.name, f.dim
+        )));
+    }
+    Ok(StrataRef {
+        names: Rc::new(names),
+        contacts: Rc::new(contacts),
+        members: Rc::new(members),
+        switches: Rc::new(switches),
+    })
+}
+
+/// The core system, its fields calling the script's closures.
+fn core_system<'a>(ctx: &'a NativeCallContext<'a>, s: &'a StrataRef) -> StratifiedSystem<'a> {
+    StratifiedSystem {
+        names: s.names.to_vec(),
+        contacts: s.contacts.to_vec(),
+        members: s
+            .members
+            .iter()
+            .map(|(f, stratum)| Member {
+                field: Box::new(sampled(ctx, f)) as Box<dyn VectorField + 'a>,
+                stratum: stratum.clone(),
+            })
+            .collect(),
+        switches: s
+            .switches
+            .iter()
+            .map(|f| Box::new(sampled(ctx, f)) as Box<dyn VectorField + 'a>)
+            .collect(),
+    }
+}
+
+fn check(ctx: &NativeCallContext, s: &StrataRef, x: &Array, m: &Map) -> Fallible<Map> {
+    check_keys(m, "check", &["order", "tol"])?;
+    let order = match m.get("order") {
+        Some(v) => whole(v, "check `order`", ORDER)? as usize,
+        None => 2,
+    };
+    let tol = opt_num(m, "tol", 1e-9)?;
+    let x = state(x, s.names.len(), "check")?;
+    let sys = core_system(ctx, s);
+    let r = sys.check(&x, order, tol).map_err(script_error)?;
+    let mut out = Map::new();
+    let coupled: Array = r
+        .coupled
+        .iter()
+        .map(|c| format!("[{}, {}] = {:.3e}", c.switch, c.field, c.norm).into())
+        .collect();
+    out.insert("coupled".into(), coupled.into());
+    let strata: Array = r
+        .strata
+        .iter()
+        .map(|(names, rank)| {
+            let mut m = Map::new();
+            let names: Array = names.iter().map(|n| n.clone().into()).collect();
+            m.insert("contacts".into(), names.into());
+            m.insert("rank".into(), (*rank as i64).into());
+            Dynamic::from_map(m)
+        })
+        .collect();
+    out.insert("strata".into(), strata.into());
+    out.insert("stacked".into(), (r.stacked as i64).into());
+    out.insert("with_brackets".into(), (r.with_brackets as i64).into());
+    let needed: Array = r.needed.iter().map(|n| n.clone().into()).collect();
+    out.insert("needed".into(), needed.into());
+    out.insert("dim".into(), (r.dim as i64).into());
+    out.insert("controllable".into(), r.controllable().into());
+    Ok(out)
+}
+
+fn strata_plan(
+    ctx: &NativeCallContext,
+    s: &StrataRef,
+    start: &Array,
+    goal: &Array,
+    m: &Map,
+) -> Fallible<GaitRef> {
+    let (order, options, lift) = steer_options(m, "plan")?;
+    let n = s.names.len();
+    let (x0, xg) = (state(start, n, "start")?, state(goal, n, "goal")?);
+    let sys = core_system(ctx, s);
+    let g = sys
+        .plan(
+            &nalgebra::DVector::from_vec(x0),
+            &nalgebra::DVector::from_vec(xg),
+            order,
+            lift,
+            &options,
+        )
+        .map_err(script_error)?;
+    let pieces = g
+        .pieces
+        .iter()
+        .map(|p| {
+            let mut m = Map::new();
+            let name = match (p.field, p.contact) {
+                (Some(f), _) => s.members[f].0.name.clone(),
+                (None, Some(c)) => format!(
+                    "{} {}",
+                    if p.time > 0.0 { "lift" } else { "lower" },
+                    s.contacts[c].name
+                ),
+                (None, None) => String::new(),
+            };
+            m.insert("field".into(), name.into());
+            m.insert("time".into(), p.time.into());
+            let on: Array = p
+                .stratum
+                .iter()
+                .map(|&c| s.contacts[c].name.clone().into())
+                .collect();
+            m.insert("stratum".into(), on.into());
+            Dynamic::from_map(m)
+        })
+        .collect();
+    Ok(GaitRef {
+        pieces: Rc::new(pieces),
+        errors: Rc::new(g.errors),
+        end: Rc::new(g.end.iter().copied().collect()),
+        mode_changes: g.mode_changes,
+    })
+}
+
+pub(super) fn register(reg: &mut Registry<'_>) {
+    reg.engine()
+        .register_type_with_name::<FieldRef>("Field")
+        .register_type_with_name::<SystemRef>("System")
+        .register_type_with_name::<StrataRef>("StratifiedSystem")
+        .register_type_with_name::<GaitRef>("Gait");
+    reg.section("Stratified systems: vector fields, brackets, gaits");
+    reg.doc("field(name: string, dim: int, f: closure) -> Field", "A vector field on R^dim: `f` takes the state (an array of `dim` numbers) and returns its velocity. Its Jacobian is taken by central differences (each coordinate's step ∛ε · max(1, |x|)), good for brackets one deep: `order` 2 in `plan` and `check`.")
+        .register_fn("field", |name: &str, dim: i64, f: FnPtr| field(name, dim, f));
+    reg.doc("hall_basis(m: int, order: int) -> array", "The P. Hall basis of the free Lie algebra on `m` generators to degree `order`, as brackets written `X1`, `[X1,X2]`, `[X1,[X1,X2]]`, ...: by degree, Witt's formula's count of each (m = 2: 2, 1, 2, 3, 6, 9).")
+        .register_fn("hall_basis", |m: i64, order: i64| -> Fallible<Array> {
+            let range = strata_core::bounds::Range::closed(1.0, 1e6, "");
+            let m = whole(&Dynamic::from_int(m), "hall_basis `m`", range)? as usize;
+            let order = whole(&Dynamic::from_int(order), "hall_basis `order`", ORDER)? as usize;
+            let b = HallBasis::new(m, order).map_err(script_error)?;
+            Ok((0..b.len()).map(|i| b.text(i).into()).collect())
+        });
+    reg.doc(
+        "system(fields: array) -> System",
+        "The driftless system ẋ = Σ u_i · fields[i] (each field at x): generator `X{i+1}` is `fields[i]`.",
+    )
+    .register_fn("system", |a: Array| -> Fallible<SystemRef> {
+        Ok(SystemRef {
+            fields: Rc::new(fields_of(&a, "system")?),
+        })
+    });
+    reg.doc("system.bracket(element: string, x: array) -> array", "The value at `x` of a P. Hall basis element of the system's fields, written as `hall_basis` writes it (`[X1,X2]`).")
+        .register_fn("bracket", |ctx: NativeCallContext, s: &mut SystemRef, text: &str, x: Array| -> Fallible<Array> {
+            let n = s.fields[0].dim;
+            let x = state(&x, n, "bracket")?;
+            let (basis, w) = element(text, s.fields.len())?;
+            let owned: Vec<Sampled<'_>> = s.fields.iter().map(|f| sampled(&ctx, f)).collect();
+            let f: Vec<&dyn VectorField> = owned.iter().map(|f| f as &dyn VectorField).collect();
+            let (v, _) = bracket(&f, &basis, w, &x).map_err(script_error)?;
+            Ok(to_array(v.as_slice()))
+        });
+    reg.doc("system.rank(x: array, order: int) -> int", "The rank at `x` of the fields and their brackets to `order` (SVD, singular values under max(n, p) · σ_max · 1e-10 count as zero): the state's dimension where the system is controllable (LARC).")
+        .register_fn("rank", |ctx: NativeCallContext, s: &mut SystemRef, x: Array, order: i64| -> Fallible<i64> {
+            let x = state(&x, s.fields[0].dim, "rank")?;
+            let order = whole(&Dynamic::from_int(order), "rank `order`", ORDER)? as usize;
+            let basis = HallBasis::new(s.fields.len(), order).map_err(script_error)?;
+            let owned: Vec<Sampled<'_>> = s.fields.iter().map(|f| sampled(&ctx, f)).collect();
+            let f: Vec<&dyn VectorField> = owned.iter().map(|f| f as &dyn VectorField).collect();
+            let cols = (0..basis.len())
+                .map(|w| bracket(&f, &basis, w, &x).map(|(v, _)| v))
+                .collect::<strata_core::Result<Vec<_>>>()
+                .map_err(script_error)?;
+            Ok(rank(&cols).rank as i64)
+        });
+    reg.doc("system.plan(start: array, goal: array, options: map) -> Gait", "Steer from `start` to `goal` (Lafferriere and Sussmann): the extended system with one input per bracket that raises the rank follows the straight line, its inputs become backward P. Hall coordinates, each a flow of a field (a bracket by its commutator sequence), executed and planned again from where they end. Options: `order` (of the brackets, [1, 8], default 2), `tol` (stop under this error, default 1e-10), `passes` ([1, 50], default 8).")
+        .register_fn("plan", |ctx: NativeCallContext, s: &mut SystemRef, a: Array, b: Array, m: Map| system_plan(&ctx, s, &a, &b, &m));
+    reg.doc("stratified(spec: map) -> StratifiedSystem", "A stratified system: `#{ names: [coordinates], contacts: [#{ name, gap }] (contact `name` is active where coordinate `gap` is 0), fields: [#{ field, stratum: [contacts active while it flows] }] (the planner's generators, in order), switches: [one Field per contact, lifting it] }`.")
+        .register_fn("stratified", |m: Map| stratified(&m));
+    reg.doc("stratified.check(x: array, options: map) -> map", "Decoupling and stratified controllability at `x` (every gap 0): `coupled` (the switching fields' brackets with other fields that do not vanish, with their norms), `strata` (per stratum, the rank on the bottom stratum's coordinates of its own fields and brackets), `stacked` (all fields, no brackets), `with_brackets`, `needed` (the brackets the full rank needs), `dim`, `controllable`. Options: `order` (default 2), `tol` (on a bracket's norm, default 1e-9).")
+        .register_fn("check", |ctx: NativeCallContext, s: &mut StrataRef, x: Array, m: Map| check(&ctx, s, &x, &m));
+    reg.doc("stratified.plan(start: array, goal: array, options: map) -> Gait", "The gait from `start` to `goal` (every gap 0): steered on the bottom stratum as `system.plan` steers, each field's flows on its stratum, between strata the next stratum's contacts lowered then the last one's lifted (by `lift`, default 0.05), every contact lowered at the end. Options as `system.plan`, and `lift`.")
+        .register_fn("plan", |ctx: NativeCallContext, s: &mut StrataRef, a: Array, b: Array, m: Map| strata_plan(&ctx, s, &a, &b, &m));
+    reg.doc("gait.pieces: array", "Each flow in order: #{field (its name, or `lift C` / `lower C` for a switch), time (signed, s), stratum (the contacts active, for a stratified system)}.")
+        .register_get("pieces", |g: &mut GaitRef| (*g.pieces).clone());
+    reg.doc(
+        "gait.errors: array",
+        "The distance from the goal after each pass.",
+    )
+    .register_get("errors", |g: &mut GaitRef| to_array(&g.errors));
+    reg.doc("gait.end: array", "Where the gait ends.")
+        .register_get("end", |g: &mut GaitRef| to_array(&g.end));
+    reg.doc("gait.mode_changes: int", "Changes of stratum, from the start's (every contact active) into each piece's (0 for a driftless system).")
+        .register_get("mode_changes", |g: &mut GaitRef| g.mode_changes as i64);
+    reg.doc(
+        "to_string(gait: Gait) -> string",
+        "`Gait: N pieces, M mode changes, errors per pass [...]`.",
+    )
+    .register_fn("to_string", |g: &mut GaitRef| {
+        let e: Vec<String> = g.errors.iter().map(|e| format!("{e:.3e}")).collect();
+        format!(
+            "Gait: {} pieces, {} mode changes, errors per pass [{}]",
+            g.pieces.len(),
+            g.mode_changes,
+            e.join(", ")
+        )
+    });
+    reg.doc("to_string(field: Field) -> string", "`Field(name on R^n)`.")
+        .register_fn("to_string", |f: &mut FieldRef| {
+            format!("Field({} on R^{})", f.name, f.dim)
+        });
+}

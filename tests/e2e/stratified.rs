@@ -1,0 +1,106 @@
+//! Stratified systems and driftless steering from scripts: the unicycle's errors per pass
+//! and parking step against their closed forms, brackets of closures against the exact
+//! ones, and what a script gets wrong refused, naming it.
+
+use strata_dsl::{Session, SessionOptions};
+
+fn session() -> Session {
+    Session::new(SessionOptions {
+        capture_output: true,
+        ..Default::default()
+    })
+}
+
+fn floats(d: strata_dsl::rhai::Dynamic) -> Vec<f64> {
+    d.into_typed_array::<f64>().unwrap()
+}
+
+const UNICYCLE: &str = r#"
+let drive = field("drive", 3, |x| [cos(x[2]), sin(x[2]), 0.0]);
+let turn = field("turn", 3, |x| [0.0, 0.0, 1.0]);
+let unicycle = system([drive, turn]);
+"#;
+
+/// The unicycle (drive, turn): `[drive, turn] = (sin θ, −cos θ, 0)` by differences to 1e-9;
+/// the parking step by 0.1 ends at (ε(cos ε − 1), ε sin ε, 0) with ε = √0.1; the goal
+/// (0.3, 0.2, 0.4) is reached with errors 4.107066e-3, 1.370273e-5, then under 1e-10.
+#[test]
+fn the_unicycle_is_steered_from_a_script() {
+    let mut s = session();
+    let _ = s.eval("setup", UNICYCLE).unwrap();
+    let b = floats(
+        s.eval("b", "unicycle.bracket(\"[X1,X2]\", [1.0, 2.0, PI / 3.0])")
+            .unwrap(),
+    );
+    assert!(
+        (b[0] - 0.866_025_403_8).abs() < 1e-9 && (b[1] + 0.5).abs() < 1e-9,
+        "{b:?}"
+    );
+    let end = floats(
+        s.eval(
+            "park",
+            "unicycle.plan([0.0, 0.0, 0.0], [0.0, 0.1, 0.0], #{ passes: 1 }).end",
+        )
+        .unwrap(),
+    );
+    let e = 0.1_f64.sqrt();
+    assert!((end[0] - e * (e.cos() - 1.0)).abs() < 1e-9, "{end:?}");
+    assert!((end[1] - e * e.sin()).abs() < 1e-9, "{end:?}");
+    let errors = floats(
+        s.eval(
+            "goal",
+            "unicycle.plan([0.0, 0.0, 0.0], [0.3, 0.2, 0.4], #{}).errors",
+        )
+        .unwrap(),
+    );
+    assert!((errors[0] - 4.107_066e-3).abs() < 1e-8, "{errors:?}");
+    assert!((errors[1] - 1.370_273e-5).abs() < 1e-10, "{errors:?}");
+    assert!(*errors.last().unwrap() < 1e-10, "{errors:?}");
+}
+
+/// Mistakes are errors naming what is wrong, not panics.
+#[test]
+fn bad_fields_and_systems_are_refused() {
+    let mut s = session();
+    let _ = s.eval("setup", UNICYCLE).unwrap();
+    for (code, want) in [
+        ("field(\"f\", 0, |x| [])", "a state of 1 to 1000 coordinates"),
+        ("system([])", "system: no field"),
+        ("system([1])", "system[0]: expected a Field"),
+        (
+            "system([drive, field(\"g\", 2, |x| [0.0, 0.0])])",
+            "is on R^2, `drive` on R^3",
+        ),
+        ("unicycle.bracket(\"[X2,X1]\", [0.0, 0.0, 0.0])", "is not an element of the P. Hall basis"),
+        ("unicycle.bracket(\"[X1,X2]\", [0.0, 0.0])", "2 numbers for a state of 3"),
+        (
+            "unicycle.bracket(\"[X1,[X1,X2]]\", [0.0, 0.0, 0.0])",
+            "its brackets can be one deep",
+        ),
+        (
+            "system([field(\"bad\", 3, |x| [1.0]), turn]).bracket(\"X1\", [0.0, 0.0, 0.0])",
+            "field `bad` gave 1 components",
+        ),
+        (
+            "unicycle.plan([0.0, 0.0, 0.0], [0.0, 1.0, 0.0], #{ order: 1 })",
+            "span 2 of the 3 directions",
+        ),
+        ("unicycle.plan([0.0, 0.0, 0.0], [0.0, 1.0, 0.0], #{ tol: -1.0 })", "`tol` must be positive"),
+        ("unicycle.plan([0.0, 0.0, 0.0], [0.0, 1.0, 0.0], #{ speed: 1 })", "unknown plan option `speed`"),
+        ("hall_basis(2, 9)", "hall_basis `order` must be in [1, 8]"),
+        (
+            "stratified(#{ names: [\"x\"], contacts: [#{ name: \"c\", gap: \"l\" }], fields: [], switches: [] })",
+            "`l` is not one of the state's coordinates",
+        ),
+        (
+            "stratified(#{ names: [\"x\", \"l\"], contacts: [#{ name: \"c\", gap: \"l\" }], fields: [#{ field: field(\"f\", 2, |x| [1.0, 0.0]), stratum: [\"d\"] }], switches: [field(\"s\", 2, |x| [0.0, 1.0])] })",
+            "`d` is not a contact",
+        ),
+    ] {
+        let e = s.eval("bad", code).map(|_| ()).unwrap_err().message;
+        assert!(e.contains(want), "{code}: {e}");
+    }
+    // Every Witt count of two generators to order 6.
+    let n = s.eval("n", "hall_basis(2, 6).len()").unwrap().cast::<i64>();
+    assert_eq!(n, 2 + 1 + 2 + 3 + 6 + 9);
+}
