@@ -792,6 +792,11 @@ let empty = cell("empty");
 let mob = cell("mobile");
 let mm = mob.robot("mm", "robots/mobile_manipulator.urdf", #{ mobile: true });
 let q_mob = mob.default_config();
+// A number carrying a derivative, as a field's closure is given one by a bracket.
+let jets = [];
+let probe = system([field("probe", 2, |x| { jets.push(x[0]); [x[1], 0.0] }), field("probe2", 2, |x| [0.0, x[0]])]);
+probe.bracket("[X1,X2]", [0.3, 0.7]);
+let jet = jets[jets.len() - 1];
 "#;
 
 /// A type the generator knows how to make values of.
@@ -831,6 +836,7 @@ const TYPED: &[(&str, &[&str])] = &[
     ("Shape", &["shape", "ball", "rod"]),
     ("Matrix", &["m2", "m_wide"]),
     ("Task", &["task_nan", "task_huge", "task_pose"]),
+    ("Jet", &["jet"]),
 ];
 
 const NUMBERS: &[&str] = &[

@@ -58,6 +58,55 @@ fn the_unicycle_is_steered_from_a_script() {
     assert!(*errors.last().unwrap() < 1e-10, "{errors:?}");
 }
 
+/// A closure of arithmetic runs on jets: the free nilpotent system of step 3 has its
+/// brackets exact three deep (0, where nested differences give thousands), the unicycle's
+/// `[turn,[drive,turn]]` is `drive`, and steering the step-3 system at order 3 leaves
+/// exactly ε³/2 in x4 and x5 after one pass (error 0.1161895004), nothing after two.
+#[test]
+fn closures_of_arithmetic_have_exact_brackets_of_any_depth() {
+    let mut s = session();
+    let _ = s.eval("setup", UNICYCLE).unwrap();
+    let _ = s
+        .eval(
+            "step 3",
+            r#"let g1 = field("g1", 5, |x| [1.0, 0.0, 0.0, 0.0, 0.0]);
+               let g2 = field("g2", 5, |x| [0.0, 1.0, x[0], 0.5 * x[0] ** 2, x[0] * x[1]]);
+               let step3 = system([g1, g2]);"#,
+        )
+        .unwrap();
+    let p = "[0.3, -0.7, 0.1, 0.2, 0.5]";
+    let b = floats(
+        s.eval("b", &format!(r#"step3.bracket("[X1,X2]", {p})"#))
+            .unwrap(),
+    );
+    assert_eq!(b, [0.0, 0.0, 1.0, 0.3, -0.7]);
+    let b = floats(
+        s.eval("b", &format!(r#"step3.bracket("[X2,[X1,X2]]", {p})"#))
+            .unwrap(),
+    );
+    assert_eq!(b, [0.0, 0.0, 0.0, 0.0, 1.0]);
+    let b = floats(
+        s.eval("b", &format!(r#"step3.bracket("[X1,[X1,[X1,X2]]]", {p})"#))
+            .unwrap(),
+    );
+    assert!(b.iter().all(|v| v.abs() < 1e-15), "{b:?}");
+    let b = floats(
+        s.eval("b", r#"unicycle.bracket("[X2,[X1,X2]]", [1.0, 2.0, 0.4])"#)
+            .unwrap(),
+    );
+    assert!((b[0] - 0.4_f64.cos()).abs() < 1e-15 && (b[1] - 0.4_f64.sin()).abs() < 1e-15);
+    let errors = floats(
+        s.eval(
+            "steer",
+            "step3.plan([0.0, 0.0, 0.0, 0.0, 0.0], [1.0, -0.5, 0.3, 0.2, -0.4], #{ order: 3 }).errors",
+        )
+        .unwrap(),
+    );
+    assert!((errors[0] - 0.116_189_500_4).abs() < 1e-9, "{errors:?}");
+    assert_eq!(errors.len(), 2, "{errors:?}");
+    assert!(errors[1] < 1e-10, "{errors:?}");
+}
+
 /// Mistakes are errors naming what is wrong, not panics.
 #[test]
 fn bad_fields_and_systems_are_refused() {
@@ -74,7 +123,7 @@ fn bad_fields_and_systems_are_refused() {
         ("unicycle.bracket(\"[X2,X1]\", [0.0, 0.0, 0.0])", "is not an element of the P. Hall basis"),
         ("unicycle.bracket(\"[X1,X2]\", [0.0, 0.0])", "2 numbers for a state of 3"),
         (
-            "unicycle.bracket(\"[X1,[X1,X2]]\", [0.0, 0.0, 0.0])",
+            "system([field(\"a\", 3, |x| [atan(x[2]), 0.0, 0.0]), turn]).bracket(\"[X2,[X1,X2]]\", [0.0, 0.0, 0.0])",
             "its brackets can be one deep",
         ),
         (

@@ -7,8 +7,8 @@ use crate::docs::Registry;
 use rhai::{Array, Dynamic, FnPtr, Map, NativeCallContext};
 use std::rc::Rc;
 use strata_core::lie::{
-    bracket, rank, Contact, HallBasis, LieAlgebra, Member, Sampled, SteerOptions, StratifiedSystem,
-    VectorField,
+    bracket, rank, Contact, HallBasis, Jet, LieAlgebra, Member, Sampled, SteerOptions,
+    StratifiedSystem, VectorField,
 };
 
 /// A vector field: a closure from the state (an array of numbers) to its velocity.
@@ -46,6 +46,58 @@ pub struct GaitRef {
 
 /// The most coordinates a field's state may have.
 const MAX_DIM: i64 = 1000;
+
+/// A script's field: its closure run on jets (numbers carrying their derivatives) where
+/// it uses only arithmetic, powers, `sin`, `cos`, `exp` and `sqrt`, so that its brackets
+/// are exact at any depth; a closure that needs anything else is differentiated by
+/// central differences, one deep.
+struct Scripted<'a> {
+    ctx: &'a NativeCallContext<'a>,
+    field: &'a FieldRef,
+    differences: Sampled<'a>,
+}
+
+impl VectorField for Scripted<'_> {
+    fn name(&self) -> &str {
+        &self.field.name
+    }
+    fn dim(&self) -> usize {
+        self.field.dim
+    }
+    fn eval(&self, x: &[Jet]) -> strata_core::Result<Vec<Jet>> {
+        if x.iter().all(|j| j.order() == 0) {
+            return self.differences.eval(x);
+        }
+        let f = self.field;
+        let arg: Array = x.iter().map(|j| Dynamic::from(j.clone())).collect();
+        let out = f.f.call_within_context::<Dynamic>(self.ctx, (arg,));
+        let jets = out.ok().and_then(|out| {
+            let a = out.read_lock::<Array>()?;
+            a.iter()
+                .map(|d| {
+                    d.read_lock::<Jet>()
+                        .map(|j| j.clone())
+                        .or_else(|| d.as_float().ok().map(Jet::constant))
+                        .or_else(|| d.as_int().ok().map(|i| Jet::constant(i as f64)))
+                })
+                .collect::<Option<Vec<Jet>>>()
+        });
+        match jets {
+            Some(v) if v.len() == f.dim && v.iter().all(|j| j.value().is_finite()) => Ok(v),
+            // Not a closure of jets (another function, a comparison): differences, or the
+            // reason they cannot do.
+            _ => self.differences.eval(x),
+        }
+    }
+}
+
+fn scripted<'a>(ctx: &'a NativeCallContext<'a>, f: &'a FieldRef) -> Scripted<'a> {
+    Scripted {
+        ctx,
+        field: f,
+        differences: sampled(ctx, f),
+    }
+}
 
 fn sampled<'a>(ctx: &'a NativeCallContext<'a>, f: &'a FieldRef) -> Sampled<'a> {
     Sampled::new(&f.name, f.dim, move |x: &[f64]| {
@@ -163,7 +215,7 @@ fn system_plan(
     let (order, options, _) = steer_options(m, "plan")?;
     let n = s.fields[0].dim;
     let (x0, xg) = (state(start, n, "start")?, state(goal, n, "goal")?);
-    let owned: Vec<Sampled<'_>> = s.fields.iter().map(|f| sampled(ctx, f)).collect();
+    let owned: Vec<Scripted<'_>> = s.fields.iter().map(|f| scripted(ctx, f)).collect();
     let f: Vec<&dyn VectorField> = owned.iter().map(|f| f as &dyn VectorField).collect();
     let lie = LieAlgebra::new(HallBasis::new(f.len(), order).map_err(script_error)?)
         .map_err(script_error)?;
@@ -301,14 +353,14 @@ fn core_system<'a>(ctx: &'a NativeCallContext<'a>, s: &'a StrataRef) -> Stratifi
             .members
             .iter()
             .map(|(f, stratum)| Member {
-                field: Box::new(sampled(ctx, f)) as Box<dyn VectorField + 'a>,
+                field: Box::new(scripted(ctx, f)) as Box<dyn VectorField + 'a>,
                 stratum: stratum.clone(),
             })
             .collect(),
         switches: s
             .switches
             .iter()
-            .map(|f| Box::new(sampled(ctx, f)) as Box<dyn VectorField + 'a>)
+            .map(|f| Box::new(scripted(ctx, f)) as Box<dyn VectorField + 'a>)
             .collect(),
     }
 }
@@ -404,6 +456,71 @@ fn strata_plan(
     })
 }
 
+/// A jet from arithmetic, or an error where it is not finite (a root of a negative
+/// number, a division by zero).
+fn finite(j: Jet, op: &str) -> Fallible<Jet> {
+    if (0..1usize << j.order()).all(|s| j.coefficient(s).is_finite()) {
+        Ok(j)
+    } else {
+        Err(script_error(format!(
+            "`{op}` on a field's numbers gives no finite value"
+        )))
+    }
+}
+
+/// Arithmetic on jets (numbers carrying derivatives), so that a field's closure runs on
+/// them: documented once per operator.
+fn register_jets(reg: &mut Registry<'_>) {
+    reg.engine().register_type_with_name::<Jet>("Jet");
+    macro_rules! op {
+        ($op:literal, $sig:literal, $f:expr) => {{
+            let f: fn(&Jet, &Jet) -> Jet = $f;
+            reg.doc($sig, "Arithmetic on the numbers a field's closure is given when its brackets are taken (they carry derivatives); with plain numbers on either side.")
+                .register_fn($op, move |a: Jet, b: Jet| finite(f(&a, &b), $op))
+                .register_fn($op, move |a: Jet, b: f64| finite(f(&a, &Jet::constant(b)), $op))
+                .register_fn($op, move |a: f64, b: Jet| finite(f(&Jet::constant(a), &b), $op))
+                .register_fn($op, move |a: Jet, b: i64| finite(f(&a, &Jet::constant(b as f64)), $op))
+                .register_fn($op, move |a: i64, b: Jet| finite(f(&Jet::constant(a as f64), &b), $op));
+        }};
+    }
+    op!("+", "+(a: Jet, b: Jet) -> Jet", |a, b| a + b);
+    op!("-", "-(a: Jet, b: Jet) -> Jet", |a, b| a - b);
+    op!("*", "*(a: Jet, b: Jet) -> Jet", |a, b| a * b);
+    op!("/", "/(a: Jet, b: Jet) -> Jet", |a, b| a / b);
+    reg.doc("-(a: Jet) -> Jet", "The opposite of a field's number.")
+        .register_fn("-", |a: Jet| -a);
+    reg.doc(
+        "**(a: Jet, p: float) -> Jet",
+        "A field's number to a power (an integer or a float).",
+    )
+    .register_fn("**", |a: Jet, p: f64| finite(a.powf(p), "**"))
+    .register_fn("**", |a: Jet, p: i64| finite(a.powf(p as f64), "**"));
+    for (name, sig, f) in [
+        ("sin", "sin(a: Jet) -> Jet", Jet::sin as fn(&Jet) -> Jet),
+        ("cos", "cos(a: Jet) -> Jet", Jet::cos),
+        ("exp", "exp(a: Jet) -> Jet", Jet::exp),
+        ("sqrt", "sqrt(a: Jet) -> Jet", Jet::sqrt),
+    ] {
+        reg.doc(
+            sig,
+            "The function of a field's number, its derivatives carried.",
+        )
+        .register_fn(name, move |a: Jet| finite(f(&a), name));
+    }
+    // Rhai's own functions of plain numbers, so that a static check of a call with a
+    // number is not held to the Jet overloads above.
+    for sig in [
+        "sin(x: number) -> float",
+        "cos(x: number) -> float",
+        "exp(x: number) -> float",
+        "sqrt(x: number) -> float",
+    ] {
+        reg.doc(sig, "Rhai's function of a number (an integer or a float).");
+    }
+    reg.doc("to_string(a: Jet) -> string", "A field's number's value.")
+        .register_fn("to_string", |a: &mut Jet| format!("{}", a.value()));
+}
+
 pub(super) fn register(reg: &mut Registry<'_>) {
     reg.engine()
         .register_type_with_name::<FieldRef>("Field")
@@ -411,7 +528,8 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         .register_type_with_name::<StrataRef>("StratifiedSystem")
         .register_type_with_name::<GaitRef>("Gait");
     reg.section("Stratified systems: vector fields, brackets, gaits");
-    reg.doc("field(name: string, dim: int, f: closure) -> Field", "A vector field on R^dim: `f` takes the state (an array of `dim` numbers) and returns its velocity. Its Jacobian is taken by central differences (each coordinate's step ∛ε · max(1, |x|)), good for brackets one deep: `order` 2 in `plan` and `check`.")
+    register_jets(reg);
+    reg.doc("field(name: string, dim: int, f: closure) -> Field", "A vector field on R^dim: `f` takes the state (an array of `dim` numbers) and returns its velocity. Brackets run the closure on numbers that carry their derivatives: with only + − * /, `**`, `sin`, `cos`, `exp` and `sqrt` its brackets are exact at any depth; a closure that needs another function is differentiated by central differences (each coordinate's step ∛ε · max(1, |x|)), good for brackets one deep (`order` 2).")
         .register_fn("field", |name: &str, dim: i64, f: FnPtr| field(name, dim, f));
     reg.doc("hall_basis(m: int, order: int) -> array", "The P. Hall basis of the free Lie algebra on `m` generators to degree `order`, as brackets written `X1`, `[X1,X2]`, `[X1,[X1,X2]]`, ...: by degree, Witt's formula's count of each (m = 2: 2, 1, 2, 3, 6, 9).")
         .register_fn("hall_basis", |m: i64, order: i64| -> Fallible<Array> {
@@ -435,7 +553,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
             let n = s.fields[0].dim;
             let x = state(&x, n, "bracket")?;
             let (basis, w) = element(text, s.fields.len())?;
-            let owned: Vec<Sampled<'_>> = s.fields.iter().map(|f| sampled(&ctx, f)).collect();
+            let owned: Vec<Scripted<'_>> = s.fields.iter().map(|f| scripted(&ctx, f)).collect();
             let f: Vec<&dyn VectorField> = owned.iter().map(|f| f as &dyn VectorField).collect();
             let (v, _) = bracket(&f, &basis, w, &x).map_err(script_error)?;
             Ok(to_array(v.as_slice()))
@@ -445,7 +563,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
             let x = state(&x, s.fields[0].dim, "rank")?;
             let order = whole(&Dynamic::from_int(order), "rank `order`", ORDER)? as usize;
             let basis = HallBasis::new(s.fields.len(), order).map_err(script_error)?;
-            let owned: Vec<Sampled<'_>> = s.fields.iter().map(|f| sampled(&ctx, f)).collect();
+            let owned: Vec<Scripted<'_>> = s.fields.iter().map(|f| scripted(&ctx, f)).collect();
             let f: Vec<&dyn VectorField> = owned.iter().map(|f| f as &dyn VectorField).collect();
             let cols = (0..basis.len())
                 .map(|w| bracket(&f, &basis, w, &x).map(|(v, _)| v))
