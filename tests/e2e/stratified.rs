@@ -107,6 +107,60 @@ fn closures_of_arithmetic_have_exact_brackets_of_any_depth() {
     assert!(errors[1] < 1e-10, "{errors:?}");
 }
 
+/// A piecewise field: its comparison compares values, so the closure runs on jets on the
+/// branch its state is on, and a bracket two deep (which differences refuse) is exact:
+/// with g2 = (0, x1²) for x1 > 0, [g1,g2] = (0, 2 x1) and [g1,[g1,g2]] = (0, 2).
+#[test]
+fn a_piecewise_field_has_its_branch_s_brackets() {
+    let mut s = session();
+    let _ = s
+        .eval(
+            "setup",
+            r#"let g1 = field("g1", 2, |x| [1.0, 0.0]);
+               let g2 = field("g2", 2, |x| if x[0] > 0.0 { [0.0, x[0] * x[0]] } else { [0.0, 0.0] });
+               let piecewise = system([g1, g2]);"#,
+        )
+        .unwrap();
+    let b = floats(
+        s.eval("b", r#"piecewise.bracket("[X1,X2]", [0.5, 0.0])"#)
+            .unwrap(),
+    );
+    assert_eq!(b, [0.0, 1.0]);
+    let b = floats(
+        s.eval("b", r#"piecewise.bracket("[X1,[X1,X2]]", [0.5, 0.0])"#)
+            .unwrap(),
+    );
+    assert_eq!(b, [0.0, 2.0]);
+    let b = floats(
+        s.eval("b", r#"piecewise.bracket("[X1,[X1,X2]]", [-0.5, 0.0])"#)
+            .unwrap(),
+    );
+    assert_eq!(b, [0.0, 0.0]);
+    // A goal too far for one straight line is refused, saying so; the start as goal
+    // takes no pass.
+    let _ = s.eval("unicycle", UNICYCLE).unwrap();
+    let e = s
+        .eval(
+            "far",
+            "unicycle.plan([0.0, 0.0, 0.0], [0.0, 30.0, 0.0], #{})",
+        )
+        .map(|_| ())
+        .unwrap_err()
+        .message;
+    assert!(
+        e.contains("too far for one straight line") || e.contains("integration steps"),
+        "{e}"
+    );
+    let end = floats(
+        s.eval(
+            "same",
+            "unicycle.plan([0.1, 0.2, 0.3], [0.1, 0.2, 0.3], #{}).end",
+        )
+        .unwrap(),
+    );
+    assert_eq!(end, [0.1, 0.2, 0.3]);
+}
+
 /// Mistakes are errors naming what is wrong, not panics.
 #[test]
 fn bad_fields_and_systems_are_refused() {
@@ -137,6 +191,10 @@ fn bad_fields_and_systems_are_refused() {
         ("unicycle.plan([0.0, 0.0, 0.0], [0.0, 1.0, 0.0], #{ tol: -1.0 })", "`tol` must be positive"),
         ("unicycle.plan([0.0, 0.0, 0.0], [0.0, 1.0, 0.0], #{ speed: 1 })", "unknown plan option `speed`"),
         ("hall_basis(2, 9)", "hall_basis `order` must be in [1, 8]"),
+        (
+            "unicycle.bracket(\"[X1,[X1,[X1,[X1,[X1,[X1,[X1,[X1,X2]]]]]]]]\", [0.0, 0.0, 0.0])",
+            "brackets of degree 9, more than 8",
+        ),
         (
             "stratified(#{ names: [\"x\"], contacts: [#{ name: \"c\", gap: \"l\" }], fields: [], switches: [] })",
             "`l` is not one of the state's coordinates",

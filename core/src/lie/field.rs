@@ -53,9 +53,9 @@ impl VectorField for Analytic {
     }
     fn eval(&self, x: &[Jet]) -> Result<Vec<Jet>> {
         let v = (self.f)(x);
-        if v.len() != self.dim {
+        if v.len() != self.dim || v.iter().any(|j| !j.value().is_finite()) {
             return Err(Error::Invalid(format!(
-                "field `{}` gave {} components for a state of {}",
+                "field `{}` gave {} components for a state of {}, or one not finite",
                 self.name,
                 v.len(),
                 self.dim
@@ -151,6 +151,11 @@ pub fn bracket(
     x: &[f64],
 ) -> Result<(DVector<f64>, usize)> {
     let n = check(fields, basis, x.len())?;
+    if x.iter().any(|v| !v.is_finite()) {
+        return Err(Error::Invalid(format!(
+            "a bracket at a state not finite: {x:?}"
+        )));
+    }
     let xj: Vec<Jet> = x.iter().map(|&v| Jet::constant(v)).collect();
     let mut count = 0;
     let v = eval_word(fields, basis, word, &xj, 0, &mut count)?;
@@ -234,7 +239,8 @@ pub struct Rank {
 /// The rank of the vectors `columns` (each of the state's dimension), by SVD.
 pub fn rank(columns: &[DVector<f64>]) -> Rank {
     let n = columns.first().map_or(0, |c| c.len());
-    if n == 0 {
+    // An SVD of what is not finite may not end.
+    if n == 0 || columns.iter().any(|c| c.iter().any(|v| !v.is_finite())) {
         return Rank {
             rank: 0,
             singular: Vec::new(),

@@ -17,6 +17,13 @@ pub enum Word {
 /// The most elements a basis may have.
 pub const MAX_ELEMENTS: usize = 200_000;
 
+/// The highest order a basis may have.
+pub const MAX_ORDER: usize = 16;
+
+/// The most coefficients the polynomials of a [`LieAlgebra`] may take (Σ witt(m, k) m^k),
+/// and the most elements it may have: its table and its steering grow as their square.
+pub const MAX_ALGEBRA: (f64, usize) = (4.0e6, 400);
+
 /// The P. Hall basis: elements by degree, within a degree in the lexicographic order of
 /// their factors' positions.
 #[derive(Debug, Clone, PartialEq)]
@@ -34,14 +41,17 @@ impl HallBasis {
     /// `k` the brackets `[B_i, B_j]` with `deg B_i + deg B_j = k`, `i < j`, and `B_j` a
     /// generator or `[B_l, B_r]` with `l ≤ i`, in the order of `(i, j)`.
     pub fn new(m: usize, order: usize) -> Result<HallBasis> {
-        if m == 0 || order == 0 {
+        if m == 0 || order == 0 || order > MAX_ORDER {
             return Err(Error::Invalid(format!(
-                "a Hall basis needs at least one generator and order 1 (got {m} generators, order {order})"
+                "a Hall basis needs at least one generator and an order from 1 to {MAX_ORDER} (got {m} generators, order {order})"
             )));
         }
         let mut expected = 0.0;
         for k in 1..=order {
-            expected += witt(m, k) as f64;
+            expected += witt_f64(m, k);
+            if expected > MAX_ELEMENTS as f64 {
+                break;
+            }
         }
         if expected > MAX_ELEMENTS as f64 {
             return Err(Error::Invalid(format!(
@@ -139,13 +149,26 @@ impl HallBasis {
 }
 
 /// Witt's formula: the dimension of the degree-`k` part of the free Lie algebra on `m`
-/// generators, `(1/k) Σ_{d|k} μ(d) m^{k/d}`.
+/// generators, `(1/k) Σ_{d|k} μ(d) m^{k/d}` (saturating where it does not fit).
 pub fn witt(m: usize, k: usize) -> usize {
     let mut sum: i128 = 0;
     for d in (1..=k).filter(|d| k.is_multiple_of(*d)) {
-        sum += mobius(d) as i128 * (m as i128).pow((k / d) as u32);
+        let Some(p) = (m as i128).checked_pow((k / d) as u32) else {
+            return usize::MAX;
+        };
+        sum += mobius(d) as i128 * p;
     }
-    (sum / k as i128) as usize
+    usize::try_from(sum / k as i128).unwrap_or(usize::MAX)
+}
+
+/// [`witt`] as a float, for bounds.
+fn witt_f64(m: usize, k: usize) -> f64 {
+    let w = witt(m, k);
+    if w == usize::MAX {
+        f64::INFINITY
+    } else {
+        w as f64
+    }
 }
 
 fn mobius(n: usize) -> i32 {
@@ -182,6 +205,15 @@ impl LieAlgebra {
     /// of its degree.
     pub fn new(basis: HallBasis) -> Result<LieAlgebra> {
         let (m, order, n) = (basis.m, basis.order, basis.len());
+        let coefficients: f64 = (1..=order)
+            .map(|k| witt_f64(m, k) * (m as f64).powi(k as i32))
+            .sum();
+        if n > MAX_ALGEBRA.1 || coefficients > MAX_ALGEBRA.0 {
+            return Err(Error::Invalid(format!(
+                "the Lie algebra of {m} generators to order {order} has {n} elements (at most {}): take a lower order",
+                MAX_ALGEBRA.1
+            )));
+        }
         let mut polys: Vec<Vec<f64>> = Vec::with_capacity(n);
         for i in 0..n {
             let p = match basis.word(i) {
@@ -219,12 +251,22 @@ impl LieAlgebra {
                 let c = svd
                     .solve(&rhs, 1e-12)
                     .map_err(|e| Error::Invalid(format!("Hall basis coordinates: {e}")))?;
-                table[a][b] = members
-                    .iter()
-                    .zip(c.iter())
-                    .filter(|(_, v)| v.abs() > 1e-12)
-                    .map(|(&i, &v)| (i, v.round_half(1e-9)))
-                    .collect();
+                // The constants of a Hall basis are integers: snapped, then the zeros left out.
+                let mut entries = Vec::new();
+                for (&i, &v) in members.iter().zip(c.iter()) {
+                    let r = v.round();
+                    if (v - r).abs() > 1e-9 {
+                        return Err(Error::Invalid(format!(
+                            "Hall basis coordinates of [{}, {}]: {v} is not an integer",
+                            basis.text(a),
+                            basis.text(b)
+                        )));
+                    }
+                    if r != 0.0 {
+                        entries.push((i, r));
+                    }
+                }
+                table[a][b] = entries;
             }
         }
         Ok(LieAlgebra { basis, table })
@@ -273,22 +315,6 @@ impl LieAlgebra {
             term = next;
         }
         out
-    }
-}
-
-trait RoundHalf {
-    fn round_half(self, tol: f64) -> f64;
-}
-
-impl RoundHalf for f64 {
-    /// The structure constants of a Hall basis are integers: snap what rounding left.
-    fn round_half(self, tol: f64) -> f64 {
-        let r = self.round();
-        if (self - r).abs() < tol {
-            r
-        } else {
-            self
-        }
     }
 }
 
@@ -348,6 +374,10 @@ mod tests {
         assert_eq!(witt(4, 6), 670);
         assert!(HallBasis::new(0, 3).is_err());
         assert!(HallBasis::new(20, 8).is_err());
+        assert!(HallBasis::new(1, 1000).is_err());
+        assert_eq!(witt(70_000, 200), usize::MAX);
+        // Too big to steer with: refused, not a memory exhausted.
+        assert!(LieAlgebra::new(HallBasis::new(4, 8).unwrap()).is_err());
     }
 
     /// The structure constants against brackets worked by hand: a bracket of basis

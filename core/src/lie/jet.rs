@@ -132,6 +132,10 @@ impl Jet {
         for j in 1..=k {
             power = power.product(&n);
             factorial *= j as f64;
+            // A power of a zero nilpotent part adds nothing, whatever the derivative.
+            if power.c.iter().all(|&v| v == 0.0) {
+                break;
+            }
             let d = derivatives(j) / factorial;
             if d != 0.0 {
                 for (o, p) in out.c.iter_mut().zip(&power.c) {
@@ -165,7 +169,12 @@ impl Jet {
         let a = self.c[0];
         self.apply(|j| {
             let falling: f64 = (0..j).map(|i| p - i as f64).product();
-            falling * a.powf(p - j as f64)
+            // Past a whole power's degree the derivative is 0, not 0 · ∞ at a = 0.
+            if falling == 0.0 {
+                0.0
+            } else {
+                falling * a.powf(p - j as f64)
+            }
         })
     }
 
@@ -304,5 +313,16 @@ mod tests {
         );
         assert!((x.powf(2.0).coefficient(7)).abs() < 1e-15);
         assert!((x.powf(3.0).coefficient(7) - 6.0).abs() < 1e-12);
+        // At 0 a whole power's derivatives past its degree are 0, not 0 · ∞; a root of 0
+        // with no nilpotent part is 0.
+        let z = Jet::variable(0.0, 0, 3)
+            .plus_eps(1, &Jet::constant(1.0))
+            .plus_eps(2, &Jet::constant(1.0));
+        let sq = z.powf(2.0);
+        assert!((0..8).all(|s| sq.coefficient(s).is_finite()), "{sq:?}");
+        assert_eq!(sq.coefficient(3), 2.0);
+        assert_eq!(sq.coefficient(7), 0.0);
+        assert_eq!(Jet::constant(0.0).widened(2).sqrt().value(), 0.0);
+        assert!(Jet::constant(0.0).widened(2).sqrt().coefficient(3) == 0.0);
     }
 }

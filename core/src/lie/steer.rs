@@ -11,6 +11,9 @@ use super::jet::Jet;
 use crate::{Error, Result};
 use nalgebra::{DMatrix, DVector};
 
+/// The most integration steps the flows of one plan may take.
+const MAX_FLOW_STEPS: f64 = 1.0e7;
+
 /// One flow of a real field: field `field` for the signed time `time`.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Piece {
@@ -216,6 +219,17 @@ pub fn flow(
     x: &DVector<f64>,
     step: f64,
 ) -> Result<DVector<f64>> {
+    if !(step.is_finite() && step > 0.0) {
+        return Err(Error::Invalid(format!(
+            "a flow's step must be positive, got {step}"
+        )));
+    }
+    let total: f64 = pieces.iter().map(|p| (p.time.abs() / step).ceil()).sum();
+    if total > MAX_FLOW_STEPS || total.is_nan() {
+        return Err(Error::Invalid(format!(
+            "the flows take {total:.3e} integration steps, more than {MAX_FLOW_STEPS:.0e}: the goal is too far, or the fields chosen nearly dependent"
+        )));
+    }
     let mut x = x.clone();
     let eval = |i: usize, x: &DVector<f64>| -> Result<DVector<f64>> {
         let xj: Vec<Jet> = x.iter().map(|&v| Jet::constant(v)).collect();
@@ -331,7 +345,9 @@ pub fn plan_pass(
 }
 
 /// Steer from `x0` to `goal`: passes planned from where the last one ended, until the
-/// error is under `options.tol`, stops shrinking, or `options.passes` are done.
+/// error is under `options.tol`, stops shrinking, or `options.passes` are done (the
+/// errors say how far it got); none where the start is the goal. A first pass that ends
+/// no nearer than the start is an error: the goal is too far for one straight line.
 pub fn steer(
     fields: &[&dyn VectorField],
     lie: &LieAlgebra,
@@ -341,10 +357,20 @@ pub fn steer(
 ) -> Result<Steering> {
     let mut passes: Vec<Pass> = Vec::new();
     let mut x = x0.clone();
+    let start = (x0 - goal).norm();
+    if start < options.tol {
+        return Ok(Steering { passes });
+    }
     for _ in 0..options.passes.max(1) {
         let pass = plan_pass(fields, lie, &x, goal, options)?;
-        let shrank = passes.last().is_none_or(|p| pass.error < p.error);
-        if !shrank {
+        let before = passes.last().map_or(start, |p| p.error);
+        if pass.error >= before || pass.error.is_nan() {
+            if passes.is_empty() {
+                return Err(Error::Invalid(format!(
+                    "the first pass ends {:.3e} from the goal, no nearer than the start ({start:.3e}): the goal is too far for one straight line; give nearer goals",
+                    pass.error
+                )));
+            }
             break;
         }
         x = pass.reached.clone();

@@ -215,14 +215,15 @@ impl<'a> StratifiedSystem<'a> {
         }
         let pair = HallBasis::new(2, 2)?;
         let mut coupled = Vec::new();
-        for s in &self.switches {
-            for f in self
-                .members
-                .iter()
-                .map(|m| &*m.field)
-                .chain(self.switches.iter().map(|s| &**s))
-            {
-                if std::ptr::addr_eq(f, &**s) {
+        let others: Vec<&dyn VectorField> = self
+            .members
+            .iter()
+            .map(|m| &*m.field)
+            .chain(self.switches.iter().map(|s| &**s))
+            .collect();
+        for (k, s) in self.switches.iter().enumerate() {
+            for (j, &f) in others.iter().enumerate() {
+                if j == self.members.len() + k {
                     continue;
                 }
                 let (b, _) = bracket(&[&**s, f], &pair, 2, x)?;
@@ -291,7 +292,7 @@ impl<'a> StratifiedSystem<'a> {
 
     /// Plan a gait from `start` to `goal` (whole states, gaps zero: every contact active)
     /// on the bottom stratum, with brackets to `order`, passes as `options` says; each
-    /// member's flows on its stratum, switching flows of `lift` between strata (the next
+    /// member's flows on its stratum, switching flows `lift` long between strata (the next
     /// stratum's contacts lowered, then the last one's lifted), every contact lowered at
     /// the end.
     pub fn plan(
@@ -329,14 +330,15 @@ impl<'a> StratifiedSystem<'a> {
             // Lower the contacts the next stratum needs, then lift those it does not.
             let lower: Vec<usize> = to.iter().copied().filter(|c| !active.contains(c)).collect();
             for c in lower {
-                active.push(c);
-                active.sort_unstable();
+                // Active once down: not while it is lowered.
                 pieces.push(GaitPiece {
                     field: None,
                     contact: Some(c),
                     time: -lift,
                     stratum: active.clone(),
                 });
+                active.push(c);
+                active.sort_unstable();
             }
             for c in active.clone().into_iter().filter(|c| !to.contains(c)) {
                 active.retain(|&a| a != c);

@@ -48,9 +48,9 @@ pub struct GaitRef {
 const MAX_DIM: i64 = 1000;
 
 /// A script's field: its closure run on jets (numbers carrying their derivatives) where
-/// it uses only arithmetic, powers, `sin`, `cos`, `exp` and `sqrt`, so that its brackets
-/// are exact at any depth; a closure that needs anything else is differentiated by
-/// central differences, one deep.
+/// it uses only arithmetic, powers, `sin`, `cos`, `exp`, `sqrt` and comparisons (of the
+/// values), so that its brackets are exact at any depth; a closure that needs another
+/// function is differentiated by central differences, one deep.
 struct Scripted<'a> {
     ctx: &'a NativeCallContext<'a>,
     field: &'a FieldRef,
@@ -84,8 +84,8 @@ impl VectorField for Scripted<'_> {
         });
         match jets {
             Some(v) if v.len() == f.dim && v.iter().all(|j| j.value().is_finite()) => Ok(v),
-            // Not a closure of jets (another function, a comparison): differences, or the
-            // reason they cannot do.
+            // Not a closure of jets (another function): differences, or the reason they
+            // cannot do.
             _ => self.differences.eval(x),
         }
     }
@@ -165,6 +165,13 @@ fn fields_of(a: &Array, what: &str) -> Fallible<Vec<FieldRef>> {
 /// The basis element written `text` (`X1`, `[X1,[X1,X2]]`) among `m` generators.
 fn element(text: &str, m: usize) -> Fallible<(HallBasis, usize)> {
     let degree = text.matches('X').count().max(1);
+    if degree as f64 > ORDER.max {
+        return Err(script_error(format!(
+            "`{}`: brackets of degree {degree}, more than {}",
+            text.chars().take(40).collect::<String>(),
+            ORDER.max
+        )));
+    }
     let basis = HallBasis::new(m, degree).map_err(script_error)?;
     let clean: String = text.chars().filter(|c| !c.is_whitespace()).collect();
     (0..basis.len())
@@ -231,7 +238,7 @@ fn system_plan(
         .passes
         .last()
         .map(|p| p.reached.iter().copied().collect())
-        .unwrap_or_default();
+        .unwrap_or_else(|| start.iter().filter_map(|d| d.as_float().ok()).collect());
     let pieces = steering
         .pieces()
         .iter()
@@ -487,6 +494,25 @@ fn register_jets(reg: &mut Registry<'_>) {
     op!("-", "-(a: Jet, b: Jet) -> Jet", |a, b| a - b);
     op!("*", "*(a: Jet, b: Jet) -> Jet", |a, b| a * b);
     op!("/", "/(a: Jet, b: Jet) -> Jet", |a, b| a / b);
+    // Comparisons compare the values: a piecewise field takes the branch its state is on
+    // (its derivatives are that branch's, exact away from the switch).
+    macro_rules! compare {
+        ($op:literal, $sig:literal, $f:expr) => {{
+            let f: fn(f64, f64) -> bool = $f;
+            reg.doc($sig, "A comparison of a field's numbers by their values.")
+                .register_fn($op, move |a: Jet, b: Jet| f(a.value(), b.value()))
+                .register_fn($op, move |a: Jet, b: f64| f(a.value(), b))
+                .register_fn($op, move |a: f64, b: Jet| f(a, b.value()))
+                .register_fn($op, move |a: Jet, b: i64| f(a.value(), b as f64))
+                .register_fn($op, move |a: i64, b: Jet| f(a as f64, b.value()));
+        }};
+    }
+    compare!("<", "<(a: Jet, b: Jet) -> bool", |a, b| a < b);
+    compare!(">", ">(a: Jet, b: Jet) -> bool", |a, b| a > b);
+    compare!("<=", "<=(a: Jet, b: Jet) -> bool", |a, b| a <= b);
+    compare!(">=", ">=(a: Jet, b: Jet) -> bool", |a, b| a >= b);
+    compare!("==", "==(a: Jet, b: Jet) -> bool", |a, b| a == b);
+    compare!("!=", "!=(a: Jet, b: Jet) -> bool", |a, b| a != b);
     reg.doc("-(a: Jet) -> Jet", "The opposite of a field's number.")
         .register_fn("-", |a: Jet| -a);
     reg.doc(
@@ -529,7 +555,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         .register_type_with_name::<GaitRef>("Gait");
     reg.section("Stratified systems: vector fields, brackets, gaits");
     register_jets(reg);
-    reg.doc("field(name: string, dim: int, f: closure) -> Field", "A vector field on R^dim: `f` takes the state (an array of `dim` numbers) and returns its velocity. Brackets run the closure on numbers that carry their derivatives: with only + − * /, `**`, `sin`, `cos`, `exp` and `sqrt` its brackets are exact at any depth; a closure that needs another function is differentiated by central differences (each coordinate's step ∛ε · max(1, |x|)), good for brackets one deep (`order` 2).")
+    reg.doc("field(name: string, dim: int, f: closure) -> Field", "A vector field on R^dim: `f` takes the state (an array of `dim` numbers) and returns its velocity. Brackets run the closure on numbers that carry their derivatives: with only + − * /, `**`, `sin`, `cos`, `exp`, `sqrt` and comparisons (of the values) its brackets are exact at any depth; a closure that needs another function is differentiated by central differences (each coordinate's step ∛ε · max(1, |x|)), good for brackets one deep (`order` 2).")
         .register_fn("field", |name: &str, dim: i64, f: FnPtr| field(name, dim, f));
     reg.doc("hall_basis(m: int, order: int) -> array", "The P. Hall basis of the free Lie algebra on `m` generators to degree `order`, as brackets written `X1`, `[X1,X2]`, `[X1,[X1,X2]]`, ...: by degree, Witt's formula's count of each (m = 2: 2, 1, 2, 3, 6, 9).")
         .register_fn("hall_basis", |m: i64, order: i64| -> Fallible<Array> {
@@ -577,9 +603,9 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         .register_fn("stratified", |m: Map| stratified(&m));
     reg.doc("stratified.check(x: array, options: map) -> map", "Decoupling and stratified controllability at `x` (every gap 0): `coupled` (the switching fields' brackets with other fields that do not vanish, with their norms), `strata` (per stratum, the rank on the bottom stratum's coordinates of its own fields and brackets), `stacked` (all fields, no brackets), `with_brackets`, `needed` (the brackets the full rank needs), `dim`, `controllable`. Options: `order` (default 2), `tol` (on a bracket's norm, default 1e-9).")
         .register_fn("check", |ctx: NativeCallContext, s: &mut StrataRef, x: Array, m: Map| check(&ctx, s, &x, &m));
-    reg.doc("stratified.plan(start: array, goal: array, options: map) -> Gait", "The gait from `start` to `goal` (every gap 0): steered on the bottom stratum as `system.plan` steers, each field's flows on its stratum, between strata the next stratum's contacts lowered then the last one's lifted (by `lift`, default 0.05), every contact lowered at the end. Options as `system.plan`, and `lift`.")
+    reg.doc("stratified.plan(start: array, goal: array, options: map) -> Gait", "The gait from `start` to `goal` (every gap 0): steered on the bottom stratum as `system.plan` steers, each field's flows on its stratum, between strata the next stratum's contacts lowered then the last one's lifted (each switching field flowing `lift` long, default 0.05), every contact lowered at the end. Options as `system.plan`, and `lift`.")
         .register_fn("plan", |ctx: NativeCallContext, s: &mut StrataRef, a: Array, b: Array, m: Map| strata_plan(&ctx, s, &a, &b, &m));
-    reg.doc("gait.pieces: array", "Each flow in order: #{field (its name, or `lift C` / `lower C` for a switch), time (signed, s), stratum (the contacts active, for a stratified system)}.")
+    reg.doc("gait.pieces: array", "Each flow in order: #{field (its name, or `lift C` / `lower C` for a switch), time (signed, s), stratum (the contacts active while it flows, for a stratified system: a contact being lowered is not yet)}.")
         .register_get("pieces", |g: &mut GaitRef| (*g.pieces).clone());
     reg.doc(
         "gait.errors: array",
