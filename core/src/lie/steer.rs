@@ -151,32 +151,32 @@ fn h_dot(lie: &LieAlgebra, h: &[f64], v: &[f64]) -> Vec<f64> {
 
 /// The commutator sequence of element `w` with step `eps`:
 /// `seq([L, R]) = seq(L) seq(R) seq(L)⁻¹ seq(R)⁻¹`, which flows `e^{eps^k [L, R]}` to
-/// leading order.
-fn sequence(lie: &LieAlgebra, w: usize, eps: f64, out: &mut Vec<Piece>) {
+/// leading order; with `swap`, the top-level factors exchanged (`e^{−eps^k [L, R]}`).
+fn sequence(lie: &LieAlgebra, w: usize, eps: f64, swap: bool, out: &mut Vec<Piece>) {
     match lie.basis.word(w) {
         Word::Gen(i) => out.push(Piece {
             field: i,
             time: eps,
         }),
         Word::Br(l, r) => {
-            let mut a = Vec::new();
-            sequence(lie, l, eps, &mut a);
-            let mut b = Vec::new();
-            sequence(lie, r, eps, &mut b);
-            let inv = |s: &[Piece]| -> Vec<Piece> {
+            let (l, r) = if swap { (r, l) } else { (l, r) };
+            let start = out.len();
+            sequence(lie, l, eps, false, out);
+            let mid = out.len();
+            sequence(lie, r, eps, false, out);
+            let end = out.len();
+            let inverse = |s: &[Piece]| {
                 s.iter()
                     .rev()
                     .map(|p| Piece {
                         field: p.field,
                         time: -p.time,
                     })
-                    .collect()
+                    .collect::<Vec<_>>()
             };
-            let (ia, ib) = (inv(&a), inv(&b));
-            out.extend(a);
-            out.extend(b);
-            out.extend(ia);
-            out.extend(ib);
+            let (il, ir) = (inverse(&out[start..mid]), inverse(&out[mid..end]));
+            out.extend(il);
+            out.extend(ir);
         }
     }
 }
@@ -186,28 +186,9 @@ fn sequence(lie: &LieAlgebra, w: usize, eps: f64, out: &mut Vec<Piece>) {
 fn pieces_of(lie: &LieAlgebra, w: usize, h: f64, out: &mut Vec<Piece>) {
     match lie.basis.word(w) {
         Word::Gen(i) => out.push(Piece { field: i, time: h }),
-        Word::Br(l, r) => {
-            let k = lie.basis.degree(w) as f64;
-            let eps = h.abs().powf(1.0 / k);
-            let mut a = Vec::new();
-            sequence(lie, l, eps, &mut a);
-            let mut b = Vec::new();
-            sequence(lie, r, eps, &mut b);
-            let (first, second) = if h >= 0.0 { (a, b) } else { (b, a) };
-            let inv = |s: &[Piece]| -> Vec<Piece> {
-                s.iter()
-                    .rev()
-                    .map(|p| Piece {
-                        field: p.field,
-                        time: -p.time,
-                    })
-                    .collect()
-            };
-            let (i1, i2) = (inv(&first), inv(&second));
-            out.extend(first);
-            out.extend(second);
-            out.extend(i1);
-            out.extend(i2);
+        Word::Br(..) => {
+            let eps = h.abs().powf(1.0 / lie.basis.degree(w) as f64);
+            sequence(lie, w, eps, h < 0.0, out);
         }
     }
 }

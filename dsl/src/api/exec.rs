@@ -528,8 +528,20 @@ fn replan_option(m: &Map, plan: &strata_core::plan::Plan) -> Fallible<Option<Rep
             plan.duration()
         )));
     }
-    let duration = strata_core::bounds::RELOCALISE_TIME
-        .check("relocalise `duration`", opt_num(&r, "duration", 1.0)?)
+    let (duration, solve) = hold_and_solve(&r, "relocalise")?;
+    Ok(Some(Replan {
+        goal: problem.problem.clone(),
+        at,
+        duration,
+        solve,
+    }))
+}
+
+/// The time held still to relocalise (`duration`, default 1 s) and the options of the
+/// new plans (`seed`, `timeout`) of a `relocalise` or `replan` option.
+fn hold_and_solve(r: &Map, what: &str) -> Fallible<(f64, strata_core::plan::SolveOptions)> {
+    let hold = strata_core::bounds::RELOCALISE_TIME
+        .check(&format!("{what} `duration`"), opt_num(r, "duration", 1.0)?)
         .map_err(script_error)?;
     let mut solve = Map::new();
     for k in ["seed", "timeout"] {
@@ -537,12 +549,7 @@ fn replan_option(m: &Map, plan: &strata_core::plan::Plan) -> Fallible<Option<Rep
             solve.insert(k.into(), v.clone());
         }
     }
-    Ok(Some(Replan {
-        goal: problem.problem.clone(),
-        at,
-        duration,
-        solve: super::plan::options(&solve)?,
-    }))
+    Ok((hold, super::plan::options(&solve)?))
 }
 
 /// `replan: #{ problem, retries, duration, seed, timeout }` of `cell.execute`.
@@ -585,20 +592,12 @@ fn retry_option(m: &Map, relocalise: Option<&Replan>) -> Fallible<Option<Retry>>
         Some(v) => super::whole(v, "replan `retries`", strata_core::bounds::REPLAN_RETRIES)?,
         None => 2,
     } as usize;
-    let hold = strata_core::bounds::RELOCALISE_TIME
-        .check("replan `duration`", opt_num(&r, "duration", 1.0)?)
-        .map_err(script_error)?;
-    let mut solve = Map::new();
-    for k in ["seed", "timeout"] {
-        if let Some(v) = r.get(k) {
-            solve.insert(k.into(), v.clone());
-        }
-    }
+    let (hold, solve) = hold_and_solve(&r, "replan")?;
     Ok(Some(Retry {
         goal,
         retries,
         hold,
-        solve: super::plan::options(&solve)?,
+        solve,
     }))
 }
 
