@@ -4,13 +4,20 @@
 //! Lafferriere–Sussmann steering of the unicycle to (0.3, 0.2, 0.4) (three passes to
 //! 1e-10, the P. Hall coordinates integrated over 400 RK4 steps each).
 //!
+//! The four-finger ball: one bracket three deep of two of the built-in rolling fields
+//! (`[roll1,[roll1,[roll1,roll2]]]` on R^15, rolling fingertips of 1 cm on a ball of 5
+//! cm), and planning the whole rotation about (0.287, 0, −0.958) by 7.308 rad (63 cycles,
+//! the last iterated to 1e-10).
+//!
 //! cargo bench -p strata-core --bench lie
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::DVector;
+use nalgebra::{UnitQuaternion, Vector3};
 use std::hint::black_box;
 use strata_core::lie::{
-    bracket, steer, Analytic, HallBasis, Jet, LieAlgebra, SteerOptions, VectorField,
+    bracket, steer, Analytic, Ball, BallFinger, BallState, GaitOptions, HallBasis, Jet, LieAlgebra,
+    SteerOptions, VectorField,
 };
 
 fn c(v: f64) -> Jet {
@@ -47,6 +54,44 @@ fn lie(cr: &mut Criterion) {
     println!("unicycle steering: errors per pass {:?}", s.errors());
     cr.bench_function("steer/unicycle_to_0.3_0.2_0.4", |b| {
         b.iter(|| steer(&unicycle, &algebra, black_box(&x0), &goal, &o).unwrap())
+    });
+    let homes = [(0.0, 0.3), (1.5, -0.3), (3.1, 0.3), (4.6, -0.3)];
+    let fingers = homes
+        .iter()
+        .enumerate()
+        .map(|(i, &(az, el)): (usize, &(f64, f64))| {
+            BallFinger::new(
+                &format!("f{}", i + 1),
+                Vector3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin()),
+            )
+            .unwrap()
+        })
+        .collect();
+    let ball = Ball::new(0.05, 0.01, fingers).unwrap();
+    let every = [0, 1, 2, 3];
+    let r1 = ball.roll("roll1", Vector3::x_axis(), &every).unwrap();
+    let r2 = ball.roll("roll2", Vector3::y_axis(), &every).unwrap();
+    let rolls: [&dyn VectorField; 2] = [&r1, &r2];
+    let x = ball.state(&[(0.02, -0.01); 4]).unwrap();
+    cr.bench_function("bracket/depth3_rolling_fingertips", |b| {
+        b.iter(|| bracket(&rolls, &basis, black_box(5), black_box(x.as_slice())).unwrap())
+    });
+    let point = Ball::new(0.05, 0.0, ball.fingers.clone()).unwrap();
+    let from = BallState {
+        orientation: UnitQuaternion::identity(),
+        contacts: vec![(0.0, 0.0); 4],
+    };
+    let axis = Vector3::new(0.287, 0.0, -0.958);
+    let o = GaitOptions::default();
+    let g = point.rotate(&from, axis, 7.308, &o).unwrap();
+    println!(
+        "ball gait: {} cycles, {} finger switches, orientation error {:.2e} rad",
+        g.cycles.len(),
+        g.lifts,
+        g.error
+    );
+    cr.bench_function("gait/ball_7.308_rad", |b| {
+        b.iter(|| point.rotate(black_box(&from), axis, 7.308, &o).unwrap())
     });
 }
 

@@ -797,6 +797,17 @@ let jets = [];
 let probe = system([field("probe", 2, |x| { jets.push(x[0]); [x[1], 0.0] }), field("probe2", 2, |x| [0.0, x[0]])]);
 probe.bracket("[X1,X2]", [0.3, 0.7]);
 let jet = jets[jets.len() - 1];
+let fld = field("fld", 2, |x| [x[1], 0.0]);
+let sgait = probe.plan([0.5, 0.5], [0.6, 0.6], #{ order: 2 });
+let strat = stratified(#{ names: ["x", "y", "l"], contacts: [#{ name: "c", gap: "l" }], fields: [#{ field: field("push", 3, |x| [1.0, 0.0, 0.0]), stratum: ["c"] }, #{ field: field("side", 3, |x| [0.0, 1.0, 0.0]), stratum: [] }], switches: [field("lift", 3, |x| [0.0, 0.0, 1.0])] });
+// A ball held by one Puma's fingertip.
+let hc = cell("hand");
+let hp = hc.robot("hp", "robots/puma560.urdf", #{ base: at(0.55, 0.0, 0.0).rpy(0.0, 0.0, PI) });
+let hball = hc.object("hball", sphere(0.08), at(0.0, 0.0, 0.3));
+let hand = hc.hand("hball", #{ radius: 0.08, fingers: [#{ robot: "hp", link: "flange", home: [1.0, 0.0, 0.3] }] });
+let q_hand = hand.grasp(hc.default_config());
+let ball_gait = hand.gait(#{ axis: [0.0, 0.0, 1.0], angle: 0.2 });
+let gait_run = hc.gaiting(hand, q_hand, sim(#{ rate: 100.0 }), #{ axis: [0.0, 0.0, 1.0], angle: 0.2 });
 "#;
 
 /// A type the generator knows how to make values of.
@@ -815,7 +826,7 @@ enum Ty {
 
 /// Values of the preamble, by type.
 const TYPED: &[(&str, &[&str])] = &[
-    ("Cell", &["cell", "empty", "mob"]),
+    ("Cell", &["cell", "empty", "mob", "hc"]),
     ("Robot", &["ur5", "mm"]),
     ("Object", &["cube"]),
     ("Obstacle", &["table", "wall"]),
@@ -830,13 +841,27 @@ const TYPED: &[(&str, &[&str])] = &[
     ("Run", &["run"]),
     (
         "Config",
-        &["q_start", "q_goal", "q_zero", "q_mob", "run.final_q"],
+        &[
+            "q_start",
+            "q_goal",
+            "q_zero",
+            "q_mob",
+            "run.final_q",
+            "q_hand",
+        ],
     ),
     ("Pose", &["pose", "far", "tiny", "identity()"]),
     ("Shape", &["shape", "ball", "rod"]),
     ("Matrix", &["m2", "m_wide"]),
     ("Task", &["task_nan", "task_huge", "task_pose"]),
     ("Jet", &["jet"]),
+    ("Field", &["fld"]),
+    ("System", &["probe"]),
+    ("StratifiedSystem", &["strat"]),
+    ("Gait", &["sgait"]),
+    ("Hand", &["hand"]),
+    ("BallGait", &["ball_gait"]),
+    ("GaitRun", &["gait_run"]),
 ];
 
 const NUMBERS: &[&str] = &[

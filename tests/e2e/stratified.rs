@@ -211,3 +211,59 @@ fn bad_fields_and_systems_are_refused() {
     let n = s.eval("n", "hall_basis(2, 6).len()").unwrap().cast::<i64>();
     assert_eq!(n, 2 + 1 + 2 + 3 + 6 + 9);
 }
+
+/// The four-finger ball of `scripts/finger_gaiting.rhai`: four Puma 560 arms turn the
+/// ball by 7.308 rad about (0.287, 0, −0.958) in 63 cycles of four finger switches (and
+/// four more, the last cycle's correction). With exact kinematics and no slip the ball
+/// ends within 1e-6 rad of exp(û·7.308) R_0, the angle accumulated tick by tick is 7.308
+/// while acos of the trace folds back past π (at 3.48 rad it reads 2π − 3.48); with the
+/// arms' links and encoders off and 0.5° of slip at each switch, planning each cycle from
+/// the cameras' measurement of the ball beats open loop on every one of 10 seeds and
+/// keeps the error within a few times the slip of one switch.
+#[test]
+fn four_pumas_turn_the_ball_by_7_308_rad() {
+    let mut s = session();
+    let _ = s
+        .run_file(&crate::file("scripts/finger_gaiting.rhai"))
+        .unwrap_or_else(|d| panic!("{}", d.render("")));
+    let num = |s: &mut Session, e: &str| s.eval(e, e).unwrap().as_float().unwrap();
+    let int = |s: &mut Session, e: &str| s.eval(e, e).unwrap().as_int().unwrap();
+    assert_eq!(int(&mut s, "gait.cycles"), 63);
+    assert_eq!(int(&mut s, "gait.lifts"), 63 * 4 + 4);
+    assert!(num(&mut s, "gait.error") < 1e-12);
+    assert!(
+        num(&mut s, "exact.error") < 1e-6,
+        "{}",
+        num(&mut s, "exact.error")
+    );
+    assert!((num(&mut s, "exact.angle") - 7.308).abs() < 1e-6);
+    assert_eq!(int(&mut s, "exact.lifts"), 256);
+    assert!(
+        int(&mut s, "report.stacked") == 11
+            && s.eval("c", "report.controllable")
+                .unwrap()
+                .as_bool()
+                .unwrap()
+    );
+    // The fold of acos at π: 30 cycles in, the ball has turned 30 · 0.116 = 3.48 rad.
+    let turned = num(&mut s, "exact.history[30].angle");
+    let folded = num(&mut s, "exact.history[30].folded");
+    assert!((turned - 3.48).abs() < 1e-6, "{turned}");
+    assert!(
+        (folded - (2.0 * std::f64::consts::PI - 3.48)).abs() < 1e-6,
+        "{folded}"
+    );
+    let open = floats(s.eval("o", "open_errors").unwrap());
+    let replanned = floats(s.eval("r", "replanned_errors").unwrap());
+    assert_eq!((open.len(), replanned.len()), (10, 10));
+    let slip = 0.5f64.to_radians();
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    assert!(replanned.iter().all(|r| *r < 8.0 * slip), "{replanned:?}");
+    assert!(mean(&replanned) < 5.0 * slip, "{replanned:?}");
+    assert!(
+        mean(&open) > 2.0 * mean(&replanned),
+        "{open:?} {replanned:?}"
+    );
+    // Open loop grows like the slip's random walk over 252 switches, √252 · 0.5° ≈ 7.9°.
+    assert!(mean(&open) > 0.4 * 252f64.sqrt() * slip, "{open:?}");
+}

@@ -13,6 +13,7 @@
 mod backend;
 mod executor;
 mod fingers;
+mod gaiting;
 mod relocalise;
 mod replan;
 pub mod rules;
@@ -21,6 +22,7 @@ mod sink;
 
 pub use backend::{Backend, BackendError, Cameras, GripCommand, GroundTruth, Robot, TagUnseen};
 pub use executor::{Executor, Observation, Sink, Step, TickRecord};
+pub use gaiting::{run_gait, GaitRun, GaitRunOptions, GaitSample, Hand, HandFinger};
 pub use relocalise::{relocalise, Relocalisation};
 pub use replan::{execute_replanning, Replan, Replanned};
 pub use rules::{compile, Rules, SegmentController};

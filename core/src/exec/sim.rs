@@ -31,6 +31,10 @@ pub struct Faults {
     /// When a gripper closes on an object, the object ends up this far off in the
     /// gripper's frame (translation, then rotation vector) from where the plan holds it.
     pub slip: [f64; 6],
+    /// When a link touches an object other links already touch (a finger switch), the
+    /// object turns by this angle (rad) about a random axis through its origin: the grasp
+    /// shifts as it changes.
+    pub contact_slip: f64,
     /// Pixel noise σ of detected tag corners (px).
     pub camera_noise_px: f64,
     /// Time from exposure to the measurement being available (s).
@@ -58,6 +62,7 @@ impl Default for Faults {
             joint_offsets: Vec::new(),
             origin_errors: Vec::new(),
             slip: [0.0; 6],
+            contact_slip: 0.0,
             camera_noise_px: 0.0,
             camera_latency: 0.0,
             camera_rate: 30.0,
@@ -122,6 +127,7 @@ impl Faults {
                 )));
             }
         }
+        SIM_SLIP.check("sim `contact_slip`", self.contact_slip)?;
         SIM_CAMERA_NOISE.check("sim `camera_noise_px`", self.camera_noise_px)?;
         SIM_LATENCY.check("sim `latency`", self.camera_latency)?;
         SIM_CAMERA_RATE.check("sim `camera_rate`", self.camera_rate)?;
@@ -139,6 +145,19 @@ struct Held {
     object_q: usize,
     link: usize,
     offset: Isometry3<f64>,
+}
+
+/// A point of a link touching an object: the object follows its touching points as a
+/// rigid body (fitted to them), each touching point stuck to the material point it
+/// touched.
+#[derive(Debug, Clone)]
+struct Touch {
+    object_q: usize,
+    link: usize,
+    /// The touching point in the link's frame.
+    point: Vector3<f64>,
+    /// The object's material point under it, in the object's frame.
+    material: Vector3<f64>,
 }
 
 /// How far from a shape's surface a tag's centre may be and still count as stuck on it
@@ -160,6 +179,7 @@ pub struct Simulator {
     time: f64,
     dt: f64,
     held: Vec<Held>,
+    touches: Vec<Touch>,
     data: Data,
     rng: ChaCha8Rng,
     next_frame: f64,
@@ -245,6 +265,7 @@ impl Simulator {
             time: 0.0,
             dt,
             held: Vec::new(),
+            touches: Vec::new(),
             next_frame: 0.0,
             pending: VecDeque::new(),
             root: rigid.iter().map(|r| r.0).collect(),
@@ -337,6 +358,129 @@ impl Simulator {
         self.truth.links().len()
     }
 
+    /// `link`'s point `point` (its frame) touches cell object `object` from now on: the
+    /// object follows the points that touch it. A `switch` (a finger put down on an object
+    /// others hold, not the first grasp) slips the object by [`Faults::contact_slip`].
+    pub fn touch(
+        &mut self,
+        object: usize,
+        link: usize,
+        point: Vector3<f64>,
+        switch: bool,
+    ) -> Result<()> {
+        let oq = self.object_coordinate(object, link)?;
+        self.touches
+            .retain(|t| !(t.object_q == oq && t.link == link));
+        let q = self.true_q();
+        forward_kinematics(&self.truth, &mut self.data, &q);
+        let mut pose = space::pose_in(&self.q, oq);
+        if switch
+            && self.faults.contact_slip != 0.0
+            && self.touches.iter().any(|t| t.object_q == oq)
+        {
+            let (a, b) = crate::vision::standard_normal_pair(&mut self.rng);
+            let (c, _) = crate::vision::standard_normal_pair(&mut self.rng);
+            let axis = Vector3::new(a, b, c);
+            if let Some(axis) = nalgebra::Unit::try_new(axis, 1e-12) {
+                let turn = UnitQuaternion::from_axis_angle(&axis, self.faults.contact_slip);
+                pose.rotation = turn * pose.rotation;
+                space::set_pose_in(&mut self.q, oq, &pose);
+            }
+        }
+        self.touches.push(Touch {
+            object_q: oq,
+            link,
+            point,
+            material: Vector3::zeros(),
+        });
+        // The grasp as it now is: every touching point on the material under it.
+        for t in self.touches.iter_mut().filter(|t| t.object_q == oq) {
+            let tip = self.data.link_poses[t.link] * nalgebra::Point3::from(t.point);
+            t.material = pose.inverse_transform_point(&tip).coords;
+        }
+        Ok(())
+    }
+
+    /// `link` no longer touches `object`.
+    pub fn release(&mut self, object: usize, link: usize) -> Result<()> {
+        let oq = self.object_coordinate(object, link)?;
+        self.touches
+            .retain(|t| !(t.object_q == oq && t.link == link));
+        Ok(())
+    }
+
+    fn object_coordinate(&self, object: usize, link: usize) -> Result<usize> {
+        if link >= self.n_links() {
+            return Err(Error::Invalid(format!(
+                "no link {link} in a {}-link cell",
+                self.n_links()
+            )));
+        }
+        self.object_q.get(object).copied().ok_or_else(|| {
+            Error::Invalid(format!(
+                "no object {object} in a cell of {}",
+                self.object_q.len()
+            ))
+        })
+    }
+
+    /// Move every touched object to the rigid pose that best fits its touching points
+    /// (Kabsch; with fewer than three it only translates: two points leave the turn
+    /// about their line undefined).
+    fn follow(&mut self) {
+        if self.touches.is_empty() {
+            return;
+        }
+        let q = self.true_q();
+        forward_kinematics(&self.truth, &mut self.data, &q);
+        let mut objects: Vec<usize> = self.touches.iter().map(|t| t.object_q).collect();
+        objects.sort_unstable();
+        objects.dedup();
+        for oq in objects {
+            let pairs: Vec<(Vector3<f64>, Vector3<f64>)> = self
+                .touches
+                .iter()
+                .filter(|t| t.object_q == oq)
+                .map(|t| {
+                    let tip = self.data.link_poses[t.link] * nalgebra::Point3::from(t.point);
+                    (t.material, tip.coords)
+                })
+                .collect();
+            let pose = space::pose_in(&self.q, oq);
+            let n = pairs.len() as f64;
+            let m_bar = pairs.iter().map(|p| p.0).sum::<Vector3<f64>>() / n;
+            let p_bar = pairs.iter().map(|p| p.1).sum::<Vector3<f64>>() / n;
+            let rotation = if pairs.len() >= 3 {
+                let h: nalgebra::Matrix3<f64> = pairs
+                    .iter()
+                    .map(|(m, p)| (m - m_bar) * (p - p_bar).transpose())
+                    .sum();
+                let svd = h.svd(true, true);
+                match (svd.u, svd.v_t) {
+                    (Some(u), Some(vt)) => {
+                        let v = vt.transpose();
+                        let d = (v * u.transpose()).determinant().signum();
+                        let r = v
+                            * nalgebra::Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d))
+                            * u.transpose();
+                        // V D Uᵀ is orthonormal already: no iterative projection.
+                        UnitQuaternion::from_rotation_matrix(
+                            &nalgebra::Rotation3::from_matrix_unchecked(r),
+                        )
+                    }
+                    _ => pose.rotation,
+                }
+            } else {
+                pose.rotation
+            };
+            let translation = p_bar - rotation * m_bar;
+            let fitted = Isometry3::from_parts(Translation3::from(translation), rotation);
+            if fitted.translation.vector.iter().all(|v| v.is_finite()) {
+                space::set_pose_in(&mut self.q, oq, &fitted);
+            }
+        }
+    }
+
     fn carry(&mut self) {
         if self.held.is_empty() {
             return;
@@ -396,6 +540,7 @@ impl Robot for Simulator {
         }
         self.time += self.dt;
         self.carry();
+        self.follow();
         Ok(())
     }
 

@@ -11,12 +11,17 @@
 //! assert_eq!(texts, ["X1", "X2", "[X1,X2]", "[X1,[X1,X2]]", "[X2,[X1,X2]]"]);
 //! ```
 
+mod ball;
 mod field;
 mod hall;
 mod jet;
 mod steer;
 mod stratified;
 
+pub use ball::{
+    inverse_left_jacobian, unwrapped_angle, Ball, BallFinger, BallGait, BallState, Cycle,
+    GaitOptions, MAX_CYCLES,
+};
 pub use field::{bracket, evaluations, rank, Analytic, Rank, Sampled, VectorField};
 pub use hall::{witt, HallBasis, LieAlgebra, Word, MAX_ELEMENTS};
 pub use jet::Jet;

@@ -108,6 +108,23 @@ pub struct SimRef {
 }
 
 impl SimRef {
+    /// A simulator of `cell` seen by `sensors`, from `q0`, with these faults and rate.
+    pub(crate) fn simulator(
+        &self,
+        cell: &Cell,
+        sensors: &strata_core::vision::Sensors,
+        q0: &nalgebra::DVector<f64>,
+    ) -> Fallible<Simulator> {
+        Simulator::new(
+            cell,
+            sensors.clone(),
+            self.faults_on(cell)?,
+            q0,
+            1.0 / self.rate,
+        )
+        .map_err(script_error)
+    }
+
     /// Its faults, with the encoder offsets and joint-origin errors resolved on `cell`.
     fn faults_on(&self, cell: &Cell) -> Fallible<Faults> {
         let mut faults = self.faults.clone();
@@ -379,6 +396,7 @@ fn sim(m: &Map) -> Fallible<SimRef> {
         &[
             "base_error",
             "slip",
+            "contact_slip",
             "camera_noise_px",
             "latency",
             "camera_rate",
@@ -470,6 +488,7 @@ fn sim(m: &Map) -> Fallible<SimRef> {
         joint_offsets: Vec::new(),
         origin_errors: Vec::new(),
         slip,
+        contact_slip: opt_num(m, "contact_slip", d.contact_slip)?,
         camera_noise_px: opt_num(m, "camera_noise_px", d.camera_noise_px)?,
         camera_latency: opt_num(m, "latency", d.camera_latency)?,
         camera_rate: opt_num(m, "camera_rate", d.camera_rate)?,
@@ -1091,6 +1110,9 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         if f.slip != [0.0; 6] {
             faults.push(format!("grasp slip {:?}", f.slip));
         }
+        if f.contact_slip != 0.0 {
+            faults.push(format!("{} rad slip per finger switch", f.contact_slip));
+        }
         if f.camera_noise_px > 0.0 {
             faults.push(format!("corner noise {} px", f.camera_noise_px));
         }
@@ -1156,7 +1178,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         });
     reg.doc("gaze_task(name: string, camera_link: string, camera_frame: Pose, link: string, frame: Pose, gain: number) -> Task", "Keep the origin of `frame` on `link` on the optical axis (+z) of the camera frame.")
         .register_fn("gaze_task", |name: &str, lc: &str, fc: Pose, lp: &str, fp: Pose, gain: Dynamic| builtin_task(name, &gain, 2, UserKind::Gaze(lc.into(), fc.0, lp.into(), fp.0)));
-    reg.doc("sim(faults: map) -> Sim", "A simulator: `base_error` [dx, dy, dθ] (each within ±10), `joint_offsets` #{coordinate: rad, within ±1}, `origin_errors` #{joint: Pose, within ±1 m}, `slip` [x, y, z, rx, ry, rz] at grasp (each within ±1), `camera_noise_px` ([0, 100]), `latency` (s, [0, 10]), `camera_rate` (Hz, (0, 1000]), `drop_rate` ([0, 1]), `link_lost_at` (s, [0, 86400]), `occlusion` (bodies hide tags, default true), `seed`, `rate` (control Hz, [1, 10000], default 1000).")
+    reg.doc("sim(faults: map) -> Sim", "A simulator: `base_error` [dx, dy, dθ] (each within ±10), `joint_offsets` #{coordinate: rad, within ±1}, `origin_errors` #{joint: Pose, within ±1 m}, `slip` [x, y, z, rx, ry, rz] at grasp (each within ±1), `contact_slip` (rad the ball turns at each finger switch of a gait, about a random axis, within ±1), `camera_noise_px` ([0, 100]), `latency` (s, [0, 10]), `camera_rate` (Hz, (0, 1000]), `drop_rate` ([0, 1]), `link_lost_at` (s, [0, 86400]), `occlusion` (bodies hide tags, default true), `seed`, `rate` (control Hz, [1, 10000], default 1000).")
         .register_fn("sim", |m: Map| sim(&m));
     reg.doc("sim() -> Sim", "A perfect simulator at 1 kHz.")
         .register_fn("sim", || sim(&Map::new()));

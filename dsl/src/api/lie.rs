@@ -382,6 +382,11 @@ fn check(ctx: &NativeCallContext, s: &StrataRef, x: &Array, m: &Map) -> Fallible
     let x = state(x, s.names.len(), "check")?;
     let sys = core_system(ctx, s);
     let r = sys.check(&x, order, tol).map_err(script_error)?;
+    Ok(report_map(&r))
+}
+
+/// A check's report as a script map.
+pub(super) fn report_map(r: &strata_core::lie::Report) -> Map {
     let mut out = Map::new();
     let coupled: Array = r
         .coupled
@@ -407,7 +412,7 @@ fn check(ctx: &NativeCallContext, s: &StrataRef, x: &Array, m: &Map) -> Fallible
     out.insert("needed".into(), needed.into());
     out.insert("dim".into(), (r.dim as i64).into());
     out.insert("controllable".into(), r.controllable().into());
-    Ok(out)
+    out
 }
 
 fn strata_plan(

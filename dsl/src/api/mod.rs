@@ -2,6 +2,7 @@
 
 mod cell;
 mod exec;
+mod gaiting;
 mod graph;
 mod lie;
 mod parts;
@@ -149,5 +150,6 @@ pub fn register(engine: &mut Engine, shared: Rc<RefCell<Shared>>) -> Vec<FnDoc> 
     plan::register(&mut reg);
     exec::register(&mut reg);
     lie::register(&mut reg);
+    gaiting::register(&mut reg);
     docs
 }

@@ -1,0 +1,310 @@
+//! Finger gaiting from a script: a ball held by fingertips of the cell's arms, the gait
+//! that turns it, and the gait run on the simulator.
+
+use super::cell::CellRef;
+use super::exec::SimRef;
+use super::plan::{check_keys, opt_num};
+use super::values::{vec3, Config};
+use super::{script_error, whole, Fallible};
+use crate::docs::Registry;
+use rhai::{Array, Dynamic, Map};
+use std::rc::Rc;
+use strata_core::exec::{run_gait, GaitRun, GaitRunOptions, Hand};
+use strata_core::lie::{Ball, BallGait, BallState, GaitOptions};
+
+/// A ball in a cell and the fingers that hold it.
+#[derive(Clone)]
+pub struct HandRef {
+    cell: CellRef,
+    hand: Rc<Hand>,
+}
+
+/// A planned rotation of the ball.
+#[derive(Clone)]
+pub struct BallGaitRef(Rc<BallGait>);
+
+/// What running a gait did.
+#[derive(Clone)]
+pub struct GaitRunRef(Rc<GaitRun>);
+
+const GAIT_KEYS: [&str; 8] = [
+    "axis",
+    "angle",
+    "step",
+    "order",
+    "lift",
+    "passes",
+    "tol",
+    "flow_step",
+];
+
+fn gait_options(m: &Map) -> Fallible<(nalgebra::Vector3<f64>, f64, GaitOptions)> {
+    let d = GaitOptions::default();
+    let axis = match m.get("axis") {
+        Some(v) => vec3(
+            &v.read_lock::<Array>()
+                .ok_or_else(|| script_error("gait `axis`: expected an array of 3 numbers"))?
+                .clone(),
+            "gait `axis`",
+        )?,
+        None => return Err(script_error("a gait needs an `axis` ([x, y, z])")),
+    };
+    let angle = match m.get("angle") {
+        Some(_) => opt_num(m, "angle", 0.0)?,
+        None => return Err(script_error("a gait needs an `angle` (rad)")),
+    };
+    let order = match m.get("order") {
+        Some(v) => whole(
+            v,
+            "gait `order`",
+            strata_core::bounds::Range::closed(1.0, 4.0, ""),
+        )? as usize,
+        None => d.order,
+    };
+    let passes = match m.get("passes") {
+        Some(v) => whole(
+            v,
+            "gait `passes`",
+            strata_core::bounds::Range::closed(1.0, 50.0, ""),
+        )? as usize,
+        None => d.steer.passes,
+    };
+    let o = GaitOptions {
+        step: opt_num(m, "step", d.step)?,
+        order,
+        lift: opt_num(m, "lift", d.lift)?,
+        steer: strata_core::lie::SteerOptions {
+            tol: opt_num(m, "tol", d.steer.tol)?,
+            passes,
+            step: opt_num(m, "flow_step", d.steer.step)?,
+            ..d.steer
+        },
+    };
+    for (k, v) in [
+        ("step", o.step),
+        ("lift", o.lift),
+        ("tol", o.steer.tol),
+        ("flow_step", o.steer.step),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(script_error(format!(
+                "gait `{k}` must be positive, got {v}"
+            )));
+        }
+    }
+    Ok((axis, angle, o))
+}
+
+fn hand(c: &CellRef, object: &str, m: &Map) -> Fallible<HandRef> {
+    check_keys(m, "hand", &["radius", "tip_radius", "fingers"])?;
+    let radius = match m.get("radius") {
+        Some(_) => opt_num(m, "radius", 0.0)?,
+        None => return Err(script_error("a hand needs the ball's `radius` (m)")),
+    };
+    let tip = opt_num(m, "tip_radius", 0.0)?;
+    let list = m
+        .get("fingers")
+        .and_then(|v| v.read_lock::<Array>().map(|a| a.clone()))
+        .ok_or_else(|| script_error("a hand needs `fingers`: [#{ robot, link, home, point }]"))?;
+    let mut fingers = Vec::new();
+    for (k, f) in list.iter().enumerate() {
+        let f = f
+            .read_lock::<Map>()
+            .ok_or_else(|| {
+                script_error(format!(
+                    "fingers[{k}]: expected #{{ robot, link, home, point }}"
+                ))
+            })?
+            .clone();
+        check_keys(
+            &f,
+            &format!("fingers[{k}]"),
+            &["robot", "link", "home", "point"],
+        )?;
+        let text = |key: &str| -> Fallible<String> {
+            f.get(key)
+                .and_then(|v| v.clone().into_string().ok())
+                .ok_or_else(|| script_error(format!("fingers[{k}].{key}: expected a string")))
+        };
+        let arr = |key: &str| -> Fallible<Option<nalgebra::Vector3<f64>>> {
+            match f.get(key) {
+                Some(v) => Ok(Some(vec3(
+                    &v.read_lock::<Array>()
+                        .ok_or_else(|| {
+                            script_error(format!("fingers[{k}].{key}: expected [x, y, z]"))
+                        })?
+                        .clone(),
+                    &format!("fingers[{k}].{key}"),
+                )?)),
+                None => Ok(None),
+            }
+        };
+        let home = arr("home")?
+            .ok_or_else(|| script_error(format!("fingers[{k}].home: expected [x, y, z]")))?;
+        fingers.push((
+            text("robot")?,
+            text("link")?,
+            arr("point")?.unwrap_or_else(nalgebra::Vector3::zeros),
+            home,
+        ));
+    }
+    let cell = c.cell()?;
+    let h = Hand::new(&cell, object, radius, tip, &fingers).map_err(script_error)?;
+    Ok(HandRef {
+        cell: c.clone(),
+        hand: Rc::new(h),
+    })
+}
+
+fn run(h: &HandRef, q: &Config, s: &SimRef, m: &Map) -> Fallible<GaitRunRef> {
+    let mut keys = GAIT_KEYS.to_vec();
+    keys.extend(["replan", "turn_rate", "swing_rate", "lift_rate", "hold"]);
+    check_keys(m, "gaiting", &keys)?;
+    let (axis, angle, gait) = gait_options(m)?;
+    let d = GaitRunOptions::default();
+    let replan = match m.get("replan") {
+        Some(v) => v.as_bool().map_err(|t| {
+            script_error(format!("gaiting `replan`: expected true or false, got {t}"))
+        })?,
+        None => false,
+    };
+    let o = GaitRunOptions {
+        gait,
+        replan,
+        turn_rate: opt_num(m, "turn_rate", d.turn_rate)?,
+        swing_rate: opt_num(m, "swing_rate", d.swing_rate)?,
+        lift_rate: opt_num(m, "lift_rate", d.lift_rate)?,
+        hold: opt_num(m, "hold", d.hold)?,
+    };
+    let cell = h.cell.cell()?;
+    q.fits(&cell)?;
+    let sensors = cell.sensors();
+    let mut sim = s.simulator(&cell, &sensors, &q.q)?;
+    let r = run_gait(&cell, &h.hand, &mut sim, axis, angle, &o).map_err(script_error)?;
+    Ok(GaitRunRef(Rc::new(r)))
+}
+
+fn floats(v: &[f64]) -> Array {
+    v.iter().map(|&x| Dynamic::from_float(x)).collect()
+}
+
+pub(super) fn register(reg: &mut Registry<'_>) {
+    reg.engine()
+        .register_type_with_name::<HandRef>("Hand")
+        .register_type_with_name::<BallGaitRef>("BallGait")
+        .register_type_with_name::<GaitRunRef>("GaitRun");
+    reg.section("Finger gaiting: a ball turned by fingertips");
+    reg.doc("cell.hand(ball: string, spec: map) -> Hand", "The object `ball` (a sphere) held by fingertips of the cell's arms: `#{ radius (the ball's, m), tip_radius (the fingertips', m, default 0: point contacts), fingers: [#{ robot, link (that carries the fingertip), point ([x, y, z] of the fingertip's centre in the link, default 0), home ([x, y, z]: the direction from the ball's centre where its contact sits) }] }`.")
+        .register_fn("hand", |c: &mut CellRef, ball: &str, m: Map| hand(c, ball, &m));
+    reg.doc("hand.grasp(q: Config) -> Config", "`q` with every fingertip on the ball at its home (the ball where `q` has it), by inverse kinematics of each arm from where `q` has it; an error names a finger that cannot reach.")
+        .register_fn("grasp", |h: &mut HandRef, q: Config| -> Fallible<Config> {
+            let cell = h.cell.cell()?;
+            q.fits(&cell)?;
+            let out = h.hand.grasp(&cell, &q.q).map_err(script_error)?;
+            Ok(Config { q: out, names: q.names.clone() })
+        });
+    reg.doc("hand.check(axis: array) -> map", "Decoupling and stratified controllability of the hand's gait system at home (rolling about `axis` and two axes normal to it with every finger down, each finger swinging while the others hold, each finger's lift): the report of `stratified.check`.")
+        .register_fn("check", |h: &mut HandRef, axis: Array| -> Fallible<Map> {
+            let axis = vec3(&axis, "check `axis`")?;
+            let axis = nalgebra::Unit::try_new(axis, 1e-9).ok_or_else(|| script_error("check `axis` must be nonzero"))?;
+            let b = &h.hand.ball;
+            let sys = b.system(&Ball::axes_about(axis)).map_err(script_error)?;
+            let x = b.state(&vec![(0.0, 0.0); b.fingers.len()]).map_err(script_error)?;
+            let r = sys.check(x.as_slice(), 2, 1e-9).map_err(script_error)?;
+            Ok(super::lie::report_map(&r))
+        });
+    reg.doc("hand.gait(options: map) -> BallGait", "Plan the ball's rotation by `angle` (rad, any size) about `axis` ([x, y, z], normalised) from its pose at home as a gait: ⌈|angle|/step⌉ cycles along the nominal rotation, each rolling the ball one step with every finger down, then bringing each finger back home in turn (lift, swing, lower); the chart is centred again at each cycle, and the last cycle iterated to `tol`. Options: `axis`, `angle`, `step` (largest rotation per cycle, default 0.116 rad), `order` (of brackets, [1, 4], default 1), `lift` (m, default 0.005), `passes` (of the last cycle, default 8), `tol` (default 1e-10), `flow_step` (the flows' integration step, default 0.01).")
+        .register_fn("gait", |h: &mut HandRef, m: Map| -> Fallible<BallGaitRef> {
+            check_keys(&m, "gait", &GAIT_KEYS)?;
+            let (axis, angle, o) = gait_options(&m)?;
+            let b = &h.hand.ball;
+            let from = BallState { orientation: nalgebra::UnitQuaternion::identity(), contacts: vec![(0.0, 0.0); b.fingers.len()] };
+            Ok(BallGaitRef(Rc::new(b.rotate(&from, axis, angle, &o).map_err(script_error)?)))
+        });
+    reg.doc("ball_gait.cycles: int", "Its cycles.")
+        .register_get("cycles", |g: &mut BallGaitRef| g.0.cycles.len() as i64);
+    reg.doc(
+        "ball_gait.lifts: int",
+        "Finger switches (each finger lifted, swung and lowered).",
+    )
+    .register_get("lifts", |g: &mut BallGaitRef| g.0.lifts as i64);
+    reg.doc(
+        "ball_gait.error: float",
+        "The orientation error of its end from the goal (rad).",
+    )
+    .register_get("error", |g: &mut BallGaitRef| g.0.error);
+    reg.doc(
+        "ball_gait.errors: array",
+        "The last cycle's error after each of its passes.",
+    )
+    .register_get("errors", |g: &mut BallGaitRef| {
+        floats(
+            &g.0.cycles
+                .last()
+                .map(|c| c.errors.clone())
+                .unwrap_or_default(),
+        )
+    });
+    reg.doc(
+        "ball_gait.pieces: int",
+        "Its pieces (rolls, swings, lifts and lowerings) in all.",
+    )
+    .register_get("pieces", |g: &mut BallGaitRef| {
+        g.0.cycles.iter().map(|c| c.pieces.len()).sum::<usize>() as i64
+    });
+    reg.doc(
+        "to_string(ball_gait: BallGait) -> string",
+        "`BallGait: N cycles, M finger switches, error E rad`.",
+    )
+    .register_fn("to_string", |g: &mut BallGaitRef| {
+        format!(
+            "BallGait: {} cycles, {} finger switches, error {:.2e} rad",
+            g.0.cycles.len(),
+            g.0.lifts,
+            g.0.error
+        )
+    });
+    reg.doc("cell.gaiting(hand: Hand, q: Config, sim: Sim, options: map) -> GaitRun", "Run the gait that turns the hand's ball on the simulator from `q` (the fingers on the ball: `hand.grasp`): each tick every fingertip's target from the gait's state (its orientation held as at the grasp), each arm's Jacobian mapping it to joint velocities; the simulated ball follows the fingertips that touch it, and slips by the sim's `contact_slip` at each finger switch. Options: those of `hand.gait`, `replan` (plan each cycle from the ball's pose measured by the cell's cameras and the contacts read from the joints, default false: open loop), `turn_rate` (rad/s, default 0.5), `swing_rate` (default 1), `lift_rate` (m/s, default 0.05), `hold` (s held still for each measurement, default 0.1).")
+        .register_fn("gaiting", |c: &mut CellRef, h: HandRef, q: Config, s: SimRef, m: Map| {
+            let _ = c;
+            run(&h, &q, &s, &m)
+        });
+    reg.doc(
+        "gait_run.error: float",
+        "The ball's final orientation error from the goal (rad).",
+    )
+    .register_get("error", |r: &mut GaitRunRef| r.0.error);
+    reg.doc("gait_run.angle: float", "The rotation about the axis, accumulated tick by tick (rad: past π, where `acos` folds back).")
+        .register_get("angle", |r: &mut GaitRunRef| r.0.angle);
+    reg.doc("gait_run.history: array", "Per cycle: #{ time (s), angle (accumulated, rad), folded (acos((tr R − 1)/2) of the rotation from the start) }.")
+        .register_get("history", |r: &mut GaitRunRef| -> Array {
+            r.0.history.iter().map(|s| {
+                let mut m = Map::new();
+                m.insert("time".into(), s.time.into());
+                m.insert("angle".into(), s.angle.into());
+                m.insert("folded".into(), s.folded.into());
+                Dynamic::from_map(m)
+            }).collect()
+        });
+    reg.doc("gait_run.cycles: int", "Cycles run.")
+        .register_get("cycles", |r: &mut GaitRunRef| r.0.cycles as i64);
+    reg.doc("gait_run.lifts: int", "Finger switches.")
+        .register_get("lifts", |r: &mut GaitRunRef| r.0.lifts as i64);
+    reg.doc(
+        "gait_run.replans: int",
+        "Cycles planned from a measurement.",
+    )
+    .register_get("replans", |r: &mut GaitRunRef| r.0.replans as i64);
+    reg.doc(
+        "gait_run.tip_error: float",
+        "The largest distance of a fingertip from its target, as the arms' model sees it (m).",
+    )
+    .register_get("tip_error", |r: &mut GaitRunRef| r.0.tip_error);
+    reg.doc("gait_run.duration: float", "How long it took (s).")
+        .register_get("duration", |r: &mut GaitRunRef| r.0.duration);
+    reg.doc("to_string(gait_run: GaitRun) -> string", "`GaitRun: N cycles, M finger switches (K planned from a measurement), turned A rad, error E rad, D s`.")
+        .register_fn("to_string", |r: &mut GaitRunRef| {
+            let r = &r.0;
+            format!("GaitRun: {} cycles, {} finger switches ({} planned from a measurement), turned {:.4} rad, error {:.3e} rad, {:.1} s", r.cycles, r.lifts, r.replans, r.angle, r.error, r.duration)
+        });
+}
