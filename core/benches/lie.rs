@@ -1,6 +1,6 @@
 //! Lie brackets and steering: the P. Hall basis of 4 generators to order 6 (964
 //! elements), a bracket three deep of the free nilpotent system of step 3 on R^5
-//! (`[X1,[X1,[X1,X2]]]`, 22 field evaluations on jets of 8 coefficients), and a whole
+//! (`[X1,[X1,[X1,X2]]]`, 7 field evaluations on jets of up to 8 coefficients), and a whole
 //! Lafferriere–Sussmann steering of the unicycle to (0.3, 0.2, 0.4) (three passes to
 //! 1e-10, the P. Hall coordinates integrated over 400 RK4 steps each).
 //!

@@ -375,13 +375,13 @@ fn field_of<'s>(
     .ok_or_else(|| Error::Invalid("a gait piece flows no field of its system".into()))
 }
 
+/// One step `h` of `f`'s flow from `x`: in closed form if the field knows it, else RK4.
 fn rk4(f: &dyn crate::lie::VectorField, x: &DVector<f64>, h: f64) -> Result<DVector<f64>> {
+    if let Some(y) = f.flow(x.as_slice(), h) {
+        return Ok(DVector::from_vec(y?));
+    }
     let eval = |x: &DVector<f64>| -> Result<DVector<f64>> {
-        let j: Vec<crate::lie::Jet> = x.iter().map(|&v| crate::lie::Jet::constant(v)).collect();
-        Ok(DVector::from_iterator(
-            x.len(),
-            f.eval(&j)?.iter().map(crate::lie::Jet::value),
-        ))
+        Ok(DVector::from_vec(f.value(x.as_slice())?))
     };
     let k1 = eval(x)?;
     let k2 = eval(&(x + &k1 * (h / 2.0)))?;

@@ -18,8 +18,8 @@
 //! components are polynomials in `(a, b)` and the series of `J_l(r)^{-1}` in `r`, so their
 //! brackets on jets are exact.
 
-use super::field::{Analytic, VectorField};
-use super::jet::Jet;
+use super::field::{Coordinate, Family, VectorField};
+use super::jet::{Jet, Scalar};
 use super::steer::SteerOptions;
 use super::stratified::{Contact, GaitPiece, Member, StratifiedSystem};
 use crate::{Error, Result};
@@ -145,9 +145,11 @@ impl Default for GaitOptions {
             step: 0.116,
             order: 1,
             lift: 0.005,
+            // Rolls, swings and lifts flow in closed form; the inputs along a cycle's
+            // line vary slowly (the next cycle takes up what two steps miss).
             steer: SteerOptions {
                 step: 1e-2,
-                steps: 20,
+                steps: 2,
                 ..SteerOptions::default()
             },
         }
@@ -189,32 +191,32 @@ pub struct BallGait {
     pub error: f64,
 }
 
-/// `a × b` on jets, `b` real.
-fn cross(a: &[Jet; 3], b: &Vector3<f64>) -> [Jet; 3] {
+/// `a × b`, `b` real.
+fn cross<T: Scalar>(a: &[T; 3], b: &Vector3<f64>) -> [T; 3] {
     [
-        &a[1] * b[2] - &a[2] * b[1],
-        &a[2] * b[0] - &a[0] * b[2],
-        &a[0] * b[1] - &a[1] * b[0],
+        a[1].clone() * b[2] + -(a[2].clone() * b[1]),
+        a[2].clone() * b[0] + -(a[0].clone() * b[2]),
+        a[0].clone() * b[1] + -(a[1].clone() * b[0]),
     ]
 }
 
-fn cross_jj(a: &[Jet; 3], b: &[Jet; 3]) -> [Jet; 3] {
+fn cross_both<T: Scalar>(a: &[T; 3], b: &[T; 3]) -> [T; 3] {
     [
-        &a[1] * &b[2] - &a[2] * &b[1],
-        &a[2] * &b[0] - &a[0] * &b[2],
-        &a[0] * &b[1] - &a[1] * &b[0],
+        a[1].clone() * b[2].clone() - a[2].clone() * b[1].clone(),
+        a[2].clone() * b[0].clone() - a[0].clone() * b[2].clone(),
+        a[0].clone() * b[1].clone() - a[1].clone() * b[0].clone(),
     ]
 }
 
-fn dot(a: &[Jet; 3], b: &Vector3<f64>) -> Jet {
-    &a[0] * b[0] + &a[1] * b[1] + &a[2] * b[2]
+fn dot<T: Scalar>(a: &[T; 3], b: &Vector3<f64>) -> T {
+    a[0].clone() * b[0] + a[1].clone() * b[1] + a[2].clone() * b[2]
 }
 
 /// `J_l(r)^{-1} ω = ω − ½ r×ω + c(θ²) r×(r×ω)`, `c = (1 − (θ/2)cot(θ/2))/θ²`, by its
 /// series near 0 (where `θ = √(r·r)` has no derivative) and its closed form beyond.
-pub fn inverse_left_jacobian(r: &[Jet; 3], w: &Vector3<f64>) -> [Jet; 3] {
-    let s = &r[0] * &r[0] + &r[1] * &r[1] + &r[2] * &r[2];
-    let c = if s.value() < 0.04 {
+pub fn inverse_left_jacobian<T: Scalar>(r: &[T; 3], w: &Vector3<f64>) -> [T; 3] {
+    let s = r[0].clone() * r[0].clone() + r[1].clone() * r[1].clone() + r[2].clone() * r[2].clone();
+    let c = if s.real() < 0.04 {
         // 1/12 + s/720 + s²/30240 + s³/1209600 + s⁴/47900160 + 691 s⁵/1307674368000:
         // the Bernoulli numbers of (x/2)cot(x/2); the next term is below 1e-17 here.
         let k = [
@@ -225,22 +227,18 @@ pub fn inverse_left_jacobian(r: &[Jet; 3], w: &Vector3<f64>) -> [Jet; 3] {
             1.0 / 47_900_160.0,
             691.0 / 1_307_674_368_000.0,
         ];
-        let mut c = Jet::constant(k[5]);
+        let mut c = T::from(k[5]);
         for &ki in k[..5].iter().rev() {
-            c = &c * &s + ki;
+            c = c * s.clone() + ki;
         }
         c
     } else {
         let half = s.sqrt() * 0.5;
-        (1.0 - &half * half.cos() / half.sin()) / &s
+        (T::from(1.0) - half.clone() * half.cos() / half.sin()) / s
     };
     let rw = cross(r, w);
-    let rrw = cross_jj(r, &rw);
-    [
-        w[0] - &rw[0] * 0.5 + &c * &rrw[0],
-        w[1] - &rw[1] * 0.5 + &c * &rrw[1],
-        w[2] - &rw[2] * 0.5 + &c * &rrw[2],
-    ]
+    let rrw = cross_both(r, &rw);
+    std::array::from_fn(|k| T::from(w[k]) - rw[k].clone() * 0.5 + c.clone() * rrw[k].clone())
 }
 
 impl Ball {
@@ -319,19 +317,14 @@ impl Ball {
 
     /// The ball turning about `axis` at unit rate, the fingers `followers` rolling with
     /// it (the others still): `ṙ = J_l(r)^{-1} ω`, `(ȧ, ḃ)` of `k ω × d` in the chart.
-    pub fn roll(
-        &self,
-        name: &str,
-        axis: Unit<Vector3<f64>>,
-        followers: &[usize],
-    ) -> Result<Analytic> {
+    pub fn roll(&self, name: &str, axis: Unit<Vector3<f64>>, followers: &[usize]) -> Result<Roll> {
         for &i in followers {
             self.finger(i)?;
         }
-        let w = axis.into_inner();
-        let k = self.rolling_ratio();
-        let n = self.dim();
-        let charts: Vec<(usize, Vector3<f64>, [Vector3<f64>; 2])> = followers
+        let mut followers = followers.to_vec();
+        followers.sort_unstable();
+        followers.dedup();
+        let charts = followers
             .iter()
             .map(|&i| {
                 (
@@ -341,44 +334,31 @@ impl Ball {
                 )
             })
             .collect();
-        Ok(Analytic::new(name, n, move |x| {
-            let mut v = vec![Jet::constant(0.0); n];
-            let r = [x[0].clone(), x[1].clone(), x[2].clone()];
-            let [r0, r1, r2] = inverse_left_jacobian(&r, &w);
-            v[0] = r0;
-            v[1] = r1;
-            v[2] = r2;
-            for (i, home, [t, s]) in &charts {
-                let (a, b) = (&x[3 + 2 * i], &x[4 + 2 * i]);
-                // The chart's point w = n + a t + b s (d = w/|w|); its coordinates are
-                // a = w·t/w·n, so ȧ = ẇ·t − a ẇ·n along ẇ = k ω × w.
-                let p: [Jet; 3] = std::array::from_fn(|j| a * t[j] + b * s[j] + home[j]);
-                let wd = cross(&p, &w).map(|c| -c * k);
-                let normal = dot(&wd, home);
-                v[3 + 2 * i] = dot(&wd, t) - a * &normal;
-                v[4 + 2 * i] = dot(&wd, s) - b * &normal;
-            }
-            v
-        }))
+        Ok(Roll {
+            name: name.to_string(),
+            family: std::sync::Arc::new(Rolls::new(self.dim(), charts)),
+            turn: axis.into_inner(),
+            carry: axis.into_inner() * self.rolling_ratio(),
+        })
     }
 
     /// Finger `i`'s contact moving over the ball along its chart's `a` (`which = 0`) or
     /// `b` (`1`) coordinate: sliding if the finger is down, swinging if lifted (the
     /// stratum says which).
-    pub fn slide(&self, name: &str, i: usize, which: usize) -> Result<Analytic> {
+    pub fn slide(&self, name: &str, i: usize, which: usize) -> Result<Coordinate> {
         self.finger(i)?;
         if which > 1 {
             return Err(Error::Invalid(format!(
                 "a contact moves along its chart's coordinate 0 (a) or 1 (b), not {which}"
             )));
         }
-        Ok(unit(name, self.dim(), 3 + 2 * i + which))
+        Coordinate::new(name, self.dim(), 3 + 2 * i + which)
     }
 
     /// Finger `i` lifting off the ball (negative time: lowering onto it).
-    pub fn lift(&self, name: &str, i: usize) -> Result<Analytic> {
+    pub fn lift(&self, name: &str, i: usize) -> Result<Coordinate> {
         self.finger(i)?;
-        Ok(unit(name, self.dim(), self.gap(i)))
+        Coordinate::new(name, self.dim(), self.gap(i))
     }
 
     /// The stratified system of a gait: the ball rolling about each of `axes` with every
@@ -588,12 +568,173 @@ impl Ball {
     }
 }
 
-fn unit(name: &str, n: usize, i: usize) -> Analytic {
-    Analytic::new(name, n, move |_| {
-        let mut v = vec![Jet::constant(0.0); n];
-        v[i] = Jet::constant(1.0);
+/// The rolls of one ball with one set of fingers down: the fields
+/// `F(ω, ω') = (J_l(r)^{-1} ω on r; ω' × d on each contact down)`. They are closed under
+/// brackets: the first part is a right-invariant field of SO(3), the second rotation
+/// fields on the sphere, and for both `[F_a, F_b] = −F_{a×b}`, so
+/// `[F(ω₁, ω₁'), F(ω₂, ω₂')] = F(−ω₁×ω₂, −ω₁'×ω₂')`. A roll about `ω` is `F(ω, kω)`.
+#[derive(Debug, PartialEq)]
+struct Rolls {
+    n: usize,
+    /// Each finger down: its index, home and chart tangents.
+    charts: Vec<(usize, Vector3<f64>, [Vector3<f64>; 2])>,
+    /// A hash of the above: rolls made apart of the same ball and fingers are one family.
+    id: usize,
+}
+
+impl Rolls {
+    fn new(n: usize, charts: Vec<(usize, Vector3<f64>, [Vector3<f64>; 2])>) -> Rolls {
+        // FNV-1a over the family's numbers, bit for bit.
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        let mut eat = |v: u64| {
+            for byte in v.to_le_bytes() {
+                h = (h ^ u64::from(byte)).wrapping_mul(0x0100_0000_01b3);
+            }
+        };
+        eat(n as u64);
+        for (i, home, [t, s]) in &charts {
+            eat(*i as u64);
+            for v in home.iter().chain(t.iter()).chain(s.iter()) {
+                eat(v.to_bits());
+            }
+        }
+        Rolls {
+            n,
+            charts,
+            id: h as usize,
+        }
+    }
+
+    fn at<T: Scalar>(&self, x: &[T], turn: &Vector3<f64>, carry: &Vector3<f64>) -> Vec<T> {
+        let mut v = vec![T::from(0.0); self.n];
+        let r = [x[0].clone(), x[1].clone(), x[2].clone()];
+        let [r0, r1, r2] = inverse_left_jacobian(&r, turn);
+        v[0] = r0;
+        v[1] = r1;
+        v[2] = r2;
+        for (i, home, [t, s]) in &self.charts {
+            let (a, b) = (&x[3 + 2 * i], &x[4 + 2 * i]);
+            // The chart's point w = n + a t + b s (d = w/|w|); its coordinates are
+            // a = w·t/w·n, so ȧ = ẇ·t − a ẇ·n along ẇ = ω' × w.
+            let p: [T; 3] = std::array::from_fn(|j| a.clone() * t[j] + b.clone() * s[j] + home[j]);
+            let wd = cross(&p, carry).map(|c| -c);
+            let normal = dot(&wd, home);
+            v[3 + 2 * i] = dot(&wd, t) - a.clone() * normal.clone();
+            v[4 + 2 * i] = dot(&wd, s) - b.clone() * normal;
+        }
         v
-    })
+    }
+}
+
+/// A roll of the ball (see [`Ball::roll`]): a member of its family of rolls, whose
+/// brackets are computed in closed form.
+#[derive(Debug, Clone)]
+pub struct Roll {
+    name: String,
+    family: std::sync::Arc<Rolls>,
+    /// The ball's angular velocity ω.
+    turn: Vector3<f64>,
+    /// The contacts' angular velocity ω' (k ω for a roll).
+    carry: Vector3<f64>,
+}
+
+impl VectorField for Roll {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn dim(&self) -> usize {
+        self.family.n
+    }
+    fn eval(&self, x: &[Jet]) -> Result<Vec<Jet>> {
+        if x.len() != self.family.n {
+            return Err(Error::Invalid(format!(
+                "roll `{}` on R^{} at a state of {}",
+                self.name,
+                self.family.n,
+                x.len()
+            )));
+        }
+        Ok(self.family.at(x, &self.turn, &self.carry))
+    }
+    fn value(&self, x: &[f64]) -> Result<Vec<f64>> {
+        self.member_at(&self.coordinates(), x)
+    }
+    fn family(&self) -> Option<&dyn Family> {
+        Some(self)
+    }
+    /// The ball turned by `exp(t ω)` (its chart coordinate the log of the composed
+    /// rotation), each contact's direction by `exp(t ω')`, back into its chart.
+    fn flow(&self, x: &[f64], t: f64) -> Option<Result<Vec<f64>>> {
+        if x.len() != self.family.n {
+            return Some(Err(Error::Invalid(format!(
+                "roll `{}` on R^{} from a state of {}",
+                self.name,
+                self.family.n,
+                x.len()
+            ))));
+        }
+        let r = Vector3::new(x[0], x[1], x[2]);
+        // Near π the log jumps to the other side: integrate there instead.
+        if r.norm() > 3.0 || (self.turn * t).norm() > 3.0 {
+            return None;
+        }
+        let turned =
+            UnitQuaternion::from_scaled_axis(self.turn * t) * UnitQuaternion::from_scaled_axis(r);
+        let mut y = x.to_vec();
+        let r = turned.scaled_axis();
+        y[..3].copy_from_slice(r.as_slice());
+        let carry = UnitQuaternion::from_scaled_axis(self.carry * t);
+        for (i, home, [tt, s]) in &self.family.charts {
+            let w = home + tt * x[3 + 2 * i] + s * x[4 + 2 * i];
+            let d = carry * w;
+            let dn = d.dot(home);
+            if dn <= 1e-9 {
+                return Some(Err(Error::Invalid(format!(
+                    "roll `{}` carries a contact past its chart's edge",
+                    self.name
+                ))));
+            }
+            y[3 + 2 * i] = d.dot(tt) / dn;
+            y[4 + 2 * i] = d.dot(s) / dn;
+        }
+        Some(Ok(y))
+    }
+}
+
+impl Family for Roll {
+    fn id(&self) -> usize {
+        self.family.id
+    }
+    fn coordinates(&self) -> Vec<f64> {
+        vec![
+            self.turn.x,
+            self.turn.y,
+            self.turn.z,
+            self.carry.x,
+            self.carry.y,
+            self.carry.z,
+        ]
+    }
+    fn bracket(&self, a: &[f64], b: &[f64]) -> Vec<f64> {
+        let v = |c: &[f64], k: usize| Vector3::new(c[k], c[k + 1], c[k + 2]);
+        let (t, c) = (-v(a, 0).cross(&v(b, 0)), -v(a, 3).cross(&v(b, 3)));
+        vec![t.x, t.y, t.z, c.x, c.y, c.z]
+    }
+    fn member_at(&self, c: &[f64], x: &[f64]) -> Result<Vec<f64>> {
+        if x.len() != self.family.n || c.len() != 6 {
+            return Err(Error::Invalid(format!(
+                "a roll of `{}`'s family at a state of {} (of {})",
+                self.name,
+                x.len(),
+                self.family.n
+            )));
+        }
+        let (t, k) = (
+            Vector3::new(c[0], c[1], c[2]),
+            Vector3::new(c[3], c[4], c[5]),
+        );
+        Ok(self.family.at(x, &t, &k))
+    }
 }
 
 /// The accumulated angle of a sequence of orientations about `axis`: the sum of each
@@ -616,7 +757,7 @@ pub fn unwrapped_angle(
 
 #[cfg(test)]
 mod tests {
-    use super::super::field::bracket;
+    use super::super::field::{bracket, Analytic};
     use super::super::hall::HallBasis;
     use super::*;
     use nalgebra::Matrix3;
@@ -719,7 +860,7 @@ mod tests {
         let basis = HallBasis::new(2, 2).unwrap();
         for (tip, closes) in [(0.0, true), (0.02, false)] {
             let b = ball(tip);
-            let f: Vec<Analytic> = axes
+            let f: Vec<Roll> = axes
                 .iter()
                 .enumerate()
                 .map(|(j, a)| b.roll(&format!("r{j}"), *a, &every).unwrap())
@@ -735,6 +876,58 @@ mod tests {
             let off = (&xy + &z).norm().min((&xy - &z).norm());
             assert_eq!(off < 1e-12, closes, "tip {tip}: {off}");
         }
+    }
+
+    /// The rolls' brackets in closed form (one evaluation) equal their brackets on jets
+    /// (the same fields with no family): every bracket to depth 4 of two rolls about
+    /// skew axes, rolling fingertips (k = 5/6).
+    #[test]
+    fn closed_form_brackets_of_rolls_match_the_jets() {
+        let b = ball(0.01);
+        let every: Vec<usize> = (0..4).collect();
+        let r1 = b
+            .roll(
+                "r1",
+                Unit::new_normalize(Vector3::new(0.3, -0.2, 0.9)),
+                &every,
+            )
+            .unwrap();
+        let r2 = b
+            .roll(
+                "r2",
+                Unit::new_normalize(Vector3::new(-0.5, 0.8, 0.1)),
+                &every,
+            )
+            .unwrap();
+        let plain = |r: &Roll| {
+            let r = r.clone();
+            Analytic::new("plain", r.dim(), move |x| r.eval(x).unwrap())
+        };
+        let (p1, p2) = (plain(&r1), plain(&r2));
+        let basis = HallBasis::new(2, 5).unwrap();
+        let x = [
+            0.05, -0.08, 0.03, 0.1, -0.05, 0.02, 0.03, -0.1, 0.04, 0.06, 0.0, 0.0, 0.0, 0.0, 0.0,
+        ];
+        for w in 0..basis.len() {
+            let (closed, n) = bracket(&[&r1, &r2], &basis, w, &x).unwrap();
+            let (jets, m) = bracket(&[&p1, &p2], &basis, w, &x).unwrap();
+            assert_eq!(n, 1);
+            assert_eq!(m, super::super::field::evaluations(&basis, w));
+            assert!(
+                (&closed - &jets).norm() < 1e-12 * (1.0 + jets.norm()),
+                "{}: {closed} {jets}",
+                basis.text(w)
+            );
+        }
+        // The closed-form flow is the integrated one.
+        let piece = [super::super::steer::Piece {
+            field: 0,
+            time: 0.7,
+        }];
+        let x0 = DVector::from_row_slice(&x);
+        let exact = super::super::steer::flow(&[&r1], &piece, &x0, 1e-3).unwrap();
+        let rk4 = super::super::steer::flow(&[&p1], &piece, &x0, 1e-3).unwrap();
+        assert!((&exact - &rk4).norm() < 1e-12, "{exact} {rk4}");
     }
 
     #[test]

@@ -13,6 +13,118 @@ pub trait VectorField {
     fn dim(&self) -> usize;
     /// `g(x)`, `x` of length `n`.
     fn eval(&self, x: &[Jet]) -> Result<Vec<Jet>>;
+    /// `g(x)` at a real point (the same as `eval` on plain numbers; a field may do it
+    /// faster).
+    fn value(&self, x: &[f64]) -> Result<Vec<f64>> {
+        let xj: Vec<Jet> = x.iter().map(|&v| Jet::constant(v)).collect();
+        Ok(self.eval(&xj)?.iter().map(Jet::value).collect())
+    }
+    /// The family closed under brackets this field is a member of, if any: brackets of
+    /// members of one family are computed in its Lie algebra, in closed form, and
+    /// evaluated once (the rolls of a ball form so(3) ⊕ so(3)).
+    fn family(&self) -> Option<&dyn Family> {
+        None
+    }
+    /// Its flow from `x` for time `t`, when known in closed form (`None`: integrate).
+    fn flow(&self, x: &[f64], t: f64) -> Option<Result<Vec<f64>>> {
+        let _ = (x, t);
+        None
+    }
+}
+
+/// The coordinate field `∂/∂x_i` on `R^n`: constant, its flow a translation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Coordinate {
+    name: String,
+    n: usize,
+    i: usize,
+}
+
+impl Coordinate {
+    /// `∂/∂x_i` on `R^n` (`i < n`).
+    pub fn new(name: &str, n: usize, i: usize) -> Result<Coordinate> {
+        if i >= n {
+            return Err(Error::Invalid(format!(
+                "field `{name}`: coordinate {i} of R^{n}"
+            )));
+        }
+        Ok(Coordinate {
+            name: name.to_string(),
+            n,
+            i,
+        })
+    }
+}
+
+impl VectorField for Coordinate {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn dim(&self) -> usize {
+        self.n
+    }
+    fn eval(&self, x: &[Jet]) -> Result<Vec<Jet>> {
+        if x.len() != self.n {
+            return Err(Error::Invalid(format!(
+                "field `{}` on R^{} at a state of {}",
+                self.name,
+                self.n,
+                x.len()
+            )));
+        }
+        let mut v = vec![Jet::constant(0.0); self.n];
+        v[self.i] = Jet::constant(1.0);
+        Ok(v)
+    }
+    fn value(&self, x: &[f64]) -> Result<Vec<f64>> {
+        let mut v = vec![0.0; self.n];
+        if x.len() != self.n {
+            return Err(Error::Invalid(format!(
+                "field `{}` on R^{} at a state of {}",
+                self.name,
+                self.n,
+                x.len()
+            )));
+        }
+        v[self.i] = 1.0;
+        Ok(v)
+    }
+    fn flow(&self, x: &[f64], t: f64) -> Option<Result<Vec<f64>>> {
+        let mut y = x.to_vec();
+        if let Some(c) = y.get_mut(self.i) {
+            *c += t;
+        }
+        Some(Ok(y))
+    }
+}
+
+/// A finite-dimensional family of fields closed under brackets: each member has
+/// coordinates in the family's Lie algebra, the bracket of two members is the member of
+/// the algebra's bracket of their coordinates.
+pub trait Family {
+    /// Members of the same family share it.
+    fn id(&self) -> usize;
+    /// This member's coordinates.
+    fn coordinates(&self) -> Vec<f64>;
+    /// The coordinates of the bracket `[a, b]` of the members with coordinates `a`, `b`.
+    fn bracket(&self, a: &[f64], b: &[f64]) -> Vec<f64>;
+    /// The member with coordinates `c`, at `x`.
+    fn member_at(&self, c: &[f64], x: &[f64]) -> Result<Vec<f64>>;
+}
+
+/// The family and coordinates of `word` when every generator in it is of one family.
+fn in_family<'f>(
+    fields: &[&'f dyn VectorField],
+    basis: &HallBasis,
+    word: usize,
+) -> Option<(&'f dyn Family, Vec<f64>)> {
+    match basis.word(word) {
+        Word::Gen(i) => fields[i].family().map(|f| (f, f.coordinates())),
+        Word::Br(l, r) => {
+            let ((f, a), (g, b)) = (in_family(fields, basis, l)?, in_family(fields, basis, r)?);
+            (f.id() == g.id()).then(|| (f, f.bracket(&a, &b)))
+        }
+    }
 }
 
 /// A formula on jets.
@@ -103,6 +215,9 @@ impl VectorField for Sampled<'_> {
     fn name(&self) -> &str {
         &self.name
     }
+    fn value(&self, x: &[f64]) -> Result<Vec<f64>> {
+        Sampled::value(self, x)
+    }
     fn dim(&self) -> usize {
         self.dim
     }
@@ -156,17 +271,44 @@ pub fn bracket(
             "a bracket at a state not finite: {x:?}"
         )));
     }
+    if let Some((f, c)) = in_family(fields, basis, word) {
+        let v = f.member_at(&c, x)?;
+        if v.len() != n || v.iter().any(|c| !c.is_finite()) {
+            return Err(Error::Invalid(format!(
+                "a bracket in the family of `{}` gave {} components for a state of {n}, or one not finite",
+                fields[0].name(),
+                v.len()
+            )));
+        }
+        return Ok((DVector::from_vec(v), 1));
+    }
+    if let Word::Gen(i) = basis.word(word) {
+        let v = fields[i].value(x)?;
+        if v.len() != n || v.iter().any(|c| !c.is_finite()) {
+            return Err(Error::Invalid(format!(
+                "field `{}` gave {} components for a state of {n}, or one not finite",
+                fields[i].name(),
+                v.len()
+            )));
+        }
+        return Ok((DVector::from_vec(v), 1));
+    }
     let xj: Vec<Jet> = x.iter().map(|&v| Jet::constant(v)).collect();
     let mut count = 0;
     let v = eval_word(fields, basis, word, &xj, 0, &mut count)?;
     Ok((DVector::from_iterator(n, v.iter().map(Jet::value)), count))
 }
 
-/// Field evaluations a bracket takes: 1 for a generator, `2 (N(L) + N(R))` for `[L, R]`.
+/// Field evaluations a bracket takes: 1 for a generator, `N(L) + N(R) + min(N(L), N(R))`
+/// for `[L, R]` (the cheaper side is evaluated twice, once at `x` and once along the
+/// other's direction; the dearer side's value at `x` comes with its derivative).
 pub fn evaluations(basis: &HallBasis, word: usize) -> usize {
     match basis.word(word) {
         Word::Gen(_) => 1,
-        Word::Br(l, r) => 2 * (evaluations(basis, l) + evaluations(basis, r)),
+        Word::Br(l, r) => {
+            let (a, b) = (evaluations(basis, l), evaluations(basis, r));
+            a + b + a.min(b)
+        }
     }
 }
 
@@ -189,8 +331,10 @@ fn check(fields: &[&dyn VectorField], basis: &HallBasis, n: usize) -> Result<usi
 }
 
 /// `[L, R](x) = DR(x) L(x) − DL(x) R(x)`: each directional derivative by evaluating the
-/// field at `x + ε_level · direction` and keeping the `ε_level` coefficient. The result
-/// has only the infinitesimals below `level` (those of `x`).
+/// field at `x + ε_level · direction` and keeping the `ε_level` coefficient; the part
+/// without `ε_level` of that evaluation is the field's value at `x`, so the side that
+/// costs more is evaluated once. The result has only the infinitesimals below `level`
+/// (those of `x`).
 fn eval_word(
     fields: &[&dyn VectorField],
     basis: &HallBasis,
@@ -205,20 +349,26 @@ fn eval_word(
             fields[i].eval(x)
         }
         Word::Br(l, r) => {
-            let fl = eval_word(fields, basis, l, x, level, count)?;
-            let fr = eval_word(fields, basis, r, x, level, count)?;
             let along = |d: &[Jet]| -> Vec<Jet> {
                 x.iter()
                     .zip(d)
                     .map(|(xi, di)| xi.plus_eps(level, di))
                     .collect()
             };
-            let dr = eval_word(fields, basis, r, &along(&fl), level + 1, count)?;
-            let dl = eval_word(fields, basis, l, &along(&fr), level + 1, count)?;
-            Ok(dr
+            // `first` is the cheaper side: its value at x, then the other side along it
+            // (value and derivative at once), then the first along the other.
+            let swap = evaluations(basis, l) > evaluations(basis, r);
+            let (first, second) = if swap { (r, l) } else { (l, r) };
+            let f1 = eval_word(fields, basis, first, x, level, count)?;
+            let d2 = eval_word(fields, basis, second, &along(&f1), level + 1, count)?;
+            let f2: Vec<Jet> = d2.iter().map(|j| j.below(level)).collect();
+            let d1 = eval_word(fields, basis, first, &along(&f2), level + 1, count)?;
+            // [first, second] = D(second)·first − D(first)·second.
+            let sign = if swap { -1.0 } else { 1.0 };
+            Ok(d2
                 .iter()
-                .zip(&dl)
-                .map(|(a, b)| a.eps_part(level) - b.eps_part(level))
+                .zip(&d1)
+                .map(|(a, b)| (a.eps_part(level) - b.eps_part(level)) * sign)
                 .collect())
         }
     }
@@ -286,13 +436,13 @@ mod tests {
         let p = [0.3, -0.7, 0.1, 0.2, 0.5];
         let (b3, n3) = bracket(&fields, &basis, 2, &p).unwrap();
         assert_eq!(b3.as_slice(), [0.0, 0.0, 1.0, 0.3, -0.7]);
-        assert_eq!(n3, 4);
+        assert_eq!(n3, 3);
         let (b4, _) = bracket(&fields, &basis, 3, &p).unwrap();
         assert_eq!(b4.as_slice(), [0.0, 0.0, 0.0, 1.0, 0.0]);
         let (b5, n5) = bracket(&fields, &basis, 4, &p).unwrap();
         assert_eq!(b5.as_slice(), [0.0, 0.0, 0.0, 0.0, 1.0]);
-        assert_eq!(n5, 10);
-        assert_eq!(evaluations(&basis, 4), 10);
+        assert_eq!(n5, 5);
+        assert_eq!(evaluations(&basis, 4), 5);
         for w in 5..8 {
             let (b, n) = bracket(&fields, &basis, w, &p).unwrap();
             assert!(b.norm() < 1e-14, "{}: {b}", basis.text(w));

@@ -294,6 +294,20 @@ impl LieAlgebra {
         }
     }
 
+    /// Whether `ad_{B_a}` is zero in the truncated algebra (every bracket with `B_a` is
+    /// past the order or vanishes): then `Ad_{e^{t B_a}}` is the identity.
+    pub fn central(&self, a: usize) -> bool {
+        (0..self.basis.len()).all(|b| {
+            let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+            a == b
+                || self
+                    .table
+                    .get(lo)
+                    .and_then(|r| r.get(hi))
+                    .is_none_or(|v| v.is_empty())
+        })
+    }
+
     /// `Ad_{e^{t B_a}} y = Σ_j tʲ/j! ad_{B_a}ʲ y`, truncated at the order.
     pub fn exp_ad(&self, a: usize, t: f64, y: &[f64]) -> Vec<f64> {
         let mut out = y.to_vec();

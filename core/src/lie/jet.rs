@@ -4,24 +4,94 @@
 //! rounding); nesting one infinitesimal per bracket level gives brackets of any depth
 //! without the error that nested finite differences pile up.
 
-use std::ops::{Add, Div, Mul, Neg, Sub};
+use std::ops::{Add, Deref, DerefMut, Div, Mul, Neg, Sub};
+
+/// Coefficients kept inline up to this many (three infinitesimals: a bracket three deep);
+/// deeper jets go to the heap.
+const INLINE: usize = 8;
+
+/// A jet's coefficients: no allocation for the jets of brackets up to three deep, which
+/// are most of the arithmetic a bracket does.
+#[derive(Clone)]
+enum Coeffs {
+    Inline { len: u8, c: [f64; INLINE] },
+    Heap(Vec<f64>),
+}
+
+impl Coeffs {
+    fn zeros(n: usize) -> Coeffs {
+        if n <= INLINE {
+            Coeffs::Inline {
+                len: n as u8,
+                c: [0.0; INLINE],
+            }
+        } else {
+            Coeffs::Heap(vec![0.0; n])
+        }
+    }
+
+    fn from_fn(n: usize, mut f: impl FnMut(usize) -> f64) -> Coeffs {
+        let mut c = Coeffs::zeros(n);
+        for (s, v) in c.iter_mut().enumerate() {
+            *v = f(s);
+        }
+        c
+    }
+
+    fn from_slice(v: &[f64]) -> Coeffs {
+        Coeffs::from_fn(v.len(), |s| v[s])
+    }
+}
+
+impl Deref for Coeffs {
+    type Target = [f64];
+    fn deref(&self) -> &[f64] {
+        match self {
+            Coeffs::Inline { len, c } => &c[..*len as usize],
+            Coeffs::Heap(v) => v,
+        }
+    }
+}
+
+impl DerefMut for Coeffs {
+    fn deref_mut(&mut self) -> &mut [f64] {
+        match self {
+            Coeffs::Inline { len, c } => &mut c[..*len as usize],
+            Coeffs::Heap(v) => v,
+        }
+    }
+}
+
+impl PartialEq for Coeffs {
+    fn eq(&self, o: &Coeffs) -> bool {
+        **self == **o
+    }
+}
+
+impl std::fmt::Debug for Coeffs {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        (**self).fmt(f)
+    }
+}
 
 /// A number with `k` independent nilpotent infinitesimals: `2^k` coefficients, the one of
 /// subset `S` (a bit mask) multiplying `Π_{i∈S} ε_i`. A plain number has `k = 0`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Jet {
-    c: Vec<f64>,
+    c: Coeffs,
 }
 
 impl Jet {
     /// A plain number.
     pub fn constant(v: f64) -> Jet {
-        Jet { c: vec![v] }
+        Jet {
+            c: Coeffs::from_slice(&[v]),
+        }
     }
 
     /// `v + ε_i`, with room for `k` infinitesimals.
     pub fn variable(v: f64, i: usize, k: usize) -> Jet {
-        let mut c = vec![0.0; 1 << k];
+        let mut c = Coeffs::zeros(1 << k);
         c[0] = v;
         c[1 << i] = 1.0;
         Jet { c }
@@ -44,7 +114,7 @@ impl Jet {
 
     /// With room for `k` infinitesimals (`k ≥` its own).
     pub fn widened(&self, k: usize) -> Jet {
-        let mut c = vec![0.0; 1 << k.max(self.order())];
+        let mut c = Coeffs::zeros(1 << k.max(self.order()));
         c[..self.c.len()].copy_from_slice(&self.c);
         Jet { c }
     }
@@ -67,7 +137,7 @@ impl Jet {
             return Jet::constant(0.0);
         }
         Jet {
-            c: (0..n).map(|s| self.c[s | n]).collect(),
+            c: Coeffs::from_fn(n, |s| self.c[s | n]),
         }
     }
 
@@ -75,22 +145,20 @@ impl Jet {
     pub fn below(&self, i: usize) -> Jet {
         let n = (1usize << i).min(self.c.len());
         Jet {
-            c: self.c[..n].to_vec(),
+            c: Coeffs::from_slice(&self.c[..n]),
         }
     }
 
     fn zip(&self, o: &Jet, f: impl Fn(f64, f64) -> f64) -> Jet {
         let n = self.c.len().max(o.c.len());
         Jet {
-            c: (0..n)
-                .map(|s| f(self.coefficient(s), o.coefficient(s)))
-                .collect(),
+            c: Coeffs::from_fn(n, |s| f(self.coefficient(s), o.coefficient(s))),
         }
     }
 
     fn map(&self, f: impl Fn(f64) -> f64) -> Jet {
         Jet {
-            c: self.c.iter().map(|&v| f(v)).collect(),
+            c: Coeffs::from_fn(self.c.len(), |s| f(self.c[s])),
         }
     }
 
@@ -102,7 +170,7 @@ impl Jet {
             return self.map(|v| v * o.c[0]);
         }
         let n = self.c.len().max(o.c.len());
-        let mut c = vec![0.0; n];
+        let mut c = Coeffs::zeros(n);
         for (s, out) in c.iter_mut().enumerate() {
             // Every split of the subset s into a ∪ b, a ∩ b = ∅.
             let mut a = s;
@@ -124,7 +192,7 @@ impl Jet {
         let mut n = self.clone();
         n.c[0] = 0.0;
         let mut out = Jet {
-            c: vec![0.0; self.c.len()],
+            c: Coeffs::zeros(self.c.len()),
         };
         out.c[0] = derivatives(0);
         let mut power = Jet::constant(1.0);
@@ -138,7 +206,7 @@ impl Jet {
             }
             let d = derivatives(j) / factorial;
             if d != 0.0 {
-                for (o, p) in out.c.iter_mut().zip(&power.c) {
+                for (o, p) in out.c.iter_mut().zip(power.c.iter()) {
                     *o += d * p;
                 }
             }
@@ -186,6 +254,59 @@ impl Jet {
     /// `1 / self`.
     pub fn recip(&self) -> Jet {
         self.powf(-1.0)
+    }
+}
+
+/// The numbers the built-in fields compute on: `f64` for their values, [`Jet`] for their
+/// derivatives; one formula serves both.
+pub trait Scalar:
+    Clone
+    + From<f64>
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Mul<f64, Output = Self>
+    + Add<f64, Output = Self>
+    + Neg<Output = Self>
+{
+    /// The real part.
+    fn real(&self) -> f64;
+    /// Square root.
+    fn sqrt(&self) -> Self;
+    /// Sine.
+    fn sin(&self) -> Self;
+    /// Cosine.
+    fn cos(&self) -> Self;
+}
+
+impl Scalar for f64 {
+    fn real(&self) -> f64 {
+        *self
+    }
+    fn sqrt(&self) -> f64 {
+        f64::sqrt(*self)
+    }
+    fn sin(&self) -> f64 {
+        f64::sin(*self)
+    }
+    fn cos(&self) -> f64 {
+        f64::cos(*self)
+    }
+}
+
+impl Scalar for Jet {
+    fn real(&self) -> f64 {
+        self.value()
+    }
+    fn sqrt(&self) -> Jet {
+        Jet::sqrt(self)
+    }
+    fn sin(&self) -> Jet {
+        Jet::sin(self)
+    }
+    fn cos(&self) -> Jet {
+        Jet::cos(self)
     }
 }
 

@@ -22,8 +22,10 @@ pub use ball::{
     inverse_left_jacobian, unwrapped_angle, Ball, BallFinger, BallGait, BallState, Cycle,
     GaitOptions, MAX_CYCLES,
 };
-pub use field::{bracket, evaluations, rank, Analytic, Rank, Sampled, VectorField};
+pub use field::{
+    bracket, evaluations, rank, Analytic, Coordinate, Family, Rank, Sampled, VectorField,
+};
 pub use hall::{witt, HallBasis, LieAlgebra, Word, MAX_ELEMENTS};
-pub use jet::Jet;
+pub use jet::{Jet, Scalar};
 pub use steer::{flow, plan_pass, spanning, steer, Pass, Piece, SteerOptions, Steering};
 pub use stratified::{Contact, Coupling, Gait, GaitPiece, Member, Report, StratifiedSystem};

@@ -7,7 +7,6 @@
 
 use super::field::{bracket, rank, VectorField};
 use super::hall::{LieAlgebra, Word};
-use super::jet::Jet;
 use crate::{Error, Result};
 use nalgebra::{DMatrix, DVector};
 
@@ -99,6 +98,16 @@ fn columns(
 /// The basis elements, in order, that raise the rank at `x` until it is `n`.
 pub fn spanning(fields: &[&dyn VectorField], lie: &LieAlgebra, x: &[f64]) -> Result<Vec<usize>> {
     let n = x.len();
+    // As many generators as directions, spanning: no brackets needed, one rank test.
+    let m = lie.basis.m;
+    if m == n {
+        let cols = (0..m)
+            .map(|w| bracket(fields, &lie.basis, w, x).map(|(v, _)| v))
+            .collect::<Result<Vec<_>>>()?;
+        if rank(&cols).rank == n {
+            return Ok((0..m).collect());
+        }
+    }
     let mut chosen = Vec::new();
     let mut cols: Vec<DVector<f64>> = Vec::new();
     let mut have = 0;
@@ -125,7 +134,7 @@ pub fn spanning(fields: &[&dyn VectorField], lie: &LieAlgebra, x: &[f64]) -> Res
 /// `ḣ` for the inputs `v` (one per element) at coordinates `h`: the columns
 /// `Ad_{e^{−h_1 B_1}} ⋯ Ad_{e^{−h_{k−1} B_{k−1}}} B_k` form a unit lower-triangular
 /// matrix `A(h)`, and `A(h) ḣ = v` is solved by forward substitution.
-fn h_dot(lie: &LieAlgebra, h: &[f64], v: &[f64]) -> Vec<f64> {
+fn h_dot(lie: &LieAlgebra, central: &[bool], h: &[f64], v: &[f64]) -> Vec<f64> {
     let n = h.len();
     let mut dh = vec![0.0; n];
     let mut cols = Vec::with_capacity(n);
@@ -133,7 +142,7 @@ fn h_dot(lie: &LieAlgebra, h: &[f64], v: &[f64]) -> Vec<f64> {
         let mut y = vec![0.0; n];
         y[k] = 1.0;
         for i in (0..k).rev() {
-            if h[i] != 0.0 {
+            if h[i] != 0.0 && !central[i] {
                 y = lie.exp_ad(i, -h[i], &y);
             }
         }
@@ -213,9 +222,16 @@ pub fn flow(
     }
     let mut x = x.clone();
     let eval = |i: usize, x: &DVector<f64>| -> Result<DVector<f64>> {
-        let xj: Vec<Jet> = x.iter().map(|&v| Jet::constant(v)).collect();
-        let v = fields[i].eval(&xj)?;
-        Ok(DVector::from_iterator(x.len(), v.iter().map(Jet::value)))
+        let v = fields[i].value(x.as_slice())?;
+        if v.len() != x.len() {
+            return Err(Error::Invalid(format!(
+                "field `{}` gave {} components for a state of {}",
+                fields[i].name(),
+                v.len(),
+                x.len()
+            )));
+        }
+        Ok(DVector::from_vec(v))
     };
     for p in pieces {
         let f = fields.get(p.field).ok_or_else(|| {
@@ -225,7 +241,19 @@ pub fn flow(
                 fields.len()
             ))
         })?;
-        let _ = f;
+        if let Some(end) = f.flow(x.as_slice(), p.time) {
+            let end = end?;
+            if end.len() != x.len() || end.iter().any(|v| !v.is_finite()) {
+                return Err(Error::Invalid(format!(
+                    "field `{}`'s flow gave {} coordinates of {}, or one not finite",
+                    f.name(),
+                    end.len(),
+                    x.len()
+                )));
+            }
+            x = DVector::from_vec(end);
+            continue;
+        }
         let n = (p.time.abs() / step).ceil().max(1.0) as usize;
         let dt = p.time / n as f64;
         for _ in 0..n {
@@ -264,16 +292,27 @@ pub fn plan_pass(
         let x = x0 + &velocity * t;
         let cols = columns(fields, lie, &chosen, x.as_slice())?;
         let m = DMatrix::from_columns(&cols);
-        let svd = m.svd(true, true);
-        let r = rank(&cols);
-        if r.rank < n {
+        if cols.iter().any(|c| c.iter().any(|v| !v.is_finite())) {
             return Err(Error::Invalid(format!(
-                "the chosen fields lose rank ({} of {n}) on the line to the goal, at t = {t:.3}",
-                r.rank
+                "the chosen fields are not finite on the line to the goal, at t = {t:.3}"
+            )));
+        }
+        // One SVD for the rank (the rule of `rank`) and the solve.
+        let svd = m.svd(true, true);
+        let top = svd.singular_values.max();
+        let tolerance = n.max(cols.len()) as f64 * top * 1e-10;
+        let have = svd
+            .singular_values
+            .iter()
+            .filter(|&&s| s > tolerance)
+            .count();
+        if have < n {
+            return Err(Error::Invalid(format!(
+                "the chosen fields lose rank ({have} of {n}) on the line to the goal, at t = {t:.3}"
             )));
         }
         let v = svd
-            .solve(&velocity, r.tolerance)
+            .solve(&velocity, tolerance)
             .map_err(|e| Error::Invalid(format!("extended inputs: {e}")))?;
         let mut full = vec![0.0; size];
         for (&w, &vi) in chosen.iter().zip(v.iter()) {
@@ -284,16 +323,24 @@ pub fn plan_pass(
     let steps = options.steps.max(1);
     let dt = 1.0 / steps as f64;
     let mut h = vec![0.0; size];
+    let central: Vec<bool> = (0..size).map(|a| lie.central(a)).collect();
+    let mut next: Option<Vec<f64>> = None;
     for s in 0..steps {
         let t = s as f64 * dt;
-        let (va, vm, vb) = (inputs(t)?, inputs(t + dt / 2.0)?, inputs(t + dt)?);
+        // The step's end is the next step's start: solved once.
+        let va = match next.take() {
+            Some(v) => v,
+            None => inputs(t)?,
+        };
+        let (vm, vb) = (inputs(t + dt / 2.0)?, inputs(t + dt)?);
+        next = Some(vb.clone());
         let add = |h: &[f64], k: &[f64], f: f64| -> Vec<f64> {
             h.iter().zip(k).map(|(a, b)| a + f * b).collect()
         };
-        let k1 = h_dot(lie, &h, &va);
-        let k2 = h_dot(lie, &add(&h, &k1, dt / 2.0), &vm);
-        let k3 = h_dot(lie, &add(&h, &k2, dt / 2.0), &vm);
-        let k4 = h_dot(lie, &add(&h, &k3, dt), &vb);
+        let k1 = h_dot(lie, &central, &h, &va);
+        let k2 = h_dot(lie, &central, &add(&h, &k1, dt / 2.0), &vm);
+        let k3 = h_dot(lie, &central, &add(&h, &k2, dt / 2.0), &vm);
+        let k4 = h_dot(lie, &central, &add(&h, &k3, dt), &vb);
         for i in 0..size {
             h[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
         }
@@ -368,6 +415,7 @@ pub fn steer(
 mod tests {
     use super::super::field::Analytic;
     use super::super::hall::HallBasis;
+    use super::super::jet::Jet;
     use super::*;
 
     fn c(v: f64) -> Jet {

@@ -6,7 +6,7 @@
 //! steered as a driftless system; the gait is its flows, each on its stratum, with the
 //! switching flows between them that lower the next contacts before lifting the last.
 
-use super::field::{bracket, rank, VectorField};
+use super::field::{bracket, rank, Family, VectorField};
 use super::hall::{HallBasis, LieAlgebra};
 use super::jet::Jet;
 use super::steer::{flow, steer, Piece, SteerOptions};
@@ -131,6 +131,60 @@ impl VectorField for OnBottom<'_> {
         }
         let v = self.field.eval(&full)?;
         Ok(self.bottom.iter().map(|&i| v[i].clone()).collect())
+    }
+    fn value(&self, x: &[f64]) -> Result<Vec<f64>> {
+        let v = self.field.value(&self.embed(x))?;
+        Ok(self
+            .bottom
+            .iter()
+            .map(|&i| v.get(i).copied().unwrap_or(f64::NAN))
+            .collect())
+    }
+    fn family(&self) -> Option<&dyn Family> {
+        self.field.family().map(|_| self as &dyn Family)
+    }
+    fn flow(&self, x: &[f64], t: f64) -> Option<Result<Vec<f64>>> {
+        let end = self.field.flow(&self.embed(x), t)?;
+        Some(end.map(|y| self.bottom.iter().map(|&i| y[i]).collect()))
+    }
+}
+
+impl OnBottom<'_> {
+    /// The whole state of a bottom state: the gaps at zero.
+    fn embed(&self, x: &[f64]) -> Vec<f64> {
+        let mut full = vec![0.0; self.n];
+        for (&i, xi) in self.bottom.iter().zip(x) {
+            full[i] = *xi;
+        }
+        full
+    }
+}
+
+/// A field of the bottom stratum is in its whole-state field's family.
+impl Family for OnBottom<'_> {
+    fn id(&self) -> usize {
+        self.field.family().map_or(0, |f| f.id())
+    }
+    fn coordinates(&self) -> Vec<f64> {
+        self.field
+            .family()
+            .map_or_else(Vec::new, |f| f.coordinates())
+    }
+    fn bracket(&self, a: &[f64], b: &[f64]) -> Vec<f64> {
+        self.field
+            .family()
+            .map_or_else(Vec::new, |f| f.bracket(a, b))
+    }
+    fn member_at(&self, c: &[f64], x: &[f64]) -> Result<Vec<f64>> {
+        let f = self.field.family().ok_or_else(|| {
+            Error::Invalid(format!("field `{}` has no family", self.field.name()))
+        })?;
+        let v = f.member_at(c, &self.embed(x))?;
+        Ok(self
+            .bottom
+            .iter()
+            .map(|&i| v.get(i).copied().unwrap_or(f64::NAN))
+            .collect())
     }
 }
 
