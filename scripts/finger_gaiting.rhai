@@ -21,7 +21,7 @@ for k in 0..4 {
     let el = homes[k][1];
     let name = `p${k + 1}`;
     cell.robot(name, "robots/puma560.urdf", #{ base: at(0.55 * cos(az), 0.55 * sin(az), 0.0).rpy(0.0, 0.0, az + PI) });
-    fingers.push(#{ robot: name, link: "flange", home: [cos(el) * cos(az), cos(el) * sin(az), sin(el)] });
+    fingers.push(#{ robot: name, link: "flange", home: [cos(el) * cos(az), cos(el) * sin(az), sin(el)], approach: [-cos(az), -sin(az), 0.0] });
 }
 // Tags on the ball, each facing out from its centre; three cameras (f = 25 mm): two on
 // the walls about 3 m away and 100° apart, one on the ceiling.

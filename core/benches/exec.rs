@@ -293,6 +293,7 @@ fn record(c: &mut Criterion) {
             blends: vec![],
             knots: vec![],
             carried: vec![],
+            flow: None,
         }],
         q_names: names.clone(),
         planning_time: 0.0,

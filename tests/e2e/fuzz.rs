@@ -804,10 +804,11 @@ let strat = stratified(#{ names: ["x", "y", "l"], contacts: [#{ name: "c", gap: 
 let hc = cell("hand");
 let hp = hc.robot("hp", "robots/puma560.urdf", #{ base: at(0.55, 0.0, 0.0).rpy(0.0, 0.0, PI) });
 let hball = hc.object("hball", sphere(0.08), at(0.0, 0.0, 0.3));
-let hand = hc.hand("hball", #{ radius: 0.08, fingers: [#{ robot: "hp", link: "flange", home: [1.0, 0.0, 0.3] }] });
+let hand = hc.hand("hball", #{ radius: 0.08, fingers: [#{ robot: "hp", link: "flange", home: [1.0, 0.0, 0.3], approach: [-1.0, 0.0, 0.0] }] });
 let q_hand = hand.grasp(hc.default_config());
 let ball_gait = hand.gait(#{ axis: [0.0, 0.0, 1.0], angle: 0.2 });
 let gait_run = hc.gaiting(hand, q_hand, sim(#{ rate: 100.0 }), #{ axis: [0.0, 0.0, 1.0], angle: 0.2 });
+let gait_plan = hand.plan(q_hand, #{ axis: [0.0, 0.0, 1.0], angle: 0.2 });
 "#;
 
 /// A type the generator knows how to make values of.
@@ -835,7 +836,7 @@ const TYPED: &[(&str, &[&str])] = &[
     ("Graph", &["graph"]),
     ("GraphBuilder", &["builder"]),
     ("Problem", &["problem", "tour"]),
-    ("Plan", &["plan"]),
+    ("Plan", &["plan", "gait_plan"]),
     ("Rules", &["rules_default", "rules_open", "rules_tasks"]),
     ("Sim", &["sim_perfect", "sim_faulty", "sim_slow"]),
     ("Run", &["run"]),

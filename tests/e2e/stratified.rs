@@ -267,3 +267,133 @@ fn four_pumas_turn_the_ball_by_7_308_rad() {
     // Open loop grows like the slip's random walk over 252 switches, √252 · 0.5° ≈ 7.9°.
     assert!(mean(&open) > 0.4 * 252f64.sqrt() * slip, "{open:?}");
 }
+
+/// Four Pumas on a ball, as the book sets them up, with the fingers put on it.
+const HAND: &str = r#"
+let cell = cell("ball");
+let ball = cell.object("ball", sphere(0.08), at(0.0, 0.0, 0.3));
+let homes = [[0.0, 0.3], [PI / 2, -0.3], [PI, 0.3], [3 * PI / 2, -0.3]];
+let fingers = [];
+for k in 0..4 {
+    let az = homes[k][0];
+    let el = homes[k][1];
+    cell.robot(`p${k + 1}`, "robots/puma560.urdf", #{ base: at(0.55 * cos(az), 0.55 * sin(az), 0.0).rpy(0.0, 0.0, az + PI) });
+    fingers.push(#{ robot: `p${k + 1}`, link: "flange", home: [cos(el) * cos(az), cos(el) * sin(az), sin(el)], approach: [-cos(az), -sin(az), 0.0] });
+}
+let hand = cell.hand("ball", #{ radius: 0.08, fingers: fingers });
+let q0 = hand.grasp(cell.default_config());
+let task = #{ axis: [0.287, 0.0, -0.958], angle: 0.5, step: 0.116, turn_rate: 1.0, swing_rate: 2.0 };
+"#;
+
+/// A gait is a plan of the engine: a segment per piece (5 cycles of 4 switches, the roll,
+/// the last cycle's correction), each named by its flow, its waypoints the arms' joints.
+/// At every segment's end `plan.at` has each fingertip on the ball (the flange 8 cm from
+/// the centre when down, 8.5 cm up at a lift's end); the ball ends turned by 0.5 rad about
+/// the axis; the plan's JSON reads back to the same plan. A recorded run has a /segment
+/// start per piece and the ball's frame in /tf turning by 0.5 rad.
+#[test]
+fn a_gait_is_a_plan_and_its_run_is_recorded() {
+    let dir = std::env::temp_dir().join(format!("strata-gait-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut s = Session::new(SessionOptions {
+        script_dir: crate::file("scripts"),
+        paths: vec![dir.clone()],
+        capture_output: true,
+        ..Default::default()
+    });
+    let _ = s
+        .eval("hand.rhai", HAND)
+        .unwrap_or_else(|d| panic!("{}", d.render(HAND)));
+    let out = dir.join("gait.json");
+    let mcap = dir.join("gait.mcap");
+    let code = format!(
+        r#"
+let plan = hand.plan(q0, task);
+plan.save({0:?});
+let back = cell.load_plan({0:?});
+let same = back.duration == plan.duration && cell.config_distance(back.at(1.7), plan.at(1.7)) == 0.0;
+let run = cell.gaiting(hand, q0, sim(#{{ rate: 100.0 }}), task + #{{ record: {1:?} }});
+let heights = [];
+for seg in plan.segments {{
+    let q = plan.at(seg.end);
+    let c = cell.fk("ball", q).translation;
+    let h = [];
+    for k in 1..5 {{
+        let p = cell.fk(`p${{k}}/flange`, q).translation;
+        h.push(((p[0] - c[0]) ** 2 + (p[1] - c[1]) ** 2 + (p[2] - c[2]) ** 2) ** 0.5);
+    }}
+    heights.push(#{{ flow: seg.flow, h: h }});
+}}
+let turned = cell.fk("ball", plan.at(plan.duration)).angle(cell.fk("ball", plan.at(0.0)));
+#{{ same: same, heights: heights, turned: turned, n: plan.segments.len(), error: run.error }}
+"#,
+        out.display().to_string(),
+        mcap.display().to_string()
+    );
+    let r = s
+        .eval("gait.rhai", &code)
+        .unwrap_or_else(|d| panic!("{}", d.render(&code)));
+    let r = r.cast::<strata_dsl::rhai::Map>();
+    assert!(r["same"].as_bool().unwrap());
+    let n = r["n"].as_int().unwrap();
+    // 5 cycles of (4 × (lift, 2 swings, lower) + roll + the two correcting rolls at most).
+    assert!((5 * 17..=5 * 19 + 17).contains(&n), "{n}");
+    assert!(r["error"].as_float().unwrap() < 1e-6);
+    let turned = r["turned"].as_float().unwrap();
+    assert!((turned - 0.5).abs() < 1e-9, "{turned}");
+    let heights = r["heights"]
+        .clone()
+        .into_typed_array::<strata_dsl::rhai::Map>()
+        .unwrap();
+    for h in &heights {
+        let flow = h["flow"].clone().cast::<strata_dsl::rhai::Map>();
+        let field = flow["field"].clone().into_string().unwrap();
+        let d = floats(h["h"].clone());
+        let lifted = field
+            .strip_prefix("lift ")
+            .map(|f| f[1..].parse::<usize>().unwrap() - 1);
+        for (k, d) in d.iter().enumerate() {
+            let want = if lifted == Some(k) { 0.085 } else { 0.08 };
+            // A finger lifted and swinging stays 8.5 cm out until it is lowered.
+            let up = (field.starts_with("swing") || lifted.is_some()) && (d - 0.085).abs() < 1e-9;
+            assert!((d - want).abs() < 1e-9 || up, "{field}: finger {k} at {d}");
+        }
+    }
+    // The recording: a segment start per piece, the ball's frame turning by 0.5 rad.
+    let bytes = std::fs::read(&mcap).unwrap();
+    let (mut starts, mut first, mut last) = (0, None, None);
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        match m.channel.topic.as_str() {
+            "/segment" if v["event"] == "start" => starts += 1,
+            "/tf" => {
+                if let Some(t) = v["transforms"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .find(|t| t["child_frame_id"] == "ball")
+                {
+                    let r = &t["rotation"];
+                    let f = |k: &str| r[k].as_f64().unwrap();
+                    let q = nalgebra::UnitQuaternion::new_normalize(nalgebra::Quaternion::new(
+                        f("w"),
+                        f("x"),
+                        f("y"),
+                        f("z"),
+                    ));
+                    first.get_or_insert(q);
+                    last = Some(q);
+                }
+            }
+            _ => {}
+        }
+    }
+    assert_eq!(starts as i64, n);
+    let (first, last) = (first.unwrap(), last.unwrap());
+    assert!(
+        (last.angle_to(&first) - 0.5).abs() < 1e-3,
+        "{}",
+        last.angle_to(&first)
+    );
+}

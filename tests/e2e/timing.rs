@@ -44,6 +44,7 @@ fn timed(cell: &Cell, waypoints: Vec<Vec<f64>>, blends: Vec<f64>, scale: f64, ac
         blends,
         knots: Vec::new(),
         carried: Vec::new(),
+        flow: None,
     };
     seg.retime(&cell.model, 0.0, &vmax, &amax);
     let plan = Plan {
@@ -493,6 +494,7 @@ fn a_plan_file_with_a_speed_jump_between_segments_is_refused() {
         blends: vec![],
         knots,
         carried: vec![],
+        flow: None,
     };
     let plan = |v_end: f64| Plan {
         segments: vec![

@@ -9,10 +9,12 @@
 //! read from the arms' joints.
 
 use super::sim::Simulator;
-use super::{Cameras, GroundTruth, Robot};
+use super::{Cameras, GroundTruth, Robot, RunStatus, Sink, TickRecord};
 use crate::cell::Cell;
-use crate::lie::{Ball, BallFinger, BallState, GaitOptions, GaitPiece, StratifiedSystem};
+use crate::lie::{Ball, BallFinger, BallGait, BallState, GaitOptions, GaitPiece, StratifiedSystem};
 use crate::model::{forward_kinematics, frame_jacobian, space, Data, ReferenceFrame};
+use crate::plan::{Flow, Plan, Segment};
+use crate::record::EventLevel;
 use crate::vision::{Estimator, Sighting, TagCorners};
 use crate::{Error, Result};
 use nalgebra::{
@@ -28,6 +30,9 @@ const IK_ITERATIONS: usize = 2000;
 /// Ticks of a run at most (a day at 100 Hz is 8.6e6).
 const MAX_TICKS: f64 = 1e7;
 
+/// How far inside its limits every finger joint must be at the grasp (rad).
+const GRASP_MARGIN: f64 = 0.05;
+
 /// Newton steps per tick toward the fingertips' targets.
 const NEWTON_STEPS: usize = 3;
 
@@ -40,6 +45,9 @@ pub struct HandFinger {
     pub link: usize,
     /// The fingertip's centre in that link's frame.
     pub point: Vector3<f64>,
+    /// Where the fingertip link's z axis points at the grasp (world; `None`: at the ball's
+    /// centre).
+    pub approach: Option<Unit<Vector3<f64>>>,
     /// The arm's coordinates in the cell's configuration.
     q: Vec<usize>,
     /// Its velocity coordinates.
@@ -123,7 +131,8 @@ impl Hand {
     /// The ball `object` of `cell` held by `fingers`: each `(robot, link, point, home)`,
     /// the fingertip's centre `point` in `link`'s frame, its contact at the direction
     /// `home` from the ball's centre. The ball's radius is `radius`, the fingertips'
-    /// `tip_radius`.
+    /// `tip_radius`. Each finger approaches along the link's z axis toward the centre;
+    /// [`Hand::approach`] sets another direction.
     pub fn new(
         cell: &Cell,
         object: &str,
@@ -160,6 +169,7 @@ impl Hand {
                 robot: robot.clone(),
                 link: l,
                 point: *point,
+                approach: None,
                 q: r.q_indices.clone(),
                 v: r.v_indices.clone(),
             });
@@ -170,6 +180,49 @@ impl Hand {
             object,
             fingers: out,
         })
+    }
+
+    /// Finger `i`'s fingertip link points its z axis along `direction` at the grasp.
+    pub fn approach(&mut self, i: usize, direction: Vector3<f64>) -> Result<()> {
+        let n = self.fingers.len();
+        let f = self
+            .fingers
+            .get_mut(i)
+            .ok_or_else(|| Error::Invalid(format!("finger {i} of a hand of {n}")))?;
+        f.approach = Some(Unit::try_new(direction, 1e-9).ok_or_else(|| {
+            Error::Invalid(format!(
+                "finger `{}`: its approach must be a nonzero vector, got {direction:?}",
+                f.robot
+            ))
+        })?);
+        Ok(())
+    }
+
+    /// Fails, naming the finger and the joint, unless every finger's joints in `q` are
+    /// within their limits (`margin` inside them).
+    fn within_limits(&self, cell: &Cell, q: &DVector<f64>, margin: f64, when: &str) -> Result<()> {
+        let (lo, hi) = (cell.model.lower_limits(), cell.model.upper_limits());
+        let names = cell.model.q_names();
+        for f in &self.fingers {
+            for &qi in &f.q {
+                if q[qi] < lo[qi] + margin || q[qi] > hi[qi] - margin {
+                    return Err(Error::Invalid(format!(
+                        "finger `{}` {when}: joint `{}` at {:.4} rad, its limits [{:.4}, {:.4}]{}",
+                        f.robot,
+                        names[qi],
+                        q[qi],
+                        lo[qi],
+                        hi[qi],
+                        if margin > 0.0 {
+                            format!(" less {margin} rad")
+                        } else {
+                            String::new()
+                        }
+                    )));
+                }
+            }
+        }
+        Ok(())
     }
 
     fn object_q(&self, cell: &Cell) -> usize {
@@ -281,7 +334,10 @@ impl Hand {
         let (lo, hi) = (cell.model.lower_limits(), cell.model.upper_limits());
         for (i, f) in self.fingers.iter().enumerate() {
             let want = centre + self.ball.tip(i, 0.0, 0.0, 0.0)?;
-            let inward = -self.ball.fingers[i].home.into_inner();
+            let inward = f.approach.map_or_else(
+                || -self.ball.fingers[i].home.into_inner(),
+                |a| a.into_inner(),
+            );
             let mut err = f64::INFINITY;
             for it in 0..IK_ITERATIONS {
                 forward_kinematics(&cell.model, &mut data, &q);
@@ -340,7 +396,111 @@ impl Hand {
                 )));
             }
         }
+        // A joint at its limit at the grasp has no room for the gait: another approach.
+        self.within_limits(
+            cell,
+            &q,
+            GRASP_MARGIN,
+            "at the grasp (give it another `approach`)",
+        )?;
         Ok(q)
+    }
+
+    /// `gait` (planned from the ball's pose at home, `hand.gait`) as a plan of `cell` from
+    /// `q` (the fingers on the ball): one segment per piece, its flow named, its waypoints
+    /// the flow mapped to the arms' joints every `dt` s (the same Newton steps on each
+    /// arm's Jacobian a run takes) and the ball turned as the flow turns it, timed by the
+    /// rates of `options`. [`Plan::at`] interpolates between the ticks.
+    pub fn plan(
+        &self,
+        cell: &Cell,
+        q: &DVector<f64>,
+        gait: &BallGait,
+        options: &GaitRunOptions,
+        dt: f64,
+    ) -> Result<Plan> {
+        if !(dt.is_finite() && (1e-4..=1.0).contains(&dt)) {
+            return Err(Error::Invalid(format!(
+                "a gait plan's tick must be in [1e-4, 1] s, got {dt}"
+            )));
+        }
+        cell.model.check_configuration(q)?;
+        let started = std::time::Instant::now();
+        let sys = self.ball.system(&Ball::axes_about(gait.axis))?;
+        let mut data = Data::new(&cell.model);
+        let mut q = q.clone();
+        let start = self.ball_pose(cell, &q);
+        let centre = start.translation.vector;
+        let grip: Vec<UnitQuaternion<f64>> = self
+            .tips(cell, &mut data, &q)
+            .iter()
+            .map(|t| t.rotation)
+            .collect();
+        let oq = self.object_q(cell);
+        let mut velocity = DVector::zeros(cell.model.nv());
+        let mut segments = Vec::new();
+        let mut contacts: Vec<(f64, f64)> = vec![(0.0, 0.0); self.fingers.len()];
+        let (mut t, mut ticks_total) = (0.0, 0.0);
+        for cycle in &gait.cycles {
+            let mut x = self.ball.state(&contacts)?;
+            for p in &cycle.pieces {
+                let f = field_of(&sys, p)?;
+                let ticks = (p.time.abs() / (rate_of(options, p) * dt)).ceil().max(1.0);
+                ticks_total += ticks;
+                if ticks_total > MAX_TICKS {
+                    return Err(Error::Invalid(format!(
+                        "the gait's plan runs past {MAX_TICKS:.0e} ticks: faster rates or a longer tick"
+                    )));
+                }
+                let h = p.time / ticks;
+                let mut waypoints = vec![q.as_slice().to_vec()];
+                let mut times = vec![t];
+                for _ in 0..ticks as usize {
+                    x = rk4(f, &x, h)?;
+                    let targets = self.targets(&x, &centre, &grip)?;
+                    self.velocities(cell, &mut data, &q, &targets, dt, &mut velocity)?;
+                    for finger in &self.fingers {
+                        for (&qi, &vi) in finger.q.iter().zip(&finger.v) {
+                            q[qi] += velocity[vi] * dt;
+                        }
+                    }
+                    let turned = UnitQuaternion::from_scaled_axis(Vector3::new(x[0], x[1], x[2]))
+                        * cycle.from
+                        * start.rotation;
+                    space::set_pose_in(&mut q, oq, &Isometry3::from_parts(centre.into(), turned));
+                    self.within_limits(cell, &q, 0.0, &format!("in segment {}", segments.len()))?;
+                    t += dt;
+                    waypoints.push(q.as_slice().to_vec());
+                    times.push(t);
+                }
+                let (field, stratum, from, to) = label(&sys, p);
+                let n = waypoints.len();
+                segments.push(Segment {
+                    edge: field.clone(),
+                    from,
+                    to,
+                    waypoints,
+                    times,
+                    fractions: vec![0.0; n - 1],
+                    blends: Vec::new(),
+                    knots: Vec::new(),
+                    carried: Vec::new(),
+                    flow: Some(Flow {
+                        field,
+                        stratum,
+                        time: p.time,
+                    }),
+                });
+            }
+            contacts = cycle.end.contacts.clone();
+        }
+        Ok(Plan {
+            segments,
+            q_names: cell.model.q_names().to_vec(),
+            planning_time: started.elapsed().as_secs_f64(),
+            optimization_time: 0.0,
+            seed: 0,
+        })
     }
 
     /// The contacts' chart coordinates of the fingertips at readings `q` about `centre`.
@@ -373,6 +533,58 @@ fn field_of<'s>(
         _ => None,
     }
     .ok_or_else(|| Error::Invalid("a gait piece flows no field of its system".into()))
+}
+
+/// A piece's name (its field's, or `lift C` / `lower C`), the contacts down while it
+/// flows, and those down at its start and at its end (joined by `+`: a segment's `from`
+/// and `to`, which chain from one piece to the next).
+fn label(sys: &StratifiedSystem<'_>, p: &GaitPiece) -> (String, Vec<String>, String, String) {
+    let names = |set: &[usize]| -> String {
+        let mut set = set.to_vec();
+        set.sort_unstable();
+        set.dedup();
+        let n: Vec<&str> = set.iter().map(|&c| sys.contacts[c].name.as_str()).collect();
+        n.join("+")
+    };
+    let stratum: Vec<String> = p
+        .stratum
+        .iter()
+        .map(|&c| sys.contacts[c].name.clone())
+        .collect();
+    match (p.field, p.contact) {
+        (Some(f), _) => (
+            sys.members[f].field.name().to_string(),
+            stratum,
+            names(&p.stratum),
+            names(&p.stratum),
+        ),
+        (None, Some(c)) => {
+            let with: Vec<usize> = p.stratum.iter().copied().chain([c]).collect();
+            let lift = p.time > 0.0;
+            let name = format!(
+                "{} {}",
+                if lift { "lift" } else { "lower" },
+                sys.contacts[c].name
+            );
+            let (from, to) = if lift {
+                (names(&with), names(&p.stratum))
+            } else {
+                (names(&p.stratum), names(&with))
+            };
+            (name, stratum, from, to)
+        }
+        _ => (String::new(), stratum, String::new(), String::new()),
+    }
+}
+
+/// How fast a piece flows: the rolls (the system's first three members) at the turn
+/// rate, the swings at the swing rate, the switches at the lift rate.
+fn rate_of(options: &GaitRunOptions, p: &GaitPiece) -> f64 {
+    match (p.field, p.contact) {
+        (Some(m), _) if m < 3 => options.turn_rate,
+        (Some(_), _) => options.swing_rate,
+        _ => options.lift_rate,
+    }
 }
 
 /// One step `h` of `f`'s flow from `x`: in closed form if the field knows it, else RK4.
@@ -416,6 +628,7 @@ pub fn run_gait(
     axis: Vector3<f64>,
     angle: f64,
     options: &GaitRunOptions,
+    sink: &mut dyn Sink,
 ) -> Result<GaitRun> {
     for (name, v, lo, hi) in [
         ("turn_rate", options.turn_rate, 1e-3, 100.0),
@@ -504,6 +717,7 @@ pub fn run_gait(
     };
     let mut time = t0;
     let mut total_ticks = 0.0;
+    let mut segment = 0;
     for k in 1..=cycles {
         if options.replan && k > 1 {
             // Held still, the cameras measure the ball; only images exposed once still.
@@ -525,6 +739,7 @@ pub fn run_gait(
                 corners.retain(|c| c.time >= from - 1e-12);
                 sightings.clear();
                 estimator.estimate(&corners, &mut sightings);
+                sink.sightings(&sightings)?;
                 forward_kinematics(&cell.model, &mut data, &q);
                 for s in sightings.iter().filter(|s| s.link == ball_link) {
                     let cam = &cell.cameras[s.camera];
@@ -548,14 +763,17 @@ pub fn run_gait(
         let mut x = ball.state(&belief.contacts)?;
         for p in &cycle.pieces {
             let f = field_of(&sys, p)?;
-            let rate = match (p.field, p.contact) {
-                (Some(m), _) if m < 3 => options.turn_rate,
-                (Some(_), _) => options.swing_rate,
-                _ => options.lift_rate,
-            };
+            let rate = rate_of(options, p);
+            let (name, ..) = label(&sys, p);
+            sink.segment_start(time, segment, &name)?;
             let finger = p.contact.map(|c| &hand.fingers[c]);
             if let (Some(f), true) = (finger, p.time > 0.0) {
                 sim.release(object, f.link)?;
+                sink.event(
+                    time,
+                    EventLevel::Info,
+                    &format!("{} lifts off the ball", f.robot),
+                )?;
                 lifts += 1;
             }
             let ticks = (p.time.abs() / (rate * dt)).ceil().max(1.0);
@@ -573,10 +791,26 @@ pub fn run_gait(
                 let e = hand.velocities(cell, &mut data, &q, &targets, dt, &mut command)?;
                 tip_error = tip_error.max(e);
                 time = step(sim, &mut q, &command, &mut unwrapped, &mut last_true)?;
+                hand.within_limits(cell, &q, 0.0, &format!("in cycle {k} of {cycles}"))?;
+                sink.tick(&TickRecord {
+                    t: time,
+                    segment,
+                    edge: &name,
+                    q: &q,
+                    velocity: &command,
+                    tasks: &[],
+                })?;
             }
             if let (Some(f), true) = (finger, p.time < 0.0) {
                 sim.touch(object, f.link, f.point, true)?;
+                sink.event(
+                    time,
+                    EventLevel::Info,
+                    &format!("{} touches the ball", f.robot),
+                )?;
             }
+            sink.segment_end(time, segment, &name, &RunStatus::Completed, "done")?;
+            segment += 1;
         }
         belief.orientation = cycle.end.orientation;
         history.push(GaitSample {

@@ -16,7 +16,7 @@ mod tour;
 
 pub use goal::{pose_goal, PoseGoalFailure, PoseGoalOptions};
 
-pub use path::{Plan, Segment};
+pub use path::{Flow, Plan, Segment};
 pub use quality::{
     joint_length, quality, tools, ObjectQuality, Quality, Tool, ToolQuality, QUALITY_SAMPLES,
 };

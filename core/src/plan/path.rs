@@ -51,6 +51,21 @@ pub struct Segment {
     /// one object (`null` or one triple) read back too.
     #[serde(default, deserialize_with = "carried_compat")]
     pub carried: Vec<(usize, usize, [f64; 7])>,
+    /// For a segment of a gait (a stratified system's plan): the flow it follows. Its
+    /// waypoints are that flow mapped to the robots' joints, tick by tick.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub flow: Option<Flow>,
+}
+
+/// One flow of a gait: a field of a stratified system on its stratum, for a signed time.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Flow {
+    /// The field (a switching field: `lift C` or `lower C`).
+    pub field: String,
+    /// The contacts down while it flows.
+    pub stratum: Vec<String>,
+    /// Its input: how long it flows (signed, in the field's units).
+    pub time: f64,
 }
 
 /// One carried object of a segment: first coordinate, gripper link, pose in the link.

@@ -273,6 +273,7 @@ mod tests {
             fractions: vec![0.3],
             // Held at the turn link's origin, unrotated.
             carried: vec![(obj, turn, [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])],
+            flow: None,
             blends: Vec::new(),
             knots: Vec::new(),
         };
@@ -284,6 +285,7 @@ mod tests {
             times: vec![4.0, 6.0],
             fractions: vec![0.5],
             carried: Vec::new(),
+            flow: None,
             blends: Vec::new(),
             knots: Vec::new(),
         };
@@ -345,6 +347,7 @@ mod tests {
             times: vec![0.0, 1.0],
             fractions: vec![0.5],
             carried: vec![(obj, turn, [0.0, 0.0, 0.0, rot.i, rot.j, rot.k, rot.w])],
+            flow: None,
             blends: Vec::new(),
             knots: Vec::new(),
         };

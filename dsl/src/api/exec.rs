@@ -761,6 +761,11 @@ fn run(
 ) -> Fallible<RunRef> {
     let (mut options, record) = exec_options(m)?;
     let p = job.plan;
+    if p.plan.segments.iter().any(|s| s.flow.is_some()) {
+        return Err(script_error(
+            "this plan is a gait (its segments are flows of a stratified system, not edges of a graph): run it with `cell.gaiting(hand, q, sim, options)`",
+        ));
+    }
     if let Some(left) = p.shared.borrow().remaining()? {
         options.deadline =
             Some(std::time::Instant::now() + std::time::Duration::from_secs_f64(left));

@@ -9,7 +9,8 @@ use super::{script_error, whole, Fallible};
 use crate::docs::Registry;
 use rhai::{Array, Dynamic, Map};
 use std::rc::Rc;
-use strata_core::exec::{run_gait, GaitRun, GaitRunOptions, Hand};
+use strata_core::exec::{run_gait, GaitRun, GaitRunOptions, Hand, Robot};
+use strata_core::lie::SteerOptions;
 use strata_core::lie::{Ball, BallGait, BallState, GaitOptions};
 
 /// A ball in a cell and the fingers that hold it.
@@ -73,7 +74,7 @@ fn gait_options(m: &Map) -> Fallible<(nalgebra::Vector3<f64>, f64, GaitOptions)>
         step: opt_num(m, "step", d.step)?,
         order,
         lift: opt_num(m, "lift", d.lift)?,
-        steer: strata_core::lie::SteerOptions {
+        steer: SteerOptions {
             tol: opt_num(m, "tol", d.steer.tol)?,
             passes,
             step: opt_num(m, "flow_step", d.steer.step)?,
@@ -107,6 +108,7 @@ fn hand(c: &CellRef, object: &str, m: &Map) -> Fallible<HandRef> {
         .and_then(|v| v.read_lock::<Array>().map(|a| a.clone()))
         .ok_or_else(|| script_error("a hand needs `fingers`: [#{ robot, link, home, point }]"))?;
     let mut fingers = Vec::new();
+    let mut approaches = Vec::new();
     for (k, f) in list.iter().enumerate() {
         let f = f
             .read_lock::<Map>()
@@ -119,7 +121,7 @@ fn hand(c: &CellRef, object: &str, m: &Map) -> Fallible<HandRef> {
         check_keys(
             &f,
             &format!("fingers[{k}]"),
-            &["robot", "link", "home", "point"],
+            &["robot", "link", "home", "point", "approach"],
         )?;
         let text = |key: &str| -> Fallible<String> {
             f.get(key)
@@ -147,19 +149,23 @@ fn hand(c: &CellRef, object: &str, m: &Map) -> Fallible<HandRef> {
             arr("point")?.unwrap_or_else(nalgebra::Vector3::zeros),
             home,
         ));
+        approaches.push(arr("approach")?);
     }
     let cell = c.cell()?;
-    let h = Hand::new(&cell, object, radius, tip, &fingers).map_err(script_error)?;
+    let mut h = Hand::new(&cell, object, radius, tip, &fingers).map_err(script_error)?;
+    for (i, a) in approaches.into_iter().enumerate() {
+        if let Some(a) = a {
+            h.approach(i, a).map_err(script_error)?;
+        }
+    }
     Ok(HandRef {
         cell: c.clone(),
         hand: Rc::new(h),
     })
 }
 
-fn run(h: &HandRef, q: &Config, s: &SimRef, m: &Map) -> Fallible<GaitRunRef> {
-    let mut keys = GAIT_KEYS.to_vec();
-    keys.extend(["replan", "turn_rate", "swing_rate", "lift_rate", "hold"]);
-    check_keys(m, "gaiting", &keys)?;
+/// The options of a run (or a plan) of a gait: the gait's, and the rates.
+fn run_options(m: &Map) -> Fallible<(nalgebra::Vector3<f64>, f64, GaitRunOptions)> {
     let (axis, angle, gait) = gait_options(m)?;
     let d = GaitRunOptions::default();
     let replan = match m.get("replan") {
@@ -176,12 +182,118 @@ fn run(h: &HandRef, q: &Config, s: &SimRef, m: &Map) -> Fallible<GaitRunRef> {
         lift_rate: opt_num(m, "lift_rate", d.lift_rate)?,
         hold: opt_num(m, "hold", d.hold)?,
     };
+    Ok((axis, angle, o))
+}
+
+/// The gait planned from the ball's pose at home (the contacts at their homes).
+fn planned(
+    h: &HandRef,
+    axis: nalgebra::Vector3<f64>,
+    angle: f64,
+    o: &GaitOptions,
+) -> Fallible<BallGait> {
+    let b = &h.hand.ball;
+    let from = BallState {
+        orientation: nalgebra::UnitQuaternion::identity(),
+        contacts: vec![(0.0, 0.0); b.fingers.len()],
+    };
+    b.rotate(&from, axis, angle, o).map_err(script_error)
+}
+
+const RATES: [&str; 5] = ["replan", "turn_rate", "swing_rate", "lift_rate", "hold"];
+
+fn run(h: &HandRef, q: &Config, s: &SimRef, m: &Map) -> Fallible<GaitRunRef> {
+    let mut keys = GAIT_KEYS.to_vec();
+    keys.extend(RATES);
+    keys.push("record");
+    check_keys(m, "gaiting", &keys)?;
+    let (axis, angle, o) = run_options(m)?;
     let cell = h.cell.cell()?;
     q.fits(&cell)?;
     let sensors = cell.sensors();
     let mut sim = s.simulator(&cell, &sensors, &q.q)?;
-    let r = run_gait(&cell, &h.hand, &mut sim, axis, angle, &o).map_err(script_error)?;
+    let file = match m.get("record") {
+        Some(v) => Some(v.clone().into_string().map_err(|t| {
+            script_error(format!("gaiting `record`: expected a file name, got {t}"))
+        })?),
+        None => None,
+    };
+    let r = match file {
+        None => run_gait(&cell, &h.hand, &mut sim, axis, angle, &o, &mut ()),
+        Some(file) => {
+            let path = h
+                .cell
+                .0
+                .borrow()
+                .shared
+                .borrow()
+                .files
+                .writable(&file)
+                .map_err(script_error)?;
+            // The scene registers the gait planned open loop: the plan a replanned run
+            // sets out on.
+            let gait = planned(h, axis, angle, &o.gait)?;
+            let plan = h
+                .hand
+                .plan(&cell, &q.q, &gait, &o, sim.dt())
+                .map_err(script_error)?;
+            let graph = empty_graph();
+            let mut rec = strata_core::record::Recorder::create(&path).map_err(script_error)?;
+            let r = {
+                let mut sink = strata_core::exec::RecordSink::new(
+                    &mut rec,
+                    &cell,
+                    &graph,
+                    &plan,
+                    &sensors,
+                    sim.dt(),
+                    0.0,
+                )
+                .map_err(script_error)?;
+                run_gait(&cell, &h.hand, &mut sim, axis, angle, &o, &mut sink)
+            };
+            rec.finish().map_err(script_error)?;
+            r
+        }
+    }
+    .map_err(script_error)?;
     Ok(GaitRunRef(Rc::new(r)))
+}
+
+/// A graph of no grippers: a gait's segments are flows, not edges.
+fn empty_graph() -> strata_core::graph::Graph {
+    strata_core::graph::Graph {
+        grippers: Vec::new(),
+        handles: Vec::new(),
+        env_surfaces: Vec::new(),
+        object_surfaces: Vec::new(),
+        states: Vec::new(),
+        edges: Vec::new(),
+    }
+}
+
+fn gait_plan(h: &HandRef, q: &Config, m: &Map) -> Fallible<super::plan::PlanRef> {
+    let mut keys = GAIT_KEYS.to_vec();
+    keys.extend(["turn_rate", "swing_rate", "lift_rate", "rate"]);
+    check_keys(m, "hand.plan", &keys)?;
+    let (axis, angle, o) = run_options(m)?;
+    let rate = strata_core::bounds::SIM_RATE
+        .check("hand.plan `rate`", opt_num(m, "rate", 100.0)?)
+        .map_err(script_error)?;
+    let cell = h.cell.cell()?;
+    q.fits(&cell)?;
+    let gait = planned(h, axis, angle, &o.gait)?;
+    let plan = h
+        .hand
+        .plan(&cell, &q.q, &gait, &o, 1.0 / rate)
+        .map_err(script_error)?;
+    let shared = h.cell.0.borrow().shared.clone();
+    Ok(super::plan::PlanRef {
+        plan: Rc::new(plan),
+        cell,
+        shared,
+        graph: None,
+    })
 }
 
 fn floats(v: &[f64]) -> Array {
@@ -194,7 +306,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         .register_type_with_name::<BallGaitRef>("BallGait")
         .register_type_with_name::<GaitRunRef>("GaitRun");
     reg.section("Finger gaiting: a ball turned by fingertips");
-    reg.doc("cell.hand(ball: string, spec: map) -> Hand", "The object `ball` (a sphere) held by fingertips of the cell's arms: `#{ radius (the ball's, m), tip_radius (the fingertips', m, default 0: point contacts), fingers: [#{ robot, link (that carries the fingertip), point ([x, y, z] of the fingertip's centre in the link, default 0), home ([x, y, z]: the direction from the ball's centre where its contact sits) }] }`.")
+    reg.doc("cell.hand(ball: string, spec: map) -> Hand", "The object `ball` (a sphere) held by fingertips of the cell's arms: `#{ radius (the ball's, m), tip_radius (the fingertips', m, default 0: point contacts), fingers: [#{ robot, link (that carries the fingertip), point ([x, y, z] of the fingertip's centre in the link, default 0), home ([x, y, z]: the direction from the ball's centre where its contact sits), approach ([x, y, z]: where the link's z axis points at the grasp, default at the centre) }] }`.")
         .register_fn("hand", |c: &mut CellRef, ball: &str, m: Map| hand(c, ball, &m));
     reg.doc("hand.grasp(q: Config) -> Config", "`q` with every fingertip on the ball at its home (the ball where `q` has it), by inverse kinematics of each arm from where `q` has it; an error names a finger that cannot reach.")
         .register_fn("grasp", |h: &mut HandRef, q: Config| -> Fallible<Config> {
@@ -217,10 +329,10 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         .register_fn("gait", |h: &mut HandRef, m: Map| -> Fallible<BallGaitRef> {
             check_keys(&m, "gait", &GAIT_KEYS)?;
             let (axis, angle, o) = gait_options(&m)?;
-            let b = &h.hand.ball;
-            let from = BallState { orientation: nalgebra::UnitQuaternion::identity(), contacts: vec![(0.0, 0.0); b.fingers.len()] };
-            Ok(BallGaitRef(Rc::new(b.rotate(&from, axis, angle, &o).map_err(script_error)?)))
+            Ok(BallGaitRef(Rc::new(planned(h, axis, angle, &o)?)))
         });
+    reg.doc("hand.plan(q: Config, options: map) -> Plan", "The gait of `hand.gait` as a plan of the cell from `q` (the fingers on the ball): one segment per piece (its `flow`: #{ field, stratum, time }), its waypoints the flow mapped to the arms' joints every tick (1/`rate` s, default 100 Hz) by the Newton steps a run takes, the ball turned as the flow turns it, timed by `turn_rate`, `swing_rate`, `lift_rate` (as `cell.gaiting`); `plan.at(t)` interpolates between ticks, `plan.save` writes it. Options: those of `hand.gait`, the rates and `rate`.")
+        .register_fn("plan", |h: &mut HandRef, q: Config, m: Map| gait_plan(h, &q, &m));
     reg.doc("ball_gait.cycles: int", "Its cycles.")
         .register_get("cycles", |g: &mut BallGaitRef| g.0.cycles.len() as i64);
     reg.doc(
@@ -264,7 +376,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
             g.0.error
         )
     });
-    reg.doc("cell.gaiting(hand: Hand, q: Config, sim: Sim, options: map) -> GaitRun", "Run the gait that turns the hand's ball on the simulator from `q` (the fingers on the ball: `hand.grasp`): each tick every fingertip's target from the gait's state (its orientation held as at the grasp), each arm's Jacobian mapping it to joint velocities; the simulated ball follows the fingertips that touch it, and slips by the sim's `contact_slip` at each finger switch. Options: those of `hand.gait`, `replan` (plan each cycle from the ball's pose measured by the cell's cameras and the contacts read from the joints, default false: open loop), `turn_rate` (rad/s, default 0.5), `swing_rate` (default 1), `lift_rate` (m/s, default 0.05), `hold` (s held still for each measurement, default 0.1).")
+    reg.doc("cell.gaiting(hand: Hand, q: Config, sim: Sim, options: map) -> GaitRun", "Run the gait that turns the hand's ball on the simulator from `q` (the fingers on the ball: `hand.grasp`): each tick every fingertip's target from the gait's state (its orientation held as at the grasp), each arm's Jacobian mapping it to joint velocities; the simulated ball follows the fingertips that touch it, and slips by the sim's `contact_slip` at each finger switch. Options: those of `hand.gait`, `replan` (plan each cycle from the ball's pose measured by the cell's cameras and the contacts read from the joints, default false: open loop), `turn_rate` (rad/s, default 0.5), `swing_rate` (default 1), `lift_rate` (m/s, default 0.05), `hold` (s held still for each measurement, default 0.1), `record` (an MCAP file: the cell's frames every tick, the ball's included, one segment per piece, the fingers' touches and lifts as events, the cameras' sightings).")
         .register_fn("gaiting", |c: &mut CellRef, h: HandRef, q: Config, s: SimRef, m: Map| {
             let _ = c;
             run(&h, &q, &s, &m)

@@ -514,7 +514,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         });
     reg.doc(
         "plan.segments: array",
-        "The segments as maps `#{edge, from, to, start, end, start_speed, end_speed}` (times in s; the path speeds at the segment's ends, 0 where it starts or ends at rest, in the norm of the robots' coordinates per s).",
+        "The segments as maps `#{edge, from, to, start, end, start_speed, end_speed}` (times in s; the path speeds at the segment's ends, 0 where it starts or ends at rest, in the norm of the robots' coordinates per s); a gait's segments (`hand.plan`) also have `flow`: #{ field, stratum (the contacts down), time (its signed input) }.",
     )
     .register_get("segments", |p: &mut PlanRef| {
         p.plan
@@ -529,6 +529,14 @@ pub(super) fn register(reg: &mut Registry<'_>) {
                 m.insert("end".into(), s.end().into());
                 m.insert("start_speed".into(), s.start_speed().into());
                 m.insert("end_speed".into(), s.end_speed().into());
+                if let Some(f) = &s.flow {
+                    let mut flow = Map::new();
+                    flow.insert("field".into(), f.field.clone().into());
+                    let stratum: Array = f.stratum.iter().map(|c| c.clone().into()).collect();
+                    flow.insert("stratum".into(), stratum.into());
+                    flow.insert("time".into(), f.time.into());
+                    m.insert("flow".into(), flow.into());
+                }
                 Dynamic::from_map(m)
             })
             .collect::<Array>()

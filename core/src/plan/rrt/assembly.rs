@@ -110,6 +110,7 @@ pub(in crate::plan) fn assemble(
             blends,
             knots: Vec::new(),
             carried: carried_info,
+            flow: None,
         };
         segments.push(seg);
     }
