@@ -809,6 +809,7 @@ let q_hand = hand.grasp(hc.default_config());
 let ball_gait = hand.gait(#{ axis: [0.0, 0.0, 1.0], angle: 0.2 });
 let gait_run = hc.gaiting(hand, q_hand, sim(#{ rate: 100.0 }), #{ axis: [0.0, 0.0, 1.0], angle: 0.2 });
 let gait_plan = hand.plan(q_hand, #{ axis: [0.0, 0.0, 1.0], angle: 0.2 });
+let check_report = strat.check([0.0, 0.0, 0.0], #{});
 "#;
 
 /// A type the generator knows how to make values of.
@@ -863,6 +864,7 @@ const TYPED: &[(&str, &[&str])] = &[
     ("Hand", &["hand"]),
     ("BallGait", &["ball_gait"]),
     ("GaitRun", &["gait_run"]),
+    ("CheckReport", &["check_report"]),
 ];
 
 const NUMBERS: &[&str] = &[

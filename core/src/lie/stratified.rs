@@ -235,6 +235,74 @@ impl<'a> StratifiedSystem<'a> {
         Ok(())
     }
 
+    /// Member `i`'s stratum, its contacts in order, each once.
+    fn stratum_of(&self, i: usize) -> Vec<usize> {
+        let mut s = self.members[i].stratum.clone();
+        s.sort_unstable();
+        s.dedup();
+        s
+    }
+
+    /// Fails unless at `x` every member leaves every gap alone (a field of a stratum
+    /// keeps its contacts where they are) and every switching field moves its own gap at
+    /// unit rate (a lift of height `h` flows for `h`), naming the field.
+    fn check_gaps(&self, x: &[f64]) -> Result<()> {
+        for m in &self.members {
+            let v = m.field.value(x)?;
+            for c in &self.contacts {
+                let g = v.get(c.gap).copied().unwrap_or(f64::NAN);
+                if g.is_nan() || g.abs() >= 1e-9 {
+                    return Err(Error::Invalid(format!(
+                        "field `{}` moves contact `{}`'s gap (at rate {g}): a field of a stratum must keep the contacts where they are; moving them is a switching field's work",
+                        m.field.name(),
+                        c.name
+                    )));
+                }
+            }
+        }
+        for (s, c) in self.switches.iter().zip(&self.contacts) {
+            let v = s.value(x)?;
+            let g = v.get(c.gap).copied().unwrap_or(f64::NAN);
+            if g.is_nan() || (g - 1.0).abs() >= 1e-9 {
+                return Err(Error::Invalid(format!(
+                    "switching field `{}` moves contact `{}`'s gap at rate {g}: it must lift at rate 1 (a lift of height h flows for h)",
+                    s.name(),
+                    c.name
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// The brackets of each switching field with every other field whose norm at `x` is
+    /// over `tol`: where decoupling fails.
+    fn couplings(&self, x: &[f64], tol: f64) -> Result<Vec<Coupling>> {
+        let pair = HallBasis::new(2, 2)?;
+        let mut coupled = Vec::new();
+        let others: Vec<&dyn VectorField> = self
+            .members
+            .iter()
+            .map(|m| &*m.field)
+            .chain(self.switches.iter().map(|s| &**s))
+            .collect();
+        for (k, s) in self.switches.iter().enumerate() {
+            for (j, &f) in others.iter().enumerate() {
+                if j == self.members.len() + k {
+                    continue;
+                }
+                let (b, _) = bracket(&[&**s, f], &pair, 2, x)?;
+                if b.norm() > tol {
+                    coupled.push(Coupling {
+                        switch: s.name().to_string(),
+                        field: f.name().to_string(),
+                        norm: b.norm(),
+                    });
+                }
+            }
+        }
+        Ok(coupled)
+    }
+
     /// The bottom stratum's coordinates: every coordinate that is no contact's gap.
     pub fn bottom(&self) -> Vec<usize> {
         (0..self.names.len())
@@ -267,29 +335,7 @@ impl<'a> StratifiedSystem<'a> {
                 x.len()
             )));
         }
-        let pair = HallBasis::new(2, 2)?;
-        let mut coupled = Vec::new();
-        let others: Vec<&dyn VectorField> = self
-            .members
-            .iter()
-            .map(|m| &*m.field)
-            .chain(self.switches.iter().map(|s| &**s))
-            .collect();
-        for (k, s) in self.switches.iter().enumerate() {
-            for (j, &f) in others.iter().enumerate() {
-                if j == self.members.len() + k {
-                    continue;
-                }
-                let (b, _) = bracket(&[&**s, f], &pair, 2, x)?;
-                if b.norm() > tol {
-                    coupled.push(Coupling {
-                        switch: s.name().to_string(),
-                        field: f.name().to_string(),
-                        norm: b.norm(),
-                    });
-                }
-            }
-        }
+        let coupled = self.couplings(x, tol)?;
         let bottom = self.bottom();
         let xb: Vec<f64> = bottom.iter().map(|&i| x[i]).collect();
         let fields = self.on_bottom();
@@ -318,15 +364,16 @@ impl<'a> StratifiedSystem<'a> {
             Ok((have, needed))
         };
         let mut strata: Vec<Vec<usize>> = Vec::new();
-        for m in &self.members {
-            if !strata.contains(&m.stratum) {
-                strata.push(m.stratum.clone());
+        for i in 0..self.members.len() {
+            let s = self.stratum_of(i);
+            if !strata.contains(&s) {
+                strata.push(s);
             }
         }
         let mut per = Vec::new();
         for s in &strata {
             let own: Vec<usize> = (0..self.members.len())
-                .filter(|&i| &self.members[i].stratum == s)
+                .filter(|&i| &self.stratum_of(i) == s)
                 .collect();
             let names = s.iter().map(|&c| self.contacts[c].name.clone()).collect();
             per.push((names, rank_of(&own, order)?.0));
@@ -369,6 +416,14 @@ impl<'a> StratifiedSystem<'a> {
                 "the lift must be a positive height, got {lift}"
             )));
         }
+        self.check_gaps(start.as_slice())?;
+        // Without decoupling, switching moves what the gait was planned to keep.
+        if let Some(c) = self.couplings(start.as_slice(), 1e-9)?.first() {
+            return Err(Error::Invalid(format!(
+                "the switching fields are not decoupled: [{}, {}] = {:.3e} at the start; the stratified planner does not apply as it is (see `check`)",
+                c.switch, c.field, c.norm
+            )));
+        }
         let bottom = self.bottom();
         let fields = self.on_bottom();
         let f: Vec<&dyn VectorField> = fields.iter().map(|f| f as &dyn VectorField).collect();
@@ -405,7 +460,7 @@ impl<'a> StratifiedSystem<'a> {
             }
         };
         for p in steering.pieces() {
-            let to = &self.members[p.field].stratum;
+            let to = &self.stratum_of(p.field);
             if *to != active {
                 mode_changes += 1;
                 switch(&mut pieces, &mut active, to);
@@ -565,6 +620,60 @@ mod tests {
             r.coupled
         );
         assert!(!r.controllable());
+        // Planning refuses a field that moves a gap, and a switch not at unit rate.
+        let x0 = state(&[0.0; 5]);
+        let e = bad
+            .plan(
+                &x0,
+                &state(&[0.0, 0.1, 0.0, 0.0, 0.0]),
+                2,
+                0.05,
+                &SteerOptions::default(),
+            )
+            .map(|_| ())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("not decoupled: [lift1, sweep1]"), "{e}");
+        let mut pushy = sweep_and_turn();
+        pushy.members[2].field = Box::new(Analytic::new("swing1", 7, |_| {
+            let mut v = vec![c(0.0); 7];
+            v[3] = c(1.0);
+            v[6] = c(0.5);
+            v
+        }));
+        let e = pushy
+            .plan(
+                &x0,
+                &state(&[0.0, 0.1, 0.0, 0.0, 0.0]),
+                2,
+                0.05,
+                &SteerOptions::default(),
+            )
+            .map(|_| ())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("`swing1` moves contact `2`"), "{e}");
+        let mut fast = sweep_and_turn();
+        fast.switches[1] = Box::new(Analytic::new("lift2", 7, |_| {
+            let mut v = vec![c(0.0); 7];
+            v[6] = c(2.0);
+            v
+        }));
+        let e = fast
+            .plan(
+                &x0,
+                &state(&[0.0, 0.1, 0.0, 0.0, 0.0]),
+                2,
+                0.05,
+                &SteerOptions::default(),
+            )
+            .map(|_| ())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("`lift2` moves contact `2`'s gap at rate 2"),
+            "{e}"
+        );
     }
 
     /// The sideways step: four pieces, four changes of stratum, the closed-form end

@@ -315,15 +315,15 @@ pub(super) fn register(reg: &mut Registry<'_>) {
             let out = h.hand.grasp(&cell, &q.q).map_err(script_error)?;
             Ok(Config { q: out, names: q.names.clone() })
         });
-    reg.doc("hand.check(axis: array) -> map", "Decoupling and stratified controllability of the hand's gait system at home (rolling about `axis` and two axes normal to it with every finger down, each finger swinging while the others hold, each finger's lift): the report of `stratified.check`.")
-        .register_fn("check", |h: &mut HandRef, axis: Array| -> Fallible<Map> {
+    reg.doc("hand.check(axis: array) -> CheckReport", "Decoupling and stratified controllability of the hand's gait system at home (rolling about `axis` and two axes normal to it with every finger down, each finger swinging while the others hold, each finger's lift): the report of `stratified.check`.")
+        .register_fn("check", |h: &mut HandRef, axis: Array| -> Fallible<super::lie::CheckRef> {
             let axis = vec3(&axis, "check `axis`")?;
             let axis = nalgebra::Unit::try_new(axis, 1e-9).ok_or_else(|| script_error("check `axis` must be nonzero"))?;
             let b = &h.hand.ball;
             let sys = b.system(&Ball::axes_about(axis)).map_err(script_error)?;
             let x = b.state(&vec![(0.0, 0.0); b.fingers.len()]).map_err(script_error)?;
             let r = sys.check(x.as_slice(), 2, 1e-9).map_err(script_error)?;
-            Ok(super::lie::report_map(&r))
+            Ok(super::lie::CheckRef(Rc::new(r)))
         });
     reg.doc("hand.gait(options: map) -> BallGait", "Plan the ball's rotation by `angle` (rad, any size) about `axis` ([x, y, z], normalised) from its pose at home as a gait: ⌈|angle|/step⌉ cycles along the nominal rotation, each rolling the ball one step with every finger down, then bringing each finger back home in turn (lift, swing, lower); the chart is centred again at each cycle, and the last cycle iterated to `tol`. Options: `axis`, `angle`, `step` (largest rotation per cycle, default 0.116 rad), `order` (of brackets, [1, 4], default 1), `lift` (m, default 0.005), `passes` (of the last cycle, default 8), `tol` (default 1e-10), `flow_step` (the flows' integration step, default 0.01).")
         .register_fn("gait", |h: &mut HandRef, m: Map| -> Fallible<BallGaitRef> {

@@ -372,7 +372,48 @@ fn core_system<'a>(ctx: &'a NativeCallContext<'a>, s: &'a StrataRef) -> Stratifi
     }
 }
 
-fn check(ctx: &NativeCallContext, s: &StrataRef, x: &Array, m: &Map) -> Fallible<Map> {
+/// What `check` found: decoupling and stratified controllability, readable in the REPL.
+#[derive(Clone)]
+pub struct CheckRef(pub(super) Rc<strata_core::lie::Report>);
+
+impl std::fmt::Display for CheckRef {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let r = &self.0;
+        if r.coupled.is_empty() {
+            writeln!(
+                f,
+                "decoupled: every switching field commutes with every other field"
+            )?;
+        } else {
+            writeln!(f, "not decoupled:")?;
+            for c in &r.coupled {
+                writeln!(f, "  [{}, {}] = {:.3e}", c.switch, c.field, c.norm)?;
+            }
+        }
+        for (names, rank) in &r.strata {
+            writeln!(f, "stratum {names:?}: rank {rank} of {}", r.dim)?;
+        }
+        write!(
+            f,
+            "all fields: rank {}; with brackets: {} of {}{}; {}",
+            r.stacked,
+            r.with_brackets,
+            r.dim,
+            if r.needed.is_empty() {
+                String::new()
+            } else {
+                format!(", needing {}", r.needed.join(", "))
+            },
+            if r.controllable() {
+                "stratified controllable"
+            } else {
+                "not stratified controllable"
+            }
+        )
+    }
+}
+
+fn check(ctx: &NativeCallContext, s: &StrataRef, x: &Array, m: &Map) -> Fallible<CheckRef> {
     check_keys(m, "check", &["order", "tol"])?;
     let order = match m.get("order") {
         Some(v) => whole(v, "check `order`", ORDER)? as usize,
@@ -382,11 +423,11 @@ fn check(ctx: &NativeCallContext, s: &StrataRef, x: &Array, m: &Map) -> Fallible
     let x = state(x, s.names.len(), "check")?;
     let sys = core_system(ctx, s);
     let r = sys.check(&x, order, tol).map_err(script_error)?;
-    Ok(report_map(&r))
+    Ok(CheckRef(Rc::new(r)))
 }
 
 /// A check's report as a script map.
-pub(super) fn report_map(r: &strata_core::lie::Report) -> Map {
+fn report_map(r: &strata_core::lie::Report) -> Map {
     let mut out = Map::new();
     let coupled: Array = r
         .coupled
@@ -606,8 +647,26 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         .register_fn("plan", |ctx: NativeCallContext, s: &mut SystemRef, a: Array, b: Array, m: Map| system_plan(&ctx, s, &a, &b, &m));
     reg.doc("stratified(spec: map) -> StratifiedSystem", "A stratified system: `#{ names: [coordinates], contacts: [#{ name, gap }] (contact `name` is active where coordinate `gap` is 0), fields: [#{ field, stratum: [contacts active while it flows] }] (the planner's generators, in order), switches: [one Field per contact, lifting it] }`.")
         .register_fn("stratified", |m: Map| stratified(&m));
-    reg.doc("stratified.check(x: array, options: map) -> map", "Decoupling and stratified controllability at `x` (every gap 0): `coupled` (the switching fields' brackets with other fields that do not vanish, with their norms), `strata` (per stratum, the rank on the bottom stratum's coordinates of its own fields and brackets), `stacked` (all fields, no brackets), `with_brackets`, `needed` (the brackets the full rank needs), `dim`, `controllable`. Options: `order` (default 2), `tol` (on a bracket's norm, default 1e-9).")
+    reg.doc("stratified.check(x: array, options: map) -> CheckReport", "Decoupling and stratified controllability at `x` (every gap 0): `coupled` (the switching fields' brackets with other fields that do not vanish, with their norms), `strata` (per stratum, the rank on the bottom stratum's coordinates of its own fields and brackets), `stacked` (all fields, no brackets), `with_brackets`, `needed` (the brackets the full rank needs), `dim`, `controllable`; printed, a readable report. Options: `order` (default 2), `tol` (on a bracket's norm, default 1e-9).")
         .register_fn("check", |ctx: NativeCallContext, s: &mut StrataRef, x: Array, m: Map| check(&ctx, s, &x, &m));
+    reg.engine()
+        .register_type_with_name::<CheckRef>("CheckReport");
+    for (key, doc) in [
+        ("coupled", "check_report.coupled: array|The switching fields' brackets with other fields that do not vanish, as `[switch, field] = norm`."),
+        ("strata", "check_report.strata: array|Per stratum: #{ contacts, rank } (the rank on the bottom stratum's coordinates of its own fields and brackets)."),
+        ("stacked", "check_report.stacked: int|The rank of all fields, no brackets."),
+        ("with_brackets", "check_report.with_brackets: int|The rank of all fields and their brackets to the order."),
+        ("needed", "check_report.needed: array|The brackets the full rank needs."),
+        ("dim", "check_report.dim: int|The bottom stratum's dimension."),
+        ("controllable", "check_report.controllable: bool|Decoupled, and of full rank with brackets: stratified controllable."),
+    ] {
+        let (sig, text) = doc.split_once('|').unwrap_or((doc, ""));
+        reg.doc(sig, text).register_get(key, move |c: &mut CheckRef| {
+            report_map(&c.0).get(key).cloned().unwrap_or(Dynamic::UNIT)
+        });
+    }
+    reg.doc("to_string(check_report: CheckReport) -> string", "The report as the REPL prints it: decoupled or the brackets that fail with their norms, each stratum's rank, the stacked rank with brackets and those needed, controllable or not.")
+        .register_fn("to_string", |c: &mut CheckRef| c.to_string());
     reg.doc("stratified.plan(start: array, goal: array, options: map) -> Gait", "The gait from `start` to `goal` (every gap 0): steered on the bottom stratum as `system.plan` steers, each field's flows on its stratum, between strata the next stratum's contacts lowered then the last one's lifted (each switching field flowing `lift` long, default 0.05), every contact lowered at the end. Options as `system.plan`, and `lift`.")
         .register_fn("plan", |ctx: NativeCallContext, s: &mut StrataRef, a: Array, b: Array, m: Map| strata_plan(&ctx, s, &a, &b, &m));
     reg.doc("gait.pieces: array", "Each flow in order: #{field (its name, or `lift C` / `lower C` for a switch), time (signed, s), stratum (the contacts active while it flows, for a stratified system: a contact being lowered is not yet)}.")
