@@ -810,6 +810,8 @@ let ball_gait = hand.gait(#{ axis: [0.0, 0.0, 1.0], angle: 0.2 });
 let gait_run = hc.gaiting(hand, q_hand, sim(#{ rate: 100.0 }), #{ axis: [0.0, 0.0, 1.0], angle: 0.2 });
 let gait_plan = hand.plan(q_hand, #{ axis: [0.0, 0.0, 1.0], angle: 0.2 });
 let check_report = strat.check([0.0, 0.0, 0.0], #{});
+let broll = hand.roll([0.0, 0.0, 1.0], ["hp"]);
+let bsystem = hand.system([0.0, 0.0, 1.0]);
 "#;
 
 /// A type the generator knows how to make values of.
@@ -857,9 +859,9 @@ const TYPED: &[(&str, &[&str])] = &[
     ("Matrix", &["m2", "m_wide"]),
     ("Task", &["task_nan", "task_huge", "task_pose"]),
     ("Jet", &["jet"]),
-    ("Field", &["fld"]),
+    ("Field", &["fld", "broll"]),
     ("System", &["probe"]),
-    ("StratifiedSystem", &["strat"]),
+    ("StratifiedSystem", &["strat", "bsystem"]),
     ("Gait", &["sgait"]),
     ("Hand", &["hand"]),
     ("BallGait", &["ball_gait"]),

@@ -296,6 +296,19 @@ fn gait_plan(h: &HandRef, q: &Config, m: &Map) -> Fallible<super::plan::PlanRef>
     })
 }
 
+fn finger_index(b: &Ball, name: &str) -> Fallible<usize> {
+    b.fingers
+        .iter()
+        .position(|f| f.name == name)
+        .ok_or_else(|| {
+            script_error(strata_core::Error::unknown(
+                "finger",
+                name,
+                b.fingers.iter().map(|f| f.name.as_str()),
+            ))
+        })
+}
+
 fn floats(v: &[f64]) -> Array {
     v.iter().map(|&x| Dynamic::from_float(x)).collect()
 }
@@ -324,6 +337,40 @@ pub(super) fn register(reg: &mut Registry<'_>) {
             let x = b.state(&vec![(0.0, 0.0); b.fingers.len()]).map_err(script_error)?;
             let r = sys.check(x.as_slice(), 2, 1e-9).map_err(script_error)?;
             Ok(super::lie::CheckRef(Rc::new(r)))
+        });
+    reg.doc("hand.system(axis: array) -> StratifiedSystem", "The hand's gait system as a stratified system of built-in fields (its state `rx ry rz`, `a_F b_F` per finger, `l_F` per finger): rolling about `axis` and two axes normal to it with every finger down, each finger swinging while the others hold, each finger's lift; for `check` and `plan` as any stratified system (`plan` steers in one chart: for rotations past a fraction of a turn, `hand.gait`).")
+        .register_fn("system", |h: &mut HandRef, axis: Array| -> Fallible<super::lie::StrataRef> {
+            let axis = vec3(&axis, "system `axis`")?;
+            let axis = nalgebra::Unit::try_new(axis, 1e-9).ok_or_else(|| script_error("system `axis` must be nonzero"))?;
+            let sys = h.hand.ball.system(&Ball::axes_about(axis)).map_err(script_error)?;
+            Ok(super::lie::StrataRef::builtin(sys))
+        });
+    reg.doc("hand.roll(axis: array, fingers: array) -> Field", "The built-in roll: the ball turning about `axis` at unit rate, the fingers named in `fingers` rolling with it (their contacts carried at ρ/(ρ+ρ_f) of its turn), on the hand's state. Its brackets with other rolls are computed in closed form.")
+        .register_fn("roll", |h: &mut HandRef, axis: Array, fingers: Array| -> Fallible<super::lie::FieldRef> {
+            let axis = vec3(&axis, "roll `axis`")?;
+            let axis = nalgebra::Unit::try_new(axis, 1e-9).ok_or_else(|| script_error("roll `axis` must be nonzero"))?;
+            let b = &h.hand.ball;
+            let followers = fingers.iter().map(|d| {
+                let name = d.clone().into_string().map_err(|t| script_error(format!("roll `fingers`: expected finger names, got {t}")))?;
+                b.fingers.iter().position(|f| f.name == name).ok_or_else(|| script_error(strata_core::Error::unknown("finger", &name, b.fingers.iter().map(|f| f.name.as_str()))))
+            }).collect::<Fallible<Vec<usize>>>()?;
+            let r = b.roll("roll", axis, &followers).map_err(script_error)?;
+            Ok(super::lie::FieldRef::builtin(Rc::new(r)))
+        });
+    reg.doc("hand.slide(finger: string, coordinate: string) -> Field", "The built-in slide: finger `finger`'s contact moving over the ball along its chart's `a` or `b` coordinate (sliding on a stratum where the finger is down, swinging where it is lifted).")
+        .register_fn("slide", |h: &mut HandRef, finger: &str, c: &str| -> Fallible<super::lie::FieldRef> {
+            let b = &h.hand.ball;
+            let i = finger_index(b, finger)?;
+            let which = match c { "a" => 0, "b" => 1, _ => return Err(script_error(format!("slide: the coordinate is \"a\" or \"b\", not {c:?}"))) };
+            let f = b.slide(&format!("slide_{c}_{finger}"), i, which).map_err(script_error)?;
+            Ok(super::lie::FieldRef::builtin(Rc::new(f)))
+        });
+    reg.doc("hand.lift(finger: string) -> Field", "The built-in switching field of finger `finger`: its fingertip lifting off the ball at unit rate (backwards: lowering onto it).")
+        .register_fn("lift", |h: &mut HandRef, finger: &str| -> Fallible<super::lie::FieldRef> {
+            let b = &h.hand.ball;
+            let i = finger_index(b, finger)?;
+            let f = b.lift(&format!("lift_{finger}"), i).map_err(script_error)?;
+            Ok(super::lie::FieldRef::builtin(Rc::new(f)))
         });
     reg.doc("hand.gait(options: map) -> BallGait", "Plan the ball's rotation by `angle` (rad, any size) about `axis` ([x, y, z], normalised) from its pose at home as a gait: ⌈|angle|/step⌉ cycles along the nominal rotation, each rolling the ball one step with every finger down, then bringing each finger back home in turn (lift, swing, lower); the chart is centred again at each cycle, and the last cycle iterated to `tol`. Options: `axis`, `angle`, `step` (largest rotation per cycle, default 0.116 rad), `order` (of brackets, [1, 4], default 1), `lift` (m, default 0.005), `passes` (of the last cycle, default 8), `tol` (default 1e-10), `flow_step` (the flows' integration step, default 0.01).")
         .register_fn("gait", |h: &mut HandRef, m: Map| -> Fallible<BallGaitRef> {

@@ -14,9 +14,41 @@ use strata_core::lie::{
 /// A vector field: a closure from the state (an array of numbers) to its velocity.
 #[derive(Clone)]
 pub struct FieldRef {
-    name: String,
-    dim: usize,
-    f: FnPtr,
+    pub(super) name: String,
+    pub(super) dim: usize,
+    pub(super) body: Body,
+}
+
+/// What computes a field: a script's closure, or one of the engine's built-in fields (a
+/// ball's rolls, slides and lifts: exact derivatives, brackets in closed form).
+#[derive(Clone)]
+pub(super) enum Body {
+    Closure(FnPtr),
+    Builtin(Rc<dyn VectorField>),
+}
+
+/// A built-in field as the planner takes it: everything it knows is passed on.
+struct Builtin(Rc<dyn VectorField>);
+
+impl VectorField for Builtin {
+    fn name(&self) -> &str {
+        self.0.name()
+    }
+    fn dim(&self) -> usize {
+        self.0.dim()
+    }
+    fn eval(&self, x: &[Jet]) -> strata_core::Result<Vec<Jet>> {
+        self.0.eval(x)
+    }
+    fn value(&self, x: &[f64]) -> strata_core::Result<Vec<f64>> {
+        self.0.value(x)
+    }
+    fn family(&self) -> Option<&dyn strata_core::lie::Family> {
+        self.0.family()
+    }
+    fn flow(&self, x: &[f64], t: f64) -> Option<strata_core::Result<Vec<f64>>> {
+        self.0.flow(x, t)
+    }
 }
 
 /// A driftless system: fields, the generators of its brackets.
@@ -54,6 +86,7 @@ const MAX_DIM: i64 = 1000;
 struct Scripted<'a> {
     ctx: &'a NativeCallContext<'a>,
     field: &'a FieldRef,
+    closure: &'a FnPtr,
     differences: Sampled<'a>,
 }
 
@@ -70,7 +103,9 @@ impl VectorField for Scripted<'_> {
         }
         let f = self.field;
         let arg: Array = x.iter().map(|j| Dynamic::from(j.clone())).collect();
-        let out = f.f.call_within_context::<Dynamic>(self.ctx, (arg,));
+        let out = self
+            .closure
+            .call_within_context::<Dynamic>(self.ctx, (arg,));
         let jets = out.ok().and_then(|out| {
             let a = out.read_lock::<Array>()?;
             a.iter()
@@ -91,20 +126,26 @@ impl VectorField for Scripted<'_> {
     }
 }
 
-fn scripted<'a>(ctx: &'a NativeCallContext<'a>, f: &'a FieldRef) -> Scripted<'a> {
-    Scripted {
-        ctx,
-        field: f,
-        differences: sampled(ctx, f),
+/// The field as the engine evaluates it: a closure within the script's context, or a
+/// built-in field as it is.
+fn scripted<'a>(ctx: &'a NativeCallContext<'a>, f: &'a FieldRef) -> Box<dyn VectorField + 'a> {
+    match &f.body {
+        Body::Closure(closure) => Box::new(Scripted {
+            ctx,
+            field: f,
+            closure,
+            differences: sampled(ctx, f, closure),
+        }),
+        Body::Builtin(b) => Box::new(Builtin(b.clone())),
     }
 }
 
-fn sampled<'a>(ctx: &'a NativeCallContext<'a>, f: &'a FieldRef) -> Sampled<'a> {
+fn sampled<'a>(ctx: &'a NativeCallContext<'a>, f: &'a FieldRef, closure: &'a FnPtr) -> Sampled<'a> {
     Sampled::new(&f.name, f.dim, move |x: &[f64]| {
         let arg: Array = x.iter().map(|&v| Dynamic::from_float(v)).collect();
-        let out: Dynamic =
-            f.f.call_within_context(ctx, (arg,))
-                .map_err(|e| strata_core::Error::Invalid(format!("field `{}`: {e}", f.name)))?;
+        let out: Dynamic = closure
+            .call_within_context(ctx, (arg,))
+            .map_err(|e| strata_core::Error::Invalid(format!("field `{}`: {e}", f.name)))?;
         let a = out.read_lock::<Array>().ok_or_else(|| {
             strata_core::Error::Invalid(format!(
                 "field `{}`: the closure must return an array of {} numbers",
@@ -136,8 +177,41 @@ fn field(name: &str, dim: i64, f: FnPtr) -> Fallible<FieldRef> {
     Ok(FieldRef {
         name: name.to_string(),
         dim: dim as usize,
-        f,
+        body: Body::Closure(f),
     })
+}
+
+impl FieldRef {
+    /// A built-in field of the engine.
+    pub(super) fn builtin(f: Rc<dyn VectorField>) -> FieldRef {
+        FieldRef {
+            name: f.name().to_string(),
+            dim: f.dim(),
+            body: Body::Builtin(f),
+        }
+    }
+}
+
+impl StrataRef {
+    /// The script's handle on a stratified system of built-in fields.
+    pub(super) fn builtin(sys: StratifiedSystem<'static>) -> StrataRef {
+        StrataRef {
+            names: Rc::new(sys.names),
+            contacts: Rc::new(sys.contacts),
+            members: Rc::new(
+                sys.members
+                    .into_iter()
+                    .map(|m| (FieldRef::builtin(Rc::from(m.field)), m.stratum))
+                    .collect(),
+            ),
+            switches: Rc::new(
+                sys.switches
+                    .into_iter()
+                    .map(|f| FieldRef::builtin(Rc::from(f)))
+                    .collect(),
+            ),
+        }
+    }
 }
 
 fn fields_of(a: &Array, what: &str) -> Fallible<Vec<FieldRef>> {
@@ -222,8 +296,8 @@ fn system_plan(
     let (order, options, _) = steer_options(m, "plan")?;
     let n = s.fields[0].dim;
     let (x0, xg) = (state(start, n, "start")?, state(goal, n, "goal")?);
-    let owned: Vec<Scripted<'_>> = s.fields.iter().map(|f| scripted(ctx, f)).collect();
-    let f: Vec<&dyn VectorField> = owned.iter().map(|f| f as &dyn VectorField).collect();
+    let owned: Vec<Box<dyn VectorField + '_>> = s.fields.iter().map(|f| scripted(ctx, f)).collect();
+    let f: Vec<&dyn VectorField> = owned.iter().map(|f| &**f as &dyn VectorField).collect();
     let lie = LieAlgebra::new(HallBasis::new(f.len(), order).map_err(script_error)?)
         .map_err(script_error)?;
     let steering = strata_core::lie::steer(
@@ -360,15 +434,11 @@ fn core_system<'a>(ctx: &'a NativeCallContext<'a>, s: &'a StrataRef) -> Stratifi
             .members
             .iter()
             .map(|(f, stratum)| Member {
-                field: Box::new(scripted(ctx, f)) as Box<dyn VectorField + 'a>,
+                field: scripted(ctx, f),
                 stratum: stratum.clone(),
             })
             .collect(),
-        switches: s
-            .switches
-            .iter()
-            .map(|f| Box::new(scripted(ctx, f)) as Box<dyn VectorField + 'a>)
-            .collect(),
+        switches: s.switches.iter().map(|f| scripted(ctx, f)).collect(),
     }
 }
 
@@ -625,8 +695,8 @@ pub(super) fn register(reg: &mut Registry<'_>) {
             let n = s.fields[0].dim;
             let x = state(&x, n, "bracket")?;
             let (basis, w) = element(text, s.fields.len())?;
-            let owned: Vec<Scripted<'_>> = s.fields.iter().map(|f| scripted(&ctx, f)).collect();
-            let f: Vec<&dyn VectorField> = owned.iter().map(|f| f as &dyn VectorField).collect();
+            let owned: Vec<Box<dyn VectorField + '_>> = s.fields.iter().map(|f| scripted(&ctx, f)).collect();
+            let f: Vec<&dyn VectorField> = owned.iter().map(|f| &**f as &dyn VectorField).collect();
             let (v, _) = bracket(&f, &basis, w, &x).map_err(script_error)?;
             Ok(to_array(v.as_slice()))
         });
@@ -635,8 +705,8 @@ pub(super) fn register(reg: &mut Registry<'_>) {
             let x = state(&x, s.fields[0].dim, "rank")?;
             let order = whole(&Dynamic::from_int(order), "rank `order`", ORDER)? as usize;
             let basis = HallBasis::new(s.fields.len(), order).map_err(script_error)?;
-            let owned: Vec<Scripted<'_>> = s.fields.iter().map(|f| scripted(&ctx, f)).collect();
-            let f: Vec<&dyn VectorField> = owned.iter().map(|f| f as &dyn VectorField).collect();
+            let owned: Vec<Box<dyn VectorField + '_>> = s.fields.iter().map(|f| scripted(&ctx, f)).collect();
+            let f: Vec<&dyn VectorField> = owned.iter().map(|f| &**f as &dyn VectorField).collect();
             let cols = (0..basis.len())
                 .map(|w| bracket(&f, &basis, w, &x).map(|(v, _)| v))
                 .collect::<strata_core::Result<Vec<_>>>()
