@@ -620,7 +620,9 @@ fn mean_pose(poses: &[Isometry3<f64>]) -> Option<Isometry3<f64>> {
 }
 
 /// Run the rotation of `hand`'s ball by `angle` about `axis` (world) on `sim`, from the
-/// readings it gives (the fingers on the ball, see [`Hand::grasp`]).
+/// readings it gives (the fingers on the ball, see [`Hand::grasp`]), telling `sink` what
+/// happens as the executor does: a segment per piece, each tick, the fingers' touches and
+/// lifts, the cameras' sightings.
 pub fn run_gait(
     cell: &Cell,
     hand: &Hand,
