@@ -13,6 +13,7 @@
 
 mod bundle;
 mod camera;
+pub mod csm;
 mod estimator;
 mod noise;
 mod pnp;
