@@ -127,6 +127,35 @@ pub struct GaitRun {
     pub duration: f64,
 }
 
+impl HandFinger {
+    /// The fingertip centre's 6 × (arm joints) Jacobian (linear rows first, world axes)
+    /// with `data` at the configuration (after [`forward_kinematics`]): the link's,
+    /// moved from its origin to the fingertip by the lever `ω × (R point)`.
+    fn jacobian(&self, cell: &Cell, data: &mut Data) -> DMatrix<f64> {
+        frame_jacobian(
+            &cell.model,
+            data,
+            self.link,
+            ReferenceFrame::LocalWorldAligned,
+        );
+        let lever = data.link_poses[self.link].rotation * self.point;
+        let mut j = DMatrix::zeros(6, self.v.len());
+        for (c, &vi) in self.v.iter().enumerate() {
+            let ang = Vector3::new(
+                data.jacobian[(3, vi)],
+                data.jacobian[(4, vi)],
+                data.jacobian[(5, vi)],
+            );
+            let lin = ang.cross(&lever);
+            for r in 0..3 {
+                j[(r, c)] = data.jacobian[(r, vi)] + lin[r];
+                j[(r + 3, c)] = ang[r];
+            }
+        }
+        j
+    }
+}
+
 impl Hand {
     /// The ball `object` of `cell` held by `fingers`: each `(robot, link, point, home)`,
     /// the fingertip's centre `point` in `link`'s frame, its contact at the direction
@@ -267,20 +296,7 @@ impl Hand {
                 let dp = target.translation.vector - tip.translation.vector;
                 worst = worst.max(dp.norm());
                 let dr = (target.rotation * tip.rotation.inverse()).scaled_axis();
-                frame_jacobian(&cell.model, data, f.link, ReferenceFrame::LocalWorldAligned);
-                let lever = data.link_poses[f.link].rotation * f.point;
-                let mut j = DMatrix::zeros(6, f.v.len());
-                for (c, &vi) in f.v.iter().enumerate() {
-                    let ang = Vector3::new(
-                        data.jacobian[(3, vi)],
-                        data.jacobian[(4, vi)],
-                        data.jacobian[(5, vi)],
-                    );
-                    for r in 0..3 {
-                        j[(r, c)] = data.jacobian[(r, vi)] + ang.cross(&lever)[r];
-                        j[(r + 3, c)] = ang[r];
-                    }
-                }
+                let j = f.jacobian(cell, data);
                 let e = Vector6::new(dp.x, dp.y, dp.z, dr.x, dr.y, dr.z);
                 let jjt = &j * j.transpose() + DMatrix::identity(6, 6) * DAMPING;
                 let y = jjt
@@ -349,25 +365,7 @@ impl Hand {
                 if err < 1e-13 && (turn.norm() < 1e-9 || it >= IK_ITERATIONS / 2) {
                     break;
                 }
-                frame_jacobian(
-                    &cell.model,
-                    &mut data,
-                    f.link,
-                    ReferenceFrame::LocalWorldAligned,
-                );
-                let lever = pose.rotation * f.point;
-                let mut j = DMatrix::zeros(6, f.v.len());
-                for (c, &vi) in f.v.iter().enumerate() {
-                    let ang = Vector3::new(
-                        data.jacobian[(3, vi)],
-                        data.jacobian[(4, vi)],
-                        data.jacobian[(5, vi)],
-                    );
-                    for r in 0..3 {
-                        j[(r, c)] = data.jacobian[(r, vi)] + ang.cross(&lever)[r];
-                        j[(r + 3, c)] = ang[r];
-                    }
-                }
+                let j = f.jacobian(cell, &mut data);
                 // A turning error past 90° is taken as its sine: still toward the goal.
                 // Once the turn is done as far as the limits let it, the position alone.
                 let (rows, damping) = if it < IK_ITERATIONS / 2 {

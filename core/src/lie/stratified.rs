@@ -620,19 +620,16 @@ mod tests {
             r.coupled
         );
         assert!(!r.controllable());
-        // Planning refuses a field that moves a gap, and a switch not at unit rate.
-        let x0 = state(&[0.0; 5]);
-        let e = bad
-            .plan(
-                &x0,
-                &state(&[0.0, 0.1, 0.0, 0.0, 0.0]),
-                2,
-                0.05,
-                &SteerOptions::default(),
-            )
-            .map(|_| ())
-            .unwrap_err()
-            .to_string();
+        // Planning refuses a system not decoupled, a field that moves a gap, and a switch
+        // not at unit rate.
+        let refused = |sys: &StratifiedSystem<'_>| {
+            let (x0, goal) = (state(&[0.0; 5]), state(&[0.0, 0.1, 0.0, 0.0, 0.0]));
+            sys.plan(&x0, &goal, 2, 0.05, &SteerOptions::default())
+                .map(|_| ())
+                .unwrap_err()
+                .to_string()
+        };
+        let e = refused(&bad);
         assert!(e.contains("not decoupled: [lift1, sweep1]"), "{e}");
         let mut pushy = sweep_and_turn();
         pushy.members[2].field = Box::new(Analytic::new("swing1", 7, |_| {
@@ -641,17 +638,7 @@ mod tests {
             v[6] = c(0.5);
             v
         }));
-        let e = pushy
-            .plan(
-                &x0,
-                &state(&[0.0, 0.1, 0.0, 0.0, 0.0]),
-                2,
-                0.05,
-                &SteerOptions::default(),
-            )
-            .map(|_| ())
-            .unwrap_err()
-            .to_string();
+        let e = refused(&pushy);
         assert!(e.contains("`swing1` moves contact `2`"), "{e}");
         let mut fast = sweep_and_turn();
         fast.switches[1] = Box::new(Analytic::new("lift2", 7, |_| {
@@ -659,17 +646,7 @@ mod tests {
             v[6] = c(2.0);
             v
         }));
-        let e = fast
-            .plan(
-                &x0,
-                &state(&[0.0, 0.1, 0.0, 0.0, 0.0]),
-                2,
-                0.05,
-                &SteerOptions::default(),
-            )
-            .map(|_| ())
-            .unwrap_err()
-            .to_string();
+        let e = refused(&fast);
         assert!(
             e.contains("`lift2` moves contact `2`'s gap at rate 2"),
             "{e}"
