@@ -702,6 +702,7 @@ fn bodies_hide_tags_from_cameras() {
             tag(1, 0.025, -std::f64::consts::FRAC_PI_2),
             tag(2, -0.025, std::f64::consts::FRAC_PI_2),
         ],
+        ..Sensors::default()
     };
     for occlusion in [true, false] {
         let faults = Faults {

@@ -65,6 +65,8 @@ pub struct CellBuilder {
     contacts: Vec<Contact<String>>,
     cameras: Vec<parts::CameraDecl>,
     tags: Vec<parts::TagDecl>,
+    view_cameras: Vec<crate::vision::ViewCamera>,
+    cues: Vec<parts::CueDecl>,
 }
 
 /// A robot inside a cell.
@@ -136,6 +138,10 @@ pub struct Cell {
     pub cameras: Vec<crate::vision::Camera>,
     /// Fiducial tags on bodies.
     pub tags: Vec<crate::vision::Tag>,
+    /// Cameras known by their view parameters only.
+    pub view_cameras: Vec<crate::vision::ViewCamera>,
+    /// Visual cues on links and objects.
+    pub cues: Vec<crate::vision::Cue>,
     /// The correction relocalisation has applied to the mobile bases' odometry frame (see
     /// [`Cell::relocalised`]): identity for a cell as declared.
     pub localisation: Isometry3<f64>,
@@ -468,6 +474,8 @@ impl CellBuilder {
             contacts: Vec::new(),
             cameras: Vec::new(),
             tags: Vec::new(),
+            view_cameras: Vec::new(),
+            cues: Vec::new(),
             localisation: Isometry3::identity(),
         };
         self.resolve_parts(&mut cell)?;
@@ -519,6 +527,8 @@ impl Cell {
         crate::vision::Sensors {
             cameras: self.cameras.clone(),
             tags: self.tags.clone(),
+            view_cameras: self.view_cameras.clone(),
+            cues: self.cues.clone(),
         }
     }
 

@@ -8,7 +8,7 @@ use super::{Cell, CellBuilder};
 use crate::graph::{ContactSurface, Gripper, Handle};
 use crate::model::Geometry;
 use crate::srdf::Srdf;
-use crate::vision::{Pinhole, Tag};
+use crate::vision::{Cue, Pinhole, Tag, ViewCamera};
 use crate::{Error, Result};
 use nalgebra::{Isometry3, Point3, Vector3};
 
@@ -39,6 +39,13 @@ pub(super) struct CameraDecl {
     pub link: String,
     pub frame: Isometry3<f64>,
     pub intrinsics: Pinhole,
+}
+
+/// A visual cue as declared: on a link by full cell name.
+#[derive(Debug, Clone)]
+pub(super) struct CueDecl {
+    pub cue: Cue<()>,
+    pub link: String,
 }
 
 /// A fiducial tag as declared.
@@ -318,6 +325,44 @@ impl CellBuilder {
         Ok(self)
     }
 
+    /// Declare a fixed camera known by its view parameters only (camera-space
+    /// manipulation); declared again by name, it replaces the old one. Its `world`
+    /// placement, if any, is for a simulator only.
+    pub fn view_camera(&mut self, camera: ViewCamera) -> Result<&mut Self> {
+        crate::bounds::CAMERA_PIXELS.check(
+            &format!("view camera `{}`: `width`", camera.name),
+            camera.width as f64,
+        )?;
+        crate::bounds::CAMERA_PIXELS.check(
+            &format!("view camera `{}`: `height`", camera.name),
+            camera.height as f64,
+        )?;
+        if let Some((pose, lens)) = &camera.world {
+            crate::graph::check_frame("view camera", &camera.name, pose)?;
+            lens.check()?;
+        }
+        push_named(&mut self.view_cameras, |c: &ViewCamera| &c.name, camera);
+        Ok(self)
+    }
+
+    /// Declare visual cue `cue` (its `link` ignored) on link `link` (a full cell name).
+    /// Cue names are unique in a cell.
+    pub fn cue(&mut self, cue: Cue<()>, link: &str) -> Result<&mut Self> {
+        cue.check()?;
+        self.check_link(link)?;
+        if self.cues.iter().any(|c| c.cue.name == cue.name) {
+            return Err(Error::Duplicate {
+                kind: "cue",
+                name: cue.name,
+            });
+        }
+        self.cues.push(CueDecl {
+            cue,
+            link: link.into(),
+        });
+        Ok(self)
+    }
+
     /// Declare fiducial tag `id`, `size` (m) across, on link `link` (a full cell name) at
     /// `frame` in the link's.
     pub fn tag(
@@ -459,6 +504,16 @@ impl CellBuilder {
                 intrinsics: c.intrinsics,
                 link: model.link_id(&c.link)?,
                 offset: c.frame,
+            });
+        }
+        cell.view_cameras = self.view_cameras.clone();
+        for c in &self.cues {
+            cell.cues.push(Cue {
+                name: c.cue.name.clone(),
+                link: model.link_id(&c.link)?,
+                point: c.cue.point,
+                unique: c.cue.unique,
+                normal: c.cue.normal,
             });
         }
         for t in &self.tags {

@@ -6,7 +6,7 @@
 //! driver the second.
 
 use crate::model::Model;
-use crate::vision::TagCorners;
+use crate::vision::{CueDetection, TagCorners};
 use nalgebra::DVector;
 
 /// What can go wrong with a robot link.
@@ -139,6 +139,12 @@ pub trait Cameras {
     /// Append the tag detections that have become available since the last call, in the
     /// order of their exposures (all the tags of one image together).
     fn observe(&mut self, out: &mut Vec<TagCorners>);
+    /// Append the visual-cue detections (camera-space manipulation's dots) that have
+    /// become available since the last call, in the order of their exposures. A camera
+    /// without a dot detector has none.
+    fn observe_cues(&mut self, out: &mut Vec<CueDetection>) {
+        let _ = out;
+    }
 }
 
 /// What only a simulator knows.

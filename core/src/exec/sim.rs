@@ -7,8 +7,8 @@ use super::{Backend, BackendError, Cameras, GripCommand, GroundTruth, Robot, Tag
 use crate::cell::Cell;
 use crate::model::{forward_kinematics, space, Data, JointKind, Model};
 use crate::vision::{
-    add_pixel_noise, project_tag, tag_corners, tag_visible, Sensors, TagCorners,
-    TAG_MAX_VIEWING_ANGLE,
+    add_pixel_noise, project_tag, project_world, tag_corners, tag_visible, CueDetection, Sensors,
+    TagCorners, TAG_MAX_VIEWING_ANGLE,
 };
 use crate::{Error, Result};
 use nalgebra::{DVector, Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -185,6 +185,8 @@ pub struct Simulator {
     next_frame: f64,
     /// Detections exposed and not yet delivered (the camera's latency).
     pending: VecDeque<TagCorners>,
+    /// Cue detections exposed and not yet delivered.
+    pending_cues: VecDeque<CueDetection>,
     /// Per link: its rigid body's root link (see [`Model::rigid_root`]).
     root: Vec<usize>,
     /// Per cell object: the first coordinate of its pose.
@@ -252,6 +254,20 @@ impl Simulator {
                 )));
             }
         }
+        for c in &sensors.cues {
+            if c.link >= n_links {
+                return Err(Error::Invalid(format!(
+                    "cue `{}`: no link {} in a {n_links}-link cell",
+                    c.name, c.link
+                )));
+            }
+        }
+        if let Some(c) = sensors.view_cameras.iter().find(|c| c.world.is_none()) {
+            return Err(Error::Invalid(format!(
+                "view camera `{}` has no placement in the world (its `eye`, `target` and `focal`): the simulator cannot image through it",
+                c.name
+            )));
+        }
         Ok(Simulator {
             data: Data::new(&truth),
             truth,
@@ -268,6 +284,7 @@ impl Simulator {
             touches: Vec::new(),
             next_frame: 0.0,
             pending: VecDeque::new(),
+            pending_cues: VecDeque::new(),
             root: rigid.iter().map(|r| r.0).collect(),
             object_q: cell.objects.iter().map(|o| o.q_index).collect(),
         })
@@ -319,6 +336,70 @@ impl Simulator {
                 });
             }
         }
+        self.expose_cues();
+    }
+
+    /// The cues every view-parameter camera sees, through its real pinhole: in front, on
+    /// the image, facing it (within 80° of their face's normal) and, with occlusion on, in
+    /// a line of sight no other shape crosses. A detector reports the non-unique ones as
+    /// anonymous dots, in image order.
+    fn expose_cues(&mut self) {
+        for c in 0..self.sensors.view_cameras.len() {
+            let Some((cam_pose, lens)) = self.sensors.view_cameras[c].world else {
+                continue;
+            };
+            let eye = nalgebra::Point3::from(cam_pose.translation.vector);
+            let first = self.pending_cues.len();
+            for k in 0..self.sensors.cues.len() {
+                let cue = &self.sensors.cues[k];
+                let at = self.data.link_poses[cue.link];
+                let p = at * cue.point;
+                if let Some(n) = cue.normal {
+                    let to_eye = eye - p;
+                    if (at.rotation * n).angle(&to_eye) > TAG_MAX_VIEWING_ANGLE {
+                        continue;
+                    }
+                }
+                let Some(px) = project_world(&cam_pose, &lens, &p) else {
+                    continue;
+                };
+                if !self.sensors.view_cameras[c].contains(&px) {
+                    continue;
+                }
+                if self.faults.occlusion && self.point_hidden(&eye, &p) {
+                    continue;
+                }
+                let mut px = [px];
+                if add_pixel_noise(&mut px, self.faults.camera_noise_px, &mut self.rng).is_err() {
+                    continue;
+                }
+                let unique = self.sensors.cues[k].unique;
+                self.pending_cues.push_back(CueDetection {
+                    time: self.time,
+                    available: self.time + self.faults.camera_latency,
+                    camera: c,
+                    cue: unique.then_some(k),
+                    pixel: px[0],
+                });
+            }
+            // Unique cues first, then the dots by image column: nothing in the order
+            // tells which dot is which.
+            self.pending_cues.make_contiguous()[first..].sort_by(|a, b| {
+                (a.cue.is_none(), a.pixel.x)
+                    .partial_cmp(&(b.cue.is_none(), b.pixel.x))
+                    .unwrap_or(std::cmp::Ordering::Equal)
+            });
+        }
+    }
+
+    /// Whether a shape other than the one `p` is on (within 2 mm) and one the eye is in
+    /// crosses the line of sight from `eye` to `p`.
+    fn point_hidden(&self, eye: &nalgebra::Point3<f64>, p: &nalgebra::Point3<f64>) -> bool {
+        let poses = &self.data.link_poses;
+        self.truth.geometries.iter().any(|g| {
+            let at = &poses[g.link];
+            g.blocks(at, eye, p) && !g.touches(at, p, TAG_SURFACE) && !g.touches(at, eye, 0.0)
+        })
     }
 
     /// Whether a shape hides some corner of the tag (at `tag_pose`) from the camera (at
@@ -447,34 +528,7 @@ impl Simulator {
                 })
                 .collect();
             let pose = space::pose_in(&self.q, oq);
-            let n = pairs.len() as f64;
-            let m_bar = pairs.iter().map(|p| p.0).sum::<Vector3<f64>>() / n;
-            let p_bar = pairs.iter().map(|p| p.1).sum::<Vector3<f64>>() / n;
-            let rotation = if pairs.len() >= 3 {
-                let h: nalgebra::Matrix3<f64> = pairs
-                    .iter()
-                    .map(|(m, p)| (m - m_bar) * (p - p_bar).transpose())
-                    .sum();
-                let svd = h.svd(true, true);
-                match (svd.u, svd.v_t) {
-                    (Some(u), Some(vt)) => {
-                        let v = vt.transpose();
-                        let d = (v * u.transpose()).determinant().signum();
-                        let r = v
-                            * nalgebra::Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d))
-                            * u.transpose();
-                        // V D Uᵀ is orthonormal already: no iterative projection.
-                        UnitQuaternion::from_rotation_matrix(
-                            &nalgebra::Rotation3::from_matrix_unchecked(r),
-                        )
-                    }
-                    _ => pose.rotation,
-                }
-            } else {
-                pose.rotation
-            };
-            let translation = p_bar - rotation * m_bar;
-            let fitted = Isometry3::from_parts(Translation3::from(translation), rotation);
+            let fitted = crate::math::fit_rigid(&pairs, pose.rotation);
             if fitted.translation.vector.iter().all(|v| v.is_finite()) {
                 space::set_pose_in(&mut self.q, oq, &fitted);
             }
@@ -596,6 +650,10 @@ impl Robot for Simulator {
 }
 
 impl Cameras for Simulator {
+    fn observe_cues(&mut self, out: &mut Vec<CueDetection>) {
+        self.deliver_cues(out);
+    }
+
     fn observe(&mut self, out: &mut Vec<TagCorners>) {
         while self
             .pending
@@ -603,6 +661,20 @@ impl Cameras for Simulator {
             .is_some_and(|s| s.available <= self.time + 1e-12)
         {
             if let Some(s) = self.pending.pop_front() {
+                out.push(s);
+            }
+        }
+    }
+}
+
+impl Simulator {
+    fn deliver_cues(&mut self, out: &mut Vec<CueDetection>) {
+        while self
+            .pending_cues
+            .front()
+            .is_some_and(|s| s.available <= self.time + 1e-12)
+        {
+            if let Some(s) = self.pending_cues.pop_front() {
                 out.push(s);
             }
         }

@@ -14,8 +14,12 @@
 //! and where they were seen) by a linear affine fit and weighted Gauss–Newton; a point is
 //! triangulated from two or more such cameras in one linear step.
 
+use super::{point_jacobian, project_world, Pinhole};
 use crate::{Error, Result};
-use nalgebra::{DMatrix, DVector, Matrix2x3, Matrix3, Rotation3, UnitQuaternion, Vector2, Vector3};
+use nalgebra::{
+    DMatrix, DVector, Isometry3, Matrix2x3, Matrix3, Point3, Rotation3, UnitQuaternion, Vector2,
+    Vector3,
+};
 
 /// The view parameters `C1..C6` of one camera (for one robot's frame).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -318,6 +322,280 @@ pub fn triangulate(
     Ok((p, inv))
 }
 
+/// A camera model: where a point images and how that moves with the point. The
+/// orthographic view-parameter camera and the placed pinhole are both one, so a cue is
+/// triangulated the same way from either.
+pub trait Projection {
+    /// The image of `p` (px), or `None` where the model has none (behind a pinhole).
+    fn image(&self, p: &Vector3<f64>) -> Option<Vector2<f64>>;
+    /// `∂image/∂p` at `p`.
+    fn image_jacobian(&self, p: &Vector3<f64>) -> Option<Matrix2x3<f64>>;
+}
+
+impl Projection for ViewParameters {
+    fn image(&self, p: &Vector3<f64>) -> Option<Vector2<f64>> {
+        Some(self.project(p))
+    }
+    fn image_jacobian(&self, _: &Vector3<f64>) -> Option<Matrix2x3<f64>> {
+        Some(self.matrix())
+    }
+}
+
+/// A pinhole camera placed in the world: its frame's pose and its lens.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlacedPinhole {
+    /// The world pose of the camera frame.
+    pub pose: Isometry3<f64>,
+    /// Its intrinsics.
+    pub lens: Pinhole,
+}
+
+impl Projection for PlacedPinhole {
+    fn image(&self, p: &Vector3<f64>) -> Option<Vector2<f64>> {
+        project_world(&self.pose, &self.lens, &Point3::from(*p))
+    }
+    fn image_jacobian(&self, p: &Vector3<f64>) -> Option<Matrix2x3<f64>> {
+        let pc = self.pose.inverse_transform_point(&Point3::from(*p));
+        let r = self.pose.rotation.to_rotation_matrix().into_inner();
+        point_jacobian(&self.lens, &pc).map(|j| j * r.transpose())
+    }
+}
+
+/// A point triangulated from its images.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Triangulation {
+    /// The point.
+    pub point: Vector3<f64>,
+    /// Its covariance for unit pixel noise, `(AᵀA)⁻¹` at the solution (times σ² for
+    /// noise σ px).
+    pub covariance: Matrix3<f64>,
+    /// Gauss–Newton iterations taken.
+    pub iterations: usize,
+    /// RMS reprojection residual (px).
+    pub rms: f64,
+}
+
+/// The point that best explains its images in two or more cameras of any model, by
+/// Gauss–Newton from `start` (which must image in every camera): one step for
+/// orthographic cameras, a few for pinholes. A step that would put the point behind a
+/// camera is halved.
+pub fn triangulate_with(
+    views: &[(&dyn Projection, Vector2<f64>)],
+    start: Vector3<f64>,
+) -> Result<Triangulation> {
+    let fail = |reason: String| Error::Estimation {
+        what: "cue position",
+        reason,
+    };
+    if views.len() < 2 {
+        return Err(fail(format!("{} camera(s): at least 2", views.len())));
+    }
+    let normal = |p: &Vector3<f64>| -> Option<(Matrix3<f64>, Vector3<f64>, f64)> {
+        let mut ata = Matrix3::zeros();
+        let mut atr = Vector3::zeros();
+        let mut cost = 0.0;
+        for (cam, y) in views {
+            let (f, a) = (cam.image(p)?, cam.image_jacobian(p)?);
+            let r = y - f;
+            ata += a.transpose() * a;
+            atr += a.transpose() * r;
+            cost += r.norm_squared();
+        }
+        Some((ata, atr, cost))
+    };
+    let mut p = start;
+    let Some((mut ata, mut atr, mut cost)) = normal(&p) else {
+        return Err(fail(
+            "the start point does not image in every camera (behind one)".into(),
+        ));
+    };
+    let mut iterations = 0;
+    while iterations < 50 {
+        let delta = ata
+            .try_inverse()
+            .ok_or_else(|| fail("the cameras look along one direction: no depth".into()))?
+            * atr;
+        if !delta.iter().all(|v| v.is_finite()) {
+            return Err(fail("not finite".into()));
+        }
+        let mut step = 1.0;
+        let next = loop {
+            let cand = p + delta * step;
+            if let Some(n) = normal(&cand) {
+                break Some((cand, n));
+            }
+            step /= 2.0;
+            if step < 1e-6 {
+                break None;
+            }
+        };
+        let Some((cand, n)) = next else {
+            return Err(fail("every step puts the point behind a camera".into()));
+        };
+        iterations += 1;
+        p = cand;
+        (ata, atr, cost) = n;
+        if (delta * step).norm() < 1e-12 * (1.0 + p.norm()) {
+            break;
+        }
+    }
+    let covariance = ata
+        .try_inverse()
+        .ok_or_else(|| fail("the cameras look along one direction: no depth".into()))?;
+    Ok(Triangulation {
+        point: p,
+        covariance,
+        iterations,
+        rms: (cost / (2 * views.len()) as f64).sqrt(),
+    })
+}
+
+/// How much a sample counts: camera-space manipulation weights the samples near where
+/// the work is, and the recent ones, above the rest.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Weighting {
+    /// `(target, length)`: a sample whose point is `d` from `target` weighs
+    /// `1/(1 + (d/length)²)`.
+    pub near: Option<(Vector3<f64>, f64)>,
+    /// A sample `age` s old weighs `2^(−age/half_life)`.
+    pub half_life: Option<f64>,
+}
+
+impl Weighting {
+    /// The weight of a sample at `point`, `age` s old.
+    pub fn weight(&self, point: &Vector3<f64>, age: f64) -> f64 {
+        let near = self.near.map_or(1.0, |(t, l)| {
+            let d = (point - t).norm() / l;
+            1.0 / (1.0 + d * d)
+        });
+        let recent = self
+            .half_life
+            .map_or(1.0, |h| (-age.max(0.0) / h * std::f64::consts::LN_2).exp());
+        near * recent
+    }
+
+    /// Fails unless the length and the half-life are positive and finite.
+    pub fn check(&self) -> Result<()> {
+        let bad = |v: f64| !(v.is_finite() && v > 0.0);
+        if self
+            .near
+            .is_some_and(|(t, l)| bad(l) || !t.iter().all(|v| v.is_finite()))
+            || self.half_life.is_some_and(bad)
+        {
+            return Err(Error::Invalid(
+                "sample weighting: `near` needs a finite target and a positive length, `half_life` a positive time".into(),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Which predicted image each detected dot is: for every dot, the index of the predicted
+/// point it is, when that point is its nearest, it is that point's nearest dot, they lie
+/// within `gate` px, and the next nearest point is more than twice as far (a dot between
+/// two predictions is left unlabelled rather than guessed).
+pub fn label(predicted: &[Vector2<f64>], dots: &[Vector2<f64>], gate: f64) -> Vec<Option<usize>> {
+    let nearest = |from: &Vector2<f64>, to: &[Vector2<f64>]| -> Option<(usize, f64, f64)> {
+        let mut best: Option<(usize, f64, f64)> = None;
+        for (k, t) in to.iter().enumerate() {
+            let d = (t - from).norm();
+            best = match best {
+                None => Some((k, d, f64::INFINITY)),
+                Some((_, d1, _)) if d < d1 => Some((k, d, d1)),
+                Some((b, d1, d2)) => Some((b, d1, d2.min(d))),
+            };
+        }
+        best
+    };
+    dots.iter()
+        .enumerate()
+        .map(|(i, dot)| {
+            let (k, d1, d2) = nearest(dot, predicted)?;
+            let mutual = nearest(&predicted[k], dots).is_some_and(|(j, _, _)| j == i);
+            (mutual && d1 <= gate && d2 > 2.0 * d1).then_some(k)
+        })
+        .collect()
+}
+
+/// One image of a robot for estimating its camera's view parameters: the unique cues
+/// seen (each a sample), the dots (non-unique cues) found, the robot's non-unique cues
+/// where its nominal kinematics put them, and the image's weight.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct CueImage {
+    /// Unique cues: nominal point and where it was seen.
+    pub unique: Vec<Sample>,
+    /// Non-unique dots found (px).
+    pub dots: Vec<Vector2<f64>>,
+    /// The nominal points of the non-unique cues that may be among the dots.
+    pub candidates: Vec<Vector3<f64>>,
+    /// The image's weight `W_i`.
+    pub weight: f64,
+}
+
+/// What the staged estimate found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StagedEstimate {
+    /// The estimate from every cue.
+    pub estimate: ViewEstimate,
+    /// The estimate from the unique cues only (the first stage).
+    pub unique: ViewEstimate,
+    /// Dots labelled and used.
+    pub labelled: usize,
+    /// Dots found.
+    pub dots: usize,
+}
+
+/// The staged estimate of camera-space manipulation: the view parameters from the unique
+/// cues first (from `start` when given, else the linear initialisation), then every dot
+/// labelled by where those parameters predict the non-unique cues (within `gate` px, see
+/// [`label`]), then all of them together, each sample weighted by its image's weight.
+pub fn estimate_staged(
+    images: &[CueImage],
+    gate: f64,
+    start: Option<ViewParameters>,
+) -> Result<StagedEstimate> {
+    if !(gate.is_finite() && gate > 0.0) {
+        return Err(Error::Invalid(format!(
+            "view parameters: the labelling gate must be a positive number of pixels, got {gate}"
+        )));
+    }
+    let mut samples: Vec<Sample> = Vec::new();
+    let mut weights = Vec::new();
+    for im in images {
+        samples.extend_from_slice(&im.unique);
+        weights.extend(std::iter::repeat_n(im.weight, im.unique.len()));
+    }
+    let first = match start {
+        Some(c) => refine(&samples, Some(&weights), c)?,
+        None => refine(&samples, Some(&weights), initialise(&samples)?)?,
+    };
+    let (mut labelled, mut dots) = (0, 0);
+    let mut predicted = Vec::new();
+    for im in images {
+        dots += im.dots.len();
+        predicted.clear();
+        predicted.extend(im.candidates.iter().map(|p| first.c.project(p)));
+        for (d, l) in im.dots.iter().zip(label(&predicted, &im.dots, gate)) {
+            if let Some(k) = l {
+                samples.push((im.candidates[k], *d));
+                weights.push(im.weight);
+                labelled += 1;
+            }
+        }
+    }
+    let estimate = if labelled > 0 {
+        refine(&samples, Some(&weights), first.c)?
+    } else {
+        first.clone()
+    };
+    Ok(StagedEstimate {
+        estimate,
+        unique: first,
+        labelled,
+        dots,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -514,5 +792,221 @@ mod tests {
             }
         }
         assert!(triangulate(&seen[..1]).is_err());
+    }
+
+    /// The three pinholes of T4.5: f = 800 px, principal point 0, each at `c` looking at
+    /// the origin with `x = normalize(z × (0, 0, 1))`, `y = z × x`.
+    fn pinholes() -> Vec<PlacedPinhole> {
+        let lens = Pinhole::new(800.0, 800.0, 0.0, 0.0, 640, 480).unwrap();
+        [
+            Vector3::new(1000.0, 0.0, 200.0),
+            Vector3::new(0.0, 1000.0, 200.0),
+            Vector3::new(-700.0, -700.0, 500.0),
+        ]
+        .into_iter()
+        .map(|c| {
+            let z = (-c).normalize();
+            let x = z.cross(&Vector3::z()).normalize();
+            let y = z.cross(&x);
+            let r = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
+            PlacedPinhole {
+                pose: Isometry3::from_parts(c.into(), UnitQuaternion::from_rotation_matrix(&r)),
+                lens,
+            }
+        })
+        .collect()
+    }
+
+    /// T4.5: the point (10, −20, 30) images as the reference says in each pinhole, and
+    /// Gauss–Newton from the origin recovers it from two cameras in 5 iterations and from
+    /// three in 4, give or take the one that finds the step below 1e-12 of the point.
+    #[test]
+    fn a_point_from_pinholes() {
+        let cams = pinholes();
+        let p = Vector3::new(10.0, -20.0, 30.0);
+        let px: Vec<Vector2<f64>> = cams.iter().map(|c| c.image(&p).unwrap()).collect();
+        for (got, want) in px.iter().zip([
+            (-15.93443598, -21.875),
+            (-7.74044708, -25.80645161),
+            (15.58051703, -17.32645755),
+        ]) {
+            assert!(
+                (got.x - want.0).abs() < 1e-8 && (got.y - want.1).abs() < 1e-8,
+                "{got}"
+            );
+        }
+        // The pinhole's Jacobian against central differences.
+        let j = cams[2].image_jacobian(&p).unwrap();
+        for k in 0..3 {
+            let mut d = Vector3::zeros();
+            d[k] = 1e-4;
+            let fd = (cams[2].image(&(p + d)).unwrap() - cams[2].image(&(p - d)).unwrap()) / 2e-4;
+            assert!((fd - j.column(k)).norm() < 1e-8, "{fd} vs {}", j.column(k));
+        }
+        for (m, iterations) in [(2, 5), (3, 4)] {
+            let views: Vec<(&dyn Projection, Vector2<f64>)> = cams[..m]
+                .iter()
+                .zip(&px)
+                .map(|(c, y)| (c as &dyn Projection, *y))
+                .collect();
+            let t = triangulate_with(&views, Vector3::zeros()).unwrap();
+            // The cameras sit 1000 away: their coordinates carry 1e-13 of rounding.
+            assert!((t.point - p).norm() < 1e-12, "{m}: {}", t.point);
+            assert!(t.rms < 1e-12);
+            assert!(
+                t.iterations.abs_diff(iterations) <= 1,
+                "{m} cameras: {} iterations",
+                t.iterations
+            );
+        }
+    }
+
+    /// The same Gauss–Newton on orthographic cameras is the linear triangulation, in one
+    /// step (and a second that finds nothing left to do), with the same covariance.
+    #[test]
+    fn gauss_newton_on_view_parameters_is_the_linear_solution() {
+        let cams = [
+            TRUE,
+            ViewParameters([0.8, -0.5, 0.3, 0.2, 300.0, 250.0]),
+            ViewParameters([1.0, 0.2, 0.6, -0.4, 310.0, 230.0]),
+        ];
+        let p = Vector3::new(10.0, -20.0, 30.0);
+        let views: Vec<(&dyn Projection, Vector2<f64>)> = cams
+            .iter()
+            .map(|c| (c as &dyn Projection, c.project(&p)))
+            .collect();
+        let t = triangulate_with(&views, Vector3::new(500.0, 0.0, -300.0)).unwrap();
+        let linear: Vec<(ViewParameters, Vector2<f64>)> =
+            cams.iter().map(|c| (*c, c.project(&p))).collect();
+        let (q, cov) = triangulate(&linear).unwrap();
+        assert!((t.point - p).norm() < 1e-10 && (q - p).norm() < 1e-12);
+        assert!((t.covariance - cov).norm() < 1e-15);
+        assert!(t.iterations <= 2, "{}", t.iterations);
+    }
+
+    /// Dots are labelled by their nearest prediction when it is unambiguous: a dot between
+    /// two predictions, or past the gate, is not labelled.
+    #[test]
+    fn dots_are_labelled_by_the_nearest_prediction() {
+        let predicted = [
+            Vector2::new(100.0, 100.0),
+            Vector2::new(200.0, 100.0),
+            Vector2::new(150.0, 300.0),
+        ];
+        let dots = [
+            Vector2::new(203.0, 98.0),  // the second, 3.6 px off
+            Vector2::new(101.0, 101.0), // the first
+            Vector2::new(150.0, 200.0), // 100 px from anything: past the gate
+            Vector2::new(175.0, 300.0), // 25 px from the third, past the gate
+        ];
+        assert_eq!(
+            label(&predicted, &dots, 10.0),
+            vec![Some(1), Some(0), None, None]
+        );
+        // Halfway between two predictions: no label even with a wide gate.
+        let between = [Vector2::new(150.0, 100.0)];
+        assert_eq!(label(&predicted, &between, 80.0), vec![None]);
+        // Two dots near one prediction: only its nearest gets it.
+        let two = [Vector2::new(101.0, 100.0), Vector2::new(99.0, 102.0)];
+        assert_eq!(label(&predicted, &two, 10.0), vec![Some(0), None]);
+    }
+
+    /// The staged estimate: four unique cues per image (too few alone for a sharp
+    /// estimate), the non-unique ones labelled through the first stage's parameters, and
+    /// the final estimate from all of them better than the unique cues' alone, with every
+    /// dot labelled correctly.
+    #[test]
+    fn the_staged_estimate_labels_the_dots_and_uses_them() {
+        use rand::RngExt;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let noise = 0.5;
+        let mut gauss = || crate::vision::standard_normal_pair(&mut rng).0 * noise;
+        let pts = grid();
+        let mut images = Vec::new();
+        let mut order = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        for shift in [-5.0, 0.0, 5.0] {
+            let moved: Vec<Vector3<f64>> = pts
+                .iter()
+                .map(|p| p + Vector3::new(shift, 0.0, 0.0))
+                .collect();
+            let seen = |p: &Vector3<f64>, g: &mut dyn FnMut() -> f64| {
+                TRUE.project(p) + Vector2::new(g(), g())
+            };
+            let unique: Vec<Sample> = moved[..4]
+                .iter()
+                .map(|p| (*p, seen(p, &mut gauss)))
+                .collect();
+            let mut dots: Vec<(usize, Vector2<f64>)> = moved[4..]
+                .iter()
+                .enumerate()
+                .map(|(k, p)| (k, seen(p, &mut gauss)))
+                .collect();
+            // A detector's order says nothing about which dot is which.
+            for i in (1..dots.len()).rev() {
+                dots.swap(i, order.random_range(0..=i));
+            }
+            images.push((
+                CueImage {
+                    unique,
+                    dots: dots.iter().map(|d| d.1).collect(),
+                    candidates: moved[4..].to_vec(),
+                    weight: 1.0,
+                },
+                dots.iter().map(|d| d.0).collect::<Vec<usize>>(),
+            ));
+        }
+        let only: Vec<CueImage> = images.iter().map(|i| i.0.clone()).collect();
+        let staged = estimate_staged(&only, 5.0, None).unwrap();
+        assert_eq!(staged.dots, 3 * 23);
+        assert_eq!(staged.labelled, 3 * 23);
+        for (im, truth) in &images {
+            let predicted: Vec<Vector2<f64>> = im
+                .candidates
+                .iter()
+                .map(|p| staged.unique.c.project(p))
+                .collect();
+            let labels = label(&predicted, &im.dots, 5.0);
+            assert_eq!(labels, truth.iter().map(|&k| Some(k)).collect::<Vec<_>>());
+        }
+        let err = |c: &ViewParameters| {
+            c.0.iter()
+                .zip(TRUE.0)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        };
+        assert!(staged.estimate.rms < 1.0, "{}", staged.estimate.rms);
+        assert!(
+            err(&staged.estimate.c) < err(&staged.unique.c),
+            "{} vs {}",
+            err(&staged.estimate.c),
+            err(&staged.unique.c)
+        );
+        // Each C1..C4's predicted deviation shrinks with the labelled dots.
+        for k in 0..4 {
+            assert!(staged.estimate.std[k] < 0.5 * staged.unique.std[k]);
+        }
+        assert!(estimate_staged(&only, 0.0, None).is_err());
+    }
+
+    /// Weights favour samples near the target and recent ones.
+    #[test]
+    fn weights_by_distance_and_age() {
+        let w = Weighting {
+            near: Some((Vector3::new(1.0, 0.0, 0.0), 0.1)),
+            half_life: Some(2.0),
+        };
+        assert!((w.weight(&Vector3::new(1.0, 0.0, 0.0), 0.0) - 1.0).abs() < 1e-15);
+        // d = ℓ halves it, and so does one half-life.
+        assert!((w.weight(&Vector3::new(1.1, 0.0, 0.0), 0.0) - 0.5).abs() < 1e-12);
+        assert!((w.weight(&Vector3::new(1.0, 0.0, 0.0), 2.0) - 0.5).abs() < 1e-12);
+        assert!((w.weight(&Vector3::new(1.0, 0.3, 0.0), 4.0) - 0.1 * 0.25).abs() < 1e-12);
+        assert!(w.check().is_ok());
+        assert!(Weighting {
+            near: None,
+            half_life: Some(0.0)
+        }
+        .check()
+        .is_err());
     }
 }

@@ -179,6 +179,7 @@ mod tests {
         let sensors = Sensors {
             cameras: vec![camera],
             tags: vec![tag],
+            ..Sensors::default()
         };
         let mut e = Estimator::new(&model, &sensors).unwrap();
         let truth = Isometry3::from_parts(

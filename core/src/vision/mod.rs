@@ -14,6 +14,7 @@
 mod bundle;
 mod camera;
 pub mod csm;
+mod cue;
 mod estimator;
 mod noise;
 mod pnp;
@@ -24,6 +25,7 @@ pub use bundle::{estimate_body_pose, BundleEstimate, BundleTag};
 pub use camera::{
     point_jacobian, pose_jacobian, project, project_world, visible, Camera, Pinhole, MIN_DEPTH,
 };
+pub use cue::{Cue, CueDetection, ViewCamera};
 pub use estimator::{Estimator, TagCorners};
 pub use noise::{add_pixel_noise, standard_normal_pair};
 pub use pnp::{estimate_tag_pose, tag_pose_covariance, PnpEstimate, PNP_MAX_ITERATIONS};

@@ -1,15 +1,20 @@
 //! A cell's cameras and tags, and what a camera makes of the bodies it sees.
 
-use super::{Camera, Tag};
+use super::{Camera, Cue, Tag, ViewCamera};
 use nalgebra::Isometry3;
 
-/// Cameras and fiducial tags of a cell.
+/// Cameras and fiducial tags of a cell, and the view-parameter cameras and visual cues of
+/// camera-space manipulation.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Sensors {
     /// Cameras.
     pub cameras: Vec<Camera>,
     /// Tags on bodies.
     pub tags: Vec<Tag>,
+    /// Cameras known by their view parameters only.
+    pub view_cameras: Vec<ViewCamera>,
+    /// Visual cues on links and objects.
+    pub cues: Vec<Cue>,
 }
 
 /// A body seen by a camera: its link's pose in the camera frame, fitted to the corners of
