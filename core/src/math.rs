@@ -174,6 +174,45 @@ pub fn interpolate_se3(a: &Isometry3<f64>, b: &Isometry3<f64>, s: f64) -> Isomet
     a * exp_se3(&(pose_error(a, b) * s))
 }
 
+/// The rigid motion `T` that best maps the first point of each pair onto the second
+/// (least squares, Kabsch): `argmin Σ |T a − b|²`. With fewer than three pairs the
+/// rotation is left `rotation` and only the centroids are matched: two points leave the
+/// turn about their line undefined.
+pub fn fit_rigid(
+    pairs: &[(Vector3<f64>, Vector3<f64>)],
+    rotation: UnitQuaternion<f64>,
+) -> Isometry3<f64> {
+    if pairs.is_empty() {
+        return Isometry3::from_parts(nalgebra::Translation3::identity(), rotation);
+    }
+    let n = pairs.len() as f64;
+    let a_bar = pairs.iter().map(|p| p.0).sum::<Vector3<f64>>() / n;
+    let b_bar = pairs.iter().map(|p| p.1).sum::<Vector3<f64>>() / n;
+    let rotation = if pairs.len() >= 3 {
+        let h: Matrix3<f64> = pairs
+            .iter()
+            .map(|(a, b)| (a - a_bar) * (b - b_bar).transpose())
+            .sum();
+        let svd = h.svd(true, true);
+        match (svd.u, svd.v_t) {
+            (Some(u), Some(vt)) => {
+                let v = vt.transpose();
+                let d = (v * u.transpose()).determinant().signum();
+                let r = v * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * u.transpose();
+                // V D Uᵀ is orthonormal already: no iterative projection.
+                UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(r))
+            }
+            _ => rotation,
+        }
+    } else {
+        rotation
+    };
+    Isometry3::from_parts(
+        nalgebra::Translation3::from(b_bar - rotation * a_bar),
+        rotation,
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -375,43 +414,4 @@ mod tests {
         let rhs = exp_se3(&(spatial * h)) * m;
         assert!(max_abs_diff(&lhs, &rhs) < 1e-11);
     }
-}
-
-/// The rigid motion `T` that best maps the first point of each pair onto the second
-/// (least squares, Kabsch): `argmin Σ |T a − b|²`. With fewer than three pairs the
-/// rotation is left `rotation` and only the centroids are matched: two points leave the
-/// turn about their line undefined.
-pub fn fit_rigid(
-    pairs: &[(Vector3<f64>, Vector3<f64>)],
-    rotation: UnitQuaternion<f64>,
-) -> Isometry3<f64> {
-    if pairs.is_empty() {
-        return Isometry3::from_parts(nalgebra::Translation3::identity(), rotation);
-    }
-    let n = pairs.len() as f64;
-    let a_bar = pairs.iter().map(|p| p.0).sum::<Vector3<f64>>() / n;
-    let b_bar = pairs.iter().map(|p| p.1).sum::<Vector3<f64>>() / n;
-    let rotation = if pairs.len() >= 3 {
-        let h: Matrix3<f64> = pairs
-            .iter()
-            .map(|(a, b)| (a - a_bar) * (b - b_bar).transpose())
-            .sum();
-        let svd = h.svd(true, true);
-        match (svd.u, svd.v_t) {
-            (Some(u), Some(vt)) => {
-                let v = vt.transpose();
-                let d = (v * u.transpose()).determinant().signum();
-                let r = v * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * u.transpose();
-                // V D Uᵀ is orthonormal already: no iterative projection.
-                UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(r))
-            }
-            _ => rotation,
-        }
-    } else {
-        rotation
-    };
-    Isometry3::from_parts(
-        nalgebra::Translation3::from(b_bar - rotation * a_bar),
-        rotation,
-    )
 }

@@ -337,6 +337,14 @@ impl CellBuilder {
             &format!("view camera `{}`: `height`", camera.name),
             camera.height as f64,
         )?;
+        if let Some(d) = camera.distance {
+            if !(d.is_finite() && d > 0.0 && d < 1e3) {
+                return Err(Error::Invalid(format!(
+                    "view camera `{}`: `distance` must be a positive number of metres, got {d}",
+                    camera.name
+                )));
+            }
+        }
         if let Some((pose, lens)) = &camera.world {
             crate::graph::check_frame("view camera", &camera.name, pose)?;
             lens.check()?;

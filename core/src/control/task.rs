@@ -43,6 +43,17 @@ pub enum TaskKind {
         /// The point looked at (its origin).
         point: Anchor,
     },
+    /// Camera-space manipulation's task: the images of `point`'s origin in cameras known
+    /// by their view parameters, stacked (`2m` rows, px), predicted through the nominal
+    /// kinematics and the current parameters; the reference is where the point must
+    /// appear. No calibration enters: the parameters were fitted to the same nominal
+    /// kinematics, so its errors cancel near the samples.
+    CameraSpace {
+        /// The point (its origin).
+        point: Anchor,
+        /// Each camera's current view parameters (for this robot).
+        views: Vec<crate::vision::csm::ViewParameters>,
+    },
     /// Joint position limits as an inequality: for each `(q index, v index)`,
     /// `gain·(q_min − q) ≤ q̇ ≤ gain·(q_max − q)`, so a joint slows down as it nears a
     /// limit and never crosses it (a velocity damper). Solved by the hierarchical QP.
@@ -140,6 +151,16 @@ impl Task {
                 let z = p.z.max(1e-6);
                 Value::Vector(DVector::from_vec(vec![p.x / z, p.y / z]))
             }
+            TaskKind::CameraSpace { point, views } => {
+                let p = point.pose(data).translation.vector;
+                Value::Vector(DVector::from_iterator(
+                    2 * views.len(),
+                    views.iter().flat_map(|c| {
+                        let y = c.project(&p);
+                        [y.x, y.y]
+                    }),
+                ))
+            }
             // Evaluated by the executor's callback.
             TaskKind::Custom { dim, .. } => Value::Vector(DVector::zeros(*dim)),
             TaskKind::JointLimits(c) => Value::Vector(DVector::from_iterator(
@@ -170,6 +191,19 @@ impl Task {
                 j
             }
             TaskKind::Custom { dim, .. } => DMatrix::zeros(*dim, model.nv()),
+            TaskKind::CameraSpace { point, views } => {
+                let jp = anchor_point_jacobian(model, data, point);
+                let mut j = DMatrix::zeros(2 * views.len(), model.nv());
+                for (k, c) in views.iter().enumerate() {
+                    let m = c.matrix();
+                    for col in 0..model.nv() {
+                        for r in 0..2 {
+                            j[(2 * k + r, col)] = (0..3).map(|i| m[(r, i)] * jp[(i, col)]).sum();
+                        }
+                    }
+                }
+                j
+            }
             TaskKind::Gaze { camera, point } => {
                 let tc = camera.pose(data);
                 let pw = point.pose(data).translation.vector;

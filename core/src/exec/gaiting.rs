@@ -49,9 +49,9 @@ pub struct HandFinger {
     /// centre).
     pub approach: Option<Unit<Vector3<f64>>>,
     /// The arm's coordinates in the cell's configuration.
-    q: Vec<usize>,
+    pub(crate) q: Vec<usize>,
     /// Its velocity coordinates.
-    v: Vec<usize>,
+    pub(crate) v: Vec<usize>,
 }
 
 /// A ball in a cell and the fingers that hold it.
@@ -132,28 +132,37 @@ impl HandFinger {
     /// with `data` at the configuration (after [`forward_kinematics`]): the link's,
     /// moved from its origin to the fingertip by the lever `ω × (R point)`.
     fn jacobian(&self, cell: &Cell, data: &mut Data) -> DMatrix<f64> {
-        frame_jacobian(
-            &cell.model,
-            data,
-            self.link,
-            ReferenceFrame::LocalWorldAligned,
-        );
-        let lever = data.link_poses[self.link].rotation * self.point;
-        let mut j = DMatrix::zeros(6, self.v.len());
-        for (c, &vi) in self.v.iter().enumerate() {
-            let ang = Vector3::new(
-                data.jacobian[(3, vi)],
-                data.jacobian[(4, vi)],
-                data.jacobian[(5, vi)],
-            );
-            let lin = ang.cross(&lever);
-            for r in 0..3 {
-                j[(r, c)] = data.jacobian[(r, vi)] + lin[r];
-                j[(r + 3, c)] = ang[r];
-            }
-        }
-        j
+        point_jacobian(cell, data, self.link, &self.point, &self.v)
     }
+}
+
+/// The 6 × (columns) Jacobian of the point `point` on `link` (linear rows first, world
+/// axes) on the velocity coordinates `columns`, with `data` at the configuration (after
+/// [`forward_kinematics`]): the link's, moved from its origin to the point by the lever
+/// `ω × (R point)`.
+pub(crate) fn point_jacobian(
+    cell: &Cell,
+    data: &mut Data,
+    link: usize,
+    point: &Vector3<f64>,
+    columns: &[usize],
+) -> DMatrix<f64> {
+    frame_jacobian(&cell.model, data, link, ReferenceFrame::LocalWorldAligned);
+    let lever = data.link_poses[link].rotation * point;
+    let mut j = DMatrix::zeros(6, columns.len());
+    for (c, &vi) in columns.iter().enumerate() {
+        let ang = Vector3::new(
+            data.jacobian[(3, vi)],
+            data.jacobian[(4, vi)],
+            data.jacobian[(5, vi)],
+        );
+        let lin = ang.cross(&lever);
+        for r in 0..3 {
+            j[(r, c)] = data.jacobian[(r, vi)] + lin[r];
+            j[(r + 3, c)] = ang[r];
+        }
+    }
+    j
 }
 
 impl Hand {

@@ -11,6 +11,7 @@
 //! safely or hands back for replanning.
 
 mod backend;
+pub mod csm;
 mod executor;
 mod fingers;
 mod gaiting;

@@ -89,6 +89,14 @@ impl ViewParameters {
         )
     }
 
+    /// The camera's optical axis (unit, in the arm's frame, away from the camera): the
+    /// third axis of the frame whose first two rows the model images along.
+    pub fn axis(&self) -> Vector3<f64> {
+        let m = self.matrix();
+        let (x, y) = (m.row(0).transpose(), m.row(1).transpose());
+        x.cross(&y).normalize()
+    }
+
     /// The same camera with `C1 ≥ 0` (`−C` images identically).
     pub fn canonical(&self) -> ViewParameters {
         let mut c = self.0;
@@ -532,6 +540,56 @@ pub struct CueImage {
     pub weight: f64,
 }
 
+/// Skaar's flattening: a pinhole's image made orthographic, knowing roughly how far
+/// the camera is from the work. A point `Δz` deeper than the reference along the
+/// camera's optical axis images `Z/(Z + Δz)` times as far from the principal point as
+/// the orthographic model would put it; scaling its image by `(Z + Δz)/Z` about the
+/// principal point undoes that, so the six parameters fit a region far wider than the
+/// orthographic model alone. The axis comes from the current parameters; an error in the
+/// distance or the principal point leaves a residual that is that error's fraction of
+/// the perspective effect, or affine (absorbed by the parameters).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Flattening {
+    /// The camera's distance from `reference` along its optical axis (m), roughly.
+    pub distance: f64,
+    /// The principal point (px); the image centre will do.
+    pub principal: Vector2<f64>,
+    /// The point the distance is to (the arm's frame): where the work is.
+    pub reference: Vector3<f64>,
+}
+
+impl Flattening {
+    /// Fails unless the distance is positive and everything finite.
+    pub fn check(&self) -> Result<()> {
+        let finite = self
+            .principal
+            .iter()
+            .chain(self.reference.iter())
+            .all(|v| v.is_finite());
+        if !(self.distance.is_finite() && self.distance > 0.0 && finite) {
+            return Err(Error::Invalid(format!(
+                "flattening: the camera's distance must be positive (m), got {}",
+                self.distance
+            )));
+        }
+        Ok(())
+    }
+
+    /// The image of `p` seen at `px`, flattened with the optical axis of `c`.
+    pub fn flatten(&self, c: &ViewParameters, p: &Vector3<f64>, px: &Vector2<f64>) -> Vector2<f64> {
+        let depth = self.distance + c.axis().dot(&(p - self.reference));
+        self.principal + (px - self.principal) * (depth / self.distance)
+    }
+
+    /// `samples` flattened with the optical axis of `c`.
+    pub fn samples(&self, c: &ViewParameters, samples: &[Sample]) -> Vec<Sample> {
+        samples
+            .iter()
+            .map(|(p, px)| (*p, self.flatten(c, p, px)))
+            .collect()
+    }
+}
+
 /// What the staged estimate found.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StagedEstimate {
@@ -548,12 +606,18 @@ pub struct StagedEstimate {
 /// The staged estimate of camera-space manipulation: the view parameters from the unique
 /// cues first (from `start` when given, else the linear initialisation), then every dot
 /// labelled by where those parameters predict the non-unique cues (within `gate` px, see
-/// [`label`]), then all of them together, each sample weighted by its image's weight.
+/// [`label`]), then all of them together, each sample weighted by its image's weight;
+/// with `flattening`, the samples are then flattened with the fitted parameters' axis
+/// and the parameters refitted, three times.
 pub fn estimate_staged(
     images: &[CueImage],
     gate: f64,
     start: Option<ViewParameters>,
+    flattening: Option<&Flattening>,
 ) -> Result<StagedEstimate> {
+    if let Some(f) = flattening {
+        f.check()?;
+    }
     if !(gate.is_finite() && gate > 0.0) {
         return Err(Error::Invalid(format!(
             "view parameters: the labelling gate must be a positive number of pixels, got {gate}"
@@ -583,11 +647,17 @@ pub fn estimate_staged(
             }
         }
     }
-    let estimate = if labelled > 0 {
+    let mut estimate = if labelled > 0 {
         refine(&samples, Some(&weights), first.c)?
     } else {
         first.clone()
     };
+    if let Some(f) = flattening {
+        for _ in 0..3 {
+            let flat = f.samples(&estimate.c, &samples);
+            estimate = refine(&flat, Some(&weights), estimate.c)?;
+        }
+    }
     Ok(StagedEstimate {
         estimate,
         unique: first,
@@ -956,7 +1026,7 @@ mod tests {
             ));
         }
         let only: Vec<CueImage> = images.iter().map(|i| i.0.clone()).collect();
-        let staged = estimate_staged(&only, 5.0, None).unwrap();
+        let staged = estimate_staged(&only, 5.0, None, None).unwrap();
         assert_eq!(staged.dots, 3 * 23);
         assert_eq!(staged.labelled, 3 * 23);
         for (im, truth) in &images {
@@ -986,7 +1056,7 @@ mod tests {
         for k in 0..4 {
             assert!(staged.estimate.std[k] < 0.5 * staged.unique.std[k]);
         }
-        assert!(estimate_staged(&only, 0.0, None).is_err());
+        assert!(estimate_staged(&only, 0.0, None, None).is_err());
     }
 
     /// Weights favour samples near the target and recent ones.

@@ -21,6 +21,9 @@ pub struct ViewCamera {
     /// through (a pinhole, so the orthographic model's own error is part of what is
     /// simulated). The engine never reads it.
     pub world: Option<(Isometry3<f64>, Pinhole)>,
+    /// Roughly how far it is from the work along its optical axis (m), when known: its
+    /// samples are then flattened (see [`super::csm::Flattening`]).
+    pub distance: Option<f64>,
 }
 
 impl ViewCamera {

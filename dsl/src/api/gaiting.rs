@@ -16,8 +16,8 @@ use strata_core::lie::{Ball, BallGait, BallState, GaitOptions};
 /// A ball in a cell and the fingers that hold it.
 #[derive(Clone)]
 pub struct HandRef {
-    cell: CellRef,
-    hand: Rc<Hand>,
+    pub(super) cell: CellRef,
+    pub(super) hand: Rc<Hand>,
 }
 
 /// A planned rotation of the ball.

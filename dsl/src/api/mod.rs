@@ -1,6 +1,7 @@
 //! The Rhai bindings: thin wrappers that convert values and call the engine.
 
 mod cell;
+mod csm;
 mod exec;
 mod gaiting;
 mod graph;
@@ -151,5 +152,6 @@ pub fn register(engine: &mut Engine, shared: Rc<RefCell<Shared>>) -> Vec<FnDoc> 
     exec::register(&mut reg);
     lie::register(&mut reg);
     gaiting::register(&mut reg);
+    csm::register(&mut reg);
     docs
 }

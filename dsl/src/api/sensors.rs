@@ -71,6 +71,13 @@ pub(super) fn sensors(c: &CellRef, cell: &Cell) -> Fallible<Sensors> {
             ..*t
         });
     }
+    out.view_cameras = now.view_cameras.clone();
+    for c in &now.cues {
+        out.cues.push(strata_core::vision::Cue {
+            link: link(c.link)?,
+            ..c.clone()
+        });
+    }
     Ok(out)
 }
 
