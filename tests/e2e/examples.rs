@@ -6,6 +6,9 @@
 
 // Each example's `main` is not called here: it only prints what these functions return.
 // Both pick-and-place examples have the cell module `pick_and_place`: two copies here.
+#[allow(dead_code)]
+#[path = "../../core/examples/csm_approach.rs"]
+mod csm_approach;
 #[allow(dead_code, clippy::duplicate_mod)]
 #[path = "../../core/examples/custom_backend.rs"]
 mod custom_backend;
@@ -153,4 +156,19 @@ fn a_script_run_from_rust_hands_back_its_plan() {
         "{}",
         out.replanned
     );
+}
+
+/// The camera-space example: open loop the fingertip misses by several millimetres, in
+/// camera space by under 1.5 mm, and the camera-space task's value at the end is the
+/// fitted parameters' image of the fingertip.
+#[test]
+fn camera_space_manipulation_from_rust() {
+    let out = csm_approach::run(&file("robots")).unwrap();
+    assert!(out.open.error > 4e-3, "{}", out.open.error);
+    assert!(out.csm.error < 1.5e-3, "{}", out.csm.error);
+    assert!(out.csm.error < out.open.error / 4.0);
+    assert_eq!(out.image.len(), 6);
+    for (a, b) in out.image.iter().zip(&out.predicted) {
+        assert!((a - b).abs() < 1e-9, "{a} vs {b}");
+    }
 }

@@ -812,6 +812,23 @@ let gait_plan = hand.plan(q_hand, #{ axis: [0.0, 0.0, 1.0], angle: 0.2 });
 let check_report = strat.check([0.0, 0.0, 0.0], #{});
 let broll = hand.roll([0.0, 0.0, 1.0], ["hp"]);
 let bsystem = hand.system([0.0, 0.0, 1.0]);
+// Camera-space manipulation on the same ball: three cameras, cues on the wrist and ball.
+for k in 0..4 {
+    let a = k * PI / 2;
+    hp.cue(`w${k}`, "link6", [0.03 * cos(a), 0.03 * sin(a), 0.038 + 0.005 * k], #{ normal: [cos(a), sin(a), 0.0] });
+    hp.cue(`d${k}`, "link6", [0.03 * cos(a + 0.7), 0.03 * sin(a + 0.7), 0.05], #{ unique: false, normal: [cos(a + 0.7), sin(a + 0.7), 0.0] });
+}
+for j in 0..8 {
+    let az = j * PI / 4;
+    let d = [0.8 * cos(az), 0.8 * sin(az), 0.6];
+    hball.cue(`b${j}`, [0.08 * d[0], 0.08 * d[1], 0.08 * d[2]], #{ normal: d });
+}
+let csm_cam = hc.csm_camera("wall_a", #{ width: 1280, height: 1024, fx: 2500.0, distance: 3.0, pose: at(1.9605, -2.3364, 1.1).rpy(-1.827313, 0.0, 0.698132) });
+hc.csm_camera("wall_b", #{ width: 1280, height: 1024, fx: 2500.0, distance: 3.0, pose: at(1.9605, 2.3364, 1.1).rpy(-1.827313, 0.0, 2.443461) });
+hc.csm_camera("ceiling", #{ width: 1280, height: 1024, fx: 2500.0, distance: 1.5, pose: at(0.3, 0.0, 1.8).rpy(-2.944197, 0.0, PI / 2) });
+let csm_samples = hc.csm_samples("hp", [q_hand], sim(#{ rate: 100.0 }));
+let csm_fit = csm_cam.estimate([#{ point: [0.0, 0.0, 0.0], pixel: [1.0, 2.0] }, #{ point: [1.0, 0.0, 0.0], pixel: [3.0, 2.5] }, #{ point: [0.0, 1.0, 0.0], pixel: [1.2, 4.0] }, #{ point: [0.0, 0.0, 1.0], pixel: [0.5, 2.0] }, #{ point: [1.0, 1.0, 1.0], pixel: [2.5, 4.5] }]);
+let csm_run = hc.csm_approach(hand, "hp", q_hand, sim(#{ rate: 100.0 }), #{ samples: 2, frames: 1, stops: [0.02, 0.0], start_gap: 0.05, speed: 0.2 });
 "#;
 
 /// A type the generator knows how to make values of.
@@ -867,6 +884,9 @@ const TYPED: &[(&str, &[&str])] = &[
     ("BallGait", &["ball_gait"]),
     ("GaitRun", &["gait_run"]),
     ("CheckReport", &["check_report"]),
+    ("CsmCamera", &["csm_cam"]),
+    ("ViewEstimate", &["csm_fit"]),
+    ("Approach", &["csm_run"]),
 ];
 
 const NUMBERS: &[&str] = &[

@@ -3,6 +3,7 @@
 mod bad_input;
 mod book;
 mod collision;
+mod csm;
 mod diagnostics;
 mod dsl;
 mod ecosystem;

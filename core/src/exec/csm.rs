@@ -50,6 +50,9 @@ pub struct ApproachOptions {
     /// The length of the weighting by distance to the contact (m): a sample `d` from it
     /// weighs `1/(1 + (d/near)²)`.
     pub near: f64,
+    /// The half-life of a sample's weight (s): the images taken since count more than
+    /// the old ones (`None`: all alike).
+    pub half_life: Option<f64>,
     /// Speed along the approach line (m/s).
     pub speed: f64,
     /// Servo gain (1/s).
@@ -69,6 +72,7 @@ impl Default for ApproachOptions {
             frames: 3,
             gate: 8.0,
             near: 0.03,
+            half_life: None,
             speed: 0.05,
             gain: 20.0,
             seed: 1,
@@ -117,6 +121,9 @@ impl ApproachOptions {
         bad("gate", self.gate, 1e-3, 1e4)?;
         bad("near", self.near, 1e-4, 10.0)?;
         bad("speed", self.speed, 1e-4, 10.0)?;
+        if let Some(h) = self.half_life {
+            bad("half_life", h, 1e-3, 1e6)?;
+        }
         bad("gain", self.gain, 1e-2, 1e3)?;
         Ok(())
     }
@@ -165,8 +172,25 @@ struct Exposure {
     /// The fingertip centre (nominal) when exposed: what the weighting measures.
     tip: Vector3<f64>,
     image: CueImage,
+    /// Which cue each of the image's unique samples is (index in the sensors' cues).
+    arm: Vec<usize>,
     /// The ball's unique cues seen: (cue index among the ball's, pixel).
     ball: Vec<(usize, Vector2<f64>)>,
+}
+
+/// One exposure of one camera, as [`sample_images`] returns it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CueLook {
+    /// The camera, by index among the view-parameter cameras.
+    pub camera: usize,
+    /// Exposure time (s).
+    pub time: f64,
+    /// The robot's cues: its unique ones as samples, its dots and non-unique cues.
+    pub image: CueImage,
+    /// Which cue each unique sample of `image` is (index in the cell's cues).
+    pub cues: Vec<usize>,
+    /// The unique cues of other bodies seen: (index in the cell's cues, pixel).
+    pub others: Vec<(usize, Vector2<f64>)>,
 }
 
 /// The arm being moved and imaged: its fingertip and its coordinates.
@@ -390,6 +414,7 @@ impl Driver<'_> {
                             candidates: self.arm_points(false),
                             ..CueImage::default()
                         },
+                        arm: Vec::new(),
                         ball: Vec::new(),
                     });
                     out.len() - 1
@@ -400,6 +425,7 @@ impl Driver<'_> {
                 Some(k) if self.arm_cues.contains(&k) => {
                     let p = self.cue_point(k);
                     e.image.unique.push((p, d.pixel));
+                    e.arm.push(k);
                 }
                 Some(k) => {
                     if let Some(b) = self.ball_cues.iter().position(|&c| c == k) {
@@ -629,15 +655,16 @@ fn refit(
 ) -> Result<()> {
     let weighting = Weighting {
         near: Some((*contact, options.near)),
-        half_life: None,
+        half_life: options.half_life,
     };
+    let now = exposures.iter().map(|e| e.time).fold(f64::MIN, f64::max);
     weighting.check()?;
     for (k, view) in views.iter_mut().enumerate() {
         let images: Vec<CueImage> = exposures
             .iter()
             .filter(|e| e.camera == k)
             .map(|e| CueImage {
-                weight: weighting.weight(&e.tip, 0.0),
+                weight: weighting.weight(&e.tip, now - e.time),
                 ..e.image.clone()
             })
             .collect();
@@ -740,16 +767,16 @@ fn refit(
 
 /// Images of robot `robot`'s cues, for fitting view parameters by hand: the robot is
 /// moved (in joint space, on the simulator) to each of `configurations` in turn and held
-/// still for `frames` camera frames at each. Per view-parameter camera, one
-/// [`CueImage`] per exposure (weight 1): the unique cues with the nominal kinematics'
-/// points, the dots, and the non-unique cues' points.
+/// still for `frames` camera frames at each. One [`CueLook`] per exposure and camera
+/// (its image's weight 1): the robot's unique cues with the nominal kinematics' points,
+/// its dots and non-unique cues' points, and the other bodies' unique cues seen.
 pub fn sample_images(
     cell: &Cell,
     robot: &str,
     configurations: &[DVector<f64>],
     sim: &mut Simulator,
     frames: usize,
-) -> Result<Vec<Vec<CueImage>>> {
+) -> Result<Vec<CueLook>> {
     crate::bounds::Range::closed(1.0, 100.0, "").check("samples `frames`", frames as f64)?;
     let r = cell.robot(robot)?;
     let sensors = cell.sensors();
@@ -758,7 +785,6 @@ pub fn sample_images(
     let arm_cues: Vec<usize> = (0..sensors.cues.len())
         .filter(|&k| links[sensors.cues[k].link].name.starts_with(&prefix))
         .collect();
-    let cameras = sensors.view_cameras.len();
     let last = arm_cues.first().map_or(0, |&k| sensors.cues[k].link);
     let mut d = Driver {
         cell,
@@ -769,8 +795,10 @@ pub fn sample_images(
             q: r.q_indices.clone(),
             v: r.v_indices.clone(),
         },
+        ball_cues: (0..sensors.cues.len())
+            .filter(|k| !arm_cues.contains(k))
+            .collect(),
         arm_cues,
-        ball_cues: Vec::new(),
         sensors,
         data: Data::new(&cell.model),
         v: DVector::zeros(cell.model.nv()),
@@ -778,7 +806,7 @@ pub fn sample_images(
         inward: Vector3::z(),
         home: Vector3::z(),
     };
-    let mut out = vec![Vec::new(); cameras];
+    let mut out = Vec::new();
     for (i, q) in configurations.iter().enumerate() {
         if q.len() != cell.model.nq() {
             return Err(Error::Invalid(format!(
@@ -789,7 +817,13 @@ pub fn sample_images(
         }
         d.move_joints(sim, q, 20.0)?;
         for e in d.look(sim, frames)? {
-            out[e.camera].push(e.image);
+            out.push(CueLook {
+                camera: e.camera,
+                time: e.time,
+                image: e.image,
+                cues: e.arm,
+                others: e.ball.iter().map(|&(b, px)| (d.ball_cues[b], px)).collect(),
+            });
         }
     }
     Ok(out)

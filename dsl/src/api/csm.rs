@@ -13,7 +13,7 @@ use rhai::{Array, Dynamic, Map};
 use std::rc::Rc;
 use strata_core::exec::csm::{approach, sample_images, ApproachOptions, ApproachRun};
 use strata_core::vision::csm::{
-    initialise, refine, triangulate, CueImage, Sample, ViewEstimate, ViewParameters,
+    initialise, refine, triangulate, Sample, ViewEstimate, ViewParameters,
 };
 use strata_core::vision::{Cue, Pinhole, ViewCamera};
 
@@ -157,7 +157,7 @@ fn samples(a: &Array) -> Fallible<Vec<Sample>> {
                     "samples[{i}]: expected #{{ point: [x, y, z], pixel: [x, y] }}"
                 ))
             })?;
-            check_keys(&m, &format!("samples[{i}]"), &["point", "pixel"])?;
+            check_keys(&m, &format!("samples[{i}]"), &["point", "pixel", "cue"])?;
             let get = |key: &str| -> Fallible<Vec<f64>> {
                 let a = m
                     .get(key)
@@ -181,8 +181,9 @@ fn samples(a: &Array) -> Fallible<Vec<Sample>> {
         .collect()
 }
 
-fn sample_map(s: &Sample) -> Dynamic {
+fn sample_map(s: &Sample, cue: &str) -> Dynamic {
     let mut m = Map::new();
+    m.insert("cue".into(), cue.into());
     m.insert("point".into(), floats(s.0.as_slice()).into());
     m.insert("pixel".into(), floats(s.1.as_slice()).into());
     Dynamic::from_map(m)
@@ -270,14 +271,27 @@ fn cue_samples(c: &CellRef, robot: &str, qs: &Array, s: &SimRef, m: &Map) -> Fal
     };
     let sensors = cell.sensors();
     let mut sim = s.simulator(&cell, &sensors, first)?;
-    let images = sample_images(&cell, robot, &configs, &mut sim, frames).map_err(script_error)?;
+    let looks = sample_images(&cell, robot, &configs, &mut sim, frames).map_err(script_error)?;
     let mut out = Map::new();
-    for (cam, im) in sensors.view_cameras.iter().zip(images) {
-        let list: Array = im
-            .iter()
-            .flat_map(|i: &CueImage| i.unique.iter().map(sample_map))
-            .collect();
-        out.insert(cam.name.as_str().into(), list.into());
+    for (k, cam) in sensors.view_cameras.iter().enumerate() {
+        let mut samples = Array::new();
+        let mut seen = Map::new();
+        for look in looks.iter().filter(|l| l.camera == k) {
+            for (s, &cue) in look.image.unique.iter().zip(&look.cues) {
+                samples.push(sample_map(s, &sensors.cues[cue].name));
+            }
+            // Other bodies stand still: their latest image is kept.
+            for &(cue, px) in &look.others {
+                seen.insert(
+                    sensors.cues[cue].name.as_str().into(),
+                    floats(px.as_slice()).into(),
+                );
+            }
+        }
+        let mut m = Map::new();
+        m.insert("samples".into(), samples.into());
+        m.insert("seen".into(), seen.into());
+        out.insert(cam.name.as_str().into(), m.into());
     }
     Ok(out)
 }
@@ -295,6 +309,7 @@ fn approach_options(m: &Map) -> Fallible<ApproachOptions> {
             "frames",
             "gate",
             "near",
+            "half_life",
             "speed",
             "gain",
             "seed",
@@ -332,6 +347,10 @@ fn approach_options(m: &Map) -> Fallible<ApproachOptions> {
         frames: count("frames", d.frames, 100.0)?,
         gate: opt_num(m, "gate", d.gate)?,
         near: opt_num(m, "near", d.near)?,
+        half_life: match m.get("half_life") {
+            Some(_) => Some(opt_num(m, "half_life", 0.0)?),
+            None => d.half_life,
+        },
         speed: opt_num(m, "speed", d.speed)?,
         gain: opt_num(m, "gain", d.gain)?,
         seed: count("seed", d.seed as usize, u32::MAX as f64)? as u64,
@@ -403,7 +422,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
     .register_fn("cue", |o: &mut ObjectRef, name: &str, p: Array, m: Map| {
         add_cue(&o.cell, name, o.name.clone(), &p, &m)
     });
-    reg.doc("camera.estimate(samples: array, options: map) -> ViewEstimate", "The camera's view parameters fitted to `samples` (each #{ point: [x, y, z] in the arm's frame from its nominal kinematics, pixel: [x, y] where it was seen }) by the linear affine initialisation and weighted Gauss–Newton damped on a rising cost. Options: `weights` (one per sample, ≥ 0), `start` ([C1..C6]: refine from there instead of the initialisation). Samples in one plane are refused: a camera and its reflection image them alike.")
+    reg.doc("camera.estimate(samples: array, options: map) -> ViewEstimate", "The camera's view parameters fitted to `samples` (each #{ point: [x, y, z] in the arm's frame from its nominal kinematics, pixel: [x, y] where it was seen, and optionally the cue's name }) by the linear affine initialisation and weighted Gauss–Newton damped on a rising cost. Options: `weights` (one per sample, ≥ 0), `start` ([C1..C6]: refine from there instead of the initialisation). Samples in one plane are refused: a camera and its reflection image them alike.")
         .register_fn("estimate", |c: &mut ViewCameraRef, s: Array, m: Map| estimate(c, &s, &m));
     reg.doc(
         "camera.estimate(samples: array) -> ViewEstimate",
@@ -446,14 +465,14 @@ pub(super) fn register(reg: &mut Registry<'_>) {
             Ok(floats(e.0.c.project(&vec3(&p, "project")?).as_slice()))
         },
     );
-    reg.doc("to_string(view_estimate: ViewEstimate) -> string", "`ViewEstimate: C = [...], rms R px, N iterations`.")
+    reg.doc("to_string(view_estimate: ViewEstimate) -> string", "`ViewEstimate: C = [...], rms R px, N Gauss–Newton steps`.")
         .register_fn("to_string", |e: &mut ViewEstimateRef| {
             let c = e.0.c.0;
-            format!("ViewEstimate: C = [{:.4}, {:.4}, {:.4}, {:.4}, {:.2}, {:.2}], rms {:.3} px, {} iterations", c[0], c[1], c[2], c[3], c[4], c[5], e.0.rms, e.0.iterations)
+            format!("ViewEstimate: C = [{:.4}, {:.4}, {:.4}, {:.4}, {:.2}, {:.2}], rms {:.3} px, {} Gauss–Newton step{}", c[0], c[1], c[2], c[3], c[4], c[5], e.0.rms, e.0.iterations, if e.0.iterations == 1 { "" } else { "s" })
         });
     reg.doc("csm_triangulate(views: array, pixels: array) -> map", "The point seen at `pixels[k]` ([x, y]) by the camera of `views[k]` (a ViewEstimate or [C1..C6]), two or more, in one linear step (the orthographic model is affine): #{ point: [x, y, z], std: the standard deviation of each coordinate for 1 px of noise (scale by the pixel noise) }.")
         .register_fn("csm_triangulate", |v: Array, p: Array| triangulate_cue(&v, &p));
-    reg.doc("cell.csm_samples(robot: string, configurations: array, sim: Sim) -> map", "Move `robot` through `configurations` (Configs) on the simulator, holding it still at each for a camera frame, and return per csm camera (by name) the samples of its unique cues: #{ point (the nominal kinematics'), pixel }, for `camera.estimate`.")
+    reg.doc("cell.csm_samples(robot: string, configurations: array, sim: Sim) -> map", "Move `robot` through `configurations` (Configs) on the simulator, holding it still at each for a camera frame, and return per csm camera (by name) #{ samples: the robot's unique cues seen, each #{ cue (its name), point (the nominal kinematics'), pixel }, for `camera.estimate`; seen: the other bodies' unique cues in its last image, #{ name: [x, y] }, for `csm_triangulate` }.")
         .register_fn("csm_samples", |c: &mut CellRef, r: &str, qs: Array, s: SimRef| cue_samples(c, r, &qs, &s, &Map::new()));
     reg.doc(
         "cell.csm_samples(robot: string, configurations: array, sim: Sim, options: map) -> map",
