@@ -375,6 +375,7 @@ fn executor(c: &mut Criterion) {
                     q: &q,
                     objects_measured: false,
                     tags: &[],
+                    cues: &[],
                     truth: None,
                 };
                 match ex.tick(obs, &mut ()).unwrap() {

@@ -368,3 +368,27 @@ fn an_approach_without_what_it_needs_is_refused() {
         .render("");
     assert!(e.contains("`blind` has no placement"), "{e}");
 }
+
+/// The pick-and-place servoed in camera space: under the same arm errors and slip, the
+/// box ends within 2 mm of its goal where open loop leaves it 8 mm off and the calibrated
+/// pinhole servo 7 mm; without the slip, the approach puts the gripper within 1.5 mm of
+/// the handle (open loop: 7 mm). The book's table is what the script prints.
+#[test]
+fn a_pick_and_place_servoed_in_camera_space() {
+    let mut s = session();
+    let _ = s
+        .run_file(&crate::file("scripts/pick_and_place_csm.rhai"))
+        .unwrap_or_else(|d| panic!("{}", d.render("")));
+    let boxes = floats(s.eval("b", "box_errors").unwrap());
+    let grasps = floats(s.eval("g", "grasp_errors").unwrap());
+    assert!(boxes[2] < 2e-3, "{boxes:?}");
+    assert!(boxes[2] < boxes[0] / 4.0 && boxes[2] < boxes[1] / 3.0, "{boxes:?}");
+    assert!(grasps[2] < 1.5e-3 && grasps[0] > 4e-3, "{grasps:?}");
+    let book = std::fs::read_to_string(crate::file("book/src/csm.md")).unwrap();
+    let out = s.take_output();
+    let table: Vec<&String> = out.iter().filter(|l| l.starts_with("run ") || l.contains(" mm ")).collect();
+    assert_eq!(table.len(), 8, "{out:?}");
+    for line in table {
+        assert!(book.contains(line.as_str()), "the book lacks `{line}`");
+    }
+}

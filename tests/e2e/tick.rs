@@ -78,6 +78,7 @@ fn the_executor_ticks_on_its_own() {
             q: &q,
             objects_measured: false,
             tags: &[],
+            cues: &[],
             truth: None,
         };
         match ex.tick(obs, &mut ()).unwrap() {
@@ -179,6 +180,7 @@ fn a_stale_state_stops_the_tick() {
         q: &q,
         objects_measured: true,
         tags: &[],
+        cues: &[],
         truth: None,
     };
     // 0.1 s old at run time 0: twice the default watchdog.

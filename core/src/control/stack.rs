@@ -167,7 +167,9 @@ impl StackBuilder {
                 }
                 let current = match task.measure {
                     Measure::Model => Some(task.value(data, q)),
-                    Measure::Camera => measure(task, data, &task.value(data, q)),
+                    Measure::Camera | Measure::CameraSpace => {
+                        measure(task, data, &task.value(data, q))
+                    }
                 };
                 let Some(current) = current else {
                     out.waiting = true;
@@ -187,7 +189,7 @@ impl StackBuilder {
                     priority,
                     error: e.iter().copied().collect(),
                     norm,
-                    camera: task.measure == Measure::Camera,
+                    camera: task.measure.is_camera(),
                 });
                 parts.push(lvl);
             }

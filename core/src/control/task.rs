@@ -76,6 +76,18 @@ pub enum Measure {
     /// A camera's estimate (relative-pose tasks): the executor supplies it; while none is
     /// available the task waits (its level is left out).
     Camera,
+    /// Camera-space manipulation's estimate (relative-pose tasks): the bodies' cues
+    /// triangulated through view parameters fitted to the robot's own cues and nominal
+    /// kinematics, so no camera or arm calibration enters. The executor supplies it; the
+    /// task waits until it can.
+    CameraSpace,
+}
+
+impl Measure {
+    /// Whether a camera supplies the value (the task waits without one).
+    pub fn is_camera(self) -> bool {
+        self != Measure::Model
+    }
 }
 
 /// A task with its gain.

@@ -6,6 +6,7 @@
 //! recording, or nothing).
 
 use super::backend::{BackendError, GripCommand, GroundTruth};
+use super::camera_space::CameraSpace;
 use super::fingers;
 use super::{
     ExecOptions, GraspMoment, OnFailure, RunReport, RunStatus, SegmentController, SegmentResult,
@@ -22,7 +23,7 @@ use crate::math::pose_error;
 use crate::model::{forward_kinematics, Data, Model};
 use crate::plan::Plan;
 use crate::record::EventLevel;
-use crate::vision::{Estimator, Sensors, Sighting, TagCorners};
+use crate::vision::{CueDetection, Estimator, Sensors, Sighting, TagCorners};
 use nalgebra::{DVector, Isometry3};
 use std::collections::{HashMap, HashSet};
 
@@ -43,6 +44,8 @@ pub struct Observation<'o> {
     pub objects_measured: bool,
     /// The tag detections that arrived since the last tick.
     pub tags: &'o [TagCorners],
+    /// The cue detections (camera-space manipulation) that arrived since the last tick.
+    pub cues: &'o [CueDetection],
     /// Ground truth, when the backend has it (a simulator): for the diagnosis of bodies
     /// a camera never saw.
     pub truth: Option<&'o mut dyn GroundTruth>,
@@ -210,6 +213,8 @@ pub struct Executor<'a> {
     history: History,
     /// Forward kinematics at an exposure.
     exposure_data: Data,
+    /// Camera-space manipulation's view parameters and cue images.
+    camera_space: CameraSpace,
     /// What the cameras say the model has wrong, per pair of bodies a camera-measured task
     /// relates (`a`'s and `b`'s rigid roots). A pair of a body fixed in the cell and a
     /// robot's keeps it for the run (a base localised off stays off); any other pair (an
@@ -342,6 +347,7 @@ impl<'a> Executor<'a> {
                 &DVector::zeros(model.nq()),
             ),
             exposure_data: Data::new(model),
+            camera_space: CameraSpace::new(cell, sensors),
             corrections: HashMap::new(),
             fixed_body: (0..n_links)
                 .map(|l| !model.link_moves(model.rigid_root(l).0))
@@ -443,6 +449,8 @@ impl<'a> Executor<'a> {
             self.take_state(obs.q, obs.objects_measured);
         }
         self.absorb(obs.tags, sink)?;
+        let (space, history) = (&mut self.camera_space, &self.history);
+        space.absorb(&self.cell.model, obs.cues, |t| history.at(t));
         match self.phase {
             Phase::Opening | Phase::Closing => Ok(Step::Grip),
             Phase::Stopping | Phase::Ending => {
@@ -590,7 +598,7 @@ impl<'a> Executor<'a> {
                 .levels
                 .iter()
                 .flatten()
-                .any(|task| task.measure == Measure::Camera),
+                .any(|task| task.measure.is_camera()),
             ..SegmentRun::default()
         };
         sink.segment_start(self.t, self.first + k, &self.plan.segments[k].edge)?;
@@ -792,6 +800,7 @@ impl<'a> Executor<'a> {
         );
         let cameras = &self.sensors.cameras;
         let (measured, corrections) = (&mut self.run.measured, &mut self.corrections);
+        let space = &mut self.camera_space;
         let (fixed_body, object_body) = (&self.fixed_body, &self.object_body);
         let (history, exposure_data) = (&self.history, &mut self.exposure_data);
         let max_age = options.max_age;
@@ -831,9 +840,13 @@ impl<'a> Executor<'a> {
                 mounts,
                 camera_at: &mut camera_at,
             };
-            if let Some((te, pose)) =
-                measured_relative(latest, n_links, rig, rigid, task, t, max_age)
-            {
+            let found = match task.measure {
+                Measure::CameraSpace => {
+                    camera_space_relative(space, cell, history, exposure_data, task, t, max_age)
+                }
+                _ => measured_relative(latest, n_links, rig, rigid, task, t, max_age),
+            };
+            if let Some((te, pose)) = found {
                 let newer = corrections.get(&key).is_none_or(|c| te > c.time);
                 if let (true, Some(qe)) = (newer, history.at(te)) {
                     forward_kinematics(model, exposure_data, qe);
@@ -986,9 +999,11 @@ impl<'a> Executor<'a> {
             "segment {k} `{}` did not converge within {} s",
             seg.edge, options.settle
         );
-        let never = ctrl.levels.iter().flatten().filter(|task| {
-            task.measure == Measure::Camera && !self.run.measured.contains(&task.name)
-        });
+        let never = ctrl
+            .levels
+            .iter()
+            .flatten()
+            .filter(|task| task.measure.is_camera() && !self.run.measured.contains(&task.name));
         let mut unseen = Vec::new();
         for task in never {
             let found = unseen_bodies(
@@ -1323,6 +1338,54 @@ fn grasp_error(
 
 /// The latest relative pose of two bodies measured in one exposure, with the exposure's
 /// time.
+/// A camera-space relative task's value as the view-parameter cameras measure it: each
+/// of its two bodies that is not the robot's is located from its cues in the robot's
+/// nominal frame (the robot's own links are where its nominal kinematics put them at the
+/// exposure: that is the frame the parameters were fitted in). `(exposure, A⁻¹ B)`, or
+/// `None` while neither body is seen.
+fn camera_space_relative(
+    space: &mut CameraSpace,
+    cell: &Cell,
+    history: &History,
+    data: &mut Data,
+    task: &Task,
+    now: f64,
+    max_age: f64,
+) -> Option<(f64, Isometry3<f64>)> {
+    let TaskKind::Relative { a, b, measured } = &task.kind else {
+        return None;
+    };
+    let seen = measured.as_ref().unwrap_or(b);
+    let model = &cell.model;
+    // The robot whose nominal frame the measurement is in: the one that moves `b`.
+    let robot = space
+        .robot_of(cell, b.link)
+        .or_else(|| space.robot_of(cell, seen.link))
+        .or_else(|| space.robot_of(cell, a.link))?;
+    let mut locate = |link: usize| -> Option<Option<(f64, Isometry3<f64>)>> {
+        if space.robot_of(cell, link) == Some(robot) {
+            return Some(None);
+        }
+        let root = model.rigid_root(link).0;
+        space
+            .locate(model, root, robot, now, max_age, |t| history.at(t))
+            .map(Some)
+    };
+    // A body of no robot that is not seen: the task waits.
+    let (ta, ts) = (locate(a.link)?, locate(seen.link)?);
+    let te = match (ta, ts) {
+        (None, None) => return None,
+        (Some((t1, _)), None) | (None, Some((t1, _))) => t1,
+        (Some((t1, _)), Some((t2, _))) => t1.max(t2),
+    };
+    forward_kinematics(model, data, history.at(te)?);
+    let moved =
+        |m: Option<(f64, Isometry3<f64>)>, pose: Isometry3<f64>| m.map_or(pose, |(_, t)| t * pose);
+    let frame_a = moved(ta, a.pose(data));
+    let frame_s = moved(ts, seen.pose(data));
+    Some((te, frame_a.inverse() * frame_s))
+}
+
 /// `latest[camera * n_links + link]` is each camera's last sighting of each body. One
 /// camera that saw both is preferred (no calibration in the chain): the latest exposure,
 /// then the most tags; a camera on a moving link "sees" a body bolted to its own link in

@@ -11,6 +11,7 @@
 //! safely or hands back for replanning.
 
 mod backend;
+mod camera_space;
 pub mod csm;
 mod executor;
 mod fingers;
@@ -416,19 +417,22 @@ pub(crate) fn execute_numbered(
         )?),
         None => Box::new(()),
     };
-    let mut tags = Vec::new();
+    let (mut tags, mut cues) = (Vec::new(), Vec::new());
     loop {
         q.copy_from(ex.belief());
         let stamp = backend.read(&mut q);
         tags.clear();
+        cues.clear();
         if let Some(c) = backend.cameras() {
             c.observe(&mut tags);
+            c.observe_cues(&mut cues);
         }
         let obs = Observation {
             stamp,
             q: &q,
             objects_measured: measured,
             tags: &tags,
+            cues: &cues,
             truth: backend.ground_truth(),
         };
         match ex.tick(obs, sink.as_mut())? {

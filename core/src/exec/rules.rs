@@ -85,6 +85,9 @@ pub struct Rules {
     /// error (a base localised centimetres off drives the arm into its limits); elsewhere
     /// the base follows its plan first. Off, the base holds its plan everywhere.
     pub whole_body: bool,
+    /// Measure the relative-pose tasks in camera space (view-parameter cameras and cues,
+    /// nothing calibrated) instead of by the pinhole cameras' tags.
+    pub camera_space: bool,
     /// Per edge or state name: the controller's levels by name, highest first (`base`,
     /// `gripper-rel-object`, `object-rel-surface`, `posture`).
     pub overrides: Vec<(String, Vec<String>)>,
@@ -105,6 +108,7 @@ impl Default for Rules {
             limits_gain: 5.0,
             whole_body: true,
             joint_limits: false,
+            camera_space: false,
             overrides: Vec::new(),
             custom: Vec::new(),
             named: Vec::new(),
@@ -190,6 +194,11 @@ pub fn compile(
     let (base, rest) = posture_coords(cell);
     let mut data = crate::model::Data::new(&cell.model);
     let mut out = Vec::new();
+    let servo_measure = if rules.camera_space {
+        Measure::CameraSpace
+    } else {
+        Measure::Camera
+    };
     for (k, seg) in plan.segments.iter().enumerate() {
         let e = graph
             .edge(&seg.edge)
@@ -280,7 +289,7 @@ pub fn compile(
                             measured: None,
                         },
                         gain: rules.servo_gain,
-                        measure: Measure::Camera,
+                        measure: servo_measure,
                     }
                 }
                 "object-rel-surface" => {
@@ -338,7 +347,7 @@ pub fn compile(
                             measured,
                         },
                         gain: rules.servo_gain,
-                        measure: Measure::Camera,
+                        measure: servo_measure,
                     }
                 }
                 other if rules.named.iter().any(|t| t.name == other) => rules

@@ -197,6 +197,7 @@ fn rules(m: &Map) -> Fallible<RulesRef> {
             "joint_limits",
             "limits_gain",
             "whole_body",
+            "camera_space",
         ],
     )?;
     let mut tasks: Vec<UserTask> = Vec::new();
@@ -273,6 +274,12 @@ fn rules(m: &Map) -> Fallible<RulesRef> {
                     script_error(format!("whole_body: expected true or false, got {t}"))
                 })?,
                 None => d.whole_body,
+            },
+            camera_space: match m.get("camera_space") {
+                Some(v) => v.as_bool().map_err(|t| {
+                    script_error(format!("camera_space: expected true or false, got {t}"))
+                })?,
+                None => d.camera_space,
             },
             limits_gain: gain("limits_gain", d.limits_gain)?,
             system_gain: gain("system_gain", d.system_gain)?,
@@ -1066,7 +1073,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
     reg.section("Execution: rules, simulator, runs");
     reg.doc("rules() -> Rules", "The default rule of Mirabel et al.'s *Performing manufacturing tasks with a mobile manipulator*: base trajectory, camera-measured relative pose on approach and lift edges, posture.")
         .register_fn("rules", || rules(&Map::new()));
-    reg.doc("rules(options: map) -> Rules", "The default rule with `servo` (false: open loop), `whole_body` (true, the default: on servoed segments the camera task ranks above the base's, so the base moves when the arm cannot absorb the error; false: the base holds its plan), `joint_limits` (true: the joint-limit inequality level first), `servo_gain`, `posture_gain`, `system_gain`, `limits_gain` (1/s), `tasks` (your own, from `task(...)`) and `overrides`: #{ edge or state: [task names, one per priority level] } from joint-limits, base, gripper-rel-object, object-rel-surface, posture and your tasks' names (a task may not take a built-in task's name).")
+    reg.doc("rules(options: map) -> Rules", "The default rule with `servo` (false: open loop), `whole_body` (true, the default: on servoed segments the camera task ranks above the base's, so the base moves when the arm cannot absorb the error; false: the base holds its plan), `joint_limits` (true: the joint-limit inequality level first), `camera_space` (true: the relative-pose tasks are measured in camera space, from the csm cameras' images of cues through view parameters fitted during the run to the robot's own cues and nominal kinematics, instead of from tags through calibrated cameras), `servo_gain`, `posture_gain`, `system_gain`, `limits_gain` (1/s), `tasks` (your own, from `task(...)`) and `overrides`: #{ edge or state: [task names, one per priority level] } from joint-limits, base, gripper-rel-object, object-rel-surface, posture and your tasks' names (a task may not take a built-in task's name).")
         .register_fn("rules", |m: Map| rules(&m));
     reg.engine().register_type_with_name::<UserTask>("Task");
     reg.doc(
