@@ -382,13 +382,44 @@ fn a_pick_and_place_servoed_in_camera_space() {
     let boxes = floats(s.eval("b", "box_errors").unwrap());
     let grasps = floats(s.eval("g", "grasp_errors").unwrap());
     assert!(boxes[2] < 2e-3, "{boxes:?}");
-    assert!(boxes[2] < boxes[0] / 4.0 && boxes[2] < boxes[1] / 3.0, "{boxes:?}");
+    assert!(
+        boxes[2] < boxes[0] / 4.0 && boxes[2] < boxes[1] / 3.0,
+        "{boxes:?}"
+    );
     assert!(grasps[2] < 1.5e-3 && grasps[0] > 4e-3, "{grasps:?}");
     let book = std::fs::read_to_string(crate::file("book/src/csm.md")).unwrap();
     let out = s.take_output();
-    let table: Vec<&String> = out.iter().filter(|l| l.starts_with("run ") || l.contains(" mm ")).collect();
+    let table: Vec<&String> = out
+        .iter()
+        .filter(|l| l.starts_with("run ") || l.contains(" mm "))
+        .collect();
     assert_eq!(table.len(), 8, "{out:?}");
     for line in table {
         assert!(book.contains(line.as_str()), "the book lacks `{line}`");
     }
+}
+
+/// A camera-space task that never gets a measurement says why: here the box has no cue.
+#[test]
+fn a_camera_space_task_without_cues_says_why() {
+    let src = std::fs::read_to_string(crate::file("scripts/pick_and_place_csm.rhai")).unwrap();
+    let end = src.find("// The arm's shoulder").unwrap();
+    let setup = src[..end].replace("cube.cue(", "// cube.cue(");
+    let mut s = session();
+    let _ = s
+        .eval("setup", &setup)
+        .unwrap_or_else(|d| panic!("{}", d.render(&setup)));
+    let status = s
+        .eval(
+            "run",
+            "cell.execute(plan, rules(#{ camera_space: true }), sim(), #{ settle: 0.5 }).status",
+        )
+        .unwrap()
+        .into_string()
+        .unwrap();
+    assert!(
+        status.contains("never got a camera-space measurement")
+            && status.contains("`box` has no unique cue"),
+        "{status}"
+    );
 }

@@ -220,7 +220,7 @@ impl CameraSpace {
         // body may be moving; images of different instants do not triangulate).
         let te = body
             .iter()
-            .flat_map(|&k| (0..self.cameras).filter_map(move |c| Some((c, k))))
+            .flat_map(|&k| (0..self.cameras).map(move |c| (c, k)))
             .filter_map(|(c, k)| self.latest[c * n_cues + k].map(|l| l.0))
             .filter(|t| now - t <= max_age)
             .fold(f64::NEG_INFINITY, f64::max);
@@ -285,5 +285,73 @@ impl CameraSpace {
             return None;
         }
         Some((te, fit_rigid(&pairs, UnitQuaternion::identity())))
+    }
+
+    /// Why a camera-space relative task has had no measurement, for the run's report.
+    pub(crate) fn why_unmeasured(&self, cell: &Cell, task: &crate::control::task::Task) -> String {
+        use crate::control::task::TaskKind;
+        let TaskKind::Relative { a, b, measured } = &task.kind else {
+            return "it is not a relative-pose task".into();
+        };
+        if !self.active() {
+            return "the cell has no csm camera or no cue".into();
+        }
+        let seen = measured.as_ref().unwrap_or(b);
+        let Some(robot) = self
+            .robot_of(cell, b.link)
+            .or_else(|| self.robot_of(cell, seen.link))
+            .or_else(|| self.robot_of(cell, a.link))
+        else {
+            return "neither of its bodies is on a robot".into();
+        };
+        let name = &cell.robots[robot].name;
+        let fitted: Vec<&str> = (0..self.cameras)
+            .filter(|&c| self.fit(c, robot).is_some())
+            .map(|c| self.sensors.view_cameras[c].name.as_str())
+            .collect();
+        if fitted.len() < 2 {
+            return format!(
+                "{} csm camera(s) have view parameters for `{name}` ({}): the others saw fewer than 4 of its unique cues, or only in one plane",
+                fitted.len(),
+                fitted.join(", ")
+            );
+        }
+        let n_cues = self.sensors.cues.len();
+        let links = cell.model.links();
+        let mut out = Vec::new();
+        for link in [a.link, seen.link] {
+            if self.robot_of(cell, link) == Some(robot) {
+                continue;
+            }
+            let root = cell.model.rigid_root(link).0;
+            let body = &links[root].name;
+            let cues: Vec<usize> = (0..n_cues)
+                .filter(|&k| self.cue_root[k] == root && self.sensors.cues[k].unique)
+                .collect();
+            if cues.is_empty() {
+                out.push(format!("`{body}` has no unique cue"));
+                continue;
+            }
+            let twice = cues
+                .iter()
+                .filter(|&&k| {
+                    (0..self.cameras)
+                        .filter(|&c| self.latest[c * n_cues + k].is_some())
+                        .count()
+                        >= 2
+                })
+                .count();
+            if twice == 0 {
+                out.push(format!(
+                    "no cue of `{body}` was seen by two csm cameras ({} cues)",
+                    cues.len()
+                ));
+            }
+        }
+        if out.is_empty() {
+            "its bodies' cues were seen, but not recently enough (`max_age`)".into()
+        } else {
+            out.join("; ")
+        }
     }
 }

@@ -1006,6 +1006,14 @@ impl<'a> Executor<'a> {
             .filter(|task| task.measure.is_camera() && !self.run.measured.contains(&task.name));
         let mut unseen = Vec::new();
         for task in never {
+            if task.measure == Measure::CameraSpace {
+                let why = self.camera_space.why_unmeasured(self.cell, task);
+                reason.push_str(&format!(
+                    "; task `{}` never got a camera-space measurement: {why}",
+                    task.name
+                ));
+                continue;
+            }
             let found = unseen_bodies(
                 &self.cell.model,
                 self.sensors,

@@ -422,10 +422,23 @@ pub(super) fn register(reg: &mut Registry<'_>) {
     .register_fn("cue", |o: &mut ObjectRef, name: &str, p: Array, m: Map| {
         add_cue(&o.cell, name, o.name.clone(), &p, &m)
     });
-    reg.doc("obstacle.cue(name: string, point: array) -> string", "A unique visual cue at `point` in the obstacle's frame.")
-        .register_fn("cue", |o: &mut ObstacleRef, name: &str, p: Array| add_cue(&o.cell, name, o.name.clone(), &p, &Map::new()));
-    reg.doc("obstacle.cue(name: string, point: array, options: map) -> string", "Options as for a robot's cue.")
-        .register_fn("cue", |o: &mut ObstacleRef, name: &str, p: Array, m: Map| add_cue(&o.cell, name, o.name.clone(), &p, &m));
+    reg.doc(
+        "obstacle.cue(name: string, point: array) -> string",
+        "A unique visual cue at `point` in the obstacle's frame.",
+    )
+    .register_fn("cue", |o: &mut ObstacleRef, name: &str, p: Array| {
+        add_cue(&o.cell, name, o.name.clone(), &p, &Map::new())
+    });
+    reg.doc(
+        "obstacle.cue(name: string, point: array, options: map) -> string",
+        "Options as for a robot's cue.",
+    )
+    .register_fn(
+        "cue",
+        |o: &mut ObstacleRef, name: &str, p: Array, m: Map| {
+            add_cue(&o.cell, name, o.name.clone(), &p, &m)
+        },
+    );
     reg.doc("camera.estimate(samples: array, options: map) -> ViewEstimate", "The camera's view parameters fitted to `samples` (each #{ point: [x, y, z] in the arm's frame from its nominal kinematics, pixel: [x, y] where it was seen, and optionally the cue's name }) by the linear affine initialisation and weighted Gauss–Newton damped on a rising cost. Options: `weights` (one per sample, ≥ 0), `start` ([C1..C6]: refine from there instead of the initialisation). Samples in one plane are refused: a camera and its reflection image them alike.")
         .register_fn("estimate", |c: &mut ViewCameraRef, s: Array, m: Map| estimate(c, &s, &m));
     reg.doc(
