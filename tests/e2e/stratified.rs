@@ -255,7 +255,8 @@ fn four_pumas_turn_the_ball_by_7_308_rad() {
     );
     let open = floats(s.eval("o", "open_errors").unwrap());
     let replanned = floats(s.eval("r", "replanned_errors").unwrap());
-    assert_eq!((open.len(), replanned.len()), (10, 10));
+    let csm = floats(s.eval("c", "csm_errors").unwrap());
+    assert_eq!((open.len(), replanned.len(), csm.len()), (10, 10, 10));
     let slip = 0.5f64.to_radians();
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
     assert!(replanned.iter().all(|r| *r < 8.0 * slip), "{replanned:?}");
@@ -264,6 +265,24 @@ fn four_pumas_turn_the_ball_by_7_308_rad() {
         mean(&open) > 2.0 * mean(&replanned),
         "{open:?} {replanned:?}"
     );
+    // Measured in camera space (the cameras known by their view parameters only): as
+    // well as by the calibrated cameras' tags.
+    assert!(csm.iter().all(|r| *r < 8.0 * slip), "{csm:?}");
+    assert!(
+        mean(&csm) < 5.0 * slip && mean(&open) > 2.0 * mean(&csm),
+        "{csm:?}"
+    );
+    // The camera-space chapter's table is what the script prints.
+    let book = std::fs::read_to_string(crate::file("book/src/csm.md")).unwrap();
+    let out = s.take_output();
+    let from = out
+        .iter()
+        .position(|l| l.starts_with("seed "))
+        .expect("the table");
+    assert_eq!(out.len() - from, 20, "{out:?}");
+    for line in &out[from..] {
+        assert!(book.contains(line.as_str()), "the book lacks `{line}`");
+    }
     // Open loop grows like the slip's random walk over 252 switches, √252 · 0.5° ≈ 7.9°.
     assert!(mean(&open) > 0.4 * 252f64.sqrt() * slip, "{open:?}");
 }

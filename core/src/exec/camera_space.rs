@@ -56,6 +56,8 @@ pub(crate) struct CameraSpace {
     cue_root: Vec<usize>,
     data: Data,
     sensors: Sensors,
+    /// Refit a pair as its samples arrive (else only on [`CameraSpace::refit_all`]).
+    auto: bool,
 }
 
 impl CameraSpace {
@@ -86,6 +88,25 @@ impl CameraSpace {
                 .collect(),
             data: Data::new(&cell.model),
             sensors: sensors.clone(),
+            auto: true,
+        }
+    }
+
+    /// The same, refitting only when told ([`CameraSpace::refit_all`]): a driver that
+    /// measures at chosen moments saves the fits in between.
+    pub(crate) fn on_demand(cell: &Cell, sensors: &Sensors) -> CameraSpace {
+        CameraSpace {
+            auto: false,
+            ..CameraSpace::new(cell, sensors)
+        }
+    }
+
+    /// Refit every pair that has new samples.
+    pub(crate) fn refit_all(&mut self) {
+        for i in 0..self.pairs.len() {
+            if self.pairs[i].fresh > 0 {
+                self.refit(i);
+            }
         }
     }
 
@@ -138,7 +159,7 @@ impl CameraSpace {
             }
         }
         for i in 0..self.pairs.len() {
-            if self.pairs[i].fresh >= REFIT_AFTER {
+            if self.auto && self.pairs[i].fresh >= REFIT_AFTER {
                 self.refit(i);
             }
         }

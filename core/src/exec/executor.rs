@@ -1235,7 +1235,7 @@ fn blend(a: &Isometry3<f64>, b: &Isometry3<f64>, w: f64) -> Isometry3<f64> {
 
 /// The configurations of the last ticks with their stamps, in a ring allocated once.
 #[derive(Debug, Clone)]
-struct History {
+pub(crate) struct History {
     stamps: Vec<f64>,
     qs: Vec<DVector<f64>>,
     /// Where the next goes.
@@ -1244,7 +1244,7 @@ struct History {
 }
 
 impl History {
-    fn new(capacity: usize, q: &DVector<f64>) -> History {
+    pub(crate) fn new(capacity: usize, q: &DVector<f64>) -> History {
         let capacity = capacity.max(1);
         History {
             stamps: vec![f64::NEG_INFINITY; capacity],
@@ -1254,7 +1254,7 @@ impl History {
         }
     }
 
-    fn push(&mut self, stamp: f64, q: &DVector<f64>) {
+    pub(crate) fn push(&mut self, stamp: f64, q: &DVector<f64>) {
         let n = self.stamps.len();
         self.stamps[self.next] = stamp;
         if self.qs[self.next].len() == q.len() {
@@ -1265,7 +1265,7 @@ impl History {
     }
 
     /// The configuration read last at or before `stamp`, if the ring reaches back to it.
-    fn at(&self, stamp: f64) -> Option<&DVector<f64>> {
+    pub(crate) fn at(&self, stamp: f64) -> Option<&DVector<f64>> {
         let n = self.stamps.len();
         (1..=self.len)
             .map(|k| (self.next + n - k) % n)

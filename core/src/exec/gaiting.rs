@@ -8,6 +8,8 @@
 //! pose measured by the cell's cameras (the fingers held still meanwhile) and the contacts
 //! read from the arms' joints.
 
+use super::camera_space::CameraSpace;
+use super::executor::History;
 use super::sim::Simulator;
 use super::{Cameras, GroundTruth, Robot, RunStatus, Sink, TickRecord};
 use crate::cell::Cell;
@@ -15,7 +17,7 @@ use crate::lie::{Ball, BallFinger, BallGait, BallState, GaitOptions, GaitPiece, 
 use crate::model::{forward_kinematics, frame_jacobian, space, Data, ReferenceFrame};
 use crate::plan::{Flow, Plan, Segment};
 use crate::record::EventLevel;
-use crate::vision::{Estimator, Sighting, TagCorners};
+use crate::vision::{CueDetection, Estimator, Sighting, TagCorners};
 use crate::{Error, Result};
 use nalgebra::{
     DMatrix, DVector, Isometry3, Point3, Quaternion, Unit, UnitQuaternion, Vector3, Vector6,
@@ -72,6 +74,13 @@ pub struct GaitRunOptions {
     pub gait: GaitOptions,
     /// Plan every cycle from the ball measured by the cameras (else open loop).
     pub replan: bool,
+    /// Measure the ball in camera space (its cues through view parameters fitted to each
+    /// arm's cues, the four arms' measurements averaged) instead of by its tags through
+    /// calibrated cameras.
+    pub camera_space: bool,
+    /// Plan again only when the measured orientation is this far from the belief (rad;
+    /// 0: every cycle).
+    pub drift: f64,
     /// The ball's rate of turn while it rolls (rad/s).
     pub turn_rate: f64,
     /// A contact's rate over the ball while it swings, in chart units (≈ rad/s).
@@ -87,6 +96,8 @@ impl Default for GaitRunOptions {
         GaitRunOptions {
             gait: GaitOptions::default(),
             replan: false,
+            camera_space: false,
+            drift: 0.0,
             turn_rate: 0.5,
             swing_rate: 1.0,
             lift_rate: 0.05,
@@ -104,6 +115,11 @@ pub struct GaitSample {
     pub angle: f64,
     /// `acos((tr R − 1)/2)` of the rotation from the start: folds back at π.
     pub folded: f64,
+    /// How far the ball's orientation is from where the gait should have turned it by
+    /// then (rad).
+    pub orientation_error: f64,
+    /// How far the ball's centre is from where it started (m).
+    pub position_error: f64,
 }
 
 /// What a gait run did.
@@ -626,6 +642,56 @@ fn mean_pose(poses: &[Isometry3<f64>]) -> Option<Isometry3<f64>> {
     Some(Isometry3::from_parts((t / n).into(), r))
 }
 
+/// A gait run's cue images, for measuring the ball in camera space: the view parameters
+/// of every (camera, arm) pair, and the configurations read lately (what each arm's
+/// nominal kinematics said at an exposure).
+struct CueEyes {
+    space: CameraSpace,
+    exposures: History,
+    cues: Vec<CueDetection>,
+}
+
+impl CueEyes {
+    /// Take in the cue images that arrived by time `t` (the configuration read: `q`).
+    fn take(&mut self, model: &crate::model::Model, sim: &mut Simulator, t: f64, q: &DVector<f64>) {
+        self.exposures.push(t, q);
+        self.cues.clear();
+        sim.observe_cues(&mut self.cues);
+        let exposures = &self.exposures;
+        self.space.absorb(model, &self.cues, |te| exposures.at(te));
+    }
+
+    /// The ball's pose measured in camera space: each arm's pairs refitted, the ball
+    /// located through them from one exposure of its cues since `from`, the arms' poses
+    /// averaged. `None` if no arm's cameras saw it.
+    fn ball(
+        &mut self,
+        cell: &Cell,
+        hand: &Hand,
+        root: usize,
+        now: f64,
+        from: f64,
+    ) -> Option<Isometry3<f64>> {
+        self.space.refit_all();
+        let mut poses = Vec::new();
+        for r in 0..cell.robots.len() {
+            let exposures = &self.exposures;
+            let Some((te, fit)) =
+                self.space
+                    .locate(&cell.model, root, r, now, now - from + 1e-9, |t| {
+                        exposures.at(t)
+                    })
+            else {
+                continue;
+            };
+            if let Some(q) = self.exposures.at(te) {
+                poses.push(fit * hand.ball_pose(cell, q));
+            }
+        }
+        mean_pose(&poses)
+    }
+}
+
 /// Run the rotation of `hand`'s ball by `angle` about `axis` (world) on `sim`, from the
 /// readings it gives (the fingers on the ball, see [`Hand::grasp`]), telling `sink` what
 /// happens as the executor does: a segment per piece, each tick, the fingers' touches and
@@ -644,8 +710,10 @@ pub fn run_gait(
         ("swing_rate", options.swing_rate, 1e-3, 100.0),
         ("lift_rate", options.lift_rate, 1e-4, 10.0),
         ("hold", options.hold, 0.0, 10.0),
+        ("drift", options.drift, 0.0, 3.2),
     ] {
-        if !(v.is_finite() && v >= lo && v <= hi && (v > 0.0 || name == "hold")) {
+        if !(v.is_finite() && v >= lo && v <= hi && (v > 0.0 || name == "hold" || name == "drift"))
+        {
             return Err(Error::Invalid(format!(
                 "gait `{name}` must be in [{lo}, {hi}], got {v}"
             )));
@@ -690,11 +758,21 @@ pub fn run_gait(
     let mut last_true = truth_of(sim);
     let true_start = last_true;
     let mut unwrapped = 0.0;
-    let mut history = vec![GaitSample {
-        time: t0,
-        angle: 0.0,
-        folded: 0.0,
-    }];
+    let start_centre = hand.ball_pose(cell, &sim.truth().1).translation.vector;
+    let sample = |sim: &Simulator, time: f64, angle: f64, k: usize| -> GaitSample {
+        let now = hand.ball_pose(cell, &sim.truth().1);
+        // Where the gait should have turned the ball by the end of cycle k, from where
+        // it really started.
+        let want = nominal(k as f64 / cycles as f64) * r0.inverse() * true_start;
+        GaitSample {
+            time,
+            angle,
+            folded: now.rotation.angle_to(&true_start),
+            orientation_error: now.rotation.angle_to(&want),
+            position_error: (now.translation.vector - start_centre).norm(),
+        }
+    };
+    let mut history = vec![sample(sim, t0, 0.0, 0)];
     let object = hand.object;
     for f in &hand.fingers {
         sim.touch(object, f.link, f.point, false)?;
@@ -704,6 +782,17 @@ pub fn run_gait(
         contacts: home.clone(),
     };
     let mut estimator = Estimator::new(&cell.model, &cell.sensors())?;
+    let mut eyes = CueEyes {
+        space: CameraSpace::on_demand(cell, &cell.sensors()),
+        exposures: History::new(256, &q),
+        cues: Vec::new(),
+    };
+    if options.replan && options.camera_space && !eyes.space.active() {
+        return Err(Error::Invalid(
+            "a gait measured in camera space needs csm cameras and cues on the arms and the ball"
+                .into(),
+        ));
+    }
     let ball_link = cell.objects[object].link;
     let mut corners: Vec<TagCorners> = Vec::new();
     let mut sightings: Vec<Sighting> = Vec::new();
@@ -713,12 +802,14 @@ pub fn run_gait(
                 q: &mut DVector<f64>,
                 command: &DVector<f64>,
                 unwrapped: &mut f64,
-                last_true: &mut UnitQuaternion<f64>|
+                last_true: &mut UnitQuaternion<f64>,
+                eyes: &mut CueEyes|
      -> Result<f64> {
         sim.command(command)
             .map_err(|e| Error::Invalid(e.to_string()))?;
         sim.step().map_err(|e| Error::Invalid(e.to_string()))?;
         let t = sim.read(q).map_err(|e| Error::Invalid(e.to_string()))?;
+        eyes.take(&cell.model, sim, t, q);
         let now = truth_of(sim);
         *unwrapped += (now * last_true.inverse()).scaled_axis().dot(&axis);
         *last_true = now;
@@ -742,7 +833,14 @@ pub fn run_gait(
             }
             let ticks = ticks as usize;
             for _ in 0..ticks {
-                time = step(sim, &mut q, &command, &mut unwrapped, &mut last_true)?;
+                time = step(
+                    sim,
+                    &mut q,
+                    &command,
+                    &mut unwrapped,
+                    &mut last_true,
+                    &mut eyes,
+                )?;
                 corners.clear();
                 sim.observe(&mut corners);
                 corners.retain(|c| c.time >= from - 1e-12);
@@ -755,15 +853,23 @@ pub fn run_gait(
                     seen.push(cam.pose(&data.link_poses[cam.link]) * s.pose);
                 }
             }
-            let measured = mean_pose(&seen).ok_or_else(|| {
+            let measured = if options.camera_space {
+                eyes.ball(cell, hand, ball_link, time, from)
+            } else {
+                mean_pose(&seen)
+            };
+            let measured = measured.ok_or_else(|| {
                 Error::Invalid(format!(
                     "cycle {k}: no camera saw the ball in {:.2} s held still",
                     options.hold
                 ))
             })?;
-            centre = measured.translation.vector;
-            belief.orientation = measured.rotation;
-            replans += 1;
+            // Planned again only once the ball has drifted from what the plan believes.
+            if measured.rotation.angle_to(&belief.orientation) >= options.drift {
+                centre = measured.translation.vector;
+                belief.orientation = measured.rotation;
+                replans += 1;
+            }
         }
         belief.contacts = hand.contacts(cell, &mut data, &q, &centre)?;
         let target = nominal(k as f64 / cycles as f64);
@@ -799,7 +905,14 @@ pub fn run_gait(
                 let targets = hand.targets(&x, &centre, &grip)?;
                 let e = hand.velocities(cell, &mut data, &q, &targets, dt, &mut command)?;
                 tip_error = tip_error.max(e);
-                time = step(sim, &mut q, &command, &mut unwrapped, &mut last_true)?;
+                time = step(
+                    sim,
+                    &mut q,
+                    &command,
+                    &mut unwrapped,
+                    &mut last_true,
+                    &mut eyes,
+                )?;
                 hand.within_limits(cell, &q, 0.0, &format!("in cycle {k} of {cycles}"))?;
                 sink.tick(&TickRecord {
                     t: time,
@@ -822,11 +935,7 @@ pub fn run_gait(
             segment += 1;
         }
         belief.orientation = cycle.end.orientation;
-        history.push(GaitSample {
-            time,
-            angle: unwrapped,
-            folded: last_true.angle_to(&true_start),
-        });
+        history.push(sample(sim, time, unwrapped, k));
     }
     let goal = nominal(1.0);
     let (_, qt) = sim.truth();

@@ -174,9 +174,19 @@ fn run_options(m: &Map) -> Fallible<(nalgebra::Vector3<f64>, f64, GaitRunOptions
         })?,
         None => false,
     };
+    let flag = |key: &str| -> Fallible<bool> {
+        match m.get(key) {
+            Some(v) => v.as_bool().map_err(|t| {
+                script_error(format!("gaiting `{key}`: expected true or false, got {t}"))
+            }),
+            None => Ok(false),
+        }
+    };
     let o = GaitRunOptions {
         gait,
         replan,
+        camera_space: flag("camera_space")?,
+        drift: opt_num(m, "drift", d.drift)?,
         turn_rate: opt_num(m, "turn_rate", d.turn_rate)?,
         swing_rate: opt_num(m, "swing_rate", d.swing_rate)?,
         lift_rate: opt_num(m, "lift_rate", d.lift_rate)?,
@@ -200,7 +210,15 @@ fn planned(
     b.rotate(&from, axis, angle, o).map_err(script_error)
 }
 
-const RATES: [&str; 5] = ["replan", "turn_rate", "swing_rate", "lift_rate", "hold"];
+const RATES: [&str; 7] = [
+    "replan",
+    "camera_space",
+    "drift",
+    "turn_rate",
+    "swing_rate",
+    "lift_rate",
+    "hold",
+];
 
 fn run(h: &HandRef, q: &Config, s: &SimRef, m: &Map) -> Fallible<GaitRunRef> {
     let mut keys = GAIT_KEYS.to_vec();
@@ -423,7 +441,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
             g.0.error
         )
     });
-    reg.doc("cell.gaiting(hand: Hand, q: Config, sim: Sim, options: map) -> GaitRun", "Run the gait that turns the hand's ball on the simulator from `q` (the fingers on the ball: `hand.grasp`): each tick every fingertip's target from the gait's state (its orientation held as at the grasp), each arm's Jacobian mapping it to joint velocities; the simulated ball follows the fingertips that touch it, and slips by the sim's `contact_slip` at each finger switch. Options: those of `hand.gait`, `replan` (plan each cycle from the ball's pose measured by the cell's cameras and the contacts read from the joints, default false: open loop), `turn_rate` (rad/s, default 0.5), `swing_rate` (default 1), `lift_rate` (m/s, default 0.05), `hold` (s held still for each measurement, default 0.1), `record` (an MCAP file: the cell's frames every tick, the ball's included, one segment per piece, the fingers' touches and lifts as events, the cameras' sightings).")
+    reg.doc("cell.gaiting(hand: Hand, q: Config, sim: Sim, options: map) -> GaitRun", "Run the gait that turns the hand's ball on the simulator from `q` (the fingers on the ball: `hand.grasp`): each tick every fingertip's target from the gait's state (its orientation held as at the grasp), each arm's Jacobian mapping it to joint velocities; the simulated ball follows the fingertips that touch it, and slips by the sim's `contact_slip` at each finger switch. Options: those of `hand.gait`, `replan` (plan each cycle from the ball's pose measured by the cell's cameras and the contacts read from the joints, default false: open loop), `camera_space` (measure the ball in camera space: its cues through view parameters fitted to each arm's cues, the arms' measurements averaged, instead of its tags through calibrated cameras), `drift` (rad: plan again only when the measured orientation is this far from the belief, default 0: every cycle), `turn_rate` (rad/s, default 0.5), `swing_rate` (default 1), `lift_rate` (m/s, default 0.05), `hold` (s held still for each measurement, default 0.1), `record` (an MCAP file: the cell's frames every tick, the ball's included, one segment per piece, the fingers' touches and lifts as events, the cameras' sightings).")
         .register_fn("gaiting", |c: &mut CellRef, h: HandRef, q: Config, s: SimRef, m: Map| {
             let _ = c;
             run(&h, &q, &s, &m)
@@ -435,13 +453,15 @@ pub(super) fn register(reg: &mut Registry<'_>) {
     .register_get("error", |r: &mut GaitRunRef| r.0.error);
     reg.doc("gait_run.angle: float", "The rotation about the axis, accumulated tick by tick (rad: past π, where `acos` folds back).")
         .register_get("angle", |r: &mut GaitRunRef| r.0.angle);
-    reg.doc("gait_run.history: array", "Per cycle: #{ time (s), angle (accumulated, rad), folded (acos((tr R − 1)/2) of the rotation from the start) }.")
+    reg.doc("gait_run.history: array", "Per cycle: #{ time (s), angle (accumulated, rad), folded (acos((tr R − 1)/2) of the rotation from the start), orientation_error (rad: the ball against where the gait should have turned it by then), position_error (m: its centre from where it started) }.")
         .register_get("history", |r: &mut GaitRunRef| -> Array {
             r.0.history.iter().map(|s| {
                 let mut m = Map::new();
                 m.insert("time".into(), s.time.into());
                 m.insert("angle".into(), s.angle.into());
                 m.insert("folded".into(), s.folded.into());
+                m.insert("orientation_error".into(), s.orientation_error.into());
+                m.insert("position_error".into(), s.position_error.into());
                 Dynamic::from_map(m)
             }).collect()
         });
