@@ -381,11 +381,22 @@ let turned = cell.fk("ball", plan.at(plan.duration)).angle(cell.fk("ball", plan.
     // The recording: a segment start per piece, the ball's frame turning by 0.5 rad.
     let bytes = std::fs::read(&mcap).unwrap();
     let (mut starts, mut first, mut last) = (0, None, None);
+    let (mut plotted, mut worst) = (0, 0.0f64);
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
         let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
         match m.channel.topic.as_str() {
             "/segment" if v["event"] == "start" => starts += 1,
+            // The ball's errors from where the gait believes it, every tick: none with
+            // exact kinematics.
+            "/task_error" => {
+                for l in v["levels"].as_array().unwrap() {
+                    if l["task"].as_str().unwrap().starts_with("ball-") {
+                        plotted += 1;
+                        worst = worst.max(l["norm"].as_f64().unwrap());
+                    }
+                }
+            }
             "/tf" => {
                 if let Some(t) = v["transforms"]
                     .as_array()
@@ -409,6 +420,7 @@ let turned = cell.fk("ball", plan.at(plan.duration)).angle(cell.fk("ball", plan.
         }
     }
     assert_eq!(starts as i64, n);
+    assert!(plotted > 100 && worst < 1e-9, "{plotted} {worst}");
     let (first, last) = (first.unwrap(), last.unwrap());
     assert!(
         (last.angle_to(&first) - 0.5).abs() < 1e-3,

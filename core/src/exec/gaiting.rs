@@ -815,6 +815,14 @@ pub fn run_gait(
         *last_true = now;
         Ok(t)
     };
+    let mut readings =
+        ["ball-orientation-error", "ball-position-error"].map(|name| crate::control::TaskReading {
+            name: name.into(),
+            priority: 0,
+            error: vec![0.0; 3],
+            norm: 0.0,
+            camera: false,
+        });
     let mut time = t0;
     let mut total_ticks = 0.0;
     let mut segment = 0;
@@ -914,13 +922,24 @@ pub fn run_gait(
                     &mut eyes,
                 )?;
                 hand.within_limits(cell, &q, 0.0, &format!("in cycle {k} of {cycles}"))?;
+                // How far the ball really is from where the gait believes it (the error
+                // a measurement corrects), plotted in a recording.
+                let believed = UnitQuaternion::from_scaled_axis(Vector3::new(x[0], x[1], x[2]))
+                    * belief.orientation;
+                let truth = hand.ball_pose(cell, &sim.truth().1);
+                let off = (believed.inverse() * truth.rotation).scaled_axis();
+                let moved = truth.translation.vector - centre;
+                readings[0].error.copy_from_slice(off.as_slice());
+                readings[0].norm = off.norm();
+                readings[1].error.copy_from_slice(moved.as_slice());
+                readings[1].norm = moved.norm();
                 sink.tick(&TickRecord {
                     t: time,
                     segment,
                     edge: &name,
                     q: &q,
                     velocity: &command,
-                    tasks: &[],
+                    tasks: &readings,
                 })?;
             }
             if let (Some(f), true) = (finger, p.time < 0.0) {
