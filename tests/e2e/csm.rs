@@ -423,3 +423,54 @@ fn a_camera_space_task_without_cues_says_why() {
         "{status}"
     );
 }
+
+/// The staged estimate from a script: nine in ten of the wrist's dots labelled or more, the flattened fit
+/// to a hundredth of a pixel on a perfect simulator, and the ball located from its cues
+/// within 0.1 mm of where it is, with the deviation of an average of the cues'.
+#[test]
+fn the_staged_estimate_locates_the_ball() {
+    let mut s = session();
+    approach_cell(&mut s);
+    let src = r#"
+let poses = [];
+for k in 1..9 {
+    let j = `p1/joint${k % 3 + 1}`;
+    poses.push(q0.set("p1/joint2", q0.get("p1/joint2") - 0.02 * k).set(j, q0.get(j) + 0.03 * (k % 2) - 0.015));
+}
+let seen = cell.csm_samples("p1", poses, sim(#{ rate: 200.0 }));
+let views = cell.csm_estimate("p1", poses, sim(#{ rate: 200.0 }));
+let found = cell.csm_locate("ball", q0, views, #{ wall_a: seen.wall_a.seen, wall_b: seen.wall_b.seen, ceiling: seen.ceiling.seen });
+"#;
+    let _ = s
+        .eval("staged", src)
+        .unwrap_or_else(|d| panic!("{}", d.render(src)));
+    let int = |s: &mut Session, e: &str| s.eval(e, e).unwrap().as_int().unwrap();
+    let num = |s: &mut Session, e: &str| s.eval(e, e).unwrap().as_float().unwrap();
+    let mut fitted = 0;
+    for cam in ["wall_a", "wall_b", "ceiling"] {
+        if s.eval("u", &format!("views.{cam} == ()"))
+            .unwrap()
+            .as_bool()
+            .unwrap()
+        {
+            continue;
+        }
+        fitted += 1;
+        let (l, d) = (
+            int(&mut s, &format!("views.{cam}.labelled")),
+            int(&mut s, &format!("views.{cam}.dots")),
+        );
+        // A dot between two predictions stays unlabelled: at most one in ten.
+        assert!(d > 0 && 10 * l >= 9 * d, "{cam}: {l} of {d}");
+        assert!(num(&mut s, &format!("views.{cam}.rms")) < 0.01);
+    }
+    assert!(fitted >= 2);
+    let c = floats(s.eval("c", "found.pose.translation").unwrap());
+    let off = Vector3::new(c[0], c[1], c[2] - 0.3).norm();
+    assert!(off < 1e-4, "{c:?}");
+    let used = int(&mut s, "found.cues");
+    assert!(used >= 1);
+    // Translation deviations for 1 px: a few tenths of a millimetre at 800 px/m.
+    let std = floats(s.eval("d", "found.std").unwrap());
+    assert!(std[..3].iter().all(|v| *v > 1e-5 && *v < 2e-3), "{std:?}");
+}

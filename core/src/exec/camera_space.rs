@@ -9,7 +9,7 @@ use crate::cell::Cell;
 use crate::math::fit_rigid;
 use crate::model::{forward_kinematics, Data, Model};
 use crate::vision::csm::{
-    estimate_staged, triangulate, CueImage, Flattening, ViewParameters, Weighting,
+    estimate_staged, triangulate_flattened, CueImage, Flattening, ViewParameters, Weighting,
 };
 use crate::vision::{CueDetection, Sensors};
 use nalgebra::{DVector, Isometry3, Point3, UnitQuaternion, Vector2, Vector3};
@@ -267,36 +267,24 @@ impl CameraSpace {
         forward_kinematics(model, &mut self.data, believed(te)?);
         let mut pairs = Vec::new();
         for (k, views) in &seen {
-            let raw: Vec<(ViewParameters, Vector2<f64>)> =
-                views.iter().map(|v| (v.1 .0, v.2)).collect();
-            let Ok((mut p, _)) = triangulate(&raw) else {
+            let flat: Vec<(ViewParameters, Option<Flattening>, Vector2<f64>)> = views
+                .iter()
+                .map(|(c, (v, reference), px)| {
+                    let cam = &self.sensors.view_cameras[*c];
+                    let f = cam.distance.map(|distance| Flattening {
+                        distance,
+                        principal: Vector2::new(
+                            f64::from(cam.width) / 2.0,
+                            f64::from(cam.height) / 2.0,
+                        ),
+                        reference: *reference,
+                    });
+                    (*v, f, *px)
+                })
+                .collect();
+            let Ok((p, _)) = triangulate_flattened(&flat) else {
                 continue;
             };
-            // Flattened images need the point's depth: from the last triangulation.
-            for _ in 0..2 {
-                let flat: Vec<(ViewParameters, Vector2<f64>)> = views
-                    .iter()
-                    .map(|(c, (v, reference), px)| {
-                        let cam = &self.sensors.view_cameras[*c];
-                        let px = cam.distance.map_or(*px, |distance| {
-                            Flattening {
-                                distance,
-                                principal: Vector2::new(
-                                    f64::from(cam.width) / 2.0,
-                                    f64::from(cam.height) / 2.0,
-                                ),
-                                reference: *reference,
-                            }
-                            .flatten(v, &p, px)
-                        });
-                        (*v, px)
-                    })
-                    .collect();
-                match triangulate(&flat) {
-                    Ok((q, _)) => p = q,
-                    Err(_) => break,
-                }
-            }
             let cue = &self.sensors.cues[*k];
             let model_point =
                 (self.data.link_poses[cue.link] * Point3::from(cue.point.coords)).coords;

@@ -14,8 +14,8 @@ use crate::cell::Cell;
 use crate::control::task::{Measure, Task, TaskKind, Value};
 use crate::model::{forward_kinematics, Anchor, Data};
 use crate::vision::csm::{
-    estimate_staged, label, triangulate, CueImage, Flattening, StagedEstimate, ViewParameters,
-    Weighting,
+    estimate_staged, label, triangulate_flattened, CueImage, Flattening, StagedEstimate,
+    ViewParameters, Weighting,
 };
 use crate::vision::{CueDetection, Sensors};
 use crate::{Error, Result};
@@ -732,20 +732,11 @@ fn refit(
         if seen.len() < 2 {
             continue;
         }
-        let raw: Vec<(ViewParameters, Vector2<f64>)> = seen.iter().map(|s| (s.1, s.2)).collect();
-        let mut p = triangulate(&raw)?.0;
-        // Flattened images need the point's depth: from the last triangulation.
-        for _ in 0..2 {
-            let flat: Vec<(ViewParameters, Vector2<f64>)> = seen
-                .iter()
-                .map(|(camera, c, px)| {
-                    let px = flattening(&d.sensors, *camera, contact)
-                        .map_or(*px, |f| f.flatten(c, &p, px));
-                    (*c, px)
-                })
-                .collect();
-            p = triangulate(&flat)?.0;
-        }
+        let views: Vec<(ViewParameters, Option<Flattening>, Vector2<f64>)> = seen
+            .iter()
+            .map(|(camera, c, px)| (*c, flattening(&d.sensors, *camera, contact), *px))
+            .collect();
+        let p = triangulate_flattened(&views)?.0;
         pairs.push((model, p));
     }
     if pairs.is_empty() {
@@ -825,6 +816,54 @@ pub fn sample_images(
                 others: e.ball.iter().map(|&(b, px)| (d.ball_cues[b], px)).collect(),
             });
         }
+    }
+    Ok(out)
+}
+
+/// Each view-parameter camera's parameters for the robot of `looks` (from
+/// [`sample_images`]) by the staged estimate: unique cues, then the labelled dots
+/// (`gate` px), each image weighted by `weighting` (distance of its unique cues' centroid,
+/// age from the newest image), flattened about the weighted centroid of the samples when
+/// the camera's distance is known. `None` for a camera that saw fewer than 4 unique cues.
+pub fn estimate_views(
+    cell: &Cell,
+    looks: &[CueLook],
+    gate: f64,
+    weighting: &Weighting,
+) -> Result<Vec<Option<StagedEstimate>>> {
+    weighting.check()?;
+    let sensors = cell.sensors();
+    let newest = looks.iter().map(|l| l.time).fold(f64::MIN, f64::max);
+    let mut out = Vec::new();
+    for (k, cam) in sensors.view_cameras.iter().enumerate() {
+        let mut images = Vec::new();
+        let (mut centroid, mut total) = (Vector3::zeros(), 0.0);
+        for l in looks
+            .iter()
+            .filter(|l| l.camera == k && !l.image.unique.is_empty())
+        {
+            let n = l.image.unique.len() as f64;
+            let at = l.image.unique.iter().map(|s| s.0).sum::<Vector3<f64>>() / n;
+            let weight = weighting.weight(&at, newest - l.time);
+            centroid += at * weight;
+            total += weight;
+            images.push(CueImage {
+                weight,
+                ..l.image.clone()
+            });
+        }
+        if images.iter().map(|i| i.unique.len()).sum::<usize>() < 4 || total <= 0.0 {
+            out.push(None);
+            continue;
+        }
+        let flat = cam.distance.map(|distance| Flattening {
+            distance,
+            principal: Vector2::new(f64::from(cam.width) / 2.0, f64::from(cam.height) / 2.0),
+            reference: centroid / total,
+        });
+        let e = estimate_staged(&images, gate, None, flat.as_ref())
+            .map_err(|e| Error::Invalid(format!("csm camera `{}`: {e}", cam.name)))?;
+        out.push(Some(e));
     }
     Ok(out)
 }

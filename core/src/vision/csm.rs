@@ -330,6 +330,105 @@ pub fn triangulate(
     Ok((p, inv))
 }
 
+/// A rigid body located from points on it: the motion that takes the points where a
+/// model has them onto where they were measured, with its covariance.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Located {
+    /// The motion (`measured ≈ motion · model`).
+    pub motion: nalgebra::Isometry3<f64>,
+    /// Its covariance, `(v, ω)` about the measured points' centroid, from the points'
+    /// covariances (6 × 6; the rotation block is infinite with fewer than three points).
+    pub covariance: nalgebra::Matrix6<f64>,
+    /// RMS distance of the measured points from the moved model points (m).
+    pub rms: f64,
+}
+
+/// The rigid motion that best takes each model point onto its measured one (Kabsch;
+/// with fewer than three points a translation), and its covariance: the inverse of
+/// `Σ Aᵀ Σ⁻¹ A` with `A = [I, −[p − c]×]`, the linearised fit of point `p` about the
+/// centroid `c`, and `Σ` the point's covariance.
+pub fn locate(points: &[(Vector3<f64>, Vector3<f64>, Matrix3<f64>)]) -> Result<Located> {
+    if points.is_empty() {
+        return Err(Error::Estimation {
+            what: "body pose",
+            reason: "no point of it was measured".into(),
+        });
+    }
+    let pairs: Vec<(Vector3<f64>, Vector3<f64>)> = points.iter().map(|p| (p.0, p.1)).collect();
+    let motion = crate::math::fit_rigid(&pairs, UnitQuaternion::identity());
+    let c = points.iter().map(|p| p.1).sum::<Vector3<f64>>() / points.len() as f64;
+    let mut n = nalgebra::Matrix6::zeros();
+    let mut sq = 0.0;
+    for (model, measured, cov) in points {
+        let w = cov.try_inverse().ok_or_else(|| Error::Estimation {
+            what: "body pose",
+            reason: "a point's covariance is singular".into(),
+        })?;
+        let mut a = nalgebra::Matrix3x6::zeros();
+        a.fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&Matrix3::identity());
+        a.fixed_view_mut::<3, 3>(0, 3)
+            .copy_from(&(-crate::math::hat(&(measured - c))));
+        n += a.transpose() * w * a;
+        sq += (motion * nalgebra::Point3::from(*model) - nalgebra::Point3::from(*measured))
+            .norm_squared();
+    }
+    let covariance = if points.len() >= 3 {
+        n.try_inverse()
+            .unwrap_or_else(|| nalgebra::Matrix6::from_diagonal_element(f64::INFINITY))
+    } else {
+        let mut cv = nalgebra::Matrix6::from_diagonal_element(f64::INFINITY);
+        let t = n.fixed_view::<3, 3>(0, 0).into_owned();
+        if let Some(t) = t.try_inverse() {
+            cv.fixed_view_mut::<3, 3>(0, 0).copy_from(&t);
+        }
+        cv
+    };
+    Ok(Located {
+        motion,
+        covariance,
+        rms: (sq / points.len() as f64).sqrt(),
+    })
+}
+
+/// A sighting by a camera whose parameters may have been fitted to flattened images:
+/// its parameters, their flattening, and the pixel.
+pub type FlatView = (ViewParameters, Option<Flattening>, Vector2<f64>);
+
+/// [`triangulate`] for cameras whose parameters were fitted to flattened images: the
+/// point from the raw pixels first, then from the pixels flattened at its depth, twice.
+pub fn triangulate_flattened(views: &[FlatView]) -> Result<(Vector3<f64>, Matrix3<f64>)> {
+    let raw: Vec<(ViewParameters, Vector2<f64>)> = views.iter().map(|v| (v.0, v.2)).collect();
+    let mut out = triangulate(&raw)?;
+    if views.iter().all(|v| v.1.is_none()) {
+        return Ok(out);
+    }
+    for _ in 0..2 {
+        let flat: Vec<(ViewParameters, Vector2<f64>)> = views
+            .iter()
+            .map(|(c, f, px)| (*c, f.map_or(*px, |f| f.flatten(c, &out.0, px))))
+            .collect();
+        out = triangulate(&flat)?;
+    }
+    Ok(out)
+}
+
+/// A body located from its cues: each cue's model point (where the body's believed pose
+/// puts it) and where two or more cameras saw it; each cue is triangulated (with its
+/// covariance for unit pixel noise) and the body fitted to them by [`locate`] (flattened where the parameters were, see
+/// [`triangulate_flattened`]). Cues seen by fewer than two cameras are skipped.
+pub fn locate_cues(cues: &[(Vector3<f64>, Vec<FlatView>)]) -> Result<Located> {
+    let mut points = Vec::new();
+    for (model, seen) in cues {
+        if seen.len() < 2 {
+            continue;
+        }
+        let (p, cov) = triangulate_flattened(seen)?;
+        points.push((*model, p, cov));
+    }
+    locate(&points)
+}
+
 /// A camera model: where a point images and how that moves with the point. The
 /// orthographic view-parameter camera and the placed pinhole are both one, so a cue is
 /// triangulated the same way from either.
@@ -581,6 +680,18 @@ impl Flattening {
         self.principal + (px - self.principal) * (depth / self.distance)
     }
 
+    /// Where a pinhole sees `p` whose flattened image is `flat`: [`Flattening::flatten`]
+    /// undone.
+    pub fn unflatten(
+        &self,
+        c: &ViewParameters,
+        p: &Vector3<f64>,
+        flat: &Vector2<f64>,
+    ) -> Vector2<f64> {
+        let depth = self.distance + c.axis().dot(&(p - self.reference));
+        self.principal + (flat - self.principal) * (self.distance / depth)
+    }
+
     /// `samples` flattened with the optical axis of `c`.
     pub fn samples(&self, c: &ViewParameters, samples: &[Sample]) -> Vec<Sample> {
         samples
@@ -601,6 +712,9 @@ pub struct StagedEstimate {
     pub labelled: usize,
     /// Dots found.
     pub dots: usize,
+    /// The flattening the estimate was fitted with: the images it maps to are flattened
+    /// so.
+    pub flattening: Option<Flattening>,
 }
 
 /// The staged estimate of camera-space manipulation: the view parameters from the unique
@@ -633,12 +747,24 @@ pub fn estimate_staged(
         Some(c) => refine(&samples, Some(&weights), c)?,
         None => refine(&samples, Some(&weights), initialise(&samples)?)?,
     };
+    // Dots are predicted through the unique cues' parameters, flattened like the final
+    // fit when it will be (else the perspective the model leaves out shifts the
+    // predictions), then taken back to the raw image where the dots are.
+    let mut labeller = first.c;
+    if let Some(f) = flattening {
+        for _ in 0..3 {
+            labeller = refine(&f.samples(&labeller, &samples), Some(&weights), labeller)?.c;
+        }
+    }
     let (mut labelled, mut dots) = (0, 0);
     let mut predicted = Vec::new();
     for im in images {
         dots += im.dots.len();
         predicted.clear();
-        predicted.extend(im.candidates.iter().map(|p| first.c.project(p)));
+        predicted.extend(im.candidates.iter().map(|p| {
+            let flat = labeller.project(p);
+            flattening.map_or(flat, |f| f.unflatten(&labeller, p, &flat))
+        }));
         for (d, l) in im.dots.iter().zip(label(&predicted, &im.dots, gate)) {
             if let Some(k) = l {
                 samples.push((im.candidates[k], *d));
@@ -663,6 +789,7 @@ pub fn estimate_staged(
         unique: first,
         labelled,
         dots,
+        flattening: flattening.copied(),
     })
 }
 
@@ -1078,5 +1205,93 @@ mod tests {
         }
         .check()
         .is_err());
+    }
+
+    /// A body moved by a known motion is located back exactly; its covariance for four
+    /// points of equal isotropic variance σ² is σ²/4 on translation, and the rotation's
+    /// about the centroid is σ² (Σ |p − c|² I − Σ (p − c)(p − c)ᵀ)⁻¹, as by hand.
+    #[test]
+    fn a_body_is_located_from_its_points() {
+        let model = [
+            Vector3::new(0.1, 0.0, 0.0),
+            Vector3::new(-0.1, 0.0, 0.0),
+            Vector3::new(0.0, 0.1, 0.0),
+            Vector3::new(0.0, 0.0, 0.1),
+        ];
+        let motion = Isometry3::from_parts(
+            nalgebra::Translation3::new(0.01, -0.02, 0.3),
+            UnitQuaternion::from_euler_angles(0.1, -0.2, 0.3),
+        );
+        let s2 = 1e-6;
+        let pts: Vec<_> = model
+            .iter()
+            .map(|m| {
+                (
+                    *m,
+                    (motion * Point3::from(*m)).coords,
+                    Matrix3::identity() * s2,
+                )
+            })
+            .collect();
+        let l = locate(&pts).unwrap();
+        assert!((l.motion.translation.vector - motion.translation.vector).norm() < 1e-12);
+        assert!(l.motion.rotation.angle_to(&motion.rotation) < 1e-12);
+        assert!(l.rms < 1e-12);
+        for k in 0..3 {
+            assert!((l.covariance[(k, k)] - s2 / 4.0).abs() < 1e-15);
+        }
+        let c = pts.iter().map(|p| p.1).sum::<Vector3<f64>>() / 4.0;
+        let mut m = Matrix3::zeros();
+        for p in &pts {
+            let d = p.1 - c;
+            m += Matrix3::identity() * d.norm_squared() - d * d.transpose();
+        }
+        let rot = m.try_inverse().unwrap() * s2;
+        let got = l.covariance.fixed_view::<3, 3>(3, 3).into_owned();
+        assert!(
+            (got - rot).norm() < 1e-12 * rot.norm().max(1.0),
+            "{got} vs {rot}"
+        );
+        // Two points: a translation, its rotation unknown.
+        let two = locate(&pts[..2]).unwrap();
+        assert!(two.covariance[(3, 3)].is_infinite());
+        assert!((two.covariance[(0, 0)] - s2 / 2.0).abs() < 1e-15);
+        assert!(locate(&[]).is_err());
+    }
+
+    /// Flattening undoes a pinhole's perspective: a grid imaged by a pinhole at 3 m,
+    /// flattened with the true axis and distance, is fitted by the six parameters to
+    /// 1e-9 px; unflattening gives the pinhole's image back.
+    #[test]
+    fn flattening_makes_a_pinhole_orthographic() {
+        let lens = Pinhole::new(2500.0, 2500.0, 640.0, 512.0, 1280, 1024).unwrap();
+        let eye = Vector3::new(0.0, -3.0, 0.5);
+        let z = (-eye).normalize();
+        let x = z.cross(&Vector3::z()).normalize();
+        let y = z.cross(&x);
+        let r = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
+        let cam = PlacedPinhole {
+            pose: Isometry3::from_parts(eye.into(), UnitQuaternion::from_rotation_matrix(&r)),
+            lens,
+        };
+        let pts: Vec<Vector3<f64>> = grid().iter().map(|p| p * 0.002).collect();
+        let raw: Vec<Sample> = pts.iter().map(|p| (*p, cam.image(p).unwrap())).collect();
+        let plain = estimate(&raw, None).unwrap();
+        let f = Flattening {
+            distance: eye.norm(),
+            principal: Vector2::new(640.0, 512.0),
+            reference: Vector3::zeros(),
+        };
+        let mut c = plain.c;
+        for _ in 0..4 {
+            c = refine(&f.samples(&c, &raw), None, c).unwrap().c;
+        }
+        let flat = refine(&f.samples(&c, &raw), None, c).unwrap();
+        assert!(plain.rms > 0.1, "{}", plain.rms);
+        assert!(flat.rms < 1e-9, "{}", flat.rms);
+        for (p, px) in &raw {
+            let back = f.unflatten(&flat.c, p, &flat.c.project(p));
+            assert!((back - px).norm() < 1e-8, "{back} vs {px}");
+        }
     }
 }

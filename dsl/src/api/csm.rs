@@ -11,9 +11,12 @@ use super::{numbers, script_error, whole, Fallible};
 use crate::docs::Registry;
 use rhai::{Array, Dynamic, Map};
 use std::rc::Rc;
-use strata_core::exec::csm::{approach, sample_images, ApproachOptions, ApproachRun};
+use strata_core::exec::csm::{
+    approach, estimate_views, sample_images, ApproachOptions, ApproachRun,
+};
 use strata_core::vision::csm::{
-    initialise, refine, triangulate, Sample, ViewEstimate, ViewParameters,
+    initialise, locate_cues, refine, triangulate_flattened, Flattening, Sample, ViewEstimate,
+    ViewParameters, Weighting,
 };
 use strata_core::vision::{Cue, Pinhole, ViewCamera};
 
@@ -21,9 +24,26 @@ use strata_core::vision::{Cue, Pinhole, ViewCamera};
 #[derive(Clone)]
 pub struct ViewCameraRef(Rc<ViewCamera>);
 
-/// Estimated view parameters with their residual and deviations.
+/// Estimated view parameters with their residual and deviations, the dots labelled by
+/// the staged estimate, and the flattening they were fitted with.
 #[derive(Clone)]
-pub struct ViewEstimateRef(Rc<ViewEstimate>);
+pub struct ViewEstimateRef {
+    e: Rc<ViewEstimate>,
+    labelled: usize,
+    dots: usize,
+    flattening: Option<Flattening>,
+}
+
+impl ViewEstimateRef {
+    fn plain(e: ViewEstimate) -> ViewEstimateRef {
+        ViewEstimateRef {
+            e: Rc::new(e),
+            labelled: 0,
+            dots: 0,
+            flattening: None,
+        }
+    }
+}
 
 /// What an approach did.
 #[derive(Clone)]
@@ -203,7 +223,151 @@ fn estimate(cam: &ViewCameraRef, s: &Array, m: &Map) -> Fallible<ViewEstimateRef
     };
     let e = refine(&samples, weights.as_deref(), start)
         .map_err(|e| script_error(format!("camera `{}`: {e}", cam.0.name)))?;
-    Ok(ViewEstimateRef(Rc::new(e)))
+    Ok(ViewEstimateRef::plain(e))
+}
+
+/// A camera's parameters from a script value: an estimate (with its flattening) or the
+/// six numbers.
+fn view(v: &Dynamic, what: &str) -> Fallible<(ViewParameters, Option<Flattening>)> {
+    match v.clone().try_cast::<ViewEstimateRef>() {
+        Some(e) => Ok((e.e.c, e.flattening)),
+        None => {
+            let a = v.read_lock::<Array>().map(|a| a.clone()).ok_or_else(|| {
+                script_error(format!("{what} must be an estimate or [C1, ..., C6]"))
+            })?;
+            Ok((params(&a)?, None))
+        }
+    }
+}
+
+fn pixel(v: &Dynamic, what: &str) -> Fallible<nalgebra::Vector2<f64>> {
+    let a = v
+        .read_lock::<Array>()
+        .map(|a| a.clone())
+        .ok_or_else(|| script_error(format!("{what} must be [x, y]")))?;
+    let px = numbers(&a, what)?;
+    if px.len() != 2 {
+        return Err(script_error(format!("{what} must be [x, y]")));
+    }
+    Ok(nalgebra::Vector2::new(px[0], px[1]))
+}
+
+/// Each csm camera's parameters for `robot` by the staged estimate, from images taken at
+/// `configurations` on the simulator.
+fn staged(c: &CellRef, robot: &str, qs: &Array, s: &SimRef, m: &Map) -> Fallible<Map> {
+    check_keys(
+        m,
+        "csm_estimate",
+        &["frames", "gate", "near", "near_length", "half_life"],
+    )?;
+    let frames = match m.get("frames") {
+        Some(v) => whole(
+            v,
+            "csm_estimate `frames`",
+            strata_core::bounds::Range::closed(1.0, 100.0, ""),
+        )? as usize,
+        None => 1,
+    };
+    let near = match array(m, "near", "csm_estimate")? {
+        Some(a) => Some((
+            vec3(&a, "csm_estimate `near`")?,
+            opt_num(m, "near_length", 0.05)?,
+        )),
+        None => None,
+    };
+    let weighting = Weighting {
+        near,
+        half_life: match m.get("half_life") {
+            Some(_) => Some(opt_num(m, "half_life", 0.0)?),
+            None => None,
+        },
+    };
+    let gate = opt_num(m, "gate", 8.0)?;
+    let cell = c.cell()?;
+    let configs = configurations(&cell, qs, "csm_estimate")?;
+    let sensors = cell.sensors();
+    let mut sim = s.simulator(&cell, &sensors, &configs[0])?;
+    let looks = sample_images(&cell, robot, &configs, &mut sim, frames).map_err(script_error)?;
+    let views = estimate_views(&cell, &looks, gate, &weighting).map_err(script_error)?;
+    let mut out = Map::new();
+    for (cam, v) in sensors.view_cameras.iter().zip(views) {
+        let value = match v {
+            None => Dynamic::UNIT,
+            Some(v) => Dynamic::from(ViewEstimateRef {
+                e: Rc::new(v.estimate),
+                labelled: v.labelled,
+                dots: v.dots,
+                flattening: v.flattening,
+            }),
+        };
+        out.insert(cam.name.as_str().into(), value);
+    }
+    Ok(out)
+}
+
+/// Where body `body` is, from its cues seen by the csm cameras (`seen`: per camera, the
+/// cue pixels by name, as `csm_samples` gives them) through `views` (per camera, an
+/// estimate), its model points where `q` has it.
+fn locate_body(c: &CellRef, body: &str, q: &Config, views: &Map, seen: &Map) -> Fallible<Map> {
+    let cell = c.cell()?;
+    q.fits(&cell)?;
+    let link = cell.model.link_id(body).map_err(script_error)?;
+    let root = cell.model.rigid_root(link).0;
+    let mut data = strata_core::model::Data::new(&cell.model);
+    strata_core::model::forward_kinematics(&cell.model, &mut data, &q.q);
+    let sensors = cell.sensors();
+    let mut cues = Vec::new();
+    let on_body = sensors
+        .cues
+        .iter()
+        .filter(|k| cell.model.rigid_root(k.link).0 == root && k.unique);
+    for cue in on_body {
+        let model = (data.link_poses[cue.link] * cue.point).coords;
+        let mut list = Vec::new();
+        for (cam, v) in views {
+            let (vp, flat) = view(v, &format!("csm_locate: views.{cam}"))?;
+            let px = seen.get(cam.as_str()).and_then(|m| {
+                m.read_lock::<Map>()
+                    .and_then(|m| m.get(cue.name.as_str()).cloned())
+            });
+            if let Some(px) = px {
+                let what = format!("csm_locate: seen.{cam}.{}", cue.name);
+                list.push((vp, flat, pixel(&px, &what)?));
+            }
+        }
+        cues.push((model, list));
+    }
+    let l = locate_cues(&cues).map_err(|e| script_error(format!("csm_locate `{body}`: {e}")))?;
+    let believed = data.link_poses[root];
+    let mut m = Map::new();
+    m.insert("pose".into(), Dynamic::from(Pose(l.motion * believed)));
+    m.insert("motion".into(), Dynamic::from(Pose(l.motion)));
+    let std: [f64; 6] = std::array::from_fn(|k| l.covariance[(k, k)].sqrt());
+    m.insert("std".into(), floats(&std).into());
+    m.insert("rms".into(), l.rms.into());
+    let used = cues.iter().filter(|c| c.1.len() >= 2).count() as i64;
+    m.insert("cues".into(), used.into());
+    Ok(m)
+}
+
+fn configurations(
+    cell: &strata_core::cell::Cell,
+    qs: &Array,
+    what: &str,
+) -> Fallible<Vec<nalgebra::DVector<f64>>> {
+    let mut configs = Vec::new();
+    for (i, q) in qs.iter().enumerate() {
+        let q = q
+            .clone()
+            .try_cast::<Config>()
+            .ok_or_else(|| script_error(format!("{what}: configurations[{i}] must be a Config")))?;
+        q.fits(cell)?;
+        configs.push(q.q);
+    }
+    if configs.is_empty() {
+        return Err(script_error(format!("{what}: no configurations")));
+    }
+    Ok(configs)
 }
 
 fn triangulate_cue(views: &Array, pixels: &Array) -> Fallible<Map> {
@@ -216,14 +380,7 @@ fn triangulate_cue(views: &Array, pixels: &Array) -> Fallible<Map> {
     }
     let mut seen = Vec::new();
     for (i, (v, p)) in views.iter().zip(pixels).enumerate() {
-        let c = match v.clone().try_cast::<ViewEstimateRef>() {
-            Some(e) => e.0.c,
-            None => params(&v.read_lock::<Array>().map(|a| a.clone()).ok_or_else(|| {
-                script_error(format!(
-                    "csm_triangulate: views[{i}] must be an estimate or [C1, ..., C6]"
-                ))
-            })?)?,
-        };
+        let (c, flat) = view(v, &format!("csm_triangulate: views[{i}]"))?;
         let px = numbers(
             &p.read_lock::<Array>().map(|a| a.clone()).ok_or_else(|| {
                 script_error(format!("csm_triangulate: pixels[{i}] must be [x, y]"))
@@ -235,9 +392,9 @@ fn triangulate_cue(views: &Array, pixels: &Array) -> Fallible<Map> {
                 "csm_triangulate: pixels[{i}] must be [x, y]"
             )));
         }
-        seen.push((c, nalgebra::Vector2::new(px[0], px[1])));
+        seen.push((c, flat, nalgebra::Vector2::new(px[0], px[1])));
     }
-    let (p, cov) = triangulate(&seen).map_err(script_error)?;
+    let (p, cov) = triangulate_flattened(&seen).map_err(script_error)?;
     let mut m = Map::new();
     m.insert("point".into(), floats(p.as_slice()).into());
     m.insert(
@@ -258,19 +415,9 @@ fn cue_samples(c: &CellRef, robot: &str, qs: &Array, s: &SimRef, m: &Map) -> Fal
         None => 1,
     };
     let cell = c.cell()?;
-    let mut configs = Vec::new();
-    for (i, q) in qs.iter().enumerate() {
-        let q = q.clone().try_cast::<Config>().ok_or_else(|| {
-            script_error(format!("csm_samples: configurations[{i}] must be a Config"))
-        })?;
-        q.fits(&cell)?;
-        configs.push(q.q);
-    }
-    let Some(first) = configs.first() else {
-        return Err(script_error("csm_samples: no configurations"));
-    };
+    let configs = configurations(&cell, qs, "csm_samples")?;
     let sensors = cell.sensors();
-    let mut sim = s.simulator(&cell, &sensors, first)?;
+    let mut sim = s.simulator(&cell, &sensors, &configs[0])?;
     let looks = sample_images(&cell, robot, &configs, &mut sim, frames).map_err(script_error)?;
     let mut out = Map::new();
     for (k, cam) in sensors.view_cameras.iter().enumerate() {
@@ -448,30 +595,49 @@ pub(super) fn register(reg: &mut Registry<'_>) {
     .register_fn("estimate", |c: &mut ViewCameraRef, s: Array| {
         estimate(c, &s, &Map::new())
     });
+    reg.doc("cell.csm_estimate(robot: string, configurations: array, sim: Sim, options: map) -> map", "Each csm camera's view parameters for `robot` (by camera name; () for a camera that saw fewer than 4 of its unique cues) by the staged estimate, from images of its cues taken holding it at each of `configurations` on the simulator: the unique cues first, then the non-unique dots labelled by where those parameters predict them (within `gate` px, default 8), then all of them, flattened when the camera's `distance` is known (`csm_triangulate` and `csm_locate` flatten the pixels they are given the same way). Options: `frames` (images per configuration, default 1), `gate`, `near` ([x, y, z]: an image weighs 1/(1 + (d/near_length)²), d from its cues' centroid), `near_length` (m, default 0.05), `half_life` (s: older images weigh less).")
+        .register_fn("csm_estimate", |c: &mut CellRef, r: &str, qs: Array, s: SimRef, m: Map| staged(c, r, &qs, &s, &m));
+    reg.doc(
+        "cell.csm_estimate(robot: string, configurations: array, sim: Sim) -> map",
+        "The same, one image per configuration, unweighted.",
+    )
+    .register_fn(
+        "csm_estimate",
+        |c: &mut CellRef, r: &str, qs: Array, s: SimRef| staged(c, r, &qs, &s, &Map::new()),
+    );
+    reg.doc("cell.csm_locate(body: string, q: Config, views: map, seen: map) -> map", "Where `body` (an object or obstacle) is, from its unique cues seen by the csm cameras: `seen` per camera the cue pixels by name (as `csm_samples` gives them), `views` per camera its estimate. Each cue seen by two cameras or more is triangulated and the body fitted to them from where `q` has it (a rigid fit from three cues, a translation from fewer): #{ pose (the body's, located), motion (from where q has it), std (the 6 deviations of the motion for 1 px of noise: translation, then rotation about the cues' centroid), rms (m), cues (used) }.")
+        .register_fn("csm_locate", |c: &mut CellRef, b: &str, q: Config, v: Map, seen: Map| locate_body(c, b, &q, &v, &seen));
+    reg.doc("view_estimate.labelled: int", "Non-unique dots labelled and used (by the staged estimate of `csm_estimate`; 0 otherwise).")
+        .register_get("labelled", |e: &mut ViewEstimateRef| e.labelled as i64);
+    reg.doc(
+        "view_estimate.dots: int",
+        "Non-unique dots found (by `csm_estimate`).",
+    )
+    .register_get("dots", |e: &mut ViewEstimateRef| e.dots as i64);
     reg.doc(
         "view_estimate.c: array",
         "The view parameters [C1, ..., C6], C1 ≥ 0.",
     )
-    .register_get("c", |e: &mut ViewEstimateRef| floats(&e.0.c.0));
+    .register_get("c", |e: &mut ViewEstimateRef| floats(&e.e.c.0));
     reg.doc(
         "view_estimate.rms: float",
         "The weighted RMS residual (px).",
     )
-    .register_get("rms", |e: &mut ViewEstimateRef| e.0.rms);
+    .register_get("rms", |e: &mut ViewEstimateRef| e.e.rms);
     reg.doc(
         "view_estimate.std: array",
         "The predicted standard deviation of each parameter for the residual's own pixel noise.",
     )
-    .register_get("std", |e: &mut ViewEstimateRef| floats(&e.0.std));
+    .register_get("std", |e: &mut ViewEstimateRef| floats(&e.e.std));
     reg.doc("view_estimate.iterations: int", "Gauss–Newton iterations.")
         .register_get("iterations", |e: &mut ViewEstimateRef| {
-            e.0.iterations as i64
+            e.e.iterations as i64
         });
     reg.doc(
         "view_estimate.scale: float",
         "C1² + C2² + C3² + C4²: pixels per unit length.",
     )
-    .register_get("scale", |e: &mut ViewEstimateRef| e.0.c.scale());
+    .register_get("scale", |e: &mut ViewEstimateRef| e.e.c.scale());
     reg.doc(
         "view_estimate.project(point: array) -> array",
         "Where the camera sees `point` [x, y, z] (px).",
@@ -479,13 +645,13 @@ pub(super) fn register(reg: &mut Registry<'_>) {
     .register_fn(
         "project",
         |e: &mut ViewEstimateRef, p: Array| -> Fallible<Array> {
-            Ok(floats(e.0.c.project(&vec3(&p, "project")?).as_slice()))
+            Ok(floats(e.e.c.project(&vec3(&p, "project")?).as_slice()))
         },
     );
     reg.doc("to_string(view_estimate: ViewEstimate) -> string", "`ViewEstimate: C = [...], rms R px, N Gauss–Newton steps`.")
         .register_fn("to_string", |e: &mut ViewEstimateRef| {
-            let c = e.0.c.0;
-            format!("ViewEstimate: C = [{:.4}, {:.4}, {:.4}, {:.4}, {:.2}, {:.2}], rms {:.3} px, {} Gauss–Newton step{}", c[0], c[1], c[2], c[3], c[4], c[5], e.0.rms, e.0.iterations, if e.0.iterations == 1 { "" } else { "s" })
+            let c = e.e.c.0;
+            format!("ViewEstimate: C = [{:.4}, {:.4}, {:.4}, {:.4}, {:.2}, {:.2}], rms {:.3} px, {} Gauss–Newton step{}", c[0], c[1], c[2], c[3], c[4], c[5], e.e.rms, e.e.iterations, if e.e.iterations == 1 { "" } else { "s" })
         });
     reg.doc("csm_triangulate(views: array, pixels: array) -> map", "The point seen at `pixels[k]` ([x, y]) by the camera of `views[k]` (a ViewEstimate or [C1..C6]), two or more, in one linear step (the orthographic model is affine): #{ point: [x, y, z], std: the standard deviation of each coordinate for 1 px of noise (scale by the pixel noise) }.")
         .register_fn("csm_triangulate", |v: Array, p: Array| triangulate_cue(&v, &p));
