@@ -164,6 +164,9 @@ struct Touch {
 /// (m): tags are declared on faces to within a millimetre.
 const TAG_SURFACE: f64 = 2e-3;
 
+/// How long cue detections wait to be collected before they are dropped (s).
+const CUE_BUFFER: f64 = 10.0;
+
 /// The simulator.
 #[derive(Debug, Clone)]
 pub struct Simulator {
@@ -344,6 +347,15 @@ impl Simulator {
     /// a line of sight no other shape crosses. A detector reports the non-unique ones as
     /// anonymous dots, in image order.
     fn expose_cues(&mut self) {
+        // A driver that never asks for cue images (one that measures by tags) does not
+        // make them pile up: like a camera's buffer, the queue keeps the last seconds.
+        while self
+            .pending_cues
+            .front()
+            .is_some_and(|d| d.available < self.time - CUE_BUFFER)
+        {
+            self.pending_cues.pop_front();
+        }
         for c in 0..self.sensors.view_cameras.len() {
             let Some((cam_pose, lens)) = self.sensors.view_cameras[c].world else {
                 continue;
