@@ -164,6 +164,9 @@ struct Touch {
 /// (m): tags are declared on faces to within a millimetre.
 const TAG_SURFACE: f64 = 2e-3;
 
+/// Mixed into the seed of the cue images' noise stream.
+const CUE_STREAM: u64 = 0x9e37_79b9_7f4a_7c15;
+
 /// How long cue detections wait to be collected before they are dropped (s).
 const CUE_BUFFER: f64 = 10.0;
 
@@ -185,6 +188,9 @@ pub struct Simulator {
     touches: Vec<Touch>,
     data: Data,
     rng: ChaCha8Rng,
+    /// The cue images' noise, a stream of its own: declaring view-parameter cameras does
+    /// not change the draws of the other faults of a seed.
+    cue_rng: ChaCha8Rng,
     next_frame: f64,
     /// Detections exposed and not yet delivered (the camera's latency).
     pending: VecDeque<TagCorners>,
@@ -275,6 +281,7 @@ impl Simulator {
             data: Data::new(&truth),
             truth,
             rng: ChaCha8Rng::seed_from_u64(faults.seed),
+            cue_rng: ChaCha8Rng::seed_from_u64(faults.seed ^ CUE_STREAM),
             faults,
             sensors,
             q: q0.clone(),
@@ -382,7 +389,8 @@ impl Simulator {
                     continue;
                 }
                 let mut px = [px];
-                if add_pixel_noise(&mut px, self.faults.camera_noise_px, &mut self.rng).is_err() {
+                if add_pixel_noise(&mut px, self.faults.camera_noise_px, &mut self.cue_rng).is_err()
+                {
                     continue;
                 }
                 let unique = self.sensors.cues[k].unique;
