@@ -1,5 +1,5 @@
 // csm_approach.rhai — a Puma 560 finger approaches a ball with camera-space manipulation,
-// as in "Stratified motion planning with camera-space manipulation for finger gaiting":
+// as in "Vision-Based Stratified Robotic Manipulation":
 // three cameras whose pose and lens the engine never learns, six view parameters per
 // camera fitted to images of the arm's cues, the ball found from its own cues, and the
 // fingertip servoed in camera space along the line to the contact, stopping at 4, 2, 1,

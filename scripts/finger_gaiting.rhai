@@ -1,7 +1,7 @@
 // finger_gaiting.rhai — four Puma 560 arms as fingers turn a ball by 7.308 rad about
-// (0.287, 0, −0.958), as in "Stratified motion planning with camera-space manipulation
-// for finger gaiting": a gait of 63 cycles, each rolling the ball 0.116 rad with every
-// finger down and then relocating the four fingers one at a time (252 finger switches).
+// (0.287, 0, −0.958), as in "Vision-Based Stratified Robotic Manipulation": a gait of 63
+// cycles, each rolling the ball 0.116 rad with every finger down and then relocating the
+// four fingers one at a time (252 finger switches).
 // Open loop, the arms' calibration errors and the slip at each switch pile up; planned
 // again each cycle from the ball's pose measured by three cameras, they do not: whether
 // the cameras are calibrated and see tags, or are known only by their view parameters

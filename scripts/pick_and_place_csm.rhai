@@ -4,8 +4,7 @@
 // open loop, servoed by calibrated pinhole cameras that see tags, and servoed in camera
 // space by three cameras the engine knows only by their image size, whose view
 // parameters it fits during the run to images of cues on the gripper (camera-space
-// manipulation, as in "Stratified motion planning with camera-space manipulation for
-// finger gaiting").
+// manipulation, as in "Vision-Based Stratified Robotic Manipulation").
 //
 //   cargo run --release -- run scripts/pick_and_place_csm.rhai
 

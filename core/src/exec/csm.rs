@@ -1,13 +1,12 @@
 //! Camera-space manipulation on a robot (the book's "Camera-space manipulation"): a
-//! finger of a hand approaches its contact on the ball the way "Stratified motion
-//! planning with camera-space manipulation for finger gaiting" does it. The view
-//! parameters of each (camera, arm) pair are fitted to images of the arm's cues at poses
-//! sampled near the start, the ball is located from its own cues through them, and the
-//! finger is servoed in camera space along the straight line to the contact, stopping
-//! at given distances from it to image itself again and refit the parameters with the
-//! samples near the ball weighted up. Nothing is calibrated: the parameters relate the
-//! arm's nominal kinematics to the images, so the kinematics' errors near the ball
-//! cancel.
+//! finger of a hand approaches its contact on the ball the way "Vision-Based Stratified
+//! Robotic Manipulation" does it. The view parameters of each (camera, arm) pair are
+//! fitted to images of the arm's cues at poses sampled near the start, the ball is
+//! located from its own cues through them, and the finger is servoed in camera space
+//! along the straight line to the contact, stopping at given distances from it to image
+//! itself again and refit the parameters with the samples near the ball weighted up.
+//! Nothing is calibrated: the parameters relate the arm's nominal kinematics to the
+//! images, so the kinematics' errors near the ball cancel.
 
 use super::{Cameras, GroundTruth, Hand, Robot, Simulator};
 use crate::cell::Cell;

@@ -1,7 +1,6 @@
 //! Camera-space manipulation's camera: the orthographic model with six view parameters
-//! of "Stratified motion planning with camera-space manipulation for finger gaiting"
-//! (after Skaar). A camera whose pose and intrinsics are unknown maps a point `P` (in the
-//! robot's frame) to
+//! of "Vision-Based Stratified Robotic Manipulation" (after Skaar). A camera whose pose
+//! and intrinsics are unknown maps a point `P` (in the robot's frame) to
 //!
 //! ```text
 //! x = (C1²+C2²−C3²−C4²) X + 2(C2C3 + C1C4) Y + 2(C2C4 − C1C3) Z + C5
