@@ -99,17 +99,8 @@ fn approach_cell(s: &mut Session) {
         .unwrap_or_else(|d| panic!("{}", d.render(&setup)));
 }
 
-/// Each cue the simulator reports is where the real pinhole puts it: the cue's world
-/// point (the cell's forward kinematics) projected by hand, `x = fx X/Z + cx`; the
-/// non-unique dots are not among the samples, and a cue facing away is not seen.
-#[test]
-fn cues_are_seen_through_the_real_pinhole() {
-    let mut s = session();
-    approach_cell(&mut s);
-    let samples = s
-        .eval("s", "cell.csm_samples(\"p1\", [q0], sim(#{ rate: 200.0 }))")
-        .unwrap();
-    let samples = samples.cast::<strata_dsl::rhai::Map>();
+/// The session's cell and its grasp `q0`, as the engine holds them.
+fn cell_and_grasp(s: &Session) -> (std::rc::Rc<strata_core::cell::Cell>, nalgebra::DVector<f64>) {
     let cell = s
         .scope
         .get_value::<strata_dsl::api::CellRef>("cell")
@@ -121,6 +112,21 @@ fn cues_are_seen_through_the_real_pinhole() {
         .get_value::<strata_dsl::api::Config>("q0")
         .unwrap()
         .q;
+    (cell, q)
+}
+
+/// Each cue the simulator reports is where the real pinhole puts it: the cue's world
+/// point (the cell's forward kinematics) projected by hand, `x = fx X/Z + cx`; the
+/// non-unique dots are not among the samples, and a cue facing away is not seen.
+#[test]
+fn cues_are_seen_through_the_real_pinhole() {
+    let mut s = session();
+    approach_cell(&mut s);
+    let samples = s
+        .eval("s", "cell.csm_samples(\"p1\", [q0], sim(#{ rate: 200.0 }))")
+        .unwrap();
+    let samples = samples.cast::<strata_dsl::rhai::Map>();
+    let (cell, q) = cell_and_grasp(&s);
     let mut data = strata_core::model::Data::new(&cell.model);
     strata_core::model::forward_kinematics(&cell.model, &mut data, &q);
     let sensors = cell.sensors();
@@ -191,17 +197,7 @@ fn the_camera_space_task_jacobian_is_its_derivative() {
     use strata_core::vision::csm::ViewParameters;
     let mut s = session();
     approach_cell(&mut s);
-    let cell = s
-        .scope
-        .get_value::<strata_dsl::api::CellRef>("cell")
-        .unwrap()
-        .cell()
-        .unwrap();
-    let q0 = s
-        .scope
-        .get_value::<strata_dsl::api::Config>("q0")
-        .unwrap()
-        .q;
+    let (cell, q0) = cell_and_grasp(&s);
     let link = cell.model.link_id("p1/flange").unwrap();
     let task = Task {
         name: "tip".into(),

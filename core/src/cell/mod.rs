@@ -484,6 +484,16 @@ impl CellBuilder {
 }
 
 impl Cell {
+    /// The robot (by index in [`Cell::robots`]) that link `link` belongs to, if a robot's:
+    /// its name is the robot's prefix, `robot/`.
+    pub fn robot_of_link(&self, link: usize) -> Option<usize> {
+        let name = &self.model.links().get(link)?.name;
+        self.robots.iter().position(|r| {
+            name.strip_prefix(r.name.as_str())
+                .is_some_and(|rest| rest.starts_with('/'))
+        })
+    }
+
     /// The cell as a relocalisation measured it: every mobile base's odometry frame moved
     /// by `correction`, a pose in the world frame (the base really is at `correction ∘`
     /// the pose its odometry gives). Plans made on it from the same readings go where the

@@ -615,6 +615,31 @@ mod tests {
         b
     }
 
+    /// A link belongs to the robot whose name is its prefix up to the `/`: `p10/link6` is
+    /// p10's, not p1's, and an object's link is no robot's.
+    #[test]
+    fn links_belong_to_the_robot_they_are_prefixed_by() {
+        let mut b = builder();
+        let urdf = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../robots/puma560.urdf");
+        for name in ["p1", "p10"] {
+            b.robot(
+                name,
+                &urdf,
+                super::super::Base::Fixed(Isometry3::identity()),
+                &crate::model::urdf::UrdfOptions::default(),
+            )
+            .unwrap();
+        }
+        let cell = b.build().unwrap();
+        let link = |n: &str| cell.model.link_id(n).unwrap();
+        let index = |n: &str| cell.robots.iter().position(|r| r.name == n);
+        assert_eq!(cell.robot_of_link(link("p1/link6")), index("p1"));
+        assert_eq!(cell.robot_of_link(link("p10/link6")), index("p10"));
+        assert_ne!(index("p1"), index("p10"));
+        assert_eq!(cell.robot_of_link(link("box")), None);
+        assert_eq!(cell.robot_of_link(usize::MAX), None);
+    }
+
     /// Parts are judged where they are declared, naming the part: a frame with a NaN or a
     /// quaternion that is not a unit one, a tag declared twice or of no size, a link or a
     /// body the cell will not have, a zero approach.

@@ -58,18 +58,13 @@ pub(crate) struct CameraSpace {
     sensors: Sensors,
     /// Refit a pair as its samples arrive (else only on [`CameraSpace::refit_all`]).
     auto: bool,
+    /// The exposure `data` holds the configuration of, while absorbing.
+    fk_at: Option<f64>,
 }
 
 impl CameraSpace {
     /// The state for `sensors` on `cell` (empty when it has no view-parameter camera).
     pub(crate) fn new(cell: &Cell, sensors: &Sensors) -> CameraSpace {
-        let links = cell.model.links();
-        let robot_of = |link: usize| {
-            let name = &links.get(link)?.name;
-            cell.robots
-                .iter()
-                .position(|r| name.starts_with(&format!("{}/", r.name)))
-        };
         let (cameras, robots, cues) = (
             sensors.view_cameras.len(),
             cell.robots.len(),
@@ -79,7 +74,11 @@ impl CameraSpace {
             cameras,
             robots,
             pairs: vec![Pair::default(); cameras * robots],
-            cue_robot: sensors.cues.iter().map(|c| robot_of(c.link)).collect(),
+            cue_robot: sensors
+                .cues
+                .iter()
+                .map(|c| cell.robot_of_link(c.link))
+                .collect(),
             latest: vec![None; cameras * cues],
             cue_root: sensors
                 .cues
@@ -89,6 +88,7 @@ impl CameraSpace {
             data: Data::new(&cell.model),
             sensors: sensors.clone(),
             auto: true,
+            fk_at: None,
         }
     }
 
@@ -115,14 +115,6 @@ impl CameraSpace {
         self.cameras > 0 && !self.sensors.cues.is_empty()
     }
 
-    /// The robot whose link `link` is, if a robot's.
-    pub(crate) fn robot_of(&self, cell: &Cell, link: usize) -> Option<usize> {
-        let name = &cell.model.links().get(link)?.name;
-        cell.robots
-            .iter()
-            .position(|r| name.starts_with(&format!("{}/", r.name)))
-    }
-
     /// Take in the cue detections that arrived: a robot's cue becomes a sample of its
     /// pairs with the configuration read at its exposure (`at`), another body's is kept
     /// as its latest image. Pairs with enough new samples are refitted.
@@ -145,8 +137,12 @@ impl CameraSpace {
             };
             match self.cue_robot[k] {
                 Some(r) => {
-                    let Some(q) = at(d.time) else { continue };
-                    forward_kinematics(model, &mut self.data, q);
+                    // One exposure's cues share its configuration: FK once for them.
+                    if self.fk_at != Some(d.time) {
+                        let Some(q) = at(d.time) else { continue };
+                        forward_kinematics(model, &mut self.data, q);
+                        self.fk_at = Some(d.time);
+                    }
                     let p = (self.data.link_poses[cue.link] * cue.point).coords;
                     let pair = &mut self.pairs[d.camera * self.robots + r];
                     pair.samples.push_back((d.time, p, d.pixel));
@@ -265,6 +261,7 @@ impl CameraSpace {
             return None;
         }
         forward_kinematics(model, &mut self.data, believed(te)?);
+        self.fk_at = None;
         let mut pairs = Vec::new();
         for (k, views) in &seen {
             let flat: Vec<(ViewParameters, Option<Flattening>, Vector2<f64>)> = views
@@ -306,10 +303,10 @@ impl CameraSpace {
             return "the cell has no csm camera or no cue".into();
         }
         let seen = measured.as_ref().unwrap_or(b);
-        let Some(robot) = self
-            .robot_of(cell, b.link)
-            .or_else(|| self.robot_of(cell, seen.link))
-            .or_else(|| self.robot_of(cell, a.link))
+        let Some(robot) = cell
+            .robot_of_link(b.link)
+            .or_else(|| cell.robot_of_link(seen.link))
+            .or_else(|| cell.robot_of_link(a.link))
         else {
             return "neither of its bodies is on a robot".into();
         };
@@ -329,7 +326,7 @@ impl CameraSpace {
         let links = cell.model.links();
         let mut out = Vec::new();
         for link in [a.link, seen.link] {
-            if self.robot_of(cell, link) == Some(robot) {
+            if cell.robot_of_link(link) == Some(robot) {
                 continue;
             }
             let root = cell.model.rigid_root(link).0;

@@ -212,10 +212,6 @@ struct Driver<'a> {
     data: Data,
     q: DVector<f64>,
     v: DVector<f64>,
-    /// The link z axis's direction at the contact (world).
-    inward: Vector3<f64>,
-    /// The contact's direction from the ball's centre (world).
-    home: Vector3<f64>,
 }
 
 impl Driver<'_> {
@@ -233,12 +229,13 @@ impl Driver<'_> {
     /// arm's nominal frame) at `speed`, then hold it until it is there: in camera space
     /// through `views` when given (the camera-space task, its reference the goal's
     /// images moving along the line), else on the nominal kinematics. The link's z axis
-    /// is turned toward `inward` on the side.
+    /// is turned toward `inward` (world) on the side.
     fn servo(
         &mut self,
         sim: &mut Simulator,
         goal: Vector3<f64>,
         views: Option<&[ViewParameters]>,
+        inward: &Vector3<f64>,
         speed: f64,
         gain: f64,
     ) -> Result<()> {
@@ -283,7 +280,7 @@ impl Driver<'_> {
                 &fv,
             );
             let z = self.data.link_poses[self.arm.link].rotation * Vector3::z();
-            let turn = z.cross(&self.inward);
+            let turn = z.cross(inward);
             let (e, j) = match (&task, views) {
                 (Some(task), Some(views)) => {
                     let Value::Vector(y) = task.value(&self.data, &self.q) else {
@@ -472,11 +469,10 @@ pub fn approach(
         ))
     })?;
     let sensors = cell.sensors();
-    let prefix = format!("{}/", f.robot);
-    let links = cell.model.links();
+    let robot = cell.robot_of_link(f.link);
     let ball_link = cell.objects[hand.object].link;
     let arm_cues: Vec<usize> = (0..sensors.cues.len())
-        .filter(|&k| links[sensors.cues[k].link].name.starts_with(&prefix))
+        .filter(|&k| robot.is_some() && cell.robot_of_link(sensors.cues[k].link) == robot)
         .collect();
     let ball_cues: Vec<usize> = (0..sensors.cues.len())
         .filter(|&k| cell.model.rigid_root(sensors.cues[k].link).0 == ball_link)
@@ -523,8 +519,6 @@ pub fn approach(
         data: Data::new(&cell.model),
         v: DVector::zeros(cell.model.nv()),
         q,
-        inward,
-        home,
     };
     let mut centre = believed.translation.vector;
     let reach = hand.ball.radius + hand.ball.tip_radius;
@@ -535,6 +529,7 @@ pub fn approach(
         sim,
         target(&centre, options.start_gap),
         None,
+        &inward,
         options.speed,
         gain,
     )?;
@@ -573,7 +568,7 @@ pub fn approach(
             .csm
             .then(|| views.iter().flatten().map(|v| v.estimate.c).collect());
         // Cameras that saw too little of the arm are left out of the task.
-        d.servo(sim, goal, fitted.as_deref(), options.speed, gain)?;
+        d.servo(sim, goal, fitted.as_deref(), &inward, options.speed, gain)?;
         let mut rms = vec![None; cameras];
         if options.csm {
             exposures.extend(d.look(sim, options.frames)?);
@@ -591,7 +586,7 @@ pub fn approach(
                 rms[k] = v.as_ref().map(|v| v.estimate.rms);
             }
         }
-        let (true_gap, error) = truth(&d, hand, sim, gap)?;
+        let (true_gap, error) = truth(&d, hand, &home, sim, gap)?;
         stops.push(ApproachStop {
             gap,
             true_gap,
@@ -627,8 +622,15 @@ fn sim_time(d: &mut Driver<'_>, sim: &mut Simulator) -> Result<f64> {
     d.read(sim)
 }
 
-/// The real gap and the real fingertip's distance from where it should be for `gap`.
-fn truth(d: &Driver<'_>, hand: &Hand, sim: &Simulator, gap: f64) -> Result<(f64, f64)> {
+/// The real gap and the real fingertip's distance from where it should be for `gap` (its
+/// contact `home` from the ball's centre).
+fn truth(
+    d: &Driver<'_>,
+    hand: &Hand,
+    home: &Vector3<f64>,
+    sim: &Simulator,
+    gap: f64,
+) -> Result<(f64, f64)> {
     let (model, qt) = sim.truth();
     let mut data = Data::new(model);
     forward_kinematics(model, &mut data, &qt);
@@ -636,7 +638,7 @@ fn truth(d: &Driver<'_>, hand: &Hand, sim: &Simulator, gap: f64) -> Result<(f64,
     let centre = hand.ball_pose(d.cell, &qt).translation.vector;
     let b = &hand.ball;
     let true_gap = (tip - centre).norm() - b.radius - b.tip_radius;
-    let want = centre + d.home * (b.radius + b.tip_radius + gap);
+    let want = centre + home * (b.radius + b.tip_radius + gap);
     Ok((true_gap, (tip - want).norm()))
 }
 
@@ -769,11 +771,10 @@ pub fn sample_images(
 ) -> Result<Vec<CueLook>> {
     crate::bounds::Range::closed(1.0, 100.0, "").check("samples `frames`", frames as f64)?;
     let r = cell.robot(robot)?;
+    let index = cell.robots.iter().position(|x| x.name == robot);
     let sensors = cell.sensors();
-    let prefix = format!("{robot}/");
-    let links = cell.model.links();
     let arm_cues: Vec<usize> = (0..sensors.cues.len())
-        .filter(|&k| links[sensors.cues[k].link].name.starts_with(&prefix))
+        .filter(|&k| cell.robot_of_link(sensors.cues[k].link) == index)
         .collect();
     let last = arm_cues.first().map_or(0, |&k| sensors.cues[k].link);
     let mut d = Driver {
@@ -793,8 +794,6 @@ pub fn sample_images(
         data: Data::new(&cell.model),
         v: DVector::zeros(cell.model.nv()),
         q: DVector::zeros(cell.model.nq()),
-        inward: Vector3::z(),
-        home: Vector3::z(),
     };
     let mut out = Vec::new();
     for (i, q) in configurations.iter().enumerate() {

@@ -1366,12 +1366,12 @@ fn camera_space_relative(
     let seen = measured.as_ref().unwrap_or(b);
     let model = &cell.model;
     // The robot whose nominal frame the measurement is in: the one that moves `b`.
-    let robot = space
-        .robot_of(cell, b.link)
-        .or_else(|| space.robot_of(cell, seen.link))
-        .or_else(|| space.robot_of(cell, a.link))?;
+    let robot = cell
+        .robot_of_link(b.link)
+        .or_else(|| cell.robot_of_link(seen.link))
+        .or_else(|| cell.robot_of_link(a.link))?;
     let mut locate = |link: usize| -> Option<Option<(f64, Isometry3<f64>)>> {
-        if space.robot_of(cell, link) == Some(robot) {
+        if cell.robot_of_link(link) == Some(robot) {
             return Some(None);
         }
         let root = model.rigid_root(link).0;

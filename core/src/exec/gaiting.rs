@@ -646,6 +646,8 @@ fn mean_pose(poses: &[Isometry3<f64>]) -> Option<Isometry3<f64>> {
 /// of every (camera, arm) pair, and the configurations read lately (what each arm's
 /// nominal kinematics said at an exposure).
 struct CueEyes {
+    /// Whether the run measures in camera space (else nothing is taken in).
+    on: bool,
     space: CameraSpace,
     exposures: History,
     cues: Vec<CueDetection>,
@@ -654,6 +656,9 @@ struct CueEyes {
 impl CueEyes {
     /// Take in the cue images that arrived by time `t` (the configuration read: `q`).
     fn take(&mut self, model: &crate::model::Model, sim: &mut Simulator, t: f64, q: &DVector<f64>) {
+        if !self.on {
+            return;
+        }
         self.exposures.push(t, q);
         self.cues.clear();
         sim.observe_cues(&mut self.cues);
@@ -783,6 +788,7 @@ pub fn run_gait(
     };
     let mut estimator = Estimator::new(&cell.model, &cell.sensors())?;
     let mut eyes = CueEyes {
+        on: options.replan && options.camera_space,
         space: CameraSpace::on_demand(cell, &cell.sensors()),
         exposures: History::new(256, &q),
         cues: Vec::new(),
