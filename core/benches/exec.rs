@@ -376,6 +376,7 @@ fn executor(c: &mut Criterion) {
                     objects_measured: false,
                     tags: &[],
                     cues: &[],
+                    poses: &[],
                     truth: None,
                 };
                 match ex.tick(obs, &mut ()).unwrap() {

@@ -139,6 +139,8 @@ pub const EXEC_SETTLE: Range = Range::closed(0.0, 60.0, "s");
 pub const EXEC_MAX_AGE: Range = Range::above(0.0, 60.0, "s");
 /// Oldest robot state accepted before the watchdog stops the robot.
 pub const EXEC_WATCHDOG: Range = Range::above(0.0, 60.0, "s");
+/// Age at which a camera measurement is stale.
+pub const EXEC_STALE: Range = Range::above(0.0, 60.0, "s");
 /// Damping parameters of the null-space solver.
 pub const EXEC_DAMPING: Range = Range::closed(0.0, 1e3, "");
 

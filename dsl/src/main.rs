@@ -39,6 +39,30 @@ enum Command {
         /// gets at most what is left.
         #[arg(long, value_name = "SECONDS")]
         timeout: Option<f64>,
+        /// What every `cell.execute(plan, rules, sim(...))` runs on: `sim`, the built-in
+        /// simulator, or `ros2`, a robot driven by ros2_control over ROS 2.
+        #[arg(long, value_enum, default_value_t = BackendKind::Sim)]
+        backend: BackendKind,
+        #[command(flatten)]
+        ros: RosArgs,
+        /// The control rate on the ROS 2 robot (Hz).
+        #[arg(long, default_value_t = 500.0, value_name = "HZ")]
+        ros_rate: f64,
+    },
+    /// Expose the simulator of a script's first `cell.execute` (its cell, faults and rate,
+    /// from the plan's start) as a ROS 2 robot: it publishes what a ros2_control robot
+    /// publishes and takes its controllers' commands, until Ctrl-C.
+    SimNode {
+        /// The script.
+        script: PathBuf,
+        /// More folders the script may open files in (repeatable).
+        #[arg(long = "path", value_name = "DIR")]
+        paths: Vec<PathBuf>,
+        #[command(flatten)]
+        ros: RosArgs,
+        /// Stop after this many seconds of simulated time.
+        #[arg(long, value_name = "SECONDS")]
+        duration: Option<f64>,
     },
     /// Parse and validate scripts without running them; report every problem.
     Check {
@@ -99,6 +123,26 @@ enum Command {
     },
     /// Print the DSL reference (Markdown) generated from the registered functions.
     Doc,
+}
+
+/// What `cell.execute` runs on.
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum BackendKind {
+    /// The built-in simulator.
+    Sim,
+    /// A robot over ROS 2.
+    Ros2,
+}
+
+/// Where the ROS 2 robot is.
+#[derive(clap::Args)]
+struct RosArgs {
+    /// The DDS domain (ROS_DOMAIN_ID), 0 to 232.
+    #[arg(long, default_value_t = 0, value_name = "ID")]
+    ros_domain: u16,
+    /// The robot's namespace (e.g. `/tiago`).
+    #[arg(long, default_value = "", value_name = "NS")]
+    ros_namespace: String,
 }
 
 /// What counts as a successful run.
@@ -162,6 +206,7 @@ fn script_dir(p: &std::path::Path) -> PathBuf {
 fn check_arguments(command: &Command) -> Result<(), String> {
     let paths = match command {
         Command::Run { paths, .. }
+        | Command::SimNode { paths, .. }
         | Command::Check { paths, .. }
         | Command::Repl { paths, .. }
         | Command::Bench { paths, .. }
@@ -226,6 +271,21 @@ fn parse_package(p: &str) -> strata_core::Result<(String, PathBuf)> {
     Ok((name.to_string(), PathBuf::from(dir)))
 }
 
+/// Ctrl-C (or SIGTERM) stops the runs safely: the robot is commanded to rest and the stop
+/// logged; a second one ends the process at once.
+fn stop_on_interrupt() {
+    let handler = ctrlc::set_handler(|| {
+        if strata_core::exec::stop_requested() {
+            std::process::exit(130);
+        }
+        eprintln!("strata: interrupted: stopping the robot (again to quit at once)");
+        strata_core::exec::request_stop();
+    });
+    if let Err(e) = handler {
+        eprintln!("strata: no Ctrl-C handler ({e}): an interrupt kills the process");
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     if let Err(e) = check_arguments(&cli.command) {
@@ -233,6 +293,46 @@ fn main() -> ExitCode {
         return ExitCode::FAILURE;
     }
     match cli.command {
+        Command::SimNode {
+            script,
+            paths,
+            ros,
+            duration,
+        } => {
+            if let Some(d) = duration {
+                if !(d.is_finite() && d > 0.0) {
+                    eprintln!("error: --duration {d}: give a positive number of seconds");
+                    return ExitCode::FAILURE;
+                }
+            }
+            stop_on_interrupt();
+            let mut s = Session::new(SessionOptions {
+                script_dir: script_dir(&script),
+                paths,
+                sim_node: Some(strata_ros2::SimNodeOptions {
+                    domain: ros.ros_domain,
+                    namespace: ros.ros_namespace,
+                    duration,
+                    ..Default::default()
+                }),
+                ..Default::default()
+            });
+            let outcome = s.run_file(&script);
+            if s.served().is_some() {
+                return ExitCode::SUCCESS;
+            }
+            match outcome {
+                Ok(_) => {
+                    eprintln!("error: {}: the script has no `cell.execute` on a simulator to serve", script.display());
+                    ExitCode::FAILURE
+                }
+                Err(d) => {
+                    let source = strata_dsl::session::read_script(&script).unwrap_or_default();
+                    eprintln!("{}", d.render(&source));
+                    ExitCode::FAILURE
+                }
+            }
+        }
         Command::Run {
             script,
             paths,
@@ -240,7 +340,27 @@ fn main() -> ExitCode {
             record,
             rerun,
             timeout,
+            backend,
+            ros,
+            ros_rate,
         } => {
+            let backend = match backend {
+                BackendKind::Sim => None,
+                BackendKind::Ros2 => {
+                    let o = strata_ros2::Ros2Options {
+                        domain: ros.ros_domain,
+                        namespace: ros.ros_namespace,
+                        rate: ros_rate,
+                        ..Default::default()
+                    };
+                    if let Err(e) = o.validate() {
+                        eprintln!("error: {e}");
+                        return ExitCode::FAILURE;
+                    }
+                    Some(o)
+                }
+            };
+            stop_on_interrupt();
             if let (Some(r), false) = (&rerun, cfg!(feature = "rerun")) {
                 eprintln!(
                     "error: --rerun {}: {}",
@@ -260,6 +380,7 @@ fn main() -> ExitCode {
                 record,
                 rerun,
                 timeout,
+                backend,
                 ..Default::default()
             });
             match s.run_file(&script) {

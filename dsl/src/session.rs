@@ -36,6 +36,12 @@ pub struct SessionOptions {
     /// Sweep mode (`strata sweep`): every `cell.execute` also runs over these fault draws;
     /// the rows are read back with [`Session::sweep`].
     pub sweep: Option<api::SweepState>,
+    /// `strata run --backend ros2`: every `cell.execute` on a simulator runs on this
+    /// ROS 2 robot instead.
+    pub backend: Option<strata_ros2::Ros2Options>,
+    /// `strata sim-node`: the first `cell.execute` serves its simulator as a ROS 2 robot
+    /// (until stopped), and the script ends there.
+    pub sim_node: Option<strata_ros2::SimNodeOptions>,
 }
 
 /// Read a script or an import: a regular file of at most
@@ -116,18 +122,28 @@ impl Session {
                 )
             }),
             sweep: options.sweep.clone(),
+            backend: options.backend.clone(),
+            sim_node: options.sim_node.clone(),
+            served: None,
         }));
         let mut engine = Engine::new();
         let limits = options.limits.unwrap_or_default();
         limits.apply(&mut engine);
         engine.set_strict_variables(true);
-        if let Some((deadline, t)) = shared.borrow().deadline {
-            // A clock read every 1024 operations costs nothing next to them.
-            engine.on_progress(move |ops| {
-                (ops.is_multiple_of(1024) && std::time::Instant::now() >= deadline)
-                    .then(|| Dynamic::from(format!("the run's time limit of {t} s was reached")))
-            });
-        }
+        let deadline = shared.borrow().deadline;
+        // A clock read every 1024 operations costs nothing next to them. An interrupt
+        // (Ctrl-C) stops the script as it stops the runs.
+        engine.on_progress(move |ops| {
+            if !ops.is_multiple_of(1024) {
+                return None;
+            }
+            if strata_core::exec::stop_requested() {
+                return Some(Dynamic::from("interrupted".to_string()));
+            }
+            deadline
+                .filter(|(at, _)| std::time::Instant::now() >= *at)
+                .map(|(_, t)| Dynamic::from(format!("the run's time limit of {t} s was reached")))
+        });
         engine.set_module_resolver(SandboxedModules(shared.clone()));
         let output: Rc<RefCell<Option<Vec<String>>>> =
             Rc::new(RefCell::new(options.capture_output.then(Vec::new)));
@@ -160,6 +176,12 @@ impl Session {
     /// In sweep mode, the sweep and its rows so far.
     pub fn sweep(&self) -> Option<api::SweepState> {
         self.shared.borrow().sweep.clone()
+    }
+
+    /// In `strata sim-node`: what the simulator node served, once it has (the script's
+    /// error then is [`api::SIM_NODE_SERVED`], its normal end).
+    pub fn served(&self) -> Option<strata_ros2::NodeReport> {
+        self.shared.borrow().served.clone()
     }
 
     /// The file access policy in force.

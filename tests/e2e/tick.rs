@@ -79,6 +79,7 @@ fn the_executor_ticks_on_its_own() {
             objects_measured: false,
             tags: &[],
             cues: &[],
+            poses: &[],
             truth: None,
         };
         match ex.tick(obs, &mut ()).unwrap() {
@@ -181,6 +182,7 @@ fn a_stale_state_stops_the_tick() {
         objects_measured: true,
         tags: &[],
         cues: &[],
+        poses: &[],
         truth: None,
     };
     // 0.1 s old at run time 0: twice the default watchdog.

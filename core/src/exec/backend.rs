@@ -6,7 +6,7 @@
 //! driver the second.
 
 use crate::model::Model;
-use crate::vision::{CueDetection, TagCorners};
+use crate::vision::{CueDetection, Sighting, TagCorners};
 use nalgebra::DVector;
 
 /// What can go wrong with a robot link.
@@ -143,6 +143,12 @@ pub trait Cameras {
     /// become available since the last call, in the order of their exposures. A camera
     /// without a dot detector has none.
     fn observe_cues(&mut self, out: &mut Vec<CueDetection>) {
+        let _ = out;
+    }
+    /// Append the bodies' poses that a perception process of its own has estimated since
+    /// the last call (a networked robot's pose topics: `camera → body` transforms), as
+    /// sightings in the camera's frame. A camera that reports tag corners has none.
+    fn observe_poses(&mut self, out: &mut Vec<Sighting>) {
         let _ = out;
     }
 }

@@ -46,6 +46,9 @@ pub struct Observation<'o> {
     pub tags: &'o [TagCorners],
     /// The cue detections (camera-space manipulation) that arrived since the last tick.
     pub cues: &'o [CueDetection],
+    /// The bodies' poses that arrived since the last tick, estimated by the backend's own
+    /// perception ([`super::Cameras::observe_poses`]).
+    pub poses: &'o [Sighting],
     /// Ground truth, when the backend has it (a simulator): for the diagnosis of bodies
     /// a camera never saw.
     pub truth: Option<&'o mut dyn GroundTruth>,
@@ -164,6 +167,8 @@ struct SegmentRun {
     filtered: HashMap<String, DVector<f64>>,
     /// Camera-measured tasks that got a measurement in this segment.
     measured: HashSet<String>,
+    /// Camera-measured tasks left out because their last measurement is stale.
+    stale: HashSet<String>,
     unseen: Vec<UnseenBody>,
     ended_by: String,
 }
@@ -176,6 +181,8 @@ pub struct Executor<'a> {
     controllers: &'a [SegmentController],
     sensors: &'a Sensors,
     options: ExecOptions,
+    /// Events of the tick, sent to the sink at its end.
+    pending: Vec<String>,
     custom: Option<Box<CustomTasks<'a>>>,
     dt: f64,
     vmax: DVector<f64>,
@@ -317,6 +324,7 @@ impl<'a> Executor<'a> {
             controllers,
             sensors,
             options: options.clone(),
+            pending: Vec::new(),
             custom,
             dt,
             vmax: model.velocity_limits(),
@@ -448,7 +456,7 @@ impl<'a> Executor<'a> {
             self.start_clock(stamp);
             self.take_state(obs.q, obs.objects_measured);
         }
-        self.absorb(obs.tags, sink)?;
+        self.absorb(obs.tags, obs.poses, sink)?;
         let (space, history) = (&mut self.camera_space, &self.history);
         space.absorb(&self.cell.model, obs.cues, |t| history.at(t));
         match self.phase {
@@ -461,6 +469,10 @@ impl<'a> Executor<'a> {
             Phase::Starting | Phase::Running => {
                 self.phase = Phase::Running;
                 let step = self.run_tick(obs.stamp, obs.truth)?;
+                for text in std::mem::take(&mut self.pending) {
+                    sink.event(self.t, EventLevel::Warn, &text)?;
+                    self.report.events.push((self.t, text));
+                }
                 if self.phase == Phase::Ending {
                     // A normal end: the grippers close at once.
                     self.end_segment(sink)?;
@@ -565,9 +577,15 @@ impl<'a> Executor<'a> {
     }
 
     /// The sightings of the detections that arrived: the latest per camera and body.
-    fn absorb(&mut self, tags: &[TagCorners], sink: &mut dyn Sink) -> crate::Result<()> {
+    fn absorb(
+        &mut self,
+        tags: &[TagCorners],
+        poses: &[Sighting],
+        sink: &mut dyn Sink,
+    ) -> crate::Result<()> {
         self.arrived.clear();
         self.estimator.estimate(tags, &mut self.arrived);
+        self.arrived.extend_from_slice(poses);
         let n = self.n_links;
         for s in &self.arrived {
             let slot = (s.link < n).then_some(s.camera * n + s.link);
@@ -657,6 +675,18 @@ impl<'a> Executor<'a> {
             _ => None,
         };
         let aborted = !matches!(self.report.status, RunStatus::Completed);
+        if aborted {
+            // Every stop is in the log and the report, with why.
+            let why = match &self.report.status {
+                RunStatus::Aborted { reason, .. } => format!("run stopped ({}): {reason}", self.run.ended_by),
+                RunStatus::HandedBack { reason, .. } => {
+                    format!("run handed back ({}): {reason}", self.run.ended_by)
+                }
+                RunStatus::Completed => String::new(),
+            };
+            sink.event(self.t, EventLevel::Error, &why)?;
+            self.report.events.push((self.t, why));
+        }
         let run = std::mem::take(&mut self.run);
         sink.segment_end(
             self.t,
@@ -760,6 +790,13 @@ impl<'a> Executor<'a> {
             return Ok(Step::Stop);
         }
         self.history.push(stamp, &self.q);
+        if super::stop_requested() {
+            self.abort(
+                "operator abort: the run was interrupted".into(),
+                "operator abort",
+            );
+            return Ok(Step::Stop);
+        }
         // The clock is read every 256 ticks: a few ns a tick.
         if self.report.ticks.is_multiple_of(256)
             && options
@@ -800,6 +837,7 @@ impl<'a> Executor<'a> {
         );
         let cameras = &self.sensors.cameras;
         let (measured, corrections) = (&mut self.run.measured, &mut self.corrections);
+        let (stale, events) = (&mut self.run.stale, &mut self.pending);
         let space = &mut self.camera_space;
         let (fixed_body, object_body) = (&self.fixed_body, &self.object_body);
         let (history, exposure_data) = (&self.history, &mut self.exposure_data);
@@ -868,6 +906,21 @@ impl<'a> Executor<'a> {
                 }
             }
             let c = corrections.get(&key)?;
+            // No servoing on old data: with no image for `stale`, the task is left out and
+            // the levels below it (the posture) drive until a camera sees the bodies again.
+            if t - c.time > options.stale {
+                if stale.insert(task.name.clone()) {
+                    events.push(format!(
+                        "camera measurement of task `{}` stale ({:.2} s old): the task is left out until a camera sees it again",
+                        task.name,
+                        t - c.time
+                    ));
+                }
+                return None;
+            }
+            if stale.remove(&task.name) {
+                events.push(format!("task `{}` measured again", task.name));
+            }
             if !measured.contains(&task.name) {
                 measured.insert(task.name.clone());
             }

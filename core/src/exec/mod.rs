@@ -41,6 +41,26 @@ use crate::plan::Plan;
 use crate::record::Recorder;
 use crate::vision::Sensors;
 
+/// Set by [`request_stop`]: every run in the process stops at its next tick.
+static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Ask every run of the process to stop at its next tick, the robot commanded to rest and
+/// the stop logged as an operator abort (what a Ctrl-C handler calls). Runs started later
+/// stop at once, until [`clear_stop`].
+pub fn request_stop() {
+    STOP.store(true, std::sync::atomic::Ordering::SeqCst);
+}
+
+/// Let runs go again after [`request_stop`].
+pub fn clear_stop() {
+    STOP.store(false, std::sync::atomic::Ordering::SeqCst);
+}
+
+/// Whether [`request_stop`] was called.
+pub fn stop_requested() -> bool {
+    STOP.load(std::sync::atomic::Ordering::Relaxed)
+}
+
 /// A body a camera-measured task needed that a camera never saw during its segment.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct UnseenBody {
@@ -105,6 +125,9 @@ pub struct ExecOptions {
     pub max_age: f64,
     /// The watchdog: a state older than this stops the robot (s).
     pub watchdog: f64,
+    /// A camera-measured task whose last measurement is older than this is left out, the
+    /// levels below it (the posture) driving, until a camera sees its bodies again (s).
+    pub stale: f64,
     /// Stack solver.
     pub solver: Solver,
     /// Damping of the null-space solver.
@@ -124,6 +147,7 @@ impl Default for ExecOptions {
             settle: 5.0,
             max_age: 0.5,
             watchdog: 0.05,
+            stale: 2.0,
             solver: Solver::Qp,
             damping: Damping {
                 mu0: 0.02,
@@ -145,6 +169,7 @@ impl ExecOptions {
         EXEC_SETTLE.check("execute option `settle`", self.settle)?;
         EXEC_MAX_AGE.check("execute option `max_age`", self.max_age)?;
         EXEC_WATCHDOG.check("execute option `watchdog`", self.watchdog)?;
+        EXEC_STALE.check("execute option `stale`", self.stale)?;
         EXEC_DAMPING.check("execute option `damping.mu0`", self.damping.mu0)?;
         EXEC_DAMPING.check("execute option `damping.sigma0`", self.damping.sigma0)?;
         Ok(())
@@ -417,15 +442,17 @@ pub(crate) fn execute_numbered(
         )?),
         None => Box::new(()),
     };
-    let (mut tags, mut cues) = (Vec::new(), Vec::new());
+    let (mut tags, mut cues, mut poses) = (Vec::new(), Vec::new(), Vec::new());
     loop {
         q.copy_from(ex.belief());
         let stamp = backend.read(&mut q);
         tags.clear();
         cues.clear();
+        poses.clear();
         if let Some(c) = backend.cameras() {
             c.observe(&mut tags);
             c.observe_cues(&mut cues);
+            c.observe_poses(&mut poses);
         }
         let obs = Observation {
             stamp,
@@ -433,6 +460,7 @@ pub(crate) fn execute_numbered(
             objects_measured: measured,
             tags: &tags,
             cues: &cues,
+            poses: &poses,
             truth: backend.ground_truth(),
         };
         match ex.tick(obs, sink.as_mut())? {

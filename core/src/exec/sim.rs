@@ -300,6 +300,11 @@ impl Simulator {
         })
     }
 
+    /// Its clock (s): the periods stepped times the period, from 0.
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
     /// The real configuration: readings plus encoder offsets (objects as they are).
     pub fn true_q(&self) -> DVector<f64> {
         let mut q = self.q.clone();

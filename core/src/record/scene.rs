@@ -306,9 +306,11 @@ impl<'a> SceneChannels<'a> {
         if self.piece_ticks >= PIECE {
             self.flush_paths(rec, t)?;
         }
-        // Ticks at multiples of the period, whatever the control rate.
-        while self.next_tick <= t + 1e-9 {
-            self.next_tick += 1.0 / SCENE_RATE;
+        // Ticks at multiples of the period, whatever the control rate; in closed form, as
+        // a robot's clock starts far from 0 (ROS time is Unix time).
+        if self.next_tick <= t + 1e-9 {
+            let period = 1.0 / SCENE_RATE;
+            self.next_tick = ((t + 1e-9) / period).floor() * period + period;
         }
         Ok(())
     }

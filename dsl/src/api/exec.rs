@@ -683,6 +683,7 @@ fn exec_options(m: &Map) -> Fallible<(ExecOptions, RecordFiles)> {
             "record",
             "rerun",
             "watchdog",
+            "stale",
             "relocalise",
             "replan",
         ],
@@ -730,6 +731,7 @@ fn exec_options(m: &Map) -> Fallible<(ExecOptions, RecordFiles)> {
         dwell: opt_num(m, "dwell", d.dwell)?,
         settle: opt_num(m, "settle", d.settle)?,
         watchdog: opt_num(m, "watchdog", d.watchdog)?,
+        stale: opt_num(m, "stale", d.stale)?,
         solver,
         on_failure,
         ..d
@@ -758,15 +760,40 @@ struct Job<'a> {
     graph: Option<&'a GraphRef>,
 }
 
+/// What `cell.execute` runs on.
+#[derive(Clone, Copy)]
+pub(crate) enum Target<'a> {
+    /// The built-in simulator.
+    Sim(&'a SimRef),
+    /// A robot over ROS 2.
+    Ros2(&'a strata_ros2::Ros2Options),
+}
+
+/// What a script error says when `strata sim-node` has served its simulator: the script
+/// ends there, and the command line reports what was served.
+pub const SIM_NODE_SERVED: &str = "the simulator node has served this cell; the script ends here";
+
 fn run(
     ctx: &NativeCallContext,
     c: &CellRef,
     job: Job<'_>,
     r: &RulesRef,
-    s: &SimRef,
+    target: Target<'_>,
     m: &Map,
 ) -> Fallible<RunRef> {
     let (mut options, record) = exec_options(m)?;
+    // `strata run --backend ros2`: the script's simulators are the robot.
+    let (on_robot, sim_node) = {
+        let sh = job.plan.shared.borrow();
+        (sh.backend.clone(), sh.sim_node.clone())
+    };
+    let target = match (target, &on_robot) {
+        (Target::Sim(_), Some(o)) => Target::Ros2(o),
+        (t, _) => t,
+    };
+    if let (Target::Sim(s), Some(node)) = (target, &sim_node) {
+        return serve(c, job.plan, s, node);
+    }
     let p = job.plan;
     if p.plan.segments.iter().any(|s| s.flow.is_some()) {
         return Err(script_error(
@@ -790,7 +817,10 @@ fn run(
     };
     let cell: &Cell = &p.cell;
     let sensors = super::sensors::sensors(c, cell)?;
-    let faults = s.faults_on(cell)?;
+    let faults = match target {
+        Target::Sim(s) => s.faults_on(cell)?,
+        Target::Ros2(_) => Faults::default(),
+    };
     let mut rules = (*r.0).clone();
     for t in r.2.iter() {
         if let Some(task) = t.resolve(cell)? {
@@ -798,7 +828,28 @@ fn run(
         }
     }
     let controllers = compile(cell, &graph, &p.plan, &rules).map_err(script_error)?;
-    let dt = 1.0 / s.rate;
+    let dt = match target {
+        Target::Sim(s) => 1.0 / s.rate,
+        Target::Ros2(o) => {
+            for key in ["relocalise", "replan"] {
+                if m.contains_key(key) {
+                    return Err(script_error(format!(
+                        "execute option `{key}` needs a simulator (it measures and plans again on one): not on a ROS 2 robot"
+                    )));
+                }
+            }
+            if p.shared.borrow().sweep.is_some() {
+                return Err(script_error(
+                    "`strata sweep` draws the simulator's faults: it does not run on a ROS 2 robot",
+                ));
+            }
+            // The watchdog: `deadline` periods without a state, unless the script says.
+            if !m.contains_key("watchdog") {
+                options.watchdog = o.deadline / o.rate;
+            }
+            o.dt()
+        }
+    };
     // With `relocalise`, every run (the script's, and each draw of a sweep) first measures
     // where the base is on its own simulator, then runs a plan made on the cell as measured.
     let mut replan = replan_option(m, &p.plan)?;
@@ -853,8 +904,14 @@ fn run(
     };
     let q0 = plan.at(cell, 0.0);
     let swept = p.shared.borrow().sweep.is_some().then(|| faults.clone());
-    let mut backend =
-        Simulator::new(cell, sensors.clone(), faults, &q0, dt).map_err(script_error)?;
+    let mut backend: Box<dyn strata_core::exec::Backend> = match target {
+        Target::Sim(_) => {
+            Box::new(Simulator::new(cell, sensors.clone(), faults, &q0, dt).map_err(script_error)?)
+        }
+        Target::Ros2(o) => Box::new(
+            strata_ros2::Ros2Robot::connect(cell, &sensors, o).map_err(script_error)?,
+        ),
+    };
     // Recordings asked by the script (inside its folders), or by `strata run --record` /
     // `--rerun` for every run, numbered from the second on (`run.mcap`, `run-2.mcap`, ...).
     let numbered = strata_core::record::numbered_path;
@@ -913,7 +970,7 @@ fn run(
             plan,
             controllers_run,
             &sensors,
-            &mut backend,
+            backend.as_mut(),
             &options,
             recorder.as_mut(),
             Some(&mut custom),
@@ -925,7 +982,7 @@ fn run(
             plan,
             controllers_run,
             &sensors,
-            &mut backend,
+            backend.as_mut(),
             &options,
             recorder.as_mut(),
             Some(&mut custom),
@@ -968,6 +1025,40 @@ fn run(
         rerun,
         names: Rc::new(cell.model.q_names().to_vec()),
     })
+}
+
+/// `strata sim-node`: serve this execute's simulator (its faults, the plan's start) as a
+/// ROS 2 robot until stopped, then end the script.
+fn serve(
+    c: &CellRef,
+    p: &PlanRef,
+    s: &SimRef,
+    node: &strata_ros2::SimNodeOptions,
+) -> Fallible<RunRef> {
+    let cell: &Cell = &p.cell;
+    let sensors = super::sensors::sensors(c, cell)?;
+    let q0 = p.plan.at(cell, 0.0);
+    let sim = s.simulator(cell, &sensors, &q0)?;
+    let mut served = strata_ros2::SimNode::new(cell, &sensors, sim, node).map_err(script_error)?;
+    let ns = if node.namespace.is_empty() { "/" } else { node.namespace.as_str() };
+    println!(
+        "sim-node: the simulator of `{}` at {} Hz on ROS 2 domain {}, namespace {ns}; Ctrl-C stops it",
+        cell.name, s.rate, node.domain
+    );
+    let report = served
+        .serve(|c| {
+            println!(
+                "sim-node: commands stopped at t = {:.3} s; the robot coasted {:.6} (largest joint {:.6}) over {:.3} s to rest",
+                c.at, c.distance, c.largest, c.duration
+            )
+        })
+        .map_err(script_error)?;
+    println!(
+        "sim-node: served {:.3} s ({} periods, {} late), {} commands",
+        report.time, report.periods, report.late, report.commands
+    );
+    p.shared.borrow_mut().served = Some(report);
+    Err(script_error(SIM_NODE_SERVED))
 }
 
 /// Sweep mode: run this `cell.execute` over the sweep's draws (in parallel, or one after
@@ -1232,11 +1323,11 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         )
     });
     reg.doc("cell.execute(plan: Plan, rules: Rules, sim: Sim) -> Run", "Run the plan on the simulator, one controller per segment (compiled by the rules), with the cell's cameras and tags. A plan read with `cell.load_plan` runs on the graph it was checked against.")
-        .register_fn("execute", |ctx: NativeCallContext, c: &mut CellRef, p: PlanRef, r: RulesRef, s: SimRef| run(&ctx, c, Job { plan: &p, graph: None }, &r, &s, &Map::new()));
-    reg.doc("cell.execute(plan: Plan, rules: Rules, sim: Sim, options: map) -> Run", "Options: `threshold` (m, (0, 1]), `dwell`, `settle` (s, [0, 60]), `solver` (\"nullspace\" or \"qp\"), `on_failure` (\"abort\" or \"hand_back\"), `watchdog` (s, (0, 60]), `record` (MCAP file), `rerun` (Rerun `.rrd` file; needs a build with the `rerun` feature), `relocalise` (`#{ problem, at, duration, seed, timeout }`: before the run, measure the base as `cell.relocalise` does on this run's simulator, plan `problem` again on the cell as measured with `seed` and `timeout`, and run that plan; in `strata sweep`, each draw does so), `replan` (`#{ problem, retries, duration, seed, timeout }`: when a segment does not converge, hand back instead of aborting: back off to where the segment started as planned, hold still there for `duration` s (default 1) to relocalise, plan what is left of `problem` (the one the plan was made for; by default the `relocalise` option's) from there on the cell as measured, and run that, at most `retries` times ([0, 10], default 2); `run.replanned` lists each).")
-        .register_fn("execute", |ctx: NativeCallContext, c: &mut CellRef, p: PlanRef, r: RulesRef, s: SimRef, m: Map| run(&ctx, c, Job { plan: &p, graph: None }, &r, &s, &m));
+        .register_fn("execute", |ctx: NativeCallContext, c: &mut CellRef, p: PlanRef, r: RulesRef, s: SimRef| run(&ctx, c, Job { plan: &p, graph: None }, &r, Target::Sim(&s), &Map::new()));
+    reg.doc("cell.execute(plan: Plan, rules: Rules, sim: Sim, options: map) -> Run", "Options: `threshold` (m, (0, 1]), `dwell`, `settle` (s, [0, 60]), `solver` (\"nullspace\" or \"qp\"), `on_failure` (\"abort\" or \"hand_back\"), `watchdog` (s, (0, 60]), `stale` (s, (0, 60], default 2: a camera-measured task with no image for this long is left out, the posture driving, until a camera sees it again), `record` (MCAP file), `rerun` (Rerun `.rrd` file; needs a build with the `rerun` feature), `relocalise` (`#{ problem, at, duration, seed, timeout }`: before the run, measure the base as `cell.relocalise` does on this run's simulator, plan `problem` again on the cell as measured with `seed` and `timeout`, and run that plan; in `strata sweep`, each draw does so), `replan` (`#{ problem, retries, duration, seed, timeout }`: when a segment does not converge, hand back instead of aborting: back off to where the segment started as planned, hold still there for `duration` s (default 1) to relocalise, plan what is left of `problem` (the one the plan was made for; by default the `relocalise` option's) from there on the cell as measured, and run that, at most `retries` times ([0, 10], default 2); `run.replanned` lists each).")
+        .register_fn("execute", |ctx: NativeCallContext, c: &mut CellRef, p: PlanRef, r: RulesRef, s: SimRef, m: Map| run(&ctx, c, Job { plan: &p, graph: None }, &r, Target::Sim(&s), &m));
     reg.doc("cell.execute(plan: Plan, graph: Graph, rules: Rules, sim: Sim) -> Run", "Run the plan on `graph` (a plan loaded on a cell with no graph of its own, or made on another graph): every segment's edge must be one of the graph's.")
-        .register_fn("execute", |ctx: NativeCallContext, c: &mut CellRef, p: PlanRef, g: GraphRef, r: RulesRef, s: SimRef| run(&ctx, c, Job { plan: &p, graph: Some(&g) }, &r, &s, &Map::new()));
+        .register_fn("execute", |ctx: NativeCallContext, c: &mut CellRef, p: PlanRef, g: GraphRef, r: RulesRef, s: SimRef| run(&ctx, c, Job { plan: &p, graph: Some(&g) }, &r, Target::Sim(&s), &Map::new()));
     reg.doc(
         "cell.execute(plan: Plan, graph: Graph, rules: Rules, sim: Sim, options: map) -> Run",
         "The same with options.",
@@ -1258,11 +1349,15 @@ pub(super) fn register(reg: &mut Registry<'_>) {
                     graph: Some(&g),
                 },
                 &r,
-                &s,
+                Target::Sim(&s),
                 &m,
             )
         },
     );
+    reg.doc("cell.execute(plan: Plan, rules: Rules, robot: Ros2) -> Run", "Run the plan on a robot over ROS 2 (see `ros2`): the same run as on the simulator, its measurements the robot's joint states and the poses its perception publishes, its commands held to the joints' limits. A run stops (an event in the report and the recording says why) when the robot's state is not fresh for `deadline` periods, a joint is found past its limits, a command cannot be sent, or on Ctrl-C.")
+        .register_fn("execute", |ctx: NativeCallContext, c: &mut CellRef, p: PlanRef, r: RulesRef, o: super::ros2::Ros2Ref| run(&ctx, c, Job { plan: &p, graph: None }, &r, Target::Ros2(&o.0), &Map::new()));
+    reg.doc("cell.execute(plan: Plan, rules: Rules, robot: Ros2, options: map) -> Run", "The same with the options of `cell.execute` on a simulator, but `relocalise` and `replan`, which need one.")
+        .register_fn("execute", |ctx: NativeCallContext, c: &mut CellRef, p: PlanRef, r: RulesRef, o: super::ros2::Ros2Ref, m: Map| run(&ctx, c, Job { plan: &p, graph: None }, &r, Target::Ros2(&o.0), &m));
     reg.doc(
         "run.status: string",
         "`completed`, `aborted: reason` or `handed back: reason`.",

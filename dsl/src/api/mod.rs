@@ -8,12 +8,14 @@ mod graph;
 mod lie;
 mod parts;
 mod plan;
+mod ros2;
 mod sensors;
 mod stacks;
 mod values;
 
 pub use cell::{CellRef, ObjectRef, RobotRef};
-pub use exec::{RulesRef, RunRef, NO_RERUN};
+pub use exec::{RulesRef, RunRef, NO_RERUN, SIM_NODE_SERVED};
+pub use ros2::Ros2Ref;
 pub use graph::{GraphBuilderRef, GraphRef};
 pub use plan::{bench, Goal, PlanRef, ProblemRef};
 pub use values::{Config, Matrix, Pose, Shape};
@@ -107,6 +109,14 @@ pub struct Shared {
     /// In sweep mode (`strata sweep`), the sweep every `cell.execute` is run over and the
     /// rows so far.
     pub sweep: Option<SweepState>,
+    /// `strata run --backend ros2`: every `cell.execute` on a simulator runs on this ROS 2
+    /// robot instead.
+    pub backend: Option<strata_ros2::Ros2Options>,
+    /// `strata sim-node`: the first `cell.execute` serves its simulator as a ROS 2 robot
+    /// instead of running, and the script ends there.
+    pub sim_node: Option<strata_ros2::SimNodeOptions>,
+    /// What the simulator node served, once it has.
+    pub served: Option<strata_ros2::NodeReport>,
 }
 
 /// A sweep in progress: what to run, on how many threads, judged how, and the rows of
@@ -153,5 +163,6 @@ pub fn register(engine: &mut Engine, shared: Rc<RefCell<Shared>>) -> Vec<FnDoc> 
     lie::register(&mut reg);
     gaiting::register(&mut reg);
     csm::register(&mut reg);
+    ros2::register(&mut reg);
     docs
 }

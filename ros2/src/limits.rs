@@ -1,0 +1,232 @@
+//! The limits a command is held to at the robot's door, whatever the controller asked:
+//! position, velocity and acceleration per joint. The velocity and acceleration are
+//! scaled down as a whole (the direction of the motion, hence its task-space path, is
+//! kept); a position limit ahead caps the joint's speed to what its deceleration can stop
+//! in before the limit.
+
+use nalgebra::DVector;
+
+/// One joint's limits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointLimits {
+    /// Lowest position (rad or m; −∞ for none).
+    pub lower: f64,
+    /// Highest position.
+    pub upper: f64,
+    /// Highest speed (rad/s or m/s).
+    pub velocity: f64,
+    /// Highest acceleration (rad/s² or m/s²).
+    pub acceleration: f64,
+}
+
+/// What the limiter changed in a command.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Limited {
+    /// The factor the velocity was scaled by to keep every speed limit (1: none).
+    pub velocity_scale: f64,
+    /// The factor the change of velocity was scaled by to keep the accelerations.
+    pub acceleration_scale: f64,
+    /// The joint whose position limit capped its speed, if any.
+    pub position: Option<usize>,
+}
+
+/// Holds commands to the joints' limits; remembers the last command sent.
+#[derive(Debug, Clone)]
+pub struct Limiter {
+    limits: Vec<JointLimits>,
+    last: DVector<f64>,
+}
+
+impl Limiter {
+    /// A limiter for joints with `limits`, starting at rest.
+    pub fn new(limits: Vec<JointLimits>) -> Limiter {
+        let n = limits.len();
+        Limiter {
+            limits,
+            last: DVector::zeros(n),
+        }
+    }
+
+    /// The joints' limits.
+    pub fn limits(&self) -> &[JointLimits] {
+        &self.limits
+    }
+
+    /// The last command let through.
+    pub fn last(&self) -> &DVector<f64> {
+        &self.last
+    }
+
+    /// Forget the last command: the robot is at rest (after a stop).
+    pub fn reset(&mut self) {
+        self.last.fill(0.0);
+    }
+
+    /// Hold velocity `v` (overwritten) at positions `q`, `dt` after the last command, to
+    /// the limits, and remember it. A non-finite velocity becomes zero.
+    pub fn limit(&mut self, q: &DVector<f64>, v: &mut DVector<f64>, dt: f64) -> Limited {
+        let mut out = Limited {
+            velocity_scale: 1.0,
+            acceleration_scale: 1.0,
+            position: None,
+        };
+        if v.iter().any(|x| !x.is_finite()) {
+            v.fill(0.0);
+        }
+        // Speeds: the whole vector scaled.
+        let mut s: f64 = 1.0;
+        for (i, l) in self.limits.iter().enumerate() {
+            if v[i].abs() > l.velocity {
+                s = s.min(l.velocity / v[i].abs());
+            }
+        }
+        if s < 1.0 {
+            *v *= s;
+            out.velocity_scale = s;
+        }
+        // Accelerations: the change from the last command scaled.
+        let mut s: f64 = 1.0;
+        for (i, l) in self.limits.iter().enumerate() {
+            let dv = (v[i] - self.last[i]).abs();
+            if dv > l.acceleration * dt {
+                s = s.min(l.acceleration * dt / dv);
+            }
+        }
+        if s < 1.0 {
+            for i in 0..v.len() {
+                v[i] = self.last[i] + (v[i] - self.last[i]) * s;
+            }
+            out.acceleration_scale = s;
+        }
+        // Positions, last and hard: a joint may not head past a limit faster than its deceleration
+        // stops it there (v² ≤ 2 a d), nor move past it within the period.
+        for (i, l) in self.limits.iter().enumerate() {
+            let room = if v[i] > 0.0 {
+                l.upper - q[i]
+            } else {
+                q[i] - l.lower
+            };
+            let room = room.max(0.0);
+            let cap = (2.0 * l.acceleration * room).sqrt().min(room / dt);
+            if v[i].abs() > cap {
+                v[i] = cap.copysign(v[i]);
+                out.position = Some(i);
+            }
+        }
+        self.last.copy_from(v);
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+
+    fn limits(n: usize, rng: &mut rand_chacha::ChaCha8Rng) -> Vec<JointLimits> {
+        (0..n)
+            .map(|_| {
+                let lower = rng.random_range(-3.0..0.0);
+                JointLimits {
+                    lower,
+                    upper: lower + rng.random_range(0.1..4.0),
+                    velocity: rng.random_range(0.1..3.0),
+                    acceleration: rng.random_range(0.5..20.0),
+                }
+            })
+            .collect()
+    }
+
+    /// Property: from any state, any command (huge, tiny, not finite) comes out within
+    /// every speed limit and every acceleration limit from the last, and never carries a
+    /// joint past its position limits within the period.
+    #[test]
+    fn every_command_keeps_every_limit() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let dt = 0.002;
+        for _ in 0..200 {
+            let n = rng.random_range(1..9);
+            let l = limits(n, &mut rng);
+            let mut lim = Limiter::new(l.clone());
+            let mut q = DVector::from_iterator(
+                n,
+                l.iter().map(|j| rng.random_range(j.lower..j.upper)),
+            );
+            for step in 0..300 {
+                let mut v = DVector::from_iterator(
+                    n,
+                    (0..n).map(|_| rng.random_range(-1.0..1.0) * 10f64.powi(rng.random_range(-3..3))),
+                );
+                if step % 97 == 5 {
+                    v[0] = f64::NAN;
+                }
+                let before = lim.last().clone();
+                let r = lim.limit(&q, &mut v, dt);
+                for i in 0..n {
+                    assert!(v[i].is_finite());
+                    assert!(v[i].abs() <= l[i].velocity * (1.0 + 1e-12), "speed {i}");
+                    // A position limit ahead is hard: its cap may brake harder.
+                    assert!(
+                        r.position.is_some()
+                            || (v[i] - before[i]).abs()
+                                <= l[i].acceleration * dt * (1.0 + 1e-9) + 1e-15,
+                        "acceleration {i}: {} -> {}",
+                        before[i],
+                        v[i]
+                    );
+                    let next = q[i] + v[i] * dt;
+                    assert!(next <= l[i].upper + 1e-12 && next >= l[i].lower - 1e-12, "position {i}");
+                    q[i] = next;
+                }
+            }
+        }
+    }
+
+    /// Property: a command within every limit passes unchanged, and a speed over its
+    /// limit is scaled with the others, keeping the direction.
+    #[test]
+    fn a_command_within_the_limits_passes_and_an_excess_keeps_its_direction() {
+        let l = vec![
+            JointLimits {
+                lower: -2.0,
+                upper: 2.0,
+                velocity: 1.0,
+                acceleration: 1e6,
+            };
+            3
+        ];
+        let mut lim = Limiter::new(l);
+        let q = DVector::zeros(3);
+        let mut v = DVector::from_vec(vec![0.5, -0.25, 0.1]);
+        let r = lim.limit(&q, &mut v, 0.002);
+        assert_eq!(v, DVector::from_vec(vec![0.5, -0.25, 0.1]));
+        assert_eq!((r.velocity_scale, r.position), (1.0, None));
+        let mut v = DVector::from_vec(vec![4.0, -2.0, 1.0]);
+        let r = lim.limit(&q, &mut v, 0.002);
+        assert!((r.velocity_scale - 0.25).abs() < 1e-15);
+        assert!((v - DVector::from_vec(vec![1.0, -0.5, 0.25])).norm() < 1e-15);
+    }
+
+    /// By hand: 0.02 rad from its upper limit with 2 rad/s² to stop, a joint may head
+    /// there at √(2·2·0.02) = 0.2828 rad/s, and away from it at full speed.
+    #[test]
+    fn a_limit_ahead_caps_the_speed_to_the_braking_distance() {
+        let l = vec![JointLimits {
+            lower: -1.0,
+            upper: 1.0,
+            velocity: 5.0,
+            acceleration: 2.0,
+        }];
+        let mut lim = Limiter::new(l);
+        lim.last[0] = 1.0;
+        let q = DVector::from_vec(vec![0.98]);
+        let mut v = DVector::from_vec(vec![1.0]);
+        let r = lim.limit(&q, &mut v, 0.002);
+        assert!((v[0] - 0.08f64.sqrt()).abs() < 1e-12, "{}", v[0]);
+        assert_eq!(r.position, Some(0));
+        lim.last[0] = -1.0;
+        let mut v = DVector::from_vec(vec![-1.0]);
+        lim.limit(&q, &mut v, 0.002);
+        assert_eq!(v[0], -1.0);
+    }
+}

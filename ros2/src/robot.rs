@@ -1,0 +1,503 @@
+//! A robot of the cell driven over ROS 2: [`Ros2Robot`], a
+//! [`Backend`](strata_core::exec::Backend).
+
+use crate::limits::{JointLimits, Limiter};
+use crate::msg::{self, JointState, JointTrajectory, JointTrajectoryPoint, Odometry, TfMessage};
+use crate::{node, reliable_qos, ros_now, state_qos, CommandMode, Ros2Error, Ros2Options};
+use nalgebra::{DVector, UnitQuaternion};
+use ros2_client::dds::{Publisher, Subscription};
+use std::time::{Duration, Instant};
+use strata_core::cell::Cell;
+use strata_core::exec::{Backend, BackendError, Cameras, GripCommand, Robot};
+use strata_core::model::JointKind;
+use strata_core::vision::{Sensors, Sighting};
+
+/// The cell's joints of the robot, as the robot names them.
+#[derive(Debug, Clone)]
+pub(crate) struct Joints {
+    /// ROS names (the URDF's, without the cell's `robot/` prefix).
+    pub names: Vec<String>,
+    /// Their coordinates in the cell's `q` and velocity.
+    pub q: Vec<usize>,
+    pub v: Vec<usize>,
+    /// The planar base joint's first coordinate and velocity, if the robot has one.
+    pub base: Option<(usize, usize)>,
+    /// Limits, per joint of `names`.
+    pub limits: Vec<JointLimits>,
+}
+
+impl Joints {
+    /// The joints of robot `robot` (the only one when `None`) of `cell`.
+    pub(crate) fn of(cell: &Cell, robot: Option<&str>, acceleration: f64) -> Result<Joints, Ros2Error> {
+        let r = match robot {
+            Some(name) => cell.robots.iter().find(|r| r.name == name).ok_or_else(|| {
+                Ros2Error::Cell(format!(
+                    "the cell has no robot `{name}` (robots: {})",
+                    cell.robots.iter().map(|r| r.name.as_str()).collect::<Vec<_>>().join(", ")
+                ))
+            })?,
+            None => match cell.robots.as_slice() {
+                [r] => r,
+                [] => return Err(Ros2Error::Cell("the cell has no robot".into())),
+                rs => {
+                    return Err(Ros2Error::Cell(format!(
+                        "the cell has {} robots ({}): say which one this connection drives (`robot`)",
+                        rs.len(),
+                        rs.iter().map(|r| r.name.as_str()).collect::<Vec<_>>().join(", ")
+                    )))
+                }
+            },
+        };
+        let prefix = format!("{}/", r.name);
+        let mut j = Joints {
+            names: Vec::new(),
+            q: Vec::new(),
+            v: Vec::new(),
+            base: None,
+            limits: Vec::new(),
+        };
+        for (_, joint) in cell.model.actuated_joints() {
+            let Some(name) = joint.name.strip_prefix(&prefix) else {
+                continue;
+            };
+            match joint.kind {
+                JointKind::Planar => {
+                    if j.base.is_some() {
+                        return Err(Ros2Error::Cell(format!(
+                            "robot `{}` has two planar base joints",
+                            r.name
+                        )));
+                    }
+                    j.base = Some((joint.q_index, joint.v_index));
+                }
+                JointKind::Floating => {
+                    return Err(Ros2Error::Cell(format!(
+                        "joint `{}` is floating: a robot's floating base is not driven over ROS 2",
+                        joint.name
+                    )))
+                }
+                _ => {
+                    j.names.push(name.to_string());
+                    j.q.push(joint.q_index);
+                    j.v.push(joint.v_index);
+                    let l = joint.limit;
+                    j.limits.push(JointLimits {
+                        lower: if joint.kind == JointKind::Continuous { f64::NEG_INFINITY } else { l.lower },
+                        upper: if joint.kind == JointKind::Continuous { f64::INFINITY } else { l.upper },
+                        velocity: if l.velocity > 0.0 { l.velocity } else { f64::INFINITY },
+                        acceleration,
+                    });
+                }
+            }
+        }
+        if j.names.is_empty() && j.base.is_none() {
+            return Err(Ros2Error::Cell(format!("robot `{}` has no joint to drive", r.name)));
+        }
+        Ok(j)
+    }
+}
+
+/// How the loop kept its period.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RobotStats {
+    /// Periods run.
+    pub periods: usize,
+    /// Periods that started later than one period after they were due.
+    pub missed: usize,
+    /// Joint states received.
+    pub states: usize,
+    /// Commands whose velocity the limiter changed.
+    pub limited: usize,
+}
+
+/// A robot driven by `ros2_control` over ROS 2.
+pub struct Ros2Robot {
+    options: Ros2Options,
+    joints: Joints,
+    /// Per name of the last state's layout, its joint in `joints`.
+    index: Vec<Option<usize>>,
+    layout: Vec<String>,
+    states: Subscription<JointState>,
+    odometry: Option<Subscription<Odometry>>,
+    tf: Option<Subscription<TfMessage>>,
+    trajectory: Option<Publisher<JointTrajectory>>,
+    velocity: Option<Publisher<msg::Float64MultiArray>>,
+    twist: Option<Publisher<msg::Twist>>,
+    // Kept alive: its participant is the entities' own.
+    _node: ros2_client::dds::Node,
+    limiter: Limiter,
+    /// The latest state: positions in `joints` order, its stamp, when it arrived.
+    position: Vec<f64>,
+    stamp: f64,
+    arrived: Instant,
+    /// The base's pose (x, y, θ) from odometry, if a base.
+    base: Option<[f64; 3]>,
+    /// Camera and link by ROS frame.
+    cameras: Vec<String>,
+    links: Vec<String>,
+    poses: Vec<Sighting>,
+    next: Instant,
+    stats: RobotStats,
+    /// Scratch, allocated once.
+    v: DVector<f64>,
+    q: DVector<f64>,
+    vj: DVector<f64>,
+}
+
+impl Ros2Robot {
+    /// Connect to the robot of `cell` that `options` name: make the participant and its
+    /// topics, and wait (up to `connect_timeout`) for a joint state carrying every joint
+    /// the cell has of it (and an odometry for a mobile base).
+    pub fn connect(cell: &Cell, sensors: &Sensors, options: &Ros2Options) -> Result<Ros2Robot, Ros2Error> {
+        options.validate()?;
+        let joints = Joints::of(cell, options.robot.as_deref(), options.acceleration)?;
+        let ns = options.namespace.as_str();
+        let mut node = node(options.domain, ns, "strata")?;
+        let dds = |what: String| move |e: ros2_client::CreateError| Ros2Error::Dds { what, why: format!("{e:?}") };
+        let sqos = state_qos(options.reliable_state);
+        let rqos = reliable_qos();
+        let t = crate::make_topic::<JointState>(&node, ns, &options.joint_states, &sqos)?;
+        let states = node.create_subscription(&t, Some(sqos.clone())).map_err(dds(format!("reader of `{}`", options.joint_states)))?;
+        let odometry = match joints.base {
+            Some(_) => {
+                let t = crate::make_topic::<Odometry>(&node, ns, &options.odometry, &sqos)?;
+                Some(node.create_subscription(&t, Some(sqos.clone())).map_err(dds(format!("reader of `{}`", options.odometry)))?)
+            }
+            None => None,
+        };
+        let tf = match &options.poses {
+            Some(p) => {
+                let t = crate::make_topic::<TfMessage>(&node, ns, p, &sqos)?;
+                Some(node.create_subscription(&t, Some(sqos.clone())).map_err(dds(format!("reader of `{p}`")))?)
+            }
+            None => None,
+        };
+        let command = options.command_topic();
+        let (trajectory, velocity) = match options.command {
+            CommandMode::Trajectory { .. } => {
+                let t = crate::make_topic::<JointTrajectory>(&node, ns, &command, &rqos)?;
+                (Some(node.create_publisher(&t, Some(rqos.clone())).map_err(dds(format!("writer of `{command}`")))?), None)
+            }
+            CommandMode::Velocity { .. } => {
+                let t = crate::make_topic::<msg::Float64MultiArray>(&node, ns, &command, &rqos)?;
+                (None, Some(node.create_publisher(&t, Some(rqos.clone())).map_err(dds(format!("writer of `{command}`")))?))
+            }
+        };
+        let twist = match joints.base {
+            Some(_) => {
+                let t = crate::make_topic::<msg::Twist>(&node, ns, &options.cmd_vel, &rqos)?;
+                Some(node.create_publisher(&t, Some(rqos)).map_err(dds(format!("writer of `{}`", options.cmd_vel)))?)
+            }
+            None => None,
+        };
+        let n = joints.names.len();
+        let mut robot = Ros2Robot {
+            limiter: Limiter::new(joints.limits.clone()),
+            index: Vec::new(),
+            layout: Vec::new(),
+            position: vec![f64::NAN; n],
+            stamp: f64::NEG_INFINITY,
+            arrived: Instant::now(),
+            base: None,
+            cameras: sensors.cameras.iter().map(|c| c.name.clone()).collect(),
+            links: cell.model.links().iter().map(|l| l.name.clone()).collect(),
+            poses: Vec::new(),
+            next: Instant::now(),
+            stats: RobotStats::default(),
+            v: DVector::zeros(cell.model.nv()),
+            q: DVector::zeros(n),
+            vj: DVector::zeros(n),
+            options: options.clone(),
+            joints,
+            states,
+            odometry,
+            tf,
+            trajectory,
+            velocity,
+            twist,
+            _node: node,
+        };
+        robot.wait_for_state()?;
+        Ok(robot)
+    }
+
+    /// How the loop kept its period so far.
+    pub fn stats(&self) -> RobotStats {
+        self.stats
+    }
+
+    /// The joints driven, as the robot names them.
+    pub fn joint_names(&self) -> &[String] {
+        &self.joints.names
+    }
+
+    fn wait_for_state(&mut self) -> Result<(), Ros2Error> {
+        let until = Instant::now() + Duration::from_secs_f64(self.options.connect_timeout);
+        let mut missing: Vec<String> = Vec::new();
+        let mut heard = false;
+        loop {
+            match self.drain() {
+                Ok(()) => {}
+                Err(why) => {
+                    heard = true;
+                    missing = why;
+                }
+            }
+            let joints = self.position.iter().all(|p| p.is_finite());
+            let base = self.joints.base.is_none() || self.base.is_some();
+            if joints && base && self.stamp.is_finite() {
+                self.arrived = Instant::now();
+                self.next = Instant::now();
+                return Ok(());
+            }
+            if Instant::now() >= until {
+                let topic = crate::dds_topic(&self.options.namespace, &self.options.joint_states).unwrap_or_default();
+                let why = if heard && !missing.is_empty() {
+                    format!("the joint states on `{topic}` lack joints the cell drives: {}", missing.join(", "))
+                } else if joints && !base {
+                    format!("no odometry on `{}` for the mobile base", self.options.odometry)
+                } else {
+                    format!(
+                        "no joint state on `{topic}` (domain {}) within {} s: is the robot up, on this domain, and is its joint_state_broadcaster active?",
+                        self.options.domain, self.options.connect_timeout
+                    )
+                };
+                return Err(Ros2Error::Connect(why));
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+
+    /// Take every message that has arrived; the joints a state lacked, if it lacked some.
+    fn drain(&mut self) -> Result<(), Vec<String>> {
+        let mut lacking = Vec::new();
+        while let Ok(Some((s, _))) = self.states.take() {
+            if s.name != self.layout {
+                // A new name layout (the first state, or a driver that reorders).
+                self.index = s.name.iter().map(|n| self.joints.names.iter().position(|m| m == n)).collect();
+                self.layout = s.name.clone();
+            }
+            let covered = self.joints.names.iter().enumerate().all(|(k, _)| self.index.contains(&Some(k)));
+            if !covered {
+                lacking = self.joints.names.iter().enumerate().filter(|(k, _)| !self.index.contains(&Some(*k))).map(|(_, n)| n.clone()).collect();
+                continue;
+            }
+            if s.position.len() != s.name.len() || s.position.iter().any(|p| !p.is_finite()) {
+                continue;
+            }
+            for (i, p) in self.index.iter().zip(&s.position) {
+                if let Some(k) = *i {
+                    self.position[k] = *p;
+                }
+            }
+            let stamp = s.header.stamp.secs();
+            // A driver that does not stamp (zero) is stamped on arrival.
+            self.stamp = if stamp > 0.0 { stamp } else { ros_now() };
+            self.arrived = Instant::now();
+            self.stats.states += 1;
+        }
+        if let Some(o) = &self.odometry {
+            while let Ok(Some((m, _))) = o.take() {
+                if let Some(p) = m.pose.pose.isometry() {
+                    let yaw = p.rotation.euler_angles().2;
+                    self.base = Some([p.translation.x, p.translation.y, yaw]);
+                }
+            }
+        }
+        if let Some(tf) = &self.tf {
+            while let Ok(Some((m, _))) = tf.take() {
+                for t in &m.transforms {
+                    let camera = self.cameras.iter().position(|c| *c == t.header.frame_id);
+                    let link = self.links.iter().position(|l| *l == t.child_frame_id);
+                    if let (Some(camera), Some(link), Some(pose)) = (camera, link, t.transform.isometry()) {
+                        let time = t.header.stamp.secs();
+                        self.poses.push(Sighting { time, available: time, camera, link, tag: 0, tags: 1, pose, rms: 0.0 });
+                    }
+                }
+            }
+        }
+        if lacking.is_empty() {
+            Ok(())
+        } else {
+            Err(lacking)
+        }
+    }
+
+    fn publish(&mut self, hold: bool) -> Result<(), BackendError> {
+        let dt = self.options.dt();
+        let n = self.joints.names.len();
+        let send = |e: String| BackendError::Rejected(format!("the command could not be sent: {e}"));
+        if let Some(p) = &self.trajectory {
+            let CommandMode::Trajectory { horizon, .. } = self.options.command else {
+                return Ok(());
+            };
+            let mut points = Vec::with_capacity(horizon);
+            let steps = if hold { 1 } else { horizon };
+            for k in 1..=steps {
+                let t = k as f64 * dt;
+                let last = k == steps;
+                let v: Vec<f64> = (0..n).map(|i| if hold { 0.0 } else { self.q_vel(i) }).collect();
+                points.push(JointTrajectoryPoint {
+                    positions: (0..n)
+                        .map(|i| {
+                            let l = &self.joints.limits[i];
+                            (self.q[i] + v[i] * t).clamp(l.lower, l.upper)
+                        })
+                        .collect(),
+                    // At rest at the horizon's end: a robot that hears nothing more stops there.
+                    velocities: if last { vec![0.0; n] } else { v },
+                    accelerations: Vec::new(),
+                    effort: Vec::new(),
+                    time_from_start: msg::Time::from_secs(t),
+                });
+            }
+            p.publish(JointTrajectory {
+                header: msg::Header::default(),
+                joint_names: self.joints.names.clone(),
+                points,
+            })
+            .map_err(|e| send(format!("{e:?}")))?;
+        }
+        if let Some(p) = &self.velocity {
+            let data = (0..n).map(|i| if hold { 0.0 } else { self.q_vel(i) }).collect();
+            p.publish(msg::Float64MultiArray { layout: msg::MultiArrayLayout::default(), data })
+                .map_err(|e| send(format!("{e:?}")))?;
+        }
+        if let (Some(p), Some((_, vb)), Some([_, _, yaw])) = (&self.twist, self.joints.base, self.base) {
+            let (vx, vy, w) = if hold { (0.0, 0.0, 0.0) } else { (self.v[vb], self.v[vb + 1], self.v[vb + 2]) };
+            // The planar joint moves in the odometry frame; the base takes its own.
+            let (c, s) = (yaw.cos(), yaw.sin());
+            p.publish(msg::Twist {
+                linear: msg::Vector3 { x: c * vx + s * vy, y: -s * vx + c * vy, z: 0.0 },
+                angular: msg::Vector3 { x: 0.0, y: 0.0, z: w },
+            })
+            .map_err(|e| send(format!("{e:?}")))?;
+        }
+        Ok(())
+    }
+
+    /// Joint `i`'s commanded velocity (after the limits).
+    fn q_vel(&self, i: usize) -> f64 {
+        self.limiter.last()[i]
+    }
+}
+
+impl Robot for Ros2Robot {
+    fn read(&mut self, q: &mut DVector<f64>) -> Result<f64, BackendError> {
+        // A state lacking joints is not a state: the watchdog sees no fresh one.
+        let _ = self.drain();
+        let deadline = self.options.deadline * self.options.dt();
+        if self.arrived.elapsed().as_secs_f64() > deadline {
+            return Err(BackendError::LinkLost { last: self.stamp });
+        }
+        for (k, &qi) in self.joints.q.iter().enumerate() {
+            if qi < q.len() {
+                q[qi] = self.position[k];
+            }
+        }
+        if let (Some((qb, _)), Some([x, y, yaw])) = (self.joints.base, self.base) {
+            if qb + 2 < q.len() {
+                q[qb] = x;
+                q[qb + 1] = y;
+                q[qb + 2] = yaw;
+            }
+        }
+        Ok(self.stamp)
+    }
+
+    fn command(&mut self, velocity: &DVector<f64>) -> Result<(), BackendError> {
+        if velocity.len() != self.v.len() {
+            return Err(BackendError::Rejected(format!(
+                "a velocity of {} coordinates for a cell of {}",
+                velocity.len(),
+                self.v.len()
+            )));
+        }
+        self.v.copy_from(velocity);
+        let n = self.joints.names.len();
+        for k in 0..n {
+            self.q[k] = self.position[k];
+        }
+        // The limiter works on the robot's joints in its order.
+        for (k, &vi) in self.joints.v.iter().enumerate() {
+            self.vj[k] = velocity[vi];
+        }
+        for (k, l) in self.joints.limits.iter().enumerate() {
+            // A joint found past its limits is a fault, not something to drive out of.
+            let p = self.position[k];
+            if p > l.upper + 0.01 || p < l.lower - 0.01 {
+                return Err(BackendError::Fault(format!(
+                    "joint `{}` at {p:.4}, past its limits [{:.4}, {:.4}]",
+                    self.joints.names[k], l.lower, l.upper
+                )));
+            }
+        }
+        let limited = self.limiter.limit(&self.q, &mut self.vj, self.options.dt());
+        if limited.velocity_scale < 1.0 || limited.acceleration_scale < 1.0 || limited.position.is_some() {
+            self.stats.limited += 1;
+        }
+        self.publish(false)
+    }
+
+    fn grip(&mut self, _command: &GripCommand) -> Result<(), BackendError> {
+        // Fingers are joints of the model: they move with the joint command, and the
+        // executor waits for their readings. Nothing else to send.
+        Ok(())
+    }
+
+    fn stop(&mut self) {
+        self.limiter.reset();
+        for k in 0..self.joints.names.len() {
+            self.q[k] = self.position[k];
+        }
+        // Best effort: a link that is gone cannot be told, and the trajectory sent last
+        // ends within its horizon anyway.
+        let _ = self.publish(true);
+    }
+
+    fn step(&mut self) -> Result<(), BackendError> {
+        let period = Duration::from_secs_f64(self.options.dt());
+        self.next += period;
+        let now = Instant::now();
+        if now > self.next + period {
+            // Late by more than a period: the clock does not try to catch up.
+            self.stats.missed += 1;
+            self.next = now;
+        } else if now < self.next {
+            std::thread::sleep(self.next - now);
+        }
+        self.stats.periods += 1;
+        Ok(())
+    }
+
+    fn dt(&self) -> f64 {
+        self.options.dt()
+    }
+}
+
+impl Cameras for Ros2Robot {
+    fn observe(&mut self, _out: &mut Vec<strata_core::vision::TagCorners>) {}
+
+    fn observe_poses(&mut self, out: &mut Vec<Sighting>) {
+        out.append(&mut self.poses);
+    }
+}
+
+impl Backend for Ros2Robot {
+    fn cameras(&mut self) -> Option<&mut dyn Cameras> {
+        Some(self)
+    }
+}
+
+impl Drop for Ros2Robot {
+    fn drop(&mut self) {
+        // Leaving: the robot is told to rest.
+        self.stop();
+    }
+}
+
+/// A yaw as a quaternion (for odometry published by the simulator node).
+pub(crate) fn yaw_quaternion(yaw: f64) -> msg::Quaternion {
+    let q = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw);
+    msg::Quaternion { x: q.i, y: q.j, z: q.k, w: q.w }
+}
