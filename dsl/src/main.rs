@@ -48,6 +48,11 @@ enum Command {
         /// The control rate on the ROS 2 robot (Hz).
         #[arg(long, default_value_t = 500.0, value_name = "HZ")]
         ros_rate: f64,
+        /// How the ROS 2 robot is commanded: `trajectory` (a joint_trajectory_controller,
+        /// the next few periods: the robot stops if Strata dies) or `velocity` (a
+        /// JointGroupVelocityController, which keeps the last velocity).
+        #[arg(long, value_enum, default_value_t = RosCommand::Trajectory)]
+        ros_command: RosCommand,
     },
     /// Expose the simulator of a script's first `cell.execute` (its cell, faults and rate,
     /// from the plan's start) as a ROS 2 robot: it publishes what a ros2_control robot
@@ -132,6 +137,15 @@ enum BackendKind {
     Sim,
     /// A robot over ROS 2.
     Ros2,
+}
+
+/// How the ROS 2 robot is commanded.
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum RosCommand {
+    /// `trajectory_msgs/JointTrajectory` to `joint_trajectory_controller`.
+    Trajectory,
+    /// `std_msgs/Float64MultiArray` to `velocity_controller`.
+    Velocity,
 }
 
 /// Where the ROS 2 robot is.
@@ -343,6 +357,7 @@ fn main() -> ExitCode {
             backend,
             ros,
             ros_rate,
+            ros_command,
         } => {
             let backend = match backend {
                 BackendKind::Sim => None,
@@ -351,6 +366,15 @@ fn main() -> ExitCode {
                         domain: ros.ros_domain,
                         namespace: ros.ros_namespace,
                         rate: ros_rate,
+                        command: match ros_command {
+                            RosCommand::Trajectory => strata_ros2::CommandMode::Trajectory {
+                                controller: "joint_trajectory_controller".into(),
+                                horizon: 5,
+                            },
+                            RosCommand::Velocity => strata_ros2::CommandMode::Velocity {
+                                controller: "velocity_controller".into(),
+                            },
+                        },
                         ..Default::default()
                     };
                     if let Err(e) = o.validate() {

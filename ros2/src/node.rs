@@ -75,6 +75,8 @@ pub struct Coast {
     pub largest: f64,
     /// How long until they rested (s).
     pub duration: f64,
+    /// The fastest joint's speed when the last command came (rad/s or m/s).
+    pub speed: f64,
 }
 
 /// What a serve did.
@@ -197,6 +199,7 @@ impl SimNode {
         let mut velocity: Option<Vec<f64>> = None;
         let mut twist: Option<(f64, msg::Twist)> = None;
         let mut last_command: Option<(f64, DVector<f64>)> = None;
+        let mut speed = 0.0;
         let mut resting_since: Option<f64> = None;
         let (mut tags, mut seen) = (Vec::<TagCorners>::new(), Vec::<Sighting>::new());
         let mut t = t_start;
@@ -261,6 +264,9 @@ impl SimNode {
                     v[vb + 2] = tw.angular.z;
                 }
             }
+            if last_command.as_ref().is_some_and(|(at, _)| *at == t) {
+                speed = self.joints.v.iter().map(|&vi| v[vi].abs()).fold(0.0, f64::max);
+            }
             // A coast ends when the robot has rested for a few periods.
             if let Some((at, q_then)) = &last_command {
                 if t - at > 2.0 * self.dt && v.norm() < 1e-4 {
@@ -273,6 +279,7 @@ impl SimNode {
                             distance: d.iter().map(|x| x * x).sum::<f64>().sqrt(),
                             largest: d.iter().copied().fold(0.0, f64::max),
                             duration: since - at,
+                            speed,
                         };
                         coast(&c);
                         report.coasts.push(c);

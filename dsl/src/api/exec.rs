@@ -1048,8 +1048,8 @@ fn serve(
     let report = served
         .serve(|c| {
             println!(
-                "sim-node: commands stopped at t = {:.3} s; the robot coasted {:.6} (largest joint {:.6}) over {:.3} s to rest",
-                c.at, c.distance, c.largest, c.duration
+                "sim-node: commands stopped at t = {:.3} s, the fastest joint at {:.4}; the robot coasted {:.6} (largest joint {:.6}) over {:.3} s to rest",
+                c.at, c.speed, c.distance, c.largest, c.duration
             )
         })
         .map_err(script_error)?;

@@ -1,0 +1,240 @@
+//! `strata run --backend ros2` against `strata sim-node`, over real DDS traffic, each test
+//! inside a private network namespace of its own that has only loopback (`unshare -n`,
+//! multicast routed on `lo`): nothing leaves it, and tests running at once do not meet.
+//! The namespace needs root (CI runs as root); elsewhere these tests say they skip.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// A scratch folder, removed when dropped.
+struct Scratch(PathBuf);
+
+impl Scratch {
+    fn new(name: &str) -> Scratch {
+        let d = std::env::temp_dir().join(format!("strata-ros2-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        Scratch(d)
+    }
+    fn read(&self, file: &str) -> String {
+        std::fs::read_to_string(self.0.join(file)).unwrap_or_default()
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// Whether private network namespaces can be made here: root and `unshare`. As root,
+/// failing to make one is an error, not a skip.
+fn namespaces() -> bool {
+    let ok = Command::new("unshare").args(["-n", "true"]).status().is_ok_and(|s| s.success());
+    let root = Command::new("id").arg("-u").output().is_ok_and(|o| o.stdout.starts_with(b"0"));
+    if root {
+        assert!(ok, "running as root, but `unshare -n` fails");
+    } else if !ok {
+        eprintln!("skipped: a private network namespace needs root (`unshare -n`)");
+    }
+    ok
+}
+
+/// Run `body` (bash, `$S` the strata binary, `$D` the scratch folder, started in the
+/// fixture's folder) in a private network namespace with loopback only.
+fn in_private_network(d: &Scratch, body: &str) {
+    // One at a time: two runs of real-time loops at once on two cores would measure the
+    // machine, not the link.
+    static ONE: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _one = ONE.lock().unwrap_or_else(|e| e.into_inner());
+    let script = format!(
+        "set -u\nip link set lo up\nip link set lo multicast on\nip route add multicast 224.0.0.0/4 dev lo\nS={}\nD={}\ncd {}\n{body}\n",
+        env!("CARGO_BIN_EXE_strata"),
+        d.0.display(),
+        root().join("tests/fixtures/ros2").display(),
+    );
+    std::fs::write(d.0.join("ns.sh"), script).unwrap();
+    let status = Command::new("timeout")
+        .args(["180", "unshare", "-n", "bash"])
+        .arg(d.0.join("ns.sh"))
+        .status()
+        .unwrap();
+    assert!(status.success(), "the namespace's script failed: {status}");
+}
+
+const SIM_NODE: &str = "$S sim-node drill.rhai --path ../../.. --ros-domain 7 --ros-namespace /tiago > $D/node.log 2>&1 &\nNODE=$!";
+const RUN: &str = "$S run drill.rhai --path ../../.. --backend ros2 --ros-domain 7 --ros-namespace /tiago --record $D/run.mcap > $D/run.log 2>&1";
+
+/// The camera-measured tool-to-hole error at the end of the approach into the hole.
+fn hole_error(out: &str) -> f64 {
+    out.lines()
+        .find(|l| l.contains("f_12 ended_by converged gripper-rel-object"))
+        .and_then(|l| l.rsplit(' ').next())
+        .and_then(|x| x.parse().ok())
+        .unwrap_or_else(|| panic!("no converged approach in:\n{out}"))
+}
+
+/// The `/event` texts of a recording; it must be complete (its summary read back).
+fn recorded_events(path: &Path) -> Vec<String> {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let summary = mcap::Summary::read(&bytes).expect("a readable recording");
+    assert!(summary.is_some(), "the recording has no summary: it was not finished");
+    mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .filter_map(|m| m.ok())
+        .filter(|m| m.channel.topic == "/event")
+        .map(|m| {
+            let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+            v["text"].as_str().unwrap_or_default().to_string()
+        })
+        .collect()
+}
+
+/// The same script and plan reach the same errors on the robot over ROS 2 as on the
+/// in-process simulator: the approach into the hole converges, measured through the
+/// poses the node's camera publishes on `tf`, within the threshold and within 1 mm of the
+/// in-process run's.
+#[test]
+fn a_plan_runs_over_ros2_as_on_the_simulator() {
+    if !namespaces() {
+        return;
+    }
+    let out = Command::new(env!("CARGO_BIN_EXE_strata"))
+        .args(["run", "drill.rhai", "--path", "../../.."])
+        .current_dir(root().join("tests/fixtures/ros2"))
+        .output()
+        .unwrap();
+    let here = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(here.contains("status: completed"), "{here}");
+    let d = Scratch::new("same");
+    in_private_network(&d, &format!("{SIM_NODE}\n{RUN}\necho \"rc=$?\" >> $D/run.log\nkill -INT $NODE; wait $NODE"));
+    let there = d.read("run.log");
+    assert!(there.contains("status: completed") && there.contains("rc=0"), "{there}\n{}", d.read("node.log"));
+    let (a, b) = (hole_error(&here), hole_error(&there));
+    eprintln!("tool-to-hole error, measured: in-process {:.3} mm, over ROS 2 {:.3} mm", a * 1e3, b * 1e3);
+    assert!(a < 2e-3 && b < 2e-3 && (a - b).abs() < 1e-3, "{a} {b}");
+    // The robot did what the commands said, as the node saw it: one per period.
+    let node = d.read("node.log");
+    assert!(node.contains("sim-node: served"), "{node}");
+    assert!(recorded_events(&d.0.join("run.mcap")).is_empty());
+}
+
+/// How old the last state was when the run stopped (s), from its stop event: the robot's
+/// `link lost (no state since t = X s)` at the event's time, or the executor's `watchdog:
+/// state A s old`, whichever saw it first.
+fn state_age_at_stop(out: &str) -> f64 {
+    let line = out
+        .lines()
+        .find(|l| l.starts_with("event ") && l.contains("run stopped"))
+        .unwrap_or_else(|| panic!("no stop event in:\n{out}"));
+    let number = |after: &str| -> Option<f64> {
+        line.split(after).nth(1)?.split(' ').next()?.parse().ok()
+    };
+    if let Some(age) = number("watchdog: state ") {
+        return age;
+    }
+    let at: f64 = line.split(' ').nth(1).unwrap().parse().unwrap();
+    at - number("no state since t = ").unwrap_or_else(|| panic!("{line}"))
+}
+
+/// The robot's side gone mid-segment (the node killed): no state for 3 periods (6 ms at
+/// 500 Hz) stops the run; the stop is in the report and in the recording, which is
+/// complete.
+#[test]
+fn killing_the_robot_stops_the_run_within_the_deadline() {
+    if !namespaces() {
+        return;
+    }
+    let d = Scratch::new("robot");
+    in_private_network(&d, &format!("{SIM_NODE}\n{RUN} &\nRUN=$!\nsleep 3\nkill -KILL $NODE\nwait $RUN; echo \"rc=$?\" >> $D/run.log"));
+    let out = d.read("run.log");
+    assert!(
+        out.contains("status: aborted: robot link lost") || out.contains("status: aborted: watchdog"),
+        "{out}"
+    );
+    let age = state_age_at_stop(&out);
+    eprintln!("stopped {:.1} ms after the last state", age * 1e3);
+    // The deadline, plus a period for the tick that sees it, plus scheduling.
+    assert!(age > 0.006 - 1e-3 && age < 0.02, "{age}");
+    let events = recorded_events(&d.0.join("run.mcap"));
+    assert!(
+        events.iter().any(|e| e.contains("run stopped (link lost)") || e.contains("run stopped (watchdog)")),
+        "{events:?}"
+    );
+}
+
+/// `commands stopped at t = … s, the fastest joint at S; the robot coasted D (largest
+/// joint L) over T s to rest`: (S, L, T).
+fn coasts(node: &str) -> Vec<(f64, f64, f64)> {
+    node.lines()
+        .filter(|l| l.contains("the robot coasted"))
+        .map(|l| {
+            let after = |k: &str| -> f64 {
+                let rest = l.split(k).nth(1).unwrap_or_else(|| panic!("{l}"));
+                let x = rest.split([' ', ';', ')']).next().unwrap_or_default();
+                x.parse().unwrap_or_else(|_| panic!("{l}"))
+            };
+            (after("fastest joint at "), after("(largest joint "), after(") over "))
+        })
+        .collect()
+}
+
+/// Strata killed mid-segment: the robot runs out of trajectory within its horizon (5
+/// periods, 10 ms) and stops there: it goes no further than those 10 ms at its speed.
+#[test]
+fn killing_strata_leaves_the_robot_stopping_at_the_horizon() {
+    if !namespaces() {
+        return;
+    }
+    let d = Scratch::new("strata");
+    in_private_network(&d, &format!("{SIM_NODE}\n{RUN} &\nRUN=$!\nsleep 3\nkill -KILL $RUN\nsleep 1\nkill -INT $NODE; wait $NODE"));
+    let node = d.read("node.log");
+    let c = coasts(&node);
+    assert_eq!(c.len(), 1, "{node}");
+    let (speed, largest, time) = c[0];
+    eprintln!("at {speed:.4} rad/s, coasted {largest:.6} rad over {:.1} ms", time * 1e3);
+    // No further than the horizon's 10 ms at the speed it had, to 20 % (the follower
+    // lags its trajectory), settling within a few of its 20 ms time constants.
+    assert!(speed > 0.01, "the robot was not moving: {node}");
+    assert!(largest <= speed * 0.010 * 1.2 + 1e-5 && time < 0.2, "{node}");
+}
+
+/// Ctrl-C on Strata is an operator abort: the robot is told to rest at once (it coasts
+/// less than the horizon), the stop is an event of the report and of the complete
+/// recording.
+#[test]
+fn ctrl_c_stops_the_robot_and_says_so() {
+    if !namespaces() {
+        return;
+    }
+    let d = Scratch::new("ctrl-c");
+    in_private_network(&d, &format!("{SIM_NODE}\n{RUN} &\nRUN=$!\nsleep 3\nkill -INT $RUN\nwait $RUN\nsleep 0.5\nkill -INT $NODE; wait $NODE"));
+    let out = d.read("run.log");
+    assert!(out.contains("operator abort"), "{out}");
+    let events = recorded_events(&d.0.join("run.mcap"));
+    assert!(events.iter().any(|e| e.contains("run stopped (operator abort)")), "{events:?}");
+    let node = d.read("node.log");
+    let c = coasts(&node);
+    assert!(!c.is_empty(), "{node}");
+    assert!(c[0].1 < 0.01, "{node}");
+}
+
+/// In velocity mode (a JointGroupVelocityController) the run completes as well.
+#[test]
+fn velocity_commands_run_the_plan_too() {
+    if !namespaces() {
+        return;
+    }
+    let d = Scratch::new("velocity");
+    in_private_network(
+        &d,
+        &format!("{SIM_NODE}\n{RUN} --ros-command velocity\necho \"rc=$?\" >> $D/run.log\nkill -INT $NODE; wait $NODE"),
+    );
+    let out = d.read("run.log");
+    assert!(out.contains("status: completed") && out.contains("rc=0"), "{out}\n{}", d.read("node.log"));
+    assert!(hole_error(&out) < 2e-3);
+}
