@@ -238,3 +238,51 @@ fn velocity_commands_run_the_plan_too() {
     assert!(out.contains("status: completed") && out.contains("rc=0"), "{out}\n{}", d.read("node.log"));
     assert!(hole_error(&out) < 2e-3);
 }
+
+/// Against a stock DDS: a robot node written on Eclipse Cyclone DDS (what rmw_cyclonedds
+/// runs on), with the ROS 2 type and topic names and rclcpp's default QoS written out by
+/// hand. Strata finds its joint states, drives it with trajectories of the horizon's 5
+/// points (50 ms at 100 Hz), each ending at rest, and both sides end on the same state,
+/// to the bit.
+#[test]
+fn a_robot_on_cyclone_dds_is_driven() {
+    if !namespaces() {
+        return;
+    }
+    let cyclone = Command::new("python3").args(["-c", "import cyclonedds"]).status();
+    if !cyclone.is_ok_and(|s| s.success()) {
+        eprintln!("skipped: no Cyclone DDS for Python (`pip install cyclonedds==11.0.1`, the README's install step)");
+        return;
+    }
+    let d = Scratch::new("cyclone");
+    in_private_network(
+        &d,
+        "python3 cyclone_robot.py 7 /ur5 6 0.0,-1.2,1.2,-1.5,-1.5,0.0 > $D/robot.log 2>&1 &\nROBOT=$!\n$S run ur5_move.rhai --path ../../.. --backend ros2 --ros-domain 7 --ros-namespace /ur5 --ros-rate 100 > $D/run.log 2>&1\necho \"rc=$?\" >> $D/run.log\nwait $ROBOT",
+    );
+    let out = d.read("run.log");
+    assert!(out.contains("status: completed") && out.contains("rc=0"), "{out}\n{}", d.read("robot.log"));
+    let heard: serde_json::Value = serde_json::from_str(d.read("robot.log").trim())
+        .unwrap_or_else(|e| panic!("{e}: {}", d.read("robot.log")));
+    assert!(heard["trajectories"].as_u64().unwrap() > 50, "{heard}");
+    assert_eq!(
+        heard["names"],
+        serde_json::json!(["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"])
+    );
+    assert_eq!(heard["points"], 5);
+    assert!((heard["horizon"].as_f64().unwrap() - 0.05).abs() < 1e-9, "{heard}");
+    assert_eq!(heard["last_velocity_zero"], true);
+    // Strata's last reading is the robot's last state.
+    let final_q: Vec<f64> = out
+        .lines()
+        .find_map(|l| l.strip_prefix("final: "))
+        .map(|l| l.trim_matches(['[', ']']).split(", ").map(|x| x.parse().unwrap()).collect())
+        .unwrap();
+    let robot: Vec<f64> = heard["final"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    assert_eq!(final_q, robot);
+    // Near the goal (0.5, -1.0, 1.0, -1.4, -1.5, 0.3): open loop, ended on time, it lags
+    // the plan by the loop's latency at the end.
+    let goal = [0.5, -1.0, 1.0, -1.4, -1.5, 0.3];
+    let off = final_q.iter().zip(goal).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    eprintln!("Cyclone robot ends {off:.4} rad from the plan's end");
+    assert!(off < 0.05, "{final_q:?}");
+}

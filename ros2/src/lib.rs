@@ -111,6 +111,12 @@ pub struct Ros2Options {
     pub acceleration: f64,
     /// The longest wait for the first joint state (s).
     pub connect_timeout: f64,
+    /// A gripper's command, `std_msgs/Float64MultiArray` on
+    /// `<gripper>_controller/commands` (a forward position controller of its fingers, the
+    /// gripper's name without the robot's prefix): this value to open...
+    pub gripper_open: f64,
+    /// ... and this to close.
+    pub gripper_closed: f64,
 }
 
 impl Default for Ros2Options {
@@ -132,6 +138,8 @@ impl Default for Ros2Options {
             reliable_state: false,
             acceleration: 10.0,
             connect_timeout: 10.0,
+            gripper_open: 0.0,
+            gripper_closed: 1.0,
         }
     }
 }
@@ -151,6 +159,14 @@ impl Ros2Options {
         }
         if !(self.acceleration.is_finite() && self.acceleration > 0.0) {
             return bad("acceleration", format!("{} is not a positive limit", self.acceleration));
+        }
+        if !(self.gripper_open.is_finite() && self.gripper_closed.is_finite())
+            || self.gripper_open == self.gripper_closed
+        {
+            return bad(
+                "gripper_closed",
+                format!("{} and {} are not two finite values", self.gripper_open, self.gripper_closed),
+            );
         }
         if !(self.connect_timeout.is_finite() && (0.0..=600.0).contains(&self.connect_timeout)) {
             return bad("connect_timeout", format!("{} s is not in 0 to 600 s", self.connect_timeout));
@@ -175,6 +191,12 @@ impl Ros2Options {
             CommandMode::Trajectory { controller, .. } => format!("{controller}/joint_trajectory"),
             CommandMode::Velocity { controller } => format!("{controller}/commands"),
         }
+    }
+
+    /// The command topic of gripper `gripper` (its name in the robot, without the robot's
+    /// prefix).
+    pub fn gripper_topic(gripper: &str) -> String {
+        format!("{gripper}_controller/commands")
     }
 
     /// The period (s).

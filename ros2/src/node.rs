@@ -41,6 +41,8 @@ pub struct SimNodeOptions {
     pub cmd_vel_timeout: f64,
     /// Gain of the trajectory follower on the position error (1/s).
     pub gain: f64,
+    /// A gripper command above this closes the gripper, below opens it.
+    pub gripper_threshold: f64,
     /// Serve this long (s), or until stopped ([`strata_core::exec::request_stop`]).
     pub duration: Option<f64>,
 }
@@ -59,6 +61,7 @@ impl Default for SimNodeOptions {
             velocity_controller: "velocity_controller".into(),
             cmd_vel_timeout: 0.5,
             gain: 50.0,
+            gripper_threshold: 0.5,
             duration: None,
         }
     }
@@ -117,6 +120,10 @@ pub struct SimNode {
     trajectories: Subscription<JointTrajectory>,
     velocities: Subscription<msg::Float64MultiArray>,
     twists: Option<Subscription<msg::Twist>>,
+    /// Per gripper of the robot: its command's reader, and the object it holds.
+    grippers: Vec<(strata_core::graph::Gripper, Subscription<msg::Float64MultiArray>, Option<usize>)>,
+    /// The handles on objects: the object (by index), its link, the handle's frame there.
+    handles: Vec<(usize, usize, nalgebra::Isometry3<f64>)>,
     _node: ros2_client::dds::Node,
 }
 
@@ -154,11 +161,28 @@ impl SimNode {
         let twists = match joints.base {
             Some(_) => {
                 let t = crate::make_topic::<msg::Twist>(&node, ns, &options.cmd_vel, &rq)?;
-                Some(node.create_subscription(&t, Some(rq)).map_err(dds("cmd_vel".into()))?)
+                Some(node.create_subscription(&t, Some(rq.clone())).map_err(dds("cmd_vel".into()))?)
             }
             None => None,
         };
+        let mut grippers = Vec::new();
+        for (gi, name) in &joints.grippers {
+            let topic = crate::Ros2Options::gripper_topic(name);
+            let t = crate::make_topic::<msg::Float64MultiArray>(&node, ns, &topic, &rq)?;
+            let r = node.create_subscription(&t, Some(rq.clone())).map_err(dds(topic))?;
+            grippers.push((cell.grippers[*gi].clone(), r, None));
+        }
+        let handles = cell
+            .handles
+            .iter()
+            .filter_map(|h| {
+                let o = cell.objects.iter().position(|o| o.link == h.link)?;
+                Some((o, h.link, h.frame))
+            })
+            .collect();
         Ok(SimNode {
+            grippers,
+            handles,
             dt: sim.dt(),
             sim,
             names: joints.names.clone(),
@@ -246,6 +270,7 @@ impl SimNode {
                     resting_since = None;
                 }
             }
+            self.grip();
             // What the controllers make of them.
             v.fill(0.0);
             for (k, (&qi, &vi)) in self.joints.q.iter().zip(&self.joints.v).enumerate() {
@@ -354,6 +379,46 @@ impl SimNode {
         }
         report.time = t;
         Ok(report)
+    }
+
+    /// A gripper told to close holds the object whose handle it is on (the nearest
+    /// within 3 cm of its frame, as the simulator really has them); told to open, lets it go.
+    fn grip(&mut self) {
+        let (model, q) = self.sim.truth();
+        let mut data = strata_core::model::Data::new(model);
+        strata_core::model::forward_kinematics(model, &mut data, &q);
+        let mut commands = Vec::new();
+        for (k, (g, reader, held)) in self.grippers.iter_mut().enumerate() {
+            while let Ok(Some((m, _))) = reader.take() {
+                let Some(&value) = m.data.first() else { continue };
+                let close = value > self.options.gripper_threshold;
+                let object = if close {
+                    let at = data.pose(g.link) * g.frame;
+                    self.handles
+                        .iter()
+                        .map(|(o, link, frame)| {
+                            let h = data.pose(*link) * frame;
+                            (*o, (h.translation.vector - at.translation.vector).norm())
+                        })
+                        .filter(|(_, d)| *d < 0.03)
+                        .min_by(|a, b| a.1.total_cmp(&b.1))
+                        .map(|(o, _)| o)
+                } else {
+                    held.take()
+                };
+                if close {
+                    *held = object;
+                }
+                commands.push((k, close, object));
+            }
+        }
+        for (k, close, object) in commands {
+            let g = &self.grippers[k].0;
+            let c = strata_core::exec::GripCommand { gripper: g.name.clone(), link: g.link, object, close };
+            if let Err(e) = self.sim.grip(&c) {
+                eprintln!("sim-node: {e}");
+            }
+        }
     }
 
     fn velocity_len(&mut self) -> usize {

@@ -24,6 +24,8 @@ pub(crate) struct Joints {
     pub base: Option<(usize, usize)>,
     /// Limits, per joint of `names`.
     pub limits: Vec<JointLimits>,
+    /// The robot's grippers: by index in the cell's, with their names in the robot.
+    pub grippers: Vec<(usize, String)>,
 }
 
 impl Joints {
@@ -55,7 +57,14 @@ impl Joints {
             v: Vec::new(),
             base: None,
             limits: Vec::new(),
+            grippers: Vec::new(),
         };
+        for (gi, g) in cell.grippers.iter().enumerate() {
+            if cell.robot_of_link(g.link).is_some_and(|k| cell.robots[k].name == r.name) {
+                let name = g.name.strip_prefix(&prefix).unwrap_or(&g.name);
+                j.grippers.push((gi, name.to_string()));
+            }
+        }
         for (_, joint) in cell.model.actuated_joints() {
             let Some(name) = joint.name.strip_prefix(&prefix) else {
                 continue;
@@ -123,6 +132,8 @@ pub struct Ros2Robot {
     trajectory: Option<Publisher<JointTrajectory>>,
     velocity: Option<Publisher<msg::Float64MultiArray>>,
     twist: Option<Publisher<msg::Twist>>,
+    /// Per gripper of the robot: its cell name and its command's publisher.
+    grippers: Vec<(String, Publisher<msg::Float64MultiArray>)>,
     // Kept alive: its participant is the entities' own.
     _node: ros2_client::dds::Node,
     limiter: Limiter,
@@ -190,8 +201,16 @@ impl Ros2Robot {
             }
             None => None,
         };
+        let mut grippers = Vec::new();
+        for (gi, name) in &joints.grippers {
+            let topic = Ros2Options::gripper_topic(name);
+            let t = crate::make_topic::<msg::Float64MultiArray>(&node, ns, &topic, &reliable_qos())?;
+            let p = node.create_publisher(&t, Some(reliable_qos())).map_err(dds(format!("writer of `{topic}`")))?;
+            grippers.push((cell.grippers[*gi].name.clone(), p));
+        }
         let n = joints.names.len();
         let mut robot = Ros2Robot {
+            grippers,
             limiter: Limiter::new(joints.limits.clone()),
             index: Vec::new(),
             layout: Vec::new(),
@@ -439,10 +458,23 @@ impl Robot for Ros2Robot {
         self.publish(false)
     }
 
-    fn grip(&mut self, _command: &GripCommand) -> Result<(), BackendError> {
-        // Fingers are joints of the model: they move with the joint command, and the
-        // executor waits for their readings. Nothing else to send.
-        Ok(())
+    fn grip(&mut self, command: &GripCommand) -> Result<(), BackendError> {
+        // Finger joints of the model move with the joint command (the executor waits for
+        // their readings); the gripper's own controller is told to open or close.
+        let Some((_, p)) = self.grippers.iter().find(|(n, _)| *n == command.gripper) else {
+            return Err(BackendError::Gripper {
+                gripper: command.gripper.clone(),
+                action: if command.close { "close" } else { "open" },
+                reason: "it is not a gripper of the robot this connection drives".into(),
+            });
+        };
+        let value = if command.close { self.options.gripper_closed } else { self.options.gripper_open };
+        p.publish(msg::Float64MultiArray { layout: msg::MultiArrayLayout::default(), data: vec![value] })
+            .map_err(|e| BackendError::Gripper {
+                gripper: command.gripper.clone(),
+                action: if command.close { "close" } else { "open" },
+                reason: format!("the command could not be sent: {e:?}"),
+            })
     }
 
     fn stop(&mut self) {

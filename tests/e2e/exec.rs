@@ -1181,3 +1181,50 @@ fn a_segment_that_hands_back_is_planned_again_from_the_measured_state() {
         assert!(e.contains(want), "{code}: {e}");
     }
 }
+
+/// A camera-measured task with no image for `stale` is left out and the posture drives
+/// until a camera sees its bodies again; both moments are events of the run. With 80 % of
+/// the frames dropped and `stale` 0.2 s, the task goes stale 0.2 s after an image (later
+/// for the first of a segment, whose correction comes from the segment before) and is
+/// measured again at the next. Left out that often, the approach does not converge: the
+/// drill goes in on the posture, off by the base's error, where it hides its tag.
+#[test]
+fn a_stale_camera_task_is_left_out_until_seen_again() {
+    let fixture = file("tests/fixtures/ros2/drill.rhai");
+    let script = std::fs::read_to_string(&fixture).unwrap().replace(
+        "cell.execute(plan, rules(), sim(faults))",
+        "cell.execute(plan, rules(), sim(#{ base_error: [0.05, -0.03, 0.02], camera_noise_px: 0.5, latency: 0.03, drop_rate: 0.8, seed: 2 }), #{ stale: 0.2 })",
+    );
+    assert!(script.contains("stale: 0.2"));
+    let mut s = strata_dsl::Session::new(strata_dsl::SessionOptions {
+        script_dir: file("tests/fixtures/ros2"),
+        paths: vec![file("")],
+        capture_output: true,
+        ..Default::default()
+    });
+    if let Err(d) = s.eval("stale", &script) {
+        panic!("{}", d.render(&script));
+    }
+    let run = s.scope.get_value::<RunRef>("run").unwrap();
+    let events: Vec<&(f64, String)> = run
+        .report
+        .events
+        .iter()
+        .filter(|(_, e)| e.contains("stale (") || e.contains("measured again"))
+        .collect();
+    assert!(events.len() >= 6, "{:?}", run.report.events);
+    // Stale, measured again, stale, ...: each stale 0.2 s after the last image.
+    for (k, (_, e)) in events.iter().enumerate() {
+        if k % 2 == 0 {
+            let age: f64 = e.split("stale (").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap();
+            assert!(age >= 0.2 && (k == 0 || age <= 0.21), "{e}");
+        } else {
+            assert!(e.contains("task `gripper-rel-object` measured again"), "{e}");
+        }
+    }
+    assert!(
+        matches!(&run.report.status, RunStatus::Aborted { segment: 1, reason } if reason.contains("did not converge")),
+        "{:?}",
+        run.report.status
+    );
+}

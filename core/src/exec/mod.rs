@@ -147,7 +147,7 @@ impl Default for ExecOptions {
             settle: 5.0,
             max_age: 0.5,
             watchdog: 0.05,
-            stale: 2.0,
+            stale: 10.0,
             solver: Solver::Qp,
             damping: Damping {
                 mu0: 0.02,

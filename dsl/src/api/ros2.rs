@@ -42,6 +42,8 @@ pub(crate) fn ros2(m: &Map) -> Fallible<Ros2Ref> {
             "reliable_state",
             "acceleration",
             "connect_timeout",
+            "gripper_open",
+            "gripper_closed",
         ],
     )?;
     let d = Ros2Options::default();
@@ -101,6 +103,8 @@ pub(crate) fn ros2(m: &Map) -> Fallible<Ros2Ref> {
         reliable_state,
         acceleration: opt_num(m, "acceleration", d.acceleration)?,
         connect_timeout: opt_num(m, "connect_timeout", d.connect_timeout)?,
+        gripper_open: opt_num(m, "gripper_open", d.gripper_open)?,
+        gripper_closed: opt_num(m, "gripper_closed", d.gripper_closed)?,
     };
     o.validate().map_err(script_error)?;
     Ok(Ros2Ref(o))
@@ -121,7 +125,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
     reg.section("On a real robot (ROS 2)");
     reg.doc(
         "ros2(options: map) -> Ros2",
-        "A robot driven by ros2_control over ROS 2, for `cell.execute(plan, rules, ros2(...))` in place of `sim(...)`; no ROS installation is needed. Options: `domain` (the DDS domain, 0 to 232, default 0), `namespace` (`\"/tiago\"`), `robot` (which of the cell's robots; default the only one), `rate` (control rate, Hz, default 500), `command` (`\"trajectory\"`, the default: a short `trajectory_msgs/JointTrajectory` to a joint_trajectory_controller, so that the robot stops at its end if Strata dies; or `\"velocity\"`: `std_msgs/Float64MultiArray` to a JointGroupVelocityController, which keeps the last velocity: see the book's \"On a real robot\"), `controller` (its name; default `joint_trajectory_controller` or `velocity_controller`), `horizon` (periods each trajectory reaches, 1 to 1000, default 5), `joint_states`, `odometry`, `cmd_vel` (topics relative to the namespace; defaults `joint_states`, `odom`, `cmd_vel`), `poses` (the `tf2_msgs/TFMessage` topic of `camera → body` transforms, default `tf`; `()` for none), `deadline` (periods without a joint state before the robot is stopped, default 3), `reliable_state` (read the joint states reliably; default best effort, which matches either publisher), `acceleration` (the joints' acceleration limit, rad/s², default 10: URDF has none), `connect_timeout` (s to wait for the first joint state, default 10).",
+        "A robot driven by ros2_control over ROS 2, for `cell.execute(plan, rules, ros2(...))` in place of `sim(...)`; no ROS installation is needed. Options: `domain` (the DDS domain, 0 to 232, default 0), `namespace` (`\"/tiago\"`), `robot` (which of the cell's robots; default the only one), `rate` (control rate, Hz, default 500), `command` (`\"trajectory\"`, the default: a short `trajectory_msgs/JointTrajectory` to a joint_trajectory_controller, so that the robot stops at its end if Strata dies; or `\"velocity\"`: `std_msgs/Float64MultiArray` to a JointGroupVelocityController, which keeps the last velocity: see the book's \"On a real robot\"), `controller` (its name; default `joint_trajectory_controller` or `velocity_controller`), `horizon` (periods each trajectory reaches, 1 to 1000, default 5), `joint_states`, `odometry`, `cmd_vel` (topics relative to the namespace; defaults `joint_states`, `odom`, `cmd_vel`), `poses` (the `tf2_msgs/TFMessage` topic of `camera → body` transforms, default `tf`; `()` for none), `deadline` (periods without a joint state before the robot is stopped, default 3), `reliable_state` (read the joint states reliably; default best effort, which matches either publisher), `acceleration` (the joints' acceleration limit, rad/s², default 10: URDF has none), `connect_timeout` (s to wait for the first joint state, default 10), `gripper_open`, `gripper_closed` (what a gripper's controller is sent, as `std_msgs/Float64MultiArray` on `<gripper>_controller/commands`, to open and close it; default 0 and 1).",
     )
     .register_fn("ros2", |m: Map| ros2(&m));
     reg.doc("ros2() -> Ros2", "A robot over ROS 2 with every option at its default (domain 0, no namespace).")
