@@ -121,6 +121,7 @@ fn run(cell: &strata_core::cell::Cell, domain: u16, rate: f64, seconds: f64, rep
     let mut last = f64::NAN;
     // Discovery and the first exchanges settle before anything is counted.
     std::thread::sleep(Duration::from_millis(300));
+    strata.step().unwrap();
     out.lock().unwrap().clear();
     let missed0 = strata.stats().missed;
     let periods0 = strata.stats().periods;
@@ -180,10 +181,26 @@ fn round_trip(c: &mut Criterion) {
         let mut strata = Ros2Robot::connect(&cell, &Sensors::default(), &options).unwrap();
         let v = DVector::zeros(cell.model.nv());
         let mut q = DVector::zeros(cell.model.nq());
+        // One tick's work on Strata's side: a new state read, the command built, limited
+        // and sent (each timed once the state has arrived, so as not to flood the link).
         g.bench_function(format!("read_and_command_{rate}hz"), |bench| {
-            bench.iter(|| {
-                let _ = strata.read(&mut q);
-                strata.command(&v).unwrap();
+            bench.iter_custom(|iters| {
+                let mut total = Duration::ZERO;
+                let mut last = strata.read(&mut q).unwrap_or(f64::NAN);
+                for _ in 0..iters {
+                    let start = Instant::now();
+                    while start.elapsed() < Duration::from_millis(50) {
+                        if strata.read(&mut q).is_ok_and(|s| s != last) {
+                            break;
+                        }
+                        std::hint::spin_loop();
+                    }
+                    let t = Instant::now();
+                    last = strata.read(&mut q).unwrap_or(f64::NAN);
+                    let _ = strata.command(&v);
+                    total += t.elapsed();
+                }
+                total
             })
         });
         drop(strata);

@@ -489,8 +489,12 @@ impl Robot for Ros2Robot {
 
     fn step(&mut self) -> Result<(), BackendError> {
         let period = Duration::from_secs_f64(self.options.dt());
-        self.next += period;
         let now = Instant::now();
+        if self.stats.periods == 0 {
+            // The first period starts now, whatever was done since connecting.
+            self.next = now;
+        }
+        self.next += period;
         if now > self.next + period {
             // Late by more than a period: the clock does not try to catch up.
             self.stats.missed += 1;
