@@ -95,6 +95,8 @@ pub struct NodeReport {
     pub coasts: Vec<Coast>,
     /// Simulator time at the end (s).
     pub time: f64,
+    /// Where each object really is at the end: its name and pose in the world.
+    pub objects: Vec<(String, nalgebra::Isometry3<f64>)>,
 }
 
 /// A trajectory being followed: points `(time from its start, positions)` in the
@@ -124,6 +126,8 @@ pub struct SimNode {
     grippers: Vec<(strata_core::graph::Gripper, Subscription<msg::Float64MultiArray>, Option<usize>)>,
     /// The handles on objects: the object (by index), its link, the handle's frame there.
     handles: Vec<(usize, usize, nalgebra::Isometry3<f64>)>,
+    /// The cell, for its objects' poses.
+    cell: Cell,
     _node: ros2_client::dds::Node,
 }
 
@@ -181,6 +185,7 @@ impl SimNode {
             })
             .collect();
         Ok(SimNode {
+            cell: cell.clone(),
             grippers,
             handles,
             dt: sim.dt(),
@@ -378,6 +383,13 @@ impl SimNode {
             }
         }
         report.time = t;
+        let (_, truth) = self.sim.truth();
+        report.objects = self
+            .cell
+            .objects
+            .iter()
+            .filter_map(|o| Some((o.name.clone(), self.cell.object_pose(&truth, &o.name).ok()?)))
+            .collect();
         Ok(report)
     }
 
@@ -408,6 +420,7 @@ impl SimNode {
                 };
                 if close {
                     *held = object;
+                    
                 }
                 commands.push((k, close, object));
             }

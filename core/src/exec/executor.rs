@@ -30,6 +30,9 @@ use std::collections::{HashMap, HashSet};
 /// A finger within this of its closed value (m or rad) has closed.
 const FINGER_TOLERANCE: f64 = 1e-4;
 
+/// A robot is at its reference within this on every actuated coordinate (rad or m).
+const ARRIVAL_TOLERANCE: f64 = 2e-4;
+
 /// The longest wait for fingers to close before a segment moves off (s).
 const FINGER_WAIT: f64 = 1.0;
 
@@ -973,7 +976,13 @@ impl<'a> Executor<'a> {
         // End of the segment: its time elapsed and, with camera tasks, converged.
         if tp >= seg.end() - 1e-12 {
             if !self.run.camera_tasks || !ctrl.converge {
-                return self.end("time");
+                // A gripper closes on an object once the robot is there: a robot over a
+                // link lags its commands, and what it closes on at an offset it carries
+                // at that offset. Waited for at most the settle time.
+                let waited = t - self.run.start - (seg.end() - seg.start());
+                if waited >= options.settle || !self.closes_on_object() || self.arrived() {
+                    return self.end("time");
+                }
             }
             if converged {
                 let since = *self.run.below_since.get_or_insert(t);
@@ -1106,6 +1115,32 @@ impl<'a> Executor<'a> {
     /// retreat), into `self.grip`. By the states' grasps, not their kinds: on a handover
     /// or with a second object, one gripper keeps holding while another approaches or
     /// retreats, and must not be touched. Grasps of fixed handles close nothing.
+    /// Whether the segment ends by closing a gripper on an object.
+    fn closes_on_object(&self) -> bool {
+        let ctrl = &self.controllers[self.segment];
+        let (Some(from), Some(to)) = (
+            self.graph.states.get(ctrl.states.0),
+            self.graph.states.get(ctrl.states.1),
+        ) else {
+            return false;
+        };
+        let before = from.grasps();
+        to.grasps().iter().any(|g| {
+            !before.contains(g)
+                && self.graph.handles.get(g.handle).is_some_and(|h| !h.fixed)
+                && self.handle_object.get(g.handle).copied().flatten().is_some()
+        })
+    }
+
+    /// Whether the robots are where the plan has them now, to [`ARRIVAL_TOLERANCE`] on
+    /// every actuated coordinate.
+    fn arrived(&self) -> bool {
+        let d = self.cell.space.difference(&self.q, &self.q_ref);
+        d.iter()
+            .zip(&self.actuated)
+            .all(|(e, &a)| !a || e.abs() <= ARRIVAL_TOLERANCE)
+    }
+
     fn gripper_event(&mut self, close: bool) {
         self.grip.clear();
         self.grip_texts.clear();

@@ -1057,6 +1057,10 @@ fn serve(
         "sim-node: served {:.3} s ({} periods, {} late), {} commands",
         report.time, report.periods, report.late, report.commands
     );
+    for (name, pose) in &report.objects {
+        let t = pose.translation.vector;
+        println!("sim-node: object {name} at ({:.6}, {:.6}, {:.6})", t.x, t.y, t.z);
+    }
     p.shared.borrow_mut().served = Some(report);
     Err(script_error(SIM_NODE_SERVED))
 }
