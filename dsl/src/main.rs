@@ -337,7 +337,10 @@ fn main() -> ExitCode {
             }
             match outcome {
                 Ok(_) => {
-                    eprintln!("error: {}: the script has no `cell.execute` on a simulator to serve", script.display());
+                    eprintln!(
+                        "error: {}: the script has no `cell.execute` on a simulator to serve",
+                        script.display()
+                    );
                     ExitCode::FAILURE
                 }
                 Err(d) => {

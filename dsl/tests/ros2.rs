@@ -34,8 +34,14 @@ impl Drop for Scratch {
 /// Whether private network namespaces can be made here: root and `unshare`. As root,
 /// failing to make one is an error, not a skip.
 fn namespaces() -> bool {
-    let ok = Command::new("unshare").args(["-n", "true"]).status().is_ok_and(|s| s.success());
-    let root = Command::new("id").arg("-u").output().is_ok_and(|o| o.stdout.starts_with(b"0"));
+    let ok = Command::new("unshare")
+        .args(["-n", "true"])
+        .status()
+        .is_ok_and(|s| s.success());
+    let root = Command::new("id")
+        .arg("-u")
+        .output()
+        .is_ok_and(|o| o.stdout.starts_with(b"0"));
     if root {
         assert!(ok, "running as root, but `unshare -n` fails");
     } else if !ok {
@@ -46,10 +52,11 @@ fn namespaces() -> bool {
 
 /// Run `body` (bash, `$S` the strata binary, `$D` the scratch folder, started in the
 /// fixture's folder) in a private network namespace with loopback only.
+/// One at a time: two runs of real-time loops at once on two cores would measure the
+/// machine, not the link.
+static ONE: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 fn in_private_network(d: &Scratch, body: &str) {
-    // One at a time: two runs of real-time loops at once on two cores would measure the
-    // machine, not the link.
-    static ONE: std::sync::Mutex<()> = std::sync::Mutex::new(());
     let _one = ONE.lock().unwrap_or_else(|e| e.into_inner());
     let script = format!(
         "set -u\nip link set lo up\nip link set lo multicast on\nip route add multicast 224.0.0.0/4 dev lo\nS={}\nD={}\ncd {}\n{body}\n",
@@ -82,7 +89,10 @@ fn hole_error(out: &str) -> f64 {
 fn recorded_events(path: &Path) -> Vec<String> {
     let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let summary = mcap::Summary::read(&bytes).expect("a readable recording");
-    assert!(summary.is_some(), "the recording has no summary: it was not finished");
+    assert!(
+        summary.is_some(),
+        "the recording has no summary: it was not finished"
+    );
     mcap::MessageStream::new(&bytes)
         .unwrap()
         .filter_map(|m| m.ok())
@@ -111,11 +121,22 @@ fn a_plan_runs_over_ros2_as_on_the_simulator() {
     let here = String::from_utf8_lossy(&out.stdout).to_string();
     assert!(here.contains("status: completed"), "{here}");
     let d = Scratch::new("same");
-    in_private_network(&d, &format!("{SIM_NODE}\n{RUN}\necho \"rc=$?\" >> $D/run.log\nkill -INT $NODE; wait $NODE"));
+    in_private_network(
+        &d,
+        &format!("{SIM_NODE}\n{RUN}\necho \"rc=$?\" >> $D/run.log\nkill -INT $NODE; wait $NODE"),
+    );
     let there = d.read("run.log");
-    assert!(there.contains("status: completed") && there.contains("rc=0"), "{there}\n{}", d.read("node.log"));
+    assert!(
+        there.contains("status: completed") && there.contains("rc=0"),
+        "{there}\n{}",
+        d.read("node.log")
+    );
     let (a, b) = (hole_error(&here), hole_error(&there));
-    eprintln!("tool-to-hole error, measured: in-process {:.3} mm, over ROS 2 {:.3} mm", a * 1e3, b * 1e3);
+    eprintln!(
+        "tool-to-hole error, measured: in-process {:.3} mm, over ROS 2 {:.3} mm",
+        a * 1e3,
+        b * 1e3
+    );
     assert!(a < 2e-3 && b < 2e-3 && (a - b).abs() < 1e-3, "{a} {b}");
     // The robot did what the commands said, as the node saw it: one per period.
     let node = d.read("node.log");
@@ -131,9 +152,8 @@ fn state_age_at_stop(out: &str) -> f64 {
         .lines()
         .find(|l| l.starts_with("event ") && l.contains("run stopped"))
         .unwrap_or_else(|| panic!("no stop event in:\n{out}"));
-    let number = |after: &str| -> Option<f64> {
-        line.split(after).nth(1)?.split(' ').next()?.parse().ok()
-    };
+    let number =
+        |after: &str| -> Option<f64> { line.split(after).nth(1)?.split(' ').next()?.parse().ok() };
     if let Some(age) = number("watchdog: state ") {
         return age;
     }
@@ -153,7 +173,8 @@ fn killing_the_robot_stops_the_run_within_the_deadline() {
     in_private_network(&d, &format!("{SIM_NODE}\n{RUN} &\nRUN=$!\nsleep 3\nkill -KILL $NODE\nwait $RUN; echo \"rc=$?\" >> $D/run.log"));
     let out = d.read("run.log");
     assert!(
-        out.contains("status: aborted: robot link lost") || out.contains("status: aborted: watchdog"),
+        out.contains("status: aborted: robot link lost")
+            || out.contains("status: aborted: watchdog"),
         "{out}"
     );
     let age = state_age_at_stop(&out);
@@ -162,7 +183,9 @@ fn killing_the_robot_stops_the_run_within_the_deadline() {
     assert!(age > 0.0 && age < 0.02, "{age}");
     let events = recorded_events(&d.0.join("run.mcap"));
     assert!(
-        events.iter().any(|e| e.contains("run stopped (link lost)") || e.contains("run stopped (watchdog)")),
+        events
+            .iter()
+            .any(|e| e.contains("run stopped (link lost)") || e.contains("run stopped (watchdog)")),
         "{events:?}"
     );
 }
@@ -178,7 +201,11 @@ fn coasts(node: &str) -> Vec<(f64, f64, f64)> {
                 let x = rest.split([' ', ';', ')']).next().unwrap_or_default();
                 x.parse().unwrap_or_else(|_| panic!("{l}"))
             };
-            (after("fastest joint at "), after("(largest joint "), after(") over "))
+            (
+                after("fastest joint at "),
+                after("(largest joint "),
+                after(") over "),
+            )
         })
         .collect()
 }
@@ -196,11 +223,28 @@ fn killing_strata_leaves_the_robot_stopping_at_the_horizon() {
     let c = coasts(&node);
     assert_eq!(c.len(), 1, "{node}");
     let (speed, largest, time) = c[0];
-    eprintln!("at {speed:.4} rad/s, coasted {largest:.6} rad over {:.1} ms", time * 1e3);
+    eprintln!(
+        "at {speed:.4} rad/s, coasted {largest:.6} rad over {:.1} ms",
+        time * 1e3
+    );
     // No further than the horizon's 10 ms at the speed it had, to 20 % (the follower
     // lags its trajectory), settling within a few of its 20 ms time constants.
     assert!(speed > 0.01, "the robot was not moving: {node}");
-    assert!(largest <= speed * 0.010 * 1.2 + 1e-5 && time < 0.2, "{node}");
+    assert!(
+        largest <= speed * 0.010 * 1.2 + 1e-5 && time < 0.2,
+        "{node}"
+    );
+    // The killed side's recording is cut where it was killed: what was written before
+    // reads back (its chunks are whole), the end is missing.
+    let bytes = std::fs::read(d.0.join("run.mcap")).unwrap();
+    let states =
+        mcap::MessageStream::new_with_options(&bytes, mcap::read::Options::IgnoreEndMagic.into())
+            .unwrap()
+            .map_while(|m| m.ok())
+            .filter(|m| m.channel.topic == "/joint_state")
+            .count();
+    eprintln!("{states} joint states read back from the killed run's recording");
+    assert!(states > 100, "{states}");
 }
 
 /// Ctrl-C on Strata is an operator abort: the robot is told to rest at once (it coasts
@@ -216,7 +260,12 @@ fn ctrl_c_stops_the_robot_and_says_so() {
     let out = d.read("run.log");
     assert!(out.contains("operator abort"), "{out}");
     let events = recorded_events(&d.0.join("run.mcap"));
-    assert!(events.iter().any(|e| e.contains("run stopped (operator abort)")), "{events:?}");
+    assert!(
+        events
+            .iter()
+            .any(|e| e.contains("run stopped (operator abort)")),
+        "{events:?}"
+    );
     let node = d.read("node.log");
     let c = coasts(&node);
     assert!(!c.is_empty(), "{node}");
@@ -235,7 +284,11 @@ fn velocity_commands_run_the_plan_too() {
         &format!("{SIM_NODE}\n{RUN} --ros-command velocity\necho \"rc=$?\" >> $D/run.log\nkill -INT $NODE; wait $NODE"),
     );
     let out = d.read("run.log");
-    assert!(out.contains("status: completed") && out.contains("rc=0"), "{out}\n{}", d.read("node.log"));
+    assert!(
+        out.contains("status: completed") && out.contains("rc=0"),
+        "{out}\n{}",
+        d.read("node.log")
+    );
     assert!(hole_error(&out) < 2e-3);
 }
 
@@ -249,7 +302,9 @@ fn a_robot_on_cyclone_dds_is_driven() {
     if !namespaces() {
         return;
     }
-    let cyclone = Command::new("python3").args(["-c", "import cyclonedds"]).status();
+    let cyclone = Command::new("python3")
+        .args(["-c", "import cyclonedds"])
+        .status();
     if !cyclone.is_ok_and(|s| s.success()) {
         eprintln!("skipped: no Cyclone DDS for Python (`pip install cyclonedds==11.0.1`, the README's install step)");
         return;
@@ -260,29 +315,57 @@ fn a_robot_on_cyclone_dds_is_driven() {
         "python3 cyclone_robot.py 7 /ur5 6 0.0,-1.2,1.2,-1.5,-1.5,0.0 > $D/robot.log 2>&1 &\nROBOT=$!\n$S run ur5_move.rhai --path ../../.. --backend ros2 --ros-domain 7 --ros-namespace /ur5 --ros-rate 100 > $D/run.log 2>&1\necho \"rc=$?\" >> $D/run.log\nwait $ROBOT",
     );
     let out = d.read("run.log");
-    assert!(out.contains("status: completed") && out.contains("rc=0"), "{out}\n{}", d.read("robot.log"));
+    assert!(
+        out.contains("status: completed") && out.contains("rc=0"),
+        "{out}\n{}",
+        d.read("robot.log")
+    );
     let heard: serde_json::Value = serde_json::from_str(d.read("robot.log").trim())
         .unwrap_or_else(|e| panic!("{e}: {}", d.read("robot.log")));
     assert!(heard["trajectories"].as_u64().unwrap() > 50, "{heard}");
     assert_eq!(
         heard["names"],
-        serde_json::json!(["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"])
+        serde_json::json!([
+            "shoulder_pan_joint",
+            "shoulder_lift_joint",
+            "elbow_joint",
+            "wrist_1_joint",
+            "wrist_2_joint",
+            "wrist_3_joint"
+        ])
     );
     assert_eq!(heard["points"], 5);
-    assert!((heard["horizon"].as_f64().unwrap() - 0.05).abs() < 1e-9, "{heard}");
+    assert!(
+        (heard["horizon"].as_f64().unwrap() - 0.05).abs() < 1e-9,
+        "{heard}"
+    );
     assert_eq!(heard["last_velocity_zero"], true);
     // Strata's last reading is the robot's last state.
     let final_q: Vec<f64> = out
         .lines()
         .find_map(|l| l.strip_prefix("final: "))
-        .map(|l| l.trim_matches(['[', ']']).split(", ").map(|x| x.parse().unwrap()).collect())
+        .map(|l| {
+            l.trim_matches(['[', ']'])
+                .split(", ")
+                .map(|x| x.parse().unwrap())
+                .collect()
+        })
         .unwrap();
-    let robot: Vec<f64> = heard["final"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    let robot: Vec<f64> = heard["final"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
     assert_eq!(final_q, robot);
     // Near the goal (0.5, -1.0, 1.0, -1.4, -1.5, 0.3): open loop, ended on time, it lags
     // the plan by the loop's latency at the end.
     let goal = [0.5, -1.0, 1.0, -1.4, -1.5, 0.3];
-    let off = final_q.iter().zip(goal).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    let off = final_q
+        .iter()
+        .zip(goal)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
     eprintln!("Cyclone robot ends {off:.4} rad from the plan's end");
     assert!(off < 0.05, "{final_q:?}");
 }
@@ -302,14 +385,86 @@ fn a_gripper_told_over_ros2_carries_the_box() {
     );
     let out = d.read("run.log");
     let node = d.read("node.log");
-    assert!(out.contains("status: completed") && out.contains("rc=0"), "{out}\n{node}");
-    assert!(out.contains("ur5/gripper closes on box/handle") && out.contains("ur5/gripper opens, releasing box/handle"), "{out}");
+    assert!(
+        out.contains("status: completed") && out.contains("rc=0"),
+        "{out}\n{node}"
+    );
+    assert!(
+        out.contains("ur5/gripper closes on box/handle")
+            && out.contains("ur5/gripper opens, releasing box/handle"),
+        "{out}"
+    );
     let at: Vec<f64> = node
         .lines()
         .find_map(|l| l.strip_prefix("sim-node: object box at ("))
-        .map(|l| l.trim_end_matches(')').split(", ").map(|x| x.parse().unwrap()).collect())
+        .map(|l| {
+            l.trim_end_matches(')')
+                .split(", ")
+                .map(|x| x.parse().unwrap())
+                .collect()
+        })
         .unwrap_or_else(|| panic!("{node}"));
     let off = ((at[0] - 0.45).powi(2) + (at[1] - 0.25).powi(2) + (at[2] - 0.0251).powi(2)).sqrt();
     eprintln!("the box ends {:.3} mm from its goal", off * 1e3);
     assert!(off < 1e-4, "{node}");
+}
+
+#[allow(dead_code)]
+#[path = "../../ros2/examples/on_a_robot.rs"]
+mod on_a_robot;
+
+/// The book's Rust listing (`ros2/examples/on_a_robot.rs`) against the simulator node:
+/// it runs inside a private network of its own, this test run again there.
+#[test]
+fn the_books_rust_example_drives_a_robot() {
+    if std::env::var_os("STRATA_PRIVATE_NETWORK").is_some() {
+        let node = Command::new(env!("CARGO_BIN_EXE_strata"))
+            .args([
+                "sim-node",
+                "pick.rhai",
+                "--path",
+                "../../..",
+                "--ros-domain",
+                "9",
+            ])
+            .current_dir(root().join("tests/fixtures/ros2"))
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let report = on_a_robot::on_a_robot(&root().join("robots"), 9, "");
+        let _ = Command::new("kill")
+            .args(["-INT", &node.id().to_string()])
+            .status();
+        let out = node.wait_with_output().unwrap();
+        let node_log = String::from_utf8_lossy(&out.stdout);
+        let report = report.unwrap_or_else(|e| panic!("{e}\n{node_log}"));
+        assert_eq!(
+            report.status,
+            strata_core::exec::RunStatus::Completed,
+            "{node_log}"
+        );
+        assert_eq!(report.events.len(), 2, "{:?}", report.events);
+        assert!(
+            node_log.contains("sim-node: object box at (0.45"),
+            "{node_log}"
+        );
+        return;
+    }
+    if !namespaces() {
+        return;
+    }
+    let _one = ONE.lock().unwrap_or_else(|e| e.into_inner());
+    let exe = std::env::current_exe().unwrap();
+    let status = Command::new("unshare")
+        .args([
+            "-n",
+            "sh",
+            "-c",
+            "ip link set lo up && ip link set lo multicast on && ip route add multicast 224.0.0.0/4 dev lo && exec \"$0\" --exact the_books_rust_example_drives_a_robot --nocapture",
+        ])
+        .arg(exe)
+        .env("STRATA_PRIVATE_NETWORK", "1")
+        .status()
+        .unwrap();
+    assert!(status.success());
 }

@@ -32,13 +32,22 @@ const JOINTS: [&str; 6] = ["joint1", "joint2", "joint3", "joint4", "joint5", "jo
 /// The robot's side: publishes state `k` with position `k·STEP` on its first joint every
 /// period, and times each command against the state it answers.
 fn robot(domain: u16, rate: f64, stop: Arc<AtomicBool>, out: Arc<Mutex<Vec<f64>>>) {
-    let ctx = Context::with_options(ros2_client::dds::ContextOptions::new().domain_id(domain)).unwrap();
+    let ctx =
+        Context::with_options(ros2_client::dds::ContextOptions::new().domain_id(domain)).unwrap();
     let mut node = ctx
-        .new_node(NodeName::new("/bench", "robot").unwrap(), NodeOptions::new().enable_rosout(false))
+        .new_node(
+            NodeName::new("/bench", "robot").unwrap(),
+            NodeOptions::new().enable_rosout(false),
+        )
         .unwrap();
-    let qos = ros2_client::QosProfile::publisher_default().history(ros2_client::qos::History::KeepLast { depth: 10 });
+    let qos = ros2_client::QosProfile::publisher_default()
+        .history(ros2_client::qos::History::KeepLast { depth: 10 });
     let t = node
-        .create_topic(&Name::parse("/bench/joint_states").unwrap(), MessageTypeName::new("sensor_msgs", "JointState"), &qos)
+        .create_topic(
+            &Name::parse("/bench/joint_states").unwrap(),
+            MessageTypeName::new("sensor_msgs", "JointState"),
+            &qos,
+        )
         .unwrap();
     let states: Publisher<JointState> = node.create_publisher(&t, None).unwrap();
     let t = node
@@ -58,7 +67,10 @@ fn robot(domain: u16, rate: f64, stop: Arc<AtomicBool>, out: Arc<Mutex<Vec<f64>>
         position[0] = k as f64 * STEP;
         sent.push(Instant::now());
         let _ = states.publish(JointState {
-            header: msg::Header { stamp: msg::Time::from_secs(strata_ros2::ros_now()), frame_id: String::new() },
+            header: msg::Header {
+                stamp: msg::Time::from_secs(strata_ros2::ros_now()),
+                frame_id: String::new(),
+            },
             name: JOINTS.iter().map(|s| s.to_string()).collect(),
             position,
             velocity: vec![0.0; 6],
@@ -93,12 +105,22 @@ struct Figures {
 fn figures(mut v: Vec<f64>) -> Figures {
     v.sort_by(f64::total_cmp);
     let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
-    Figures { median: at(0.5), p99: at(0.99), n: v.len() }
+    Figures {
+        median: at(0.5),
+        p99: at(0.99),
+        n: v.len(),
+    }
 }
 
 /// Run Strata's side at `rate` for `seconds`, replying at once (`reply`) or on its loop;
 /// the round trips and the periods the loop missed.
-fn run(cell: &strata_core::cell::Cell, domain: u16, rate: f64, seconds: f64, reply: bool) -> (Figures, usize, usize) {
+fn run(
+    cell: &strata_core::cell::Cell,
+    domain: u16,
+    rate: f64,
+    seconds: f64,
+    reply: bool,
+) -> (Figures, usize, usize) {
     let stop = Arc::new(AtomicBool::new(false));
     let out = Arc::new(Mutex::new(Vec::new()));
     let robot_side = {
@@ -114,7 +136,8 @@ fn run(cell: &strata_core::cell::Cell, domain: u16, rate: f64, seconds: f64, rep
         deadline: 1000.0,
         ..Ros2Options::default()
     };
-    let mut strata = Ros2Robot::connect(cell, &Sensors::default(), &options).expect("the robot's states");
+    let mut strata =
+        Ros2Robot::connect(cell, &Sensors::default(), &options).expect("the robot's states");
     let mut q = DVector::zeros(cell.model.nq());
     let v = DVector::zeros(cell.model.nv());
     let start = Instant::now();
@@ -172,11 +195,20 @@ fn round_trip(c: &mut Criterion) {
             );
         }
         // Criterion's own figure: one command's serialisation and send, Strata's side.
-        let options = Ros2Options { domain: 30 + k as u16, namespace: "/bench".into(), rate, poses: None, deadline: 1e3, ..Ros2Options::default() };
+        let options = Ros2Options {
+            domain: 30 + k as u16,
+            namespace: "/bench".into(),
+            rate,
+            poses: None,
+            deadline: 1e3,
+            ..Ros2Options::default()
+        };
         let stop = Arc::new(AtomicBool::new(false));
         let robot_side = {
             let stop = stop.clone();
-            std::thread::spawn(move || robot(30 + k as u16, rate, stop, Arc::new(Mutex::new(Vec::new()))))
+            std::thread::spawn(move || {
+                robot(30 + k as u16, rate, stop, Arc::new(Mutex::new(Vec::new())))
+            })
         };
         let mut strata = Ros2Robot::connect(&cell, &Sensors::default(), &options).unwrap();
         let v = DVector::zeros(cell.model.nv());

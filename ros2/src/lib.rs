@@ -21,7 +21,7 @@ pub mod msg;
 mod node;
 mod robot;
 
-pub use limits::{JointLimits, Limited, Limiter};
+pub use limits::{JointLimits, LimitWatch, Limited, Limiter};
 pub use node::{Coast, NodeReport, SimNode, SimNodeOptions};
 pub use robot::{RobotStats, Ros2Robot};
 
@@ -149,27 +149,42 @@ impl Ros2Options {
     pub fn validate(&self) -> Result<(), Ros2Error> {
         let bad = |option, why: String| Err(Ros2Error::Option { option, why });
         if self.domain > 232 {
-            return bad("domain", format!("{} is past 232, the last DDS domain", self.domain));
+            return bad(
+                "domain",
+                format!("{} is past 232, the last DDS domain", self.domain),
+            );
         }
         if !(self.rate.is_finite() && (1.0..=5000.0).contains(&self.rate)) {
             return bad("rate", format!("{} Hz is not in 1 to 5000 Hz", self.rate));
         }
         if !(self.deadline.is_finite() && (1.0..=1000.0).contains(&self.deadline)) {
-            return bad("deadline", format!("{} periods is not in 1 to 1000", self.deadline));
+            return bad(
+                "deadline",
+                format!("{} periods is not in 1 to 1000", self.deadline),
+            );
         }
         if !(self.acceleration.is_finite() && self.acceleration > 0.0) {
-            return bad("acceleration", format!("{} is not a positive limit", self.acceleration));
+            return bad(
+                "acceleration",
+                format!("{} is not a positive limit", self.acceleration),
+            );
         }
         if !(self.gripper_open.is_finite() && self.gripper_closed.is_finite())
             || self.gripper_open == self.gripper_closed
         {
             return bad(
                 "gripper_closed",
-                format!("{} and {} are not two finite values", self.gripper_open, self.gripper_closed),
+                format!(
+                    "{} and {} are not two finite values",
+                    self.gripper_open, self.gripper_closed
+                ),
             );
         }
         if !(self.connect_timeout.is_finite() && (0.0..=600.0).contains(&self.connect_timeout)) {
-            return bad("connect_timeout", format!("{} s is not in 0 to 600 s", self.connect_timeout));
+            return bad(
+                "connect_timeout",
+                format!("{} s is not in 0 to 600 s", self.connect_timeout),
+            );
         }
         if let CommandMode::Trajectory { horizon, .. } = self.command {
             if !(1..=1000).contains(&horizon) {
@@ -302,7 +317,10 @@ mod tests {
     /// message type's DDS name.
     #[test]
     fn wire_names_are_those_of_rclcpp() {
-        assert_eq!(dds_topic("/tiago", "joint_states").unwrap(), "rt/tiago/joint_states");
+        assert_eq!(
+            dds_topic("/tiago", "joint_states").unwrap(),
+            "rt/tiago/joint_states"
+        );
         assert_eq!(dds_topic("", "joint_states").unwrap(), "rt/joint_states");
         assert_eq!(
             dds_topic("/tiago/", "joint_trajectory_controller/joint_trajectory").unwrap(),

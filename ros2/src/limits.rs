@@ -118,6 +118,30 @@ impl Limiter {
     }
 }
 
+/// Tells once when a command is held short of a joint's position limit, until no joint
+/// is: the run's log says it without a line per period.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct LimitWatch {
+    at: Option<usize>,
+}
+
+impl LimitWatch {
+    /// The joint to tell of after a command limited as `limited`, if it is news.
+    pub fn watch(&mut self, limited: &Limited) -> Option<usize> {
+        match (limited.position, self.at) {
+            (Some(k), at) if at != Some(k) => {
+                self.at = Some(k);
+                Some(k)
+            }
+            (None, Some(_)) => {
+                self.at = None;
+                None
+            }
+            _ => None,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -148,14 +172,13 @@ mod tests {
             let n = rng.random_range(1..9);
             let l = limits(n, &mut rng);
             let mut lim = Limiter::new(l.clone());
-            let mut q = DVector::from_iterator(
-                n,
-                l.iter().map(|j| rng.random_range(j.lower..j.upper)),
-            );
+            let mut q =
+                DVector::from_iterator(n, l.iter().map(|j| rng.random_range(j.lower..j.upper)));
             for step in 0..300 {
                 let mut v = DVector::from_iterator(
                     n,
-                    (0..n).map(|_| rng.random_range(-1.0..1.0) * 10f64.powi(rng.random_range(-3..3))),
+                    (0..n)
+                        .map(|_| rng.random_range(-1.0..1.0) * 10f64.powi(rng.random_range(-3..3))),
                 );
                 if step % 97 == 5 {
                     v[0] = f64::NAN;
@@ -175,7 +198,10 @@ mod tests {
                         v[i]
                     );
                     let next = q[i] + v[i] * dt;
-                    assert!(next <= l[i].upper + 1e-12 && next >= l[i].lower - 1e-12, "position {i}");
+                    assert!(
+                        next <= l[i].upper + 1e-12 && next >= l[i].lower - 1e-12,
+                        "position {i}"
+                    );
                     q[i] = next;
                 }
             }
@@ -228,5 +254,34 @@ mod tests {
         let mut v = DVector::from_vec(vec![-1.0]);
         lim.limit(&q, &mut v, 0.002);
         assert_eq!(v[0], -1.0);
+    }
+
+    /// Told once per episode: joint 2 held three commands running, then free, then held
+    /// again; joint 0 held in between.
+    #[test]
+    fn a_joint_held_at_its_limit_is_told_once_until_it_moves_off() {
+        let held = |j: Option<usize>| Limited {
+            velocity_scale: 1.0,
+            acceleration_scale: 1.0,
+            position: j,
+        };
+        let mut w = LimitWatch::default();
+        let told: Vec<Option<usize>> = [
+            None,
+            Some(2),
+            Some(2),
+            Some(2),
+            None,
+            Some(2),
+            Some(0),
+            Some(0),
+        ]
+        .into_iter()
+        .map(|j| w.watch(&held(j)))
+        .collect();
+        assert_eq!(
+            told,
+            [None, Some(2), None, None, None, Some(2), Some(0), None]
+        );
     }
 }

@@ -240,7 +240,9 @@ impl<'de> Deserialize<'de> for Covariance {
             fn visit_seq<A: SeqAccess<'de>>(self, mut a: A) -> Result<Covariance, A::Error> {
                 let mut c = [0.0; 36];
                 for (i, x) in c.iter_mut().enumerate() {
-                    *x = a.next_element()?.ok_or_else(|| A::Error::invalid_length(i, &self))?;
+                    *x = a
+                        .next_element()?
+                        .ok_or_else(|| A::Error::invalid_length(i, &self))?;
                 }
                 Ok(Covariance(c))
             }

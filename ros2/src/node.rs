@@ -123,7 +123,11 @@ pub struct SimNode {
     velocities: Subscription<msg::Float64MultiArray>,
     twists: Option<Subscription<msg::Twist>>,
     /// Per gripper of the robot: its command's reader, and the object it holds.
-    grippers: Vec<(strata_core::graph::Gripper, Subscription<msg::Float64MultiArray>, Option<usize>)>,
+    grippers: Vec<(
+        strata_core::graph::Gripper,
+        Subscription<msg::Float64MultiArray>,
+        Option<usize>,
+    )>,
     /// The handles on objects: the object (by index), its link, the handle's frame there.
     handles: Vec<(usize, usize, nalgebra::Isometry3<f64>)>,
     /// The cell, for its objects' poses.
@@ -133,39 +137,64 @@ pub struct SimNode {
 
 impl SimNode {
     /// The simulator `sim` of `cell` (its sensors `sensors`) as a ROS 2 robot.
-    pub fn new(cell: &Cell, sensors: &Sensors, sim: Simulator, options: &SimNodeOptions) -> Result<SimNode, Ros2Error> {
+    pub fn new(
+        cell: &Cell,
+        sensors: &Sensors,
+        sim: Simulator,
+        options: &SimNodeOptions,
+    ) -> Result<SimNode, Ros2Error> {
         let joints = Joints::of(cell, options.robot.as_deref(), 1.0)?;
         let ns = options.namespace.as_str();
         let mut node = node(options.domain, ns, "strata_sim")?;
-        let dds = |what: String| move |e: ros2_client::CreateError| Ros2Error::Dds { what, why: format!("{e:?}") };
+        let dds = |what: String| {
+            move |e: ros2_client::CreateError| Ros2Error::Dds {
+                what,
+                why: format!("{e:?}"),
+            }
+        };
         let rq = reliable_qos();
         let t = crate::make_topic::<JointState>(&node, ns, &options.joint_states, &rq)?;
-        let states = node.create_publisher(&t, Some(rq.clone())).map_err(dds("joint states".into()))?;
+        let states = node
+            .create_publisher(&t, Some(rq.clone()))
+            .map_err(dds("joint states".into()))?;
         let odometry = match joints.base {
             Some(_) => {
                 let t = crate::make_topic::<Odometry>(&node, ns, &options.odometry, &rq)?;
-                Some(node.create_publisher(&t, Some(rq.clone())).map_err(dds("odometry".into()))?)
+                Some(
+                    node.create_publisher(&t, Some(rq.clone()))
+                        .map_err(dds("odometry".into()))?,
+                )
             }
             None => None,
         };
         let tf = match &options.poses {
             Some(p) => {
                 let t = crate::make_topic::<TfMessage>(&node, ns, p, &rq)?;
-                Some(node.create_publisher(&t, Some(rq.clone())).map_err(dds("tf".into()))?)
+                Some(
+                    node.create_publisher(&t, Some(rq.clone()))
+                        .map_err(dds("tf".into()))?,
+                )
             }
             None => None,
         };
         // Commands are read reliably, as the controllers do.
         let topic = format!("{}/joint_trajectory", options.trajectory_controller);
         let t = crate::make_topic::<JointTrajectory>(&node, ns, &topic, &rq)?;
-        let trajectories = node.create_subscription(&t, Some(rq.clone())).map_err(dds(topic))?;
+        let trajectories = node
+            .create_subscription(&t, Some(rq.clone()))
+            .map_err(dds(topic))?;
         let topic = format!("{}/commands", options.velocity_controller);
         let t = crate::make_topic::<msg::Float64MultiArray>(&node, ns, &topic, &rq)?;
-        let velocities = node.create_subscription(&t, Some(rq.clone())).map_err(dds(topic))?;
+        let velocities = node
+            .create_subscription(&t, Some(rq.clone()))
+            .map_err(dds(topic))?;
         let twists = match joints.base {
             Some(_) => {
                 let t = crate::make_topic::<msg::Twist>(&node, ns, &options.cmd_vel, &rq)?;
-                Some(node.create_subscription(&t, Some(rq.clone())).map_err(dds("cmd_vel".into()))?)
+                Some(
+                    node.create_subscription(&t, Some(rq.clone()))
+                        .map_err(dds("cmd_vel".into()))?,
+                )
             }
             None => None,
         };
@@ -173,7 +202,9 @@ impl SimNode {
         for (gi, name) in &joints.grippers {
             let topic = crate::Ros2Options::gripper_topic(name);
             let t = crate::make_topic::<msg::Float64MultiArray>(&node, ns, &topic, &rq)?;
-            let r = node.create_subscription(&t, Some(rq.clone())).map_err(dds(topic))?;
+            let r = node
+                .create_subscription(&t, Some(rq.clone()))
+                .map_err(dds(topic))?;
             grippers.push((cell.grippers[*gi].clone(), r, None));
         }
         let handles = cell
@@ -233,13 +264,19 @@ impl SimNode {
         let (mut tags, mut seen) = (Vec::<TagCorners>::new(), Vec::<Sighting>::new());
         let mut t = t_start;
         loop {
-            if strata_core::exec::stop_requested() || self.options.duration.is_some_and(|d| t - t_start >= d) {
+            if strata_core::exec::stop_requested()
+                || self.options.duration.is_some_and(|d| t - t_start >= d)
+            {
                 break;
             }
             // Commands.
             while let Ok(Some((m, _))) = self.trajectories.take() {
                 report.commands += 1;
-                let map: Vec<Option<usize>> = m.joint_names.iter().map(|j| self.names.iter().position(|x| x == j)).collect();
+                let map: Vec<Option<usize>> = m
+                    .joint_names
+                    .iter()
+                    .map(|j| self.names.iter().position(|x| x == j))
+                    .collect();
                 let here: Vec<f64> = self.joints.q.iter().map(|&qi| q[qi]).collect();
                 let mut points = vec![(0.0, here.clone())];
                 for p in &m.points {
@@ -295,7 +332,12 @@ impl SimNode {
                 }
             }
             if last_command.as_ref().is_some_and(|(at, _)| *at == t) {
-                speed = self.joints.v.iter().map(|&vi| v[vi].abs()).fold(0.0, f64::max);
+                speed = self
+                    .joints
+                    .v
+                    .iter()
+                    .map(|&vi| v[vi].abs())
+                    .fold(0.0, f64::max);
             }
             // A coast ends when the robot has rested for a few periods.
             if let Some((at, q_then)) = &last_command {
@@ -303,7 +345,12 @@ impl SimNode {
                     let since = *resting_since.get_or_insert(t);
                     if t - since >= 5.0 * self.dt {
                         let now = self.sim.true_q();
-                        let d: Vec<f64> = self.joints.q.iter().map(|&qi| (now[qi] - q_then[qi]).abs()).collect();
+                        let d: Vec<f64> = self
+                            .joints
+                            .q
+                            .iter()
+                            .map(|&qi| (now[qi] - q_then[qi]).abs())
+                            .collect();
                         let c = Coast {
                             at: *at,
                             distance: d.iter().map(|x| x * x).sum::<f64>().sqrt(),
@@ -339,7 +386,10 @@ impl SimNode {
             }
             // What the robot publishes; a lost link (a fault) says nothing.
             if let Ok(stamp) = self.sim.read(&mut q) {
-                let header = msg::Header { stamp: msg::Time::from_secs(epoch + stamp), frame_id: String::new() };
+                let header = msg::Header {
+                    stamp: msg::Time::from_secs(epoch + stamp),
+                    frame_id: String::new(),
+                };
                 let state = JointState {
                     header: header.clone(),
                     name: self.names.clone(),
@@ -349,11 +399,26 @@ impl SimNode {
                 };
                 let _ = self.states.publish(state);
                 if let (Some(p), Some((qb, vb))) = (&self.odometry, self.joints.base) {
-                    let mut o = Odometry { header: msg::Header { frame_id: "odom".into(), ..header.clone() }, child_frame_id: "base_link".into(), ..Odometry::default() };
-                    o.pose.pose.position = msg::Vector3 { x: q[qb], y: q[qb + 1], z: 0.0 };
+                    let mut o = Odometry {
+                        header: msg::Header {
+                            frame_id: "odom".into(),
+                            ..header.clone()
+                        },
+                        child_frame_id: "base_link".into(),
+                        ..Odometry::default()
+                    };
+                    o.pose.pose.position = msg::Vector3 {
+                        x: q[qb],
+                        y: q[qb + 1],
+                        z: 0.0,
+                    };
                     o.pose.pose.orientation = yaw_quaternion(q[qb + 2]);
                     let (c, s) = (q[qb + 2].cos(), q[qb + 2].sin());
-                    o.twist.twist.linear = msg::Vector3 { x: c * v[vb] + s * v[vb + 1], y: -s * v[vb] + c * v[vb + 1], z: 0.0 };
+                    o.twist.twist.linear = msg::Vector3 {
+                        x: c * v[vb] + s * v[vb + 1],
+                        y: -s * v[vb] + c * v[vb + 1],
+                        z: 0.0,
+                    };
                     o.twist.twist.angular.z = v[vb + 2];
                     let _ = p.publish(o);
                 }
@@ -366,7 +431,10 @@ impl SimNode {
                         .iter()
                         .filter_map(|s| {
                             Some(msg::TransformStamped {
-                                header: msg::Header { stamp: msg::Time::from_secs(epoch + s.time), frame_id: self.cameras.get(s.camera)?.clone() },
+                                header: msg::Header {
+                                    stamp: msg::Time::from_secs(epoch + s.time),
+                                    frame_id: self.cameras.get(s.camera)?.clone(),
+                                },
                                 child_frame_id: self.links.get(s.link)?.clone(),
                                 transform: (&s.pose).into(),
                             })
@@ -402,7 +470,9 @@ impl SimNode {
         let mut commands = Vec::new();
         for (k, (g, reader, held)) in self.grippers.iter_mut().enumerate() {
             while let Ok(Some((m, _))) = reader.take() {
-                let Some(&value) = m.data.first() else { continue };
+                let Some(&value) = m.data.first() else {
+                    continue;
+                };
                 let close = value > self.options.gripper_threshold;
                 let object = if close {
                     let at = data.pose(g.link) * g.frame;
@@ -420,14 +490,18 @@ impl SimNode {
                 };
                 if close {
                     *held = object;
-                    
                 }
                 commands.push((k, close, object));
             }
         }
         for (k, close, object) in commands {
             let g = &self.grippers[k].0;
-            let c = strata_core::exec::GripCommand { gripper: g.name.clone(), link: g.link, object, close };
+            let c = strata_core::exec::GripCommand {
+                gripper: g.name.clone(),
+                link: g.link,
+                object,
+                close,
+            };
             if let Err(e) = self.sim.grip(&c) {
                 eprintln!("sim-node: {e}");
             }
@@ -459,7 +533,12 @@ fn follow(f: &Following, t: f64, k: usize, x: f64, gain: f64) -> f64 {
     if tau >= last.0 {
         return gain * (last.1[k] - x);
     }
-    let i = f.points.iter().position(|p| p.0 > tau).unwrap_or(f.points.len() - 1).max(1);
+    let i = f
+        .points
+        .iter()
+        .position(|p| p.0 > tau)
+        .unwrap_or(f.points.len() - 1)
+        .max(1);
     let (t0, p0) = (&f.points[i - 1].0, &f.points[i - 1].1);
     let (t1, p1) = (&f.points[i].0, &f.points[i].1);
     let span = (t1 - t0).max(1e-9);
@@ -476,7 +555,10 @@ mod tests {
     /// way, with the position error fed back, and at rest on its end point past it.
     #[test]
     fn a_trajectory_is_followed_then_held_at_its_end() {
-        let f = Following { start: 1.0, points: vec![(0.0, vec![0.0]), (0.01, vec![0.01])] };
+        let f = Following {
+            start: 1.0,
+            points: vec![(0.0, vec![0.0]), (0.01, vec![0.01])],
+        };
         assert!((follow(&f, 1.005, 0, 0.005, 50.0) - 1.0).abs() < 1e-12);
         assert!((follow(&f, 1.005, 0, 0.004, 50.0) - 1.05).abs() < 1e-12);
         assert_eq!(follow(&f, 1.02, 0, 0.01, 50.0), 0.0);

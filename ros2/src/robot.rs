@@ -1,7 +1,7 @@
 //! A robot of the cell driven over ROS 2: [`Ros2Robot`], a
 //! [`Backend`](strata_core::exec::Backend).
 
-use crate::limits::{JointLimits, Limiter};
+use crate::limits::{JointLimits, LimitWatch, Limiter};
 use crate::msg::{self, JointState, JointTrajectory, JointTrajectoryPoint, Odometry, TfMessage};
 use crate::{node, reliable_qos, ros_now, state_qos, CommandMode, Ros2Error, Ros2Options};
 use nalgebra::{DVector, UnitQuaternion};
@@ -30,12 +30,20 @@ pub(crate) struct Joints {
 
 impl Joints {
     /// The joints of robot `robot` (the only one when `None`) of `cell`.
-    pub(crate) fn of(cell: &Cell, robot: Option<&str>, acceleration: f64) -> Result<Joints, Ros2Error> {
+    pub(crate) fn of(
+        cell: &Cell,
+        robot: Option<&str>,
+        acceleration: f64,
+    ) -> Result<Joints, Ros2Error> {
         let r = match robot {
             Some(name) => cell.robots.iter().find(|r| r.name == name).ok_or_else(|| {
                 Ros2Error::Cell(format!(
                     "the cell has no robot `{name}` (robots: {})",
-                    cell.robots.iter().map(|r| r.name.as_str()).collect::<Vec<_>>().join(", ")
+                    cell.robots
+                        .iter()
+                        .map(|r| r.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
                 ))
             })?,
             None => match cell.robots.as_slice() {
@@ -43,10 +51,13 @@ impl Joints {
                 [] => return Err(Ros2Error::Cell("the cell has no robot".into())),
                 rs => {
                     return Err(Ros2Error::Cell(format!(
-                        "the cell has {} robots ({}): say which one this connection drives (`robot`)",
-                        rs.len(),
-                        rs.iter().map(|r| r.name.as_str()).collect::<Vec<_>>().join(", ")
-                    )))
+                    "the cell has {} robots ({}): say which one this connection drives (`robot`)",
+                    rs.len(),
+                    rs.iter()
+                        .map(|r| r.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                )))
                 }
             },
         };
@@ -60,7 +71,10 @@ impl Joints {
             grippers: Vec::new(),
         };
         for (gi, g) in cell.grippers.iter().enumerate() {
-            if cell.robot_of_link(g.link).is_some_and(|k| cell.robots[k].name == r.name) {
+            if cell
+                .robot_of_link(g.link)
+                .is_some_and(|k| cell.robots[k].name == r.name)
+            {
                 let name = g.name.strip_prefix(&prefix).unwrap_or(&g.name);
                 j.grippers.push((gi, name.to_string()));
             }
@@ -91,16 +105,31 @@ impl Joints {
                     j.v.push(joint.v_index);
                     let l = joint.limit;
                     j.limits.push(JointLimits {
-                        lower: if joint.kind == JointKind::Continuous { f64::NEG_INFINITY } else { l.lower },
-                        upper: if joint.kind == JointKind::Continuous { f64::INFINITY } else { l.upper },
-                        velocity: if l.velocity > 0.0 { l.velocity } else { f64::INFINITY },
+                        lower: if joint.kind == JointKind::Continuous {
+                            f64::NEG_INFINITY
+                        } else {
+                            l.lower
+                        },
+                        upper: if joint.kind == JointKind::Continuous {
+                            f64::INFINITY
+                        } else {
+                            l.upper
+                        },
+                        velocity: if l.velocity > 0.0 {
+                            l.velocity
+                        } else {
+                            f64::INFINITY
+                        },
                         acceleration,
                     });
                 }
             }
         }
         if j.names.is_empty() && j.base.is_none() {
-            return Err(Ros2Error::Cell(format!("robot `{}` has no joint to drive", r.name)));
+            return Err(Ros2Error::Cell(format!(
+                "robot `{}` has no joint to drive",
+                r.name
+            )));
         }
         Ok(j)
     }
@@ -153,33 +182,53 @@ pub struct Ros2Robot {
     v: DVector<f64>,
     q: DVector<f64>,
     vj: DVector<f64>,
+    /// The joint the limiter last held at a position limit, and what to tell the run.
+    at_limit: LimitWatch,
+    notices: Vec<String>,
 }
 
 impl Ros2Robot {
     /// Connect to the robot of `cell` that `options` name: make the participant and its
     /// topics, and wait (up to `connect_timeout`) for a joint state carrying every joint
     /// the cell has of it (and an odometry for a mobile base).
-    pub fn connect(cell: &Cell, sensors: &Sensors, options: &Ros2Options) -> Result<Ros2Robot, Ros2Error> {
+    pub fn connect(
+        cell: &Cell,
+        sensors: &Sensors,
+        options: &Ros2Options,
+    ) -> Result<Ros2Robot, Ros2Error> {
         options.validate()?;
         let joints = Joints::of(cell, options.robot.as_deref(), options.acceleration)?;
         let ns = options.namespace.as_str();
         let mut node = node(options.domain, ns, "strata")?;
-        let dds = |what: String| move |e: ros2_client::CreateError| Ros2Error::Dds { what, why: format!("{e:?}") };
+        let dds = |what: String| {
+            move |e: ros2_client::CreateError| Ros2Error::Dds {
+                what,
+                why: format!("{e:?}"),
+            }
+        };
         let sqos = state_qos(options.reliable_state);
         let rqos = reliable_qos();
         let t = crate::make_topic::<JointState>(&node, ns, &options.joint_states, &sqos)?;
-        let states = node.create_subscription(&t, Some(sqos.clone())).map_err(dds(format!("reader of `{}`", options.joint_states)))?;
+        let states = node
+            .create_subscription(&t, Some(sqos.clone()))
+            .map_err(dds(format!("reader of `{}`", options.joint_states)))?;
         let odometry = match joints.base {
             Some(_) => {
                 let t = crate::make_topic::<Odometry>(&node, ns, &options.odometry, &sqos)?;
-                Some(node.create_subscription(&t, Some(sqos.clone())).map_err(dds(format!("reader of `{}`", options.odometry)))?)
+                Some(
+                    node.create_subscription(&t, Some(sqos.clone()))
+                        .map_err(dds(format!("reader of `{}`", options.odometry)))?,
+                )
             }
             None => None,
         };
         let tf = match &options.poses {
             Some(p) => {
                 let t = crate::make_topic::<TfMessage>(&node, ns, p, &sqos)?;
-                Some(node.create_subscription(&t, Some(sqos.clone())).map_err(dds(format!("reader of `{p}`")))?)
+                Some(
+                    node.create_subscription(&t, Some(sqos.clone()))
+                        .map_err(dds(format!("reader of `{p}`")))?,
+                )
             }
             None => None,
         };
@@ -187,25 +236,43 @@ impl Ros2Robot {
         let (trajectory, velocity) = match options.command {
             CommandMode::Trajectory { .. } => {
                 let t = crate::make_topic::<JointTrajectory>(&node, ns, &command, &rqos)?;
-                (Some(node.create_publisher(&t, Some(rqos.clone())).map_err(dds(format!("writer of `{command}`")))?), None)
+                (
+                    Some(
+                        node.create_publisher(&t, Some(rqos.clone()))
+                            .map_err(dds(format!("writer of `{command}`")))?,
+                    ),
+                    None,
+                )
             }
             CommandMode::Velocity { .. } => {
                 let t = crate::make_topic::<msg::Float64MultiArray>(&node, ns, &command, &rqos)?;
-                (None, Some(node.create_publisher(&t, Some(rqos.clone())).map_err(dds(format!("writer of `{command}`")))?))
+                (
+                    None,
+                    Some(
+                        node.create_publisher(&t, Some(rqos.clone()))
+                            .map_err(dds(format!("writer of `{command}`")))?,
+                    ),
+                )
             }
         };
         let twist = match joints.base {
             Some(_) => {
                 let t = crate::make_topic::<msg::Twist>(&node, ns, &options.cmd_vel, &rqos)?;
-                Some(node.create_publisher(&t, Some(rqos)).map_err(dds(format!("writer of `{}`", options.cmd_vel)))?)
+                Some(
+                    node.create_publisher(&t, Some(rqos))
+                        .map_err(dds(format!("writer of `{}`", options.cmd_vel)))?,
+                )
             }
             None => None,
         };
         let mut grippers = Vec::new();
         for (gi, name) in &joints.grippers {
             let topic = Ros2Options::gripper_topic(name);
-            let t = crate::make_topic::<msg::Float64MultiArray>(&node, ns, &topic, &reliable_qos())?;
-            let p = node.create_publisher(&t, Some(reliable_qos())).map_err(dds(format!("writer of `{topic}`")))?;
+            let t =
+                crate::make_topic::<msg::Float64MultiArray>(&node, ns, &topic, &reliable_qos())?;
+            let p = node
+                .create_publisher(&t, Some(reliable_qos()))
+                .map_err(dds(format!("writer of `{topic}`")))?;
             grippers.push((cell.grippers[*gi].name.clone(), p));
         }
         let n = joints.names.len();
@@ -226,6 +293,8 @@ impl Ros2Robot {
             v: DVector::zeros(cell.model.nv()),
             q: DVector::zeros(n),
             vj: DVector::zeros(n),
+            at_limit: LimitWatch::default(),
+            notices: Vec::new(),
             options: options.clone(),
             joints,
             states,
@@ -270,11 +339,18 @@ impl Ros2Robot {
                 return Ok(());
             }
             if Instant::now() >= until {
-                let topic = crate::dds_topic(&self.options.namespace, &self.options.joint_states).unwrap_or_default();
+                let topic = crate::dds_topic(&self.options.namespace, &self.options.joint_states)
+                    .unwrap_or_default();
                 let why = if heard && !missing.is_empty() {
-                    format!("the joint states on `{topic}` lack joints the cell drives: {}", missing.join(", "))
+                    format!(
+                        "the joint states on `{topic}` lack joints the cell drives: {}",
+                        missing.join(", ")
+                    )
                 } else if joints && !base {
-                    format!("no odometry on `{}` for the mobile base", self.options.odometry)
+                    format!(
+                        "no odometry on `{}` for the mobile base",
+                        self.options.odometry
+                    )
                 } else {
                     format!(
                         "no joint state on `{topic}` (domain {}) within {} s: is the robot up, on this domain, and is its joint_state_broadcaster active?",
@@ -293,12 +369,28 @@ impl Ros2Robot {
         while let Ok(Some((s, _))) = self.states.take() {
             if s.name != self.layout {
                 // A new name layout (the first state, or a driver that reorders).
-                self.index = s.name.iter().map(|n| self.joints.names.iter().position(|m| m == n)).collect();
+                self.index = s
+                    .name
+                    .iter()
+                    .map(|n| self.joints.names.iter().position(|m| m == n))
+                    .collect();
                 self.layout = s.name.clone();
             }
-            let covered = self.joints.names.iter().enumerate().all(|(k, _)| self.index.contains(&Some(k)));
+            let covered = self
+                .joints
+                .names
+                .iter()
+                .enumerate()
+                .all(|(k, _)| self.index.contains(&Some(k)));
             if !covered {
-                lacking = self.joints.names.iter().enumerate().filter(|(k, _)| !self.index.contains(&Some(*k))).map(|(_, n)| n.clone()).collect();
+                lacking = self
+                    .joints
+                    .names
+                    .iter()
+                    .enumerate()
+                    .filter(|(k, _)| !self.index.contains(&Some(*k)))
+                    .map(|(_, n)| n.clone())
+                    .collect();
                 continue;
             }
             if s.position.len() != s.name.len() || s.position.iter().any(|p| !p.is_finite()) {
@@ -328,9 +420,20 @@ impl Ros2Robot {
                 for t in &m.transforms {
                     let camera = self.cameras.iter().position(|c| *c == t.header.frame_id);
                     let link = self.links.iter().position(|l| *l == t.child_frame_id);
-                    if let (Some(camera), Some(link), Some(pose)) = (camera, link, t.transform.isometry()) {
+                    if let (Some(camera), Some(link), Some(pose)) =
+                        (camera, link, t.transform.isometry())
+                    {
                         let time = t.header.stamp.secs();
-                        self.poses.push(Sighting { time, available: time, camera, link, tag: 0, tags: 1, pose, rms: 0.0 });
+                        self.poses.push(Sighting {
+                            time,
+                            available: time,
+                            camera,
+                            link,
+                            tag: 0,
+                            tags: 1,
+                            pose,
+                            rms: 0.0,
+                        });
                     }
                 }
             }
@@ -345,7 +448,8 @@ impl Ros2Robot {
     fn publish(&mut self, hold: bool) -> Result<(), BackendError> {
         let dt = self.options.dt();
         let n = self.joints.names.len();
-        let send = |e: String| BackendError::Rejected(format!("the command could not be sent: {e}"));
+        let send =
+            |e: String| BackendError::Rejected(format!("the command could not be sent: {e}"));
         if let Some(p) = &self.trajectory {
             let CommandMode::Trajectory { horizon, .. } = self.options.command else {
                 return Ok(());
@@ -355,7 +459,9 @@ impl Ros2Robot {
             for k in 1..=steps {
                 let t = k as f64 * dt;
                 let last = k == steps;
-                let v: Vec<f64> = (0..n).map(|i| if hold { 0.0 } else { self.q_vel(i) }).collect();
+                let v: Vec<f64> = (0..n)
+                    .map(|i| if hold { 0.0 } else { self.q_vel(i) })
+                    .collect();
                 points.push(JointTrajectoryPoint {
                     positions: (0..n)
                         .map(|i| {
@@ -378,17 +484,36 @@ impl Ros2Robot {
             .map_err(|e| send(format!("{e:?}")))?;
         }
         if let Some(p) = &self.velocity {
-            let data = (0..n).map(|i| if hold { 0.0 } else { self.q_vel(i) }).collect();
-            p.publish(msg::Float64MultiArray { layout: msg::MultiArrayLayout::default(), data })
-                .map_err(|e| send(format!("{e:?}")))?;
+            let data = (0..n)
+                .map(|i| if hold { 0.0 } else { self.q_vel(i) })
+                .collect();
+            p.publish(msg::Float64MultiArray {
+                layout: msg::MultiArrayLayout::default(),
+                data,
+            })
+            .map_err(|e| send(format!("{e:?}")))?;
         }
-        if let (Some(p), Some((_, vb)), Some([_, _, yaw])) = (&self.twist, self.joints.base, self.base) {
-            let (vx, vy, w) = if hold { (0.0, 0.0, 0.0) } else { (self.v[vb], self.v[vb + 1], self.v[vb + 2]) };
+        if let (Some(p), Some((_, vb)), Some([_, _, yaw])) =
+            (&self.twist, self.joints.base, self.base)
+        {
+            let (vx, vy, w) = if hold {
+                (0.0, 0.0, 0.0)
+            } else {
+                (self.v[vb], self.v[vb + 1], self.v[vb + 2])
+            };
             // The planar joint moves in the odometry frame; the base takes its own.
             let (c, s) = (yaw.cos(), yaw.sin());
             p.publish(msg::Twist {
-                linear: msg::Vector3 { x: c * vx + s * vy, y: -s * vx + c * vy, z: 0.0 },
-                angular: msg::Vector3 { x: 0.0, y: 0.0, z: w },
+                linear: msg::Vector3 {
+                    x: c * vx + s * vy,
+                    y: -s * vx + c * vy,
+                    z: 0.0,
+                },
+                angular: msg::Vector3 {
+                    x: 0.0,
+                    y: 0.0,
+                    z: w,
+                },
             })
             .map_err(|e| send(format!("{e:?}")))?;
         }
@@ -452,8 +577,19 @@ impl Robot for Ros2Robot {
             }
         }
         let limited = self.limiter.limit(&self.q, &mut self.vj, self.options.dt());
-        if limited.velocity_scale < 1.0 || limited.acceleration_scale < 1.0 || limited.position.is_some() {
+        if limited.velocity_scale < 1.0
+            || limited.acceleration_scale < 1.0
+            || limited.position.is_some()
+        {
             self.stats.limited += 1;
+        }
+        // A joint held at a position limit is said once, until it moves off it.
+        if let Some(k) = self.at_limit.watch(&limited) {
+            let l = &self.joints.limits[k];
+            self.notices.push(format!(
+                "joint `{}` at {:.4} held short of its limits [{:.4}, {:.4}]: the command was slowed to stop there",
+                self.joints.names[k], self.position[k], l.lower, l.upper
+            ));
         }
         self.publish(false)
     }
@@ -468,13 +604,20 @@ impl Robot for Ros2Robot {
                 reason: "it is not a gripper of the robot this connection drives".into(),
             });
         };
-        let value = if command.close { self.options.gripper_closed } else { self.options.gripper_open };
-        p.publish(msg::Float64MultiArray { layout: msg::MultiArrayLayout::default(), data: vec![value] })
-            .map_err(|e| BackendError::Gripper {
-                gripper: command.gripper.clone(),
-                action: if command.close { "close" } else { "open" },
-                reason: format!("the command could not be sent: {e:?}"),
-            })
+        let value = if command.close {
+            self.options.gripper_closed
+        } else {
+            self.options.gripper_open
+        };
+        p.publish(msg::Float64MultiArray {
+            layout: msg::MultiArrayLayout::default(),
+            data: vec![value],
+        })
+        .map_err(|e| BackendError::Gripper {
+            gripper: command.gripper.clone(),
+            action: if command.close { "close" } else { "open" },
+            reason: format!("the command could not be sent: {e:?}"),
+        })
     }
 
     fn stop(&mut self) {
@@ -509,6 +652,10 @@ impl Robot for Ros2Robot {
     fn dt(&self) -> f64 {
         self.options.dt()
     }
+
+    fn notices(&mut self, out: &mut Vec<String>) {
+        out.append(&mut self.notices);
+    }
 }
 
 impl Cameras for Ros2Robot {
@@ -535,5 +682,10 @@ impl Drop for Ros2Robot {
 /// A yaw as a quaternion (for odometry published by the simulator node).
 pub(crate) fn yaw_quaternion(yaw: f64) -> msg::Quaternion {
     let q = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw);
-    msg::Quaternion { x: q.i, y: q.j, z: q.k, w: q.w }
+    msg::Quaternion {
+        x: q.i,
+        y: q.j,
+        z: q.k,
+        w: q.w,
+    }
 }

@@ -1216,10 +1216,21 @@ fn a_stale_camera_task_is_left_out_until_seen_again() {
     // Stale, measured again, stale, ...: each stale 0.2 s after the last image.
     for (k, (_, e)) in events.iter().enumerate() {
         if k % 2 == 0 {
-            let age: f64 = e.split("stale (").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap();
+            let age: f64 = e
+                .split("stale (")
+                .nth(1)
+                .unwrap()
+                .split(' ')
+                .next()
+                .unwrap()
+                .parse()
+                .unwrap();
             assert!(age >= 0.2 && (k == 0 || age <= 0.21), "{e}");
         } else {
-            assert!(e.contains("task `gripper-rel-object` measured again"), "{e}");
+            assert!(
+                e.contains("task `gripper-rel-object` measured again"),
+                "{e}"
+            );
         }
     }
     assert!(

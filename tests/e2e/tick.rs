@@ -243,7 +243,13 @@ fn an_aborted_approach_closes_no_gripper() {
     assert!(reason.contains("never got a measurement"), "{reason}");
     // No gripper event: only the stop, which says why.
     assert_eq!(r.events.len(), 1, "{:?}", r.events);
-    assert!(r.events[0].1.starts_with("run stopped (not converged): segment 2"), "{:?}", r.events);
+    assert!(
+        r.events[0]
+            .1
+            .starts_with("run stopped (not converged): segment 2"),
+        "{:?}",
+        r.events
+    );
     let grasps = r.grasp_errors();
     assert_eq!(grasps.len(), 3, "grasp, held, put down");
     assert!(grasps.iter().all(|g| !g.reached));

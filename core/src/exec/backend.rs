@@ -132,6 +132,11 @@ pub trait Robot {
     fn measures_objects(&self) -> bool {
         false
     }
+    /// Append what the driver has to say since the last call (a command held at a joint's
+    /// limit): the run logs each as a warning, in its events and its recording.
+    fn notices(&mut self, out: &mut Vec<String>) {
+        let _ = out;
+    }
 }
 
 /// A source of camera measurements.

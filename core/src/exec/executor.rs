@@ -435,6 +435,14 @@ impl<'a> Executor<'a> {
         }
     }
 
+    /// Log `text` as a warning of the run: in its events and the sink's (a backend's
+    /// notice).
+    pub fn warn(&mut self, text: String, sink: &mut dyn Sink) -> crate::Result<()> {
+        sink.event(self.t, EventLevel::Warn, &text)?;
+        self.report.events.push((self.t, text));
+        Ok(())
+    }
+
     /// Number the segments in what the sink is given from `first` (the report keeps the
     /// plan's own numbers).
     pub fn number_from(&mut self, first: usize) {
@@ -681,7 +689,9 @@ impl<'a> Executor<'a> {
         if aborted {
             // Every stop is in the log and the report, with why.
             let why = match &self.report.status {
-                RunStatus::Aborted { reason, .. } => format!("run stopped ({}): {reason}", self.run.ended_by),
+                RunStatus::Aborted { reason, .. } => {
+                    format!("run stopped ({}): {reason}", self.run.ended_by)
+                }
                 RunStatus::HandedBack { reason, .. } => {
                     format!("run handed back ({}): {reason}", self.run.ended_by)
                 }
@@ -1128,7 +1138,12 @@ impl<'a> Executor<'a> {
         to.grasps().iter().any(|g| {
             !before.contains(g)
                 && self.graph.handles.get(g.handle).is_some_and(|h| !h.fixed)
-                && self.handle_object.get(g.handle).copied().flatten().is_some()
+                && self
+                    .handle_object
+                    .get(g.handle)
+                    .copied()
+                    .flatten()
+                    .is_some()
         })
     }
 

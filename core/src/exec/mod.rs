@@ -443,6 +443,7 @@ pub(crate) fn execute_numbered(
         None => Box::new(()),
     };
     let (mut tags, mut cues, mut poses) = (Vec::new(), Vec::new(), Vec::new());
+    let mut notices = Vec::new();
     loop {
         q.copy_from(ex.belief());
         let stamp = backend.read(&mut q);
@@ -468,6 +469,10 @@ pub(crate) fn execute_numbered(
                 let sent = backend.command(ex.velocity());
                 let accepted = sent.is_ok();
                 ex.commanded(sent, sink.as_mut())?;
+                backend.notices(&mut notices);
+                for text in notices.drain(..) {
+                    ex.warn(text, sink.as_mut())?;
+                }
                 if accepted {
                     ex.stepped(backend.step());
                 }

@@ -908,9 +908,9 @@ fn run(
         Target::Sim(_) => {
             Box::new(Simulator::new(cell, sensors.clone(), faults, &q0, dt).map_err(script_error)?)
         }
-        Target::Ros2(o) => Box::new(
-            strata_ros2::Ros2Robot::connect(cell, &sensors, o).map_err(script_error)?,
-        ),
+        Target::Ros2(o) => {
+            Box::new(strata_ros2::Ros2Robot::connect(cell, &sensors, o).map_err(script_error)?)
+        }
     };
     // Recordings asked by the script (inside its folders), or by `strata run --record` /
     // `--rerun` for every run, numbered from the second on (`run.mcap`, `run-2.mcap`, ...).
@@ -1040,7 +1040,11 @@ fn serve(
     let q0 = p.plan.at(cell, 0.0);
     let sim = s.simulator(cell, &sensors, &q0)?;
     let mut served = strata_ros2::SimNode::new(cell, &sensors, sim, node).map_err(script_error)?;
-    let ns = if node.namespace.is_empty() { "/" } else { node.namespace.as_str() };
+    let ns = if node.namespace.is_empty() {
+        "/"
+    } else {
+        node.namespace.as_str()
+    };
     println!(
         "sim-node: the simulator of `{}` at {} Hz on ROS 2 domain {}, namespace {ns}; Ctrl-C stops it",
         cell.name, s.rate, node.domain
@@ -1059,7 +1063,10 @@ fn serve(
     );
     for (name, pose) in &report.objects {
         let t = pose.translation.vector;
-        println!("sim-node: object {name} at ({:.6}, {:.6}, {:.6})", t.x, t.y, t.z);
+        println!(
+            "sim-node: object {name} at ({:.6}, {:.6}, {:.6})",
+            t.x, t.y, t.z
+        );
     }
     p.shared.borrow_mut().served = Some(report);
     Err(script_error(SIM_NODE_SERVED))

@@ -15,9 +15,9 @@ mod values;
 
 pub use cell::{CellRef, ObjectRef, RobotRef};
 pub use exec::{RulesRef, RunRef, NO_RERUN, SIM_NODE_SERVED};
-pub use ros2::Ros2Ref;
 pub use graph::{GraphBuilderRef, GraphRef};
 pub use plan::{bench, Goal, PlanRef, ProblemRef};
+pub use ros2::Ros2Ref;
 pub use values::{Config, Matrix, Pose, Shape};
 
 use crate::docs::{FnDoc, Registry};

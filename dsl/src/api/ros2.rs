@@ -14,9 +14,9 @@ pub struct Ros2Ref(pub(crate) Ros2Options);
 fn text(m: &Map, key: &str) -> Fallible<Option<String>> {
     m.get(key)
         .map(|v| {
-            v.clone()
-                .into_string()
-                .map_err(|t| script_error(format!("ros2 option `{key}`: expected a string, got {t}")))
+            v.clone().into_string().map_err(|t| {
+                script_error(format!("ros2 option `{key}`: expected a string, got {t}"))
+            })
         })
         .transpose()
 }
@@ -86,7 +86,9 @@ pub(crate) fn ros2(m: &Map) -> Fallible<Ros2Ref> {
     let reliable_state = match m.get("reliable_state") {
         None => d.reliable_state,
         Some(v) => v.as_bool().map_err(|t| {
-            script_error(format!("ros2 option `reliable_state`: expected true or false, got {t}"))
+            script_error(format!(
+                "ros2 option `reliable_state`: expected true or false, got {t}"
+            ))
         })?,
     };
     let o = Ros2Options {
@@ -111,7 +113,11 @@ pub(crate) fn ros2(m: &Map) -> Fallible<Ros2Ref> {
 }
 
 fn describe(o: &Ros2Options) -> String {
-    let ns = if o.namespace.is_empty() { "/" } else { o.namespace.as_str() };
+    let ns = if o.namespace.is_empty() {
+        "/"
+    } else {
+        o.namespace.as_str()
+    };
     format!(
         "ROS 2 robot (domain {}, namespace {ns}, {} Hz, commands on {})",
         o.domain,
@@ -128,10 +134,16 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         "A robot driven by ros2_control over ROS 2, for `cell.execute(plan, rules, ros2(...))` in place of `sim(...)`; no ROS installation is needed. Options: `domain` (the DDS domain, 0 to 232, default 0), `namespace` (`\"/tiago\"`), `robot` (which of the cell's robots; default the only one), `rate` (control rate, Hz, default 500), `command` (`\"trajectory\"`, the default: a short `trajectory_msgs/JointTrajectory` to a joint_trajectory_controller, so that the robot stops at its end if Strata dies; or `\"velocity\"`: `std_msgs/Float64MultiArray` to a JointGroupVelocityController, which keeps the last velocity: see the book's \"On a real robot\"), `controller` (its name; default `joint_trajectory_controller` or `velocity_controller`), `horizon` (periods each trajectory reaches, 1 to 1000, default 5), `joint_states`, `odometry`, `cmd_vel` (topics relative to the namespace; defaults `joint_states`, `odom`, `cmd_vel`), `poses` (the `tf2_msgs/TFMessage` topic of `camera → body` transforms, default `tf`; `()` for none), `deadline` (periods without a joint state before the robot is stopped, default 3), `reliable_state` (read the joint states reliably; default best effort, which matches either publisher), `acceleration` (the joints' acceleration limit, rad/s², default 10: URDF has none), `connect_timeout` (s to wait for the first joint state, default 10), `gripper_open`, `gripper_closed` (what a gripper's controller is sent, as `std_msgs/Float64MultiArray` on `<gripper>_controller/commands`, to open and close it; default 0 and 1).",
     )
     .register_fn("ros2", |m: Map| ros2(&m));
-    reg.doc("ros2() -> Ros2", "A robot over ROS 2 with every option at its default (domain 0, no namespace).")
-        .register_fn("ros2", || ros2(&Map::new()));
-    reg.doc("to_string(robot: Ros2) -> string", "A one-line description.")
-        .register_fn("to_string", |r: &mut Ros2Ref| describe(&r.0));
+    reg.doc(
+        "ros2() -> Ros2",
+        "A robot over ROS 2 with every option at its default (domain 0, no namespace).",
+    )
+    .register_fn("ros2", || ros2(&Map::new()));
+    reg.doc(
+        "to_string(robot: Ros2) -> string",
+        "A one-line description.",
+    )
+    .register_fn("to_string", |r: &mut Ros2Ref| describe(&r.0));
     reg.doc("to_debug(robot: Ros2) -> string", "The same.")
         .register_fn("to_debug", |r: &mut Ros2Ref| describe(&r.0));
     reg.doc("ros2.domain -> int", "Its DDS domain.")
@@ -140,6 +152,9 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         .register_get("namespace", |r: &mut Ros2Ref| r.0.namespace.clone());
     reg.doc("ros2.rate -> float", "Its control rate (Hz).")
         .register_get("rate", |r: &mut Ros2Ref| r.0.rate);
-    reg.doc("ros2.command_topic -> string", "The topic commands go to, relative to the namespace.")
-        .register_get("command_topic", |r: &mut Ros2Ref| r.0.command_topic());
+    reg.doc(
+        "ros2.command_topic -> string",
+        "The topic commands go to, relative to the namespace.",
+    )
+    .register_get("command_topic", |r: &mut Ros2Ref| r.0.command_topic());
 }
