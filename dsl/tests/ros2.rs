@@ -468,3 +468,27 @@ fn the_books_rust_example_drives_a_robot() {
         .unwrap();
     assert!(status.success());
 }
+
+/// The deburring script, unchanged, on the robot: `strata run scripts/deburring.rhai
+/// --backend ros2 --ros-domain 7 --ros-namespace /tiago` against `strata sim-node` of the
+/// same script. Its three runs (open loop, base held, whole body; 56 s of robot time)
+/// complete; its table of real errors says `NaN`, a robot having no ground truth.
+#[test]
+fn the_deburring_script_runs_unchanged_on_a_robot() {
+    if !namespaces() {
+        return;
+    }
+    let d = Scratch::new("deburring");
+    in_private_network(
+        &d,
+        "cd ../../..\n$S sim-node scripts/deburring.rhai --ros-domain 7 --ros-namespace /tiago > $D/node.log 2>&1 &\nNODE=$!\n$S run scripts/deburring.rhai --backend ros2 --ros-domain 7 --ros-namespace /tiago > $D/run.log 2>&1\necho \"rc=$?\" >> $D/run.log\nkill -INT $NODE; wait $NODE",
+    );
+    let out = d.read("run.log");
+    assert!(out.contains("rc=0"), "{out}\n{}", d.read("node.log"));
+    assert_eq!(
+        out.matches("camera measurements, completed").count(),
+        3,
+        "{out}"
+    );
+    assert!(out.contains("part/hole_1   NaN mm"), "{out}");
+}

@@ -323,3 +323,17 @@ fn plans_are_saved_and_loaded_back() {
     assert!(d.message.contains("access denied"), "{}", d.message);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `fmt` rounds to the decimals asked, keeps no minus sign on a zero, and prints a
+/// figure there is none of (a NaN, as `final_errors()` gives on a robot without ground
+/// truth) as `NaN` instead of failing the script at its last line.
+#[test]
+fn fmt_rounds_and_prints_a_missing_figure_as_nan() {
+    let mut s = session();
+    let out = |s: &mut Session, code: &str| s.eval("fmt", code).unwrap().cast::<String>();
+    assert_eq!(out(&mut s, "fmt(PI, 3)"), "3.142");
+    assert_eq!(out(&mut s, "fmt(-0.0001, 2)"), "0.00");
+    assert_eq!(out(&mut s, "fmt(parse_float(\"NaN\"), 2)"), "NaN");
+    assert_eq!(out(&mut s, "fmt(parse_float(\"inf\"), 1)"), "inf");
+    assert!(s.eval("fmt", "fmt(1.0, 13)").is_err());
+}

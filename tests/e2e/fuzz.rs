@@ -845,7 +845,10 @@ enum Ty {
     Custom(&'static str),
 }
 
-/// Values of the preamble, by type.
+/// Values of the preamble, by type. `Ros2` has none on purpose: a call that takes one
+/// (`cell.execute(plan, rules, ros2(...))`) opens a DDS participant, whose discovery would
+/// multicast on the machine's network; those calls are left out, and `ros2(...)` itself,
+/// which only checks its options, is fuzzed.
 const TYPED: &[(&str, &[&str])] = &[
     ("Cell", &["cell", "empty", "mob", "hc"]),
     ("Robot", &["ur5", "mm"]),

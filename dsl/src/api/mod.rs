@@ -57,7 +57,7 @@ pub fn number_or_infinite(d: &Dynamic, what: &str) -> Fallible<f64> {
     }
 }
 
-fn any_number(d: &Dynamic, what: &str) -> Fallible<f64> {
+pub(crate) fn any_number(d: &Dynamic, what: &str) -> Fallible<f64> {
     if let Some(f) = d.clone().try_cast::<f64>() {
         Ok(f)
     } else if let Some(i) = d.clone().try_cast::<i64>() {

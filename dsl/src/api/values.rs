@@ -1,6 +1,6 @@
 //! Poses, shapes, configurations and matrices as script values.
 
-use super::{number, number_or_infinite, numbers, script_error, Fallible};
+use super::{number, numbers, script_error, Fallible};
 use crate::docs::Registry;
 use nalgebra::{DMatrix, DVector, Isometry3, Quaternion, Unit, UnitQuaternion, Vector3};
 use rhai::{Array, Dynamic};
@@ -436,10 +436,10 @@ pub(super) fn register(reg: &mut Registry<'_>) {
     reg.section("Numbers");
     reg.doc(
         "fmt(x: number, digits: int) -> string",
-        "`x` with `digits` decimals (0 to 12), rounded: `fmt(PI, 3)` is `3.142`.",
+        "`x` with `digits` decimals (0 to 12), rounded: `fmt(PI, 3)` is `3.142`. A figure there is none of prints as `NaN` (a run's `final_errors()` on a robot, which has no ground truth).",
     )
     .register_fn("fmt", |x: Dynamic, digits: i64| -> Fallible<String> {
-        let x = number_or_infinite(&x, "fmt: x")?;
+        let x = super::any_number(&x, "fmt: x")?;
         let d = strata_core::bounds::Range::closed(0.0, 12.0, "")
             .check("fmt: digits", digits as f64)
             .map_err(script_error)? as usize;
