@@ -113,11 +113,15 @@ fn a_plan_runs_over_ros2_as_on_the_simulator() {
     if !namespaces() {
         return;
     }
-    let out = Command::new(env!("CARGO_BIN_EXE_strata"))
-        .args(["run", "drill.rhai", "--path", "../../.."])
-        .current_dir(root().join("tests/fixtures/ros2"))
-        .output()
-        .unwrap();
+    let out = {
+        // Not while another test's robot runs in real time.
+        let _one = ONE.lock().unwrap_or_else(|e| e.into_inner());
+        Command::new(env!("CARGO_BIN_EXE_strata"))
+            .args(["run", "drill.rhai", "--path", "../../.."])
+            .current_dir(root().join("tests/fixtures/ros2"))
+            .output()
+            .unwrap()
+    };
     let here = String::from_utf8_lossy(&out.stdout).to_string();
     assert!(here.contains("status: completed"), "{here}");
     let d = Scratch::new("same");
@@ -179,8 +183,9 @@ fn killing_the_robot_stops_the_run_within_the_deadline() {
     );
     let age = state_age_at_stop(&out);
     eprintln!("stopped {:.1} ms after the last state", age * 1e3);
-    // The deadline, plus a period for the tick that sees it, plus scheduling.
-    assert!(age > 0.0 && age < 0.02, "{age}");
+    // The deadline (6 ms), plus the period of the tick that sees it, plus scheduling;
+    // the age is on the run's clock, which counts its periods.
+    assert!(age > 0.0 && age < 0.012, "{age}");
     let events = recorded_events(&d.0.join("run.mcap"));
     assert!(
         events
@@ -210,8 +215,8 @@ fn coasts(node: &str) -> Vec<(f64, f64, f64)> {
         .collect()
 }
 
-/// Strata killed mid-segment: the robot runs out of trajectory within its horizon (5
-/// periods, 10 ms) and stops there: it goes no further than those 10 ms at its speed.
+/// Strata killed mid-segment: the robot runs out of trajectory, its horizon (5 periods, 10
+/// ms) and the braking at the acceleration limit that ends it: it goes no further.
 #[test]
 fn killing_strata_leaves_the_robot_stopping_at_the_horizon() {
     if !namespaces() {
@@ -227,13 +232,13 @@ fn killing_strata_leaves_the_robot_stopping_at_the_horizon() {
         "at {speed:.4} rad/s, coasted {largest:.6} rad over {:.1} ms",
         time * 1e3
     );
-    // No further than the horizon's 10 ms at the speed it had, to 20 % (the follower
-    // lags its trajectory), settling within a few of its 20 ms time constants.
+    // No further than the horizon's 10 ms at the speed it had and its braking at 10
+    // rad/s² (v²/2a), to 20 % (the follower lags its trajectory); at rest within the
+    // horizon, the braking time and a few of the follower's 20 ms time constants.
     assert!(speed > 0.01, "the robot was not moving: {node}");
-    assert!(
-        largest <= speed * 0.010 * 1.2 + 1e-5 && time < 0.2,
-        "{node}"
-    );
+    let reach = speed * 0.010 + speed * speed / 20.0;
+    assert!(largest <= reach * 1.2 + 1e-5, "{largest} > {reach}: {node}");
+    assert!(time < 0.010 + speed / 10.0 + 0.15, "{node}");
     // The killed side's recording is cut where it was killed: what was written before
     // reads back (its chunks are whole), the end is missing.
     let bytes = std::fs::read(d.0.join("run.mcap")).unwrap();
@@ -284,18 +289,23 @@ fn velocity_commands_run_the_plan_too() {
         &format!("{SIM_NODE}\n{RUN} --ros-command velocity\necho \"rc=$?\" >> $D/run.log\nkill -INT $NODE; wait $NODE"),
     );
     let out = d.read("run.log");
+    let node = d.read("node.log");
     assert!(
         out.contains("status: completed") && out.contains("rc=0"),
-        "{out}\n{}",
-        d.read("node.log")
+        "{out}\n{node}"
     );
     assert!(hole_error(&out) < 2e-3);
+    // Velocities it got, not trajectories.
+    assert!(
+        node.contains(" 0 trajectories, ") && !node.contains(" 0 velocity commands"),
+        "{node}"
+    );
 }
 
 /// Against a stock DDS: a robot node written on Eclipse Cyclone DDS (what rmw_cyclonedds
 /// runs on), with the ROS 2 type and topic names and rclcpp's default QoS written out by
 /// hand. Strata finds its joint states, drives it with trajectories of the horizon's 5
-/// points (50 ms at 100 Hz), each ending at rest, and both sides end on the same state,
+/// points (50 ms at 100 Hz) and a braking tail, each ending at rest, and reads its states
 /// to the bit.
 #[test]
 fn a_robot_on_cyclone_dds_is_driven() {
@@ -334,11 +344,9 @@ fn a_robot_on_cyclone_dds_is_driven() {
             "wrist_3_joint"
         ])
     );
-    assert_eq!(heard["points"], 5);
-    assert!(
-        (heard["horizon"].as_f64().unwrap() - 0.05).abs() < 1e-9,
-        "{heard}"
-    );
+    // 5 points at speed (50 ms at 100 Hz), then braking to rest at 10 rad/s².
+    assert!(heard["points"].as_u64().unwrap() > 5, "{heard}");
+    assert!(heard["horizon"].as_f64().unwrap() > 0.05, "{heard}");
     assert_eq!(heard["last_velocity_zero"], true);
     // Strata's last reading is the robot's last state.
     let final_q: Vec<f64> = out
@@ -351,13 +359,21 @@ fn a_robot_on_cyclone_dds_is_driven() {
                 .collect()
         })
         .unwrap();
-    let robot: Vec<f64> = heard["final"]
+    // Strata's last reading is one of the states the robot published, to the bit (the
+    // robot then brakes on past it).
+    let published: Vec<Vec<f64>> = heard["published"]
         .as_array()
         .unwrap()
         .iter()
-        .map(|x| x.as_f64().unwrap())
+        .map(|q| {
+            q.as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect()
+        })
         .collect();
-    assert_eq!(final_q, robot);
+    assert!(published.contains(&final_q), "{final_q:?}");
     // Near the goal (0.5, -1.0, 1.0, -1.4, -1.5, 0.3): open loop, ended on time, it lags
     // the plan by the loop's latency at the end.
     let goal = [0.5, -1.0, 1.0, -1.4, -1.5, 0.3];
@@ -370,9 +386,27 @@ fn a_robot_on_cyclone_dds_is_driven() {
     assert!(off < 0.05, "{final_q:?}");
 }
 
+/// How far the node's box really ended from the pick-and-place's goal (0.45, 0.25,
+/// 0.0251), from the node's `sim-node: object box at (x, y, z)`.
+fn box_off_its_goal(node: &str) -> f64 {
+    let at: Vec<f64> = node
+        .lines()
+        .find_map(|l| l.strip_prefix("sim-node: object box at ("))
+        .map(|l| {
+            l.trim_end_matches(')')
+                .split(", ")
+                .map(|x| x.parse().unwrap())
+                .collect()
+        })
+        .unwrap_or_else(|| panic!("{node}"));
+    ((at[0] - 0.45).powi(2) + (at[1] - 0.25).powi(2) + (at[2] - 0.0251).powi(2)).sqrt()
+}
+
 /// Grippers over the wire: the pick-and-place plan, open loop, told to close and open by
 /// `gripper_controller/commands`; the node's simulator really carries the box to within
-/// 0.1 mm of where it goes (0.45, 0.25, 0.0251), as the in-process run does.
+/// 0.5 mm of where it goes (0.45, 0.25, 0.0251): the gripper closes and opens once the
+/// arm is within 0.2 mrad of the grasp on every joint, a tenth of a millimetre or so at the
+/// UR5's reach per joint.
 #[test]
 fn a_gripper_told_over_ros2_carries_the_box() {
     if !namespaces() {
@@ -394,19 +428,9 @@ fn a_gripper_told_over_ros2_carries_the_box() {
             && out.contains("ur5/gripper opens, releasing box/handle"),
         "{out}"
     );
-    let at: Vec<f64> = node
-        .lines()
-        .find_map(|l| l.strip_prefix("sim-node: object box at ("))
-        .map(|l| {
-            l.trim_end_matches(')')
-                .split(", ")
-                .map(|x| x.parse().unwrap())
-                .collect()
-        })
-        .unwrap_or_else(|| panic!("{node}"));
-    let off = ((at[0] - 0.45).powi(2) + (at[1] - 0.25).powi(2) + (at[2] - 0.0251).powi(2)).sqrt();
+    let off = box_off_its_goal(&node);
     eprintln!("the box ends {:.3} mm from its goal", off * 1e3);
-    assert!(off < 1e-4, "{node}");
+    assert!(off < 5e-4, "{node}");
 }
 
 #[allow(dead_code)]
@@ -441,13 +465,11 @@ fn the_books_rust_example_drives_a_robot() {
         assert_eq!(
             report.status,
             strata_core::exec::RunStatus::Completed,
-            "{node_log}"
+            "{:?}\n{node_log}",
+            report.events
         );
         assert_eq!(report.events.len(), 2, "{:?}", report.events);
-        assert!(
-            node_log.contains("sim-node: object box at (0.45"),
-            "{node_log}"
-        );
+        assert!(box_off_its_goal(&node_log) < 5e-4, "{node_log}");
         return;
     }
     if !namespaces() {

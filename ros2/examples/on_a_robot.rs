@@ -47,6 +47,8 @@ pub fn on_a_robot(
         ..Default::default()
     };
     let mut robot = Ros2Robot::connect(&cell, &sensors, &options)?;
+    // It must be where the plan starts: the way from anywhere else was not planned.
+    robot.check_start(&plan.at(&cell, 0.0))?;
 
     // The watchdog: no fresh state for the connection's 3 periods stops the run.
     let run = ExecOptions {

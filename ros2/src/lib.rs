@@ -117,6 +117,16 @@ pub struct Ros2Options {
     pub gripper_open: f64,
     /// ... and this to close.
     pub gripper_closed: f64,
+    /// The base's top speed (m/s) and turn rate (rad/s): its velocity is scaled as a whole
+    /// into them (URDF gives a planar joint none).
+    pub base_speed: f64,
+    /// The base's top turn rate (rad/s).
+    pub base_turn: f64,
+    /// Send the base's velocity as `geometry_msgs/TwistStamped` (what
+    /// `diff_drive_controller` takes on Jazzy, and on Humble by default), else `Twist`.
+    pub stamped_cmd_vel: bool,
+    /// The robot must start within this of the plan's start on every joint (rad or m).
+    pub start_tolerance: f64,
 }
 
 impl Default for Ros2Options {
@@ -140,6 +150,10 @@ impl Default for Ros2Options {
             connect_timeout: 10.0,
             gripper_open: 0.0,
             gripper_closed: 1.0,
+            base_speed: 1.5,
+            base_turn: 2.0,
+            stamped_cmd_vel: true,
+            start_tolerance: 0.01,
         }
     }
 }
@@ -180,6 +194,15 @@ impl Ros2Options {
                 ),
             );
         }
+        for (option, x) in [
+            ("base_speed", self.base_speed),
+            ("base_turn", self.base_turn),
+            ("start_tolerance", self.start_tolerance),
+        ] {
+            if !(x.is_finite() && x > 0.0) {
+                return bad(option, format!("{x} is not a positive number"));
+            }
+        }
         if !(self.connect_timeout.is_finite() && (0.0..=600.0).contains(&self.connect_timeout)) {
             return bad(
                 "connect_timeout",
@@ -187,8 +210,8 @@ impl Ros2Options {
             );
         }
         if let CommandMode::Trajectory { horizon, .. } = self.command {
-            if !(1..=1000).contains(&horizon) {
-                return bad("horizon", format!("{horizon} periods is not in 1 to 1000"));
+            if !(2..=1000).contains(&horizon) {
+                return bad("horizon", format!("{horizon} periods is not in 2 to 1000"));
             }
         }
         topic(&self.namespace, &self.joint_states)?;
@@ -222,7 +245,13 @@ impl Ros2Options {
 
 /// The ROS 2 name of topic `name` in `namespace`, checked as rcl checks names.
 pub fn topic(namespace: &str, name: &str) -> Result<Name, Ros2Error> {
+    // `tiago` is `/tiago`, as the node's namespace is.
     let ns = namespace.trim_end_matches('/');
+    let ns = if ns.is_empty() || ns.starts_with('/') {
+        ns.to_string()
+    } else {
+        format!("/{ns}")
+    };
     let full = if name.starts_with('/') {
         name.to_string()
     } else {
@@ -327,6 +356,10 @@ mod tests {
             "rt/tiago/joint_trajectory_controller/joint_trajectory"
         );
         assert_eq!(dds_topic("/tiago", "/tf").unwrap(), "rt/tf");
+        assert_eq!(
+            dds_topic("tiago", "joint_states").unwrap(),
+            "rt/tiago/joint_states"
+        );
         assert_eq!(
             msg::dds_type_name::<msg::JointState>(),
             "sensor_msgs::msg::dds_::JointState_"

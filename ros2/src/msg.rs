@@ -209,6 +209,16 @@ pub struct Twist {
 }
 message!(Twist, "geometry_msgs", "Twist");
 
+/// `geometry_msgs/TwistStamped`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct TwistStamped {
+    /// Stamp and frame.
+    pub header: Header,
+    /// The twist.
+    pub twist: Twist,
+}
+message!(TwistStamped, "geometry_msgs", "TwistStamped");
+
 /// A 6×6 covariance, row-major: a fixed `float64[36]`, encoded without a length.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Covariance(pub [f64; 36]);

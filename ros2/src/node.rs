@@ -45,6 +45,8 @@ pub struct SimNodeOptions {
     pub gripper_threshold: f64,
     /// Serve this long (s), or until stopped ([`strata_core::exec::request_stop`]).
     pub duration: Option<f64>,
+    /// Take the base's velocity as `geometry_msgs/TwistStamped`, else `Twist`.
+    pub stamped_cmd_vel: bool,
 }
 
 impl Default for SimNodeOptions {
@@ -63,6 +65,7 @@ impl Default for SimNodeOptions {
             gain: 50.0,
             gripper_threshold: 0.5,
             duration: None,
+            stamped_cmd_vel: true,
         }
     }
 }
@@ -91,6 +94,10 @@ pub struct NodeReport {
     pub late: usize,
     /// Commands received (trajectories and velocities).
     pub commands: usize,
+    /// Of which trajectories.
+    pub trajectories: usize,
+    /// Of which velocity commands.
+    pub velocities: usize,
     /// Every coast to rest after the commands stopped.
     pub coasts: Vec<Coast>,
     /// Simulator time at the end (s).
@@ -99,11 +106,11 @@ pub struct NodeReport {
     pub objects: Vec<(String, nalgebra::Isometry3<f64>)>,
 }
 
-/// A trajectory being followed: points `(time from its start, positions)` in the
-/// joints' order, from the state it started at.
+/// A trajectory being followed: points `(time from its start, positions, velocities)` in
+/// the joints' order, from the state it started at.
 struct Following {
     start: f64,
-    points: Vec<(f64, Vec<f64>)>,
+    points: Vec<(f64, Vec<f64>, Vec<f64>)>,
 }
 
 /// The simulator as a ROS 2 robot.
@@ -122,12 +129,17 @@ pub struct SimNode {
     trajectories: Subscription<JointTrajectory>,
     velocities: Subscription<msg::Float64MultiArray>,
     twists: Option<Subscription<msg::Twist>>,
+    twists_stamped: Option<Subscription<msg::TwistStamped>>,
     /// Per gripper of the robot: its command's reader, and the object it holds.
     grippers: Vec<(
         strata_core::graph::Gripper,
         Subscription<msg::Float64MultiArray>,
         Option<usize>,
     )>,
+    /// Where the fingers are driven (by `q` index), as a gripper's position controller.
+    finger_targets: Vec<(usize, usize, f64)>,
+    /// Where each gripper's fingers were before it closed, to open them back to.
+    opened: Vec<Vec<(usize, f64)>>,
     /// The handles on objects: the object (by index), its link, the handle's frame there.
     handles: Vec<(usize, usize, nalgebra::Isometry3<f64>)>,
     /// The cell, for its objects' poses.
@@ -188,18 +200,24 @@ impl SimNode {
         let velocities = node
             .create_subscription(&t, Some(rq.clone()))
             .map_err(dds(topic))?;
-        let twists = match joints.base {
-            Some(_) => {
-                let t = crate::make_topic::<msg::Twist>(&node, ns, &options.cmd_vel, &rq)?;
-                Some(
+        let (mut twists, mut twists_stamped) = (None, None);
+        if joints.base.is_some() {
+            if options.stamped_cmd_vel {
+                let t = crate::make_topic::<msg::TwistStamped>(&node, ns, &options.cmd_vel, &rq)?;
+                twists_stamped = Some(
                     node.create_subscription(&t, Some(rq.clone()))
                         .map_err(dds("cmd_vel".into()))?,
-                )
+                );
+            } else {
+                let t = crate::make_topic::<msg::Twist>(&node, ns, &options.cmd_vel, &rq)?;
+                twists = Some(
+                    node.create_subscription(&t, Some(rq.clone()))
+                        .map_err(dds("cmd_vel".into()))?,
+                );
             }
-            None => None,
-        };
+        }
         let mut grippers = Vec::new();
-        for (gi, name) in &joints.grippers {
+        for (gi, name, _) in &joints.grippers {
             let topic = crate::Ros2Options::gripper_topic(name);
             let t = crate::make_topic::<msg::Float64MultiArray>(&node, ns, &topic, &rq)?;
             let r = node
@@ -215,13 +233,30 @@ impl SimNode {
                 Some((o, h.link, h.frame))
             })
             .collect();
+        let (q0, _) = {
+            let (m, q) = sim.truth();
+            (q, m.nv())
+        };
+        let finger_targets = joints
+            .fingers
+            .iter()
+            .map(|(_, qi, vi)| (*qi, *vi, q0[*qi]))
+            .collect();
         Ok(SimNode {
+            opened: vec![Vec::new(); grippers.len()],
+            finger_targets,
+            twists_stamped,
             cell: cell.clone(),
             grippers,
             handles,
             dt: sim.dt(),
             sim,
-            names: joints.names.clone(),
+            names: joints
+                .names
+                .iter()
+                .chain(joints.fingers.iter().map(|(n, _, _)| n))
+                .cloned()
+                .collect(),
             joints,
             options: options.clone(),
             estimator: Estimator::new(&cell.model, sensors)?,
@@ -253,7 +288,6 @@ impl SimNode {
         let t_start = self.stamp_now(&mut q);
         let epoch = ros_now() - t_start;
         let wall = Instant::now();
-        let n = self.names.len();
         let mut v = DVector::zeros(self.velocity_len());
         let mut following: Option<Following> = None;
         let mut velocity: Option<Vec<f64>> = None;
@@ -272,24 +306,49 @@ impl SimNode {
             // Commands.
             while let Ok(Some((m, _))) = self.trajectories.take() {
                 report.commands += 1;
+                report.trajectories += 1;
                 let map: Vec<Option<usize>> = m
                     .joint_names
                     .iter()
-                    .map(|j| self.names.iter().position(|x| x == j))
+                    .map(|j| self.joints.names.iter().position(|x| x == j))
                     .collect();
+                // From where the joints are, at the speed the trajectory starts with (the
+                // commanded speed: the sim's own includes the follower's correction, and
+                // feeding it back would integrate it).
                 let here: Vec<f64> = self.joints.q.iter().map(|&qi| q[qi]).collect();
-                let mut points = vec![(0.0, here.clone())];
+                let mut going = vec![0.0; here.len()];
+                if let Some(first) = m.points.first() {
+                    for (k, i) in map.iter().enumerate() {
+                        if let (Some(i), Some(x)) = (*i, first.velocities.get(k)) {
+                            going[i] = if x.is_finite() { *x } else { 0.0 };
+                        }
+                    }
+                }
+                let mut points = vec![(0.0, here.clone(), going)];
                 for p in &m.points {
-                    if p.positions.len() != map.len() {
+                    let t = p.time_from_start.secs();
+                    let finite = p
+                        .positions
+                        .iter()
+                        .chain(&p.velocities)
+                        .all(|x| x.is_finite());
+                    // A point the controller would refuse: of the wrong size, not finite,
+                    // not after the one before.
+                    if p.positions.len() != map.len()
+                        || !(p.velocities.is_empty() || p.velocities.len() == map.len())
+                        || !finite
+                        || points.last().is_some_and(|l| t <= l.0)
+                    {
                         continue;
                     }
-                    let mut x = here.clone();
+                    let (mut x, mut xd) = (here.clone(), vec![0.0; here.len()]);
                     for (k, i) in map.iter().enumerate() {
                         if let Some(i) = *i {
                             x[i] = p.positions[k];
+                            xd[i] = p.velocities.get(k).copied().unwrap_or(0.0);
                         }
                     }
-                    points.push((p.time_from_start.secs(), x));
+                    points.push((t, x, xd));
                 }
                 following = Some(Following { start: t, points });
                 velocity = None;
@@ -298,15 +357,30 @@ impl SimNode {
             }
             while let Ok(Some((m, _))) = self.velocities.take() {
                 report.commands += 1;
-                if m.data.len() == n && m.data.iter().all(|x| x.is_finite()) {
+                report.velocities += 1;
+                if m.data.len() == self.joints.names.len() && m.data.iter().all(|x| x.is_finite()) {
                     velocity = Some(m.data);
                     following = None;
                     last_command = Some((t, self.sim.true_q()));
                     resting_since = None;
                 }
             }
+            let mut twisted = Vec::new();
             if let Some(s) = &self.twists {
                 while let Ok(Some((m, _))) = s.take() {
+                    twisted.push(m);
+                }
+            }
+            if let Some(s) = &self.twists_stamped {
+                while let Ok(Some((m, _))) = s.take() {
+                    twisted.push(m.twist);
+                }
+            }
+            for m in twisted {
+                let finite = [m.linear.x, m.linear.y, m.angular.z]
+                    .iter()
+                    .all(|x| x.is_finite());
+                if finite {
                     twist = Some((t, m));
                     last_command = Some((t, self.sim.true_q()));
                     resting_since = None;
@@ -321,6 +395,10 @@ impl SimNode {
                     (Some(f), None) => follow(f, t, k, q[qi], self.options.gain),
                     (None, None) => 0.0,
                 };
+            }
+            // The fingers' position controllers.
+            for &(qi, vi, target) in &self.finger_targets {
+                v[vi] = self.options.gain * (target - q[qi]);
             }
             if let (Some((qb, vb)), Some((at, tw))) = (self.joints.base, &twist) {
                 if t - at <= self.options.cmd_vel_timeout {
@@ -393,8 +471,20 @@ impl SimNode {
                 let state = JointState {
                     header: header.clone(),
                     name: self.names.clone(),
-                    position: self.joints.q.iter().map(|&qi| q[qi]).collect(),
-                    velocity: self.joints.v.iter().map(|&vi| v[vi]).collect(),
+                    position: self
+                        .joints
+                        .q
+                        .iter()
+                        .chain(self.joints.fingers.iter().map(|(_, qi, _)| qi))
+                        .map(|&qi| q[qi])
+                        .collect(),
+                    velocity: self
+                        .joints
+                        .v
+                        .iter()
+                        .chain(self.joints.fingers.iter().map(|(_, _, vi)| vi))
+                        .map(|&vi| v[vi])
+                        .collect(),
                     effort: Vec::new(),
                 };
                 let _ = self.states.publish(state);
@@ -464,15 +554,25 @@ impl SimNode {
     /// A gripper told to close holds the object whose handle it is on (the nearest
     /// within 3 cm of its frame, as the simulator really has them); told to open, lets it go.
     fn grip(&mut self) {
+        let mut told = Vec::new();
+        for (k, (_, reader, _)) in self.grippers.iter().enumerate() {
+            while let Ok(Some((m, _))) = reader.take() {
+                if let Some(&value) = m.data.first() {
+                    told.push((k, value));
+                }
+            }
+        }
+        // Most periods nothing is told: no kinematics then.
+        if told.is_empty() {
+            return;
+        }
         let (model, q) = self.sim.truth();
         let mut data = strata_core::model::Data::new(model);
         strata_core::model::forward_kinematics(model, &mut data, &q);
         let mut commands = Vec::new();
-        for (k, (g, reader, held)) in self.grippers.iter_mut().enumerate() {
-            while let Ok(Some((m, _))) = reader.take() {
-                let Some(&value) = m.data.first() else {
-                    continue;
-                };
+        for (k, value) in told {
+            let (g, _, held) = &mut self.grippers[k];
+            {
                 let close = value > self.options.gripper_threshold;
                 let object = if close {
                     let at = data.pose(g.link) * g.frame;
@@ -495,7 +595,28 @@ impl SimNode {
             }
         }
         for (k, close, object) in commands {
-            let g = &self.grippers[k].0;
+            // The fingers, as the gripper's position controller moves them: closed until
+            // they touch the object, opened back to where they were.
+            let g = self.grippers[k].0.clone();
+            let moves = match (close, object) {
+                (true, Some(o)) => {
+                    let closed = strata_core::exec::close_fingers(
+                        &self.cell,
+                        g.link,
+                        self.cell.objects[o].link,
+                        &q,
+                    );
+                    self.opened[k] = closed.iter().map(|&(qi, _)| (qi, q[qi])).collect();
+                    closed
+                }
+                (false, _) => std::mem::take(&mut self.opened[k]),
+                _ => Vec::new(),
+            };
+            for (qi, value) in moves {
+                if let Some(f) = self.finger_targets.iter_mut().find(|f| f.0 == qi) {
+                    f.2 = value;
+                }
+            }
             let c = strata_core::exec::GripCommand {
                 gripper: g.name.clone(),
                 link: g.link,
@@ -523,8 +644,9 @@ impl SimNode {
     }
 }
 
-/// Joint `k`'s velocity following `f` at time `t` from position `x`: the segment's
-/// velocity, plus `gain` times the position error; at rest on the last point past it.
+/// Joint `k`'s velocity following `f` at time `t` from position `x`: between points, the
+/// cubic through their positions and velocities (a joint_trajectory_controller's spline),
+/// its slope plus `gain` times the position error; at rest on the last point past it.
 fn follow(f: &Following, t: f64, k: usize, x: f64, gain: f64) -> f64 {
     let tau = t - f.start;
     let Some(last) = f.points.last() else {
@@ -539,29 +661,46 @@ fn follow(f: &Following, t: f64, k: usize, x: f64, gain: f64) -> f64 {
         .position(|p| p.0 > tau)
         .unwrap_or(f.points.len() - 1)
         .max(1);
-    let (t0, p0) = (&f.points[i - 1].0, &f.points[i - 1].1);
-    let (t1, p1) = (&f.points[i].0, &f.points[i].1);
-    let span = (t1 - t0).max(1e-9);
-    let s = ((tau - t0) / span).clamp(0.0, 1.0);
-    let reference = p0[k] + (p1[k] - p0[k]) * s;
-    (p1[k] - p0[k]) / span + gain * (reference - x)
+    let (a, b) = (&f.points[i - 1], &f.points[i]);
+    let h = (b.0 - a.0).max(1e-9);
+    let s = ((tau - a.0) / h).clamp(0.0, 1.0);
+    let (p0, p1, m0, m1) = (a.1[k], b.1[k], a.2[k] * h, b.2[k] * h);
+    // Hermite basis and its derivative in s.
+    let (s2, s3) = (s * s, s * s * s);
+    let p = (2.0 * s3 - 3.0 * s2 + 1.0) * p0
+        + (s3 - 2.0 * s2 + s) * m0
+        + (-2.0 * s3 + 3.0 * s2) * p1
+        + (s3 - s2) * m1;
+    let dp = (6.0 * s2 - 6.0 * s) * p0
+        + (3.0 * s2 - 4.0 * s + 1.0) * m0
+        + (-6.0 * s2 + 6.0 * s) * p1
+        + (3.0 * s2 - 2.0 * s) * m1;
+    dp / h + gain * (p - x)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    /// By hand: a trajectory from 0 to 0.01 over 10 ms is followed at 1 rad/s on its
-    /// way, with the position error fed back, and at rest on its end point past it.
+    /// By hand: a trajectory from 0 to 0.01 over 10 ms at 1 rad/s at both ends is a
+    /// straight line followed at 1 rad/s, the position error fed back; from rest to rest
+    /// the cubic's slope peaks mid-way at 1.5 times the mean, 1.5 rad/s; at rest on its
+    /// end point past it.
     #[test]
     fn a_trajectory_is_followed_then_held_at_its_end() {
-        let f = Following {
+        let line = Following {
             start: 1.0,
-            points: vec![(0.0, vec![0.0]), (0.01, vec![0.01])],
+            points: vec![(0.0, vec![0.0], vec![1.0]), (0.01, vec![0.01], vec![1.0])],
         };
-        assert!((follow(&f, 1.005, 0, 0.005, 50.0) - 1.0).abs() < 1e-12);
-        assert!((follow(&f, 1.005, 0, 0.004, 50.0) - 1.05).abs() < 1e-12);
-        assert_eq!(follow(&f, 1.02, 0, 0.01, 50.0), 0.0);
-        assert!((follow(&f, 1.02, 0, 0.0098, 50.0) - 0.01).abs() < 1e-12);
+        assert!((follow(&line, 1.005, 0, 0.005, 50.0) - 1.0).abs() < 1e-12);
+        assert!((follow(&line, 1.005, 0, 0.004, 50.0) - 1.05).abs() < 1e-12);
+        assert_eq!(follow(&line, 1.02, 0, 0.01, 50.0), 0.0);
+        assert!((follow(&line, 1.02, 0, 0.0098, 50.0) - 0.01).abs() < 1e-12);
+        let rest = Following {
+            start: 0.0,
+            points: vec![(0.0, vec![0.0], vec![0.0]), (0.01, vec![0.01], vec![0.0])],
+        };
+        assert!((follow(&rest, 0.005, 0, 0.005, 50.0) - 1.5).abs() < 1e-12);
+        assert!(follow(&rest, 0.0, 0, 0.0, 50.0).abs() < 1e-12);
     }
 }

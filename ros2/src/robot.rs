@@ -1,7 +1,7 @@
 //! A robot of the cell driven over ROS 2: [`Ros2Robot`], a
 //! [`Backend`](strata_core::exec::Backend).
 
-use crate::limits::{JointLimits, LimitWatch, Limiter};
+use crate::limits::{braking_trajectory, JointLimits, LimitWatch, Limiter};
 use crate::msg::{self, JointState, JointTrajectory, JointTrajectoryPoint, Odometry, TfMessage};
 use crate::{node, reliable_qos, ros_now, state_qos, CommandMode, Ros2Error, Ros2Options};
 use nalgebra::{DVector, UnitQuaternion};
@@ -24,8 +24,12 @@ pub(crate) struct Joints {
     pub base: Option<(usize, usize)>,
     /// Limits, per joint of `names`.
     pub limits: Vec<JointLimits>,
-    /// The robot's grippers: by index in the cell's, with their names in the robot.
-    pub grippers: Vec<(usize, String)>,
+    /// The robot's grippers: by index in the cell's, their names in the robot, and the
+    /// finger joints of each (indices in `fingers`).
+    pub grippers: Vec<(usize, String, Vec<usize>)>,
+    /// The end effectors' finger joints (the SRDF's): read from the joint states, moved by
+    /// the grippers' own controllers, not in the arm's command. ROS name, `q` and `v` index.
+    pub fingers: Vec<(String, usize, usize)>,
 }
 
 impl Joints {
@@ -69,16 +73,9 @@ impl Joints {
             base: None,
             limits: Vec::new(),
             grippers: Vec::new(),
+            fingers: Vec::new(),
         };
-        for (gi, g) in cell.grippers.iter().enumerate() {
-            if cell
-                .robot_of_link(g.link)
-                .is_some_and(|k| cell.robots[k].name == r.name)
-            {
-                let name = g.name.strip_prefix(&prefix).unwrap_or(&g.name);
-                j.grippers.push((gi, name.to_string()));
-            }
-        }
+        let vmax = cell.model.velocity_limits();
         for (_, joint) in cell.model.actuated_joints() {
             let Some(name) = joint.name.strip_prefix(&prefix) else {
                 continue;
@@ -99,6 +96,10 @@ impl Joints {
                         joint.name
                     )))
                 }
+                _ if r.gripper_coordinates.contains(&joint.q_index) => {
+                    j.fingers
+                        .push((name.to_string(), joint.q_index, joint.v_index));
+                }
                 _ => {
                     j.names.push(name.to_string());
                     j.q.push(joint.q_index);
@@ -115,14 +116,24 @@ impl Joints {
                         } else {
                             l.upper
                         },
-                        velocity: if l.velocity > 0.0 {
-                            l.velocity
-                        } else {
-                            f64::INFINITY
-                        },
+                        // As the executor holds it (the URDF's velocity).
+                        velocity: vmax[joint.v_index],
                         acceleration,
                     });
                 }
+            }
+        }
+        for (gi, g) in cell.grippers.iter().enumerate() {
+            if cell
+                .robot_of_link(g.link)
+                .is_some_and(|k| cell.robots[k].name == r.name)
+            {
+                let name = g.name.strip_prefix(&prefix).unwrap_or(&g.name);
+                let own = strata_core::exec::gripper_fingers(cell, g.link);
+                let fingers = (0..j.fingers.len())
+                    .filter(|&k| own.contains(&j.fingers[k].1))
+                    .collect();
+                j.grippers.push((gi, name.to_string(), fingers));
             }
         }
         if j.names.is_empty() && j.base.is_none() {
@@ -161,17 +172,26 @@ pub struct Ros2Robot {
     trajectory: Option<Publisher<JointTrajectory>>,
     velocity: Option<Publisher<msg::Float64MultiArray>>,
     twist: Option<Publisher<msg::Twist>>,
-    /// Per gripper of the robot: its cell name and its command's publisher.
-    grippers: Vec<(String, Publisher<msg::Float64MultiArray>)>,
+    twist_stamped: Option<Publisher<msg::TwistStamped>>,
+    /// Per gripper of the robot: its cell name, its command's publisher, its fingers.
+    grippers: Vec<(String, Publisher<msg::Float64MultiArray>, usize)>,
     // Kept alive: its participant is the entities' own.
     _node: ros2_client::dds::Node,
     limiter: Limiter,
-    /// The latest state: positions in `joints` order, its stamp, when it arrived.
+    /// The latest state: positions of the joints then the fingers, its stamp, when it
+    /// arrived.
     position: Vec<f64>,
     stamp: f64,
     arrived: Instant,
-    /// The base's pose (x, y, θ) from odometry, if a base.
+    /// The base's pose (x, y, θ, its heading unwrapped) from odometry, if a base, and
+    /// when it arrived.
     base: Option<[f64; 3]>,
+    odometry_arrived: Instant,
+    /// The last trajectory sent: when, from where, at what speed (for a stop that brakes
+    /// from where the robot is heading).
+    sent: Option<(Instant, Vec<f64>, Vec<f64>)>,
+    /// A stop was sent since the last command.
+    stopped: bool,
     /// Camera and link by ROS frame.
     cameras: Vec<String>,
     links: Vec<String>,
@@ -255,36 +275,50 @@ impl Ros2Robot {
                 )
             }
         };
-        let twist = match joints.base {
-            Some(_) => {
+        let (mut twist, mut twist_stamped) = (None, None);
+        if joints.base.is_some() {
+            let what = format!("writer of `{}`", options.cmd_vel);
+            if options.stamped_cmd_vel {
+                let t = crate::make_topic::<msg::TwistStamped>(&node, ns, &options.cmd_vel, &rqos)?;
+                twist_stamped = Some(
+                    node.create_publisher(&t, Some(rqos.clone()))
+                        .map_err(dds(what))?,
+                );
+            } else {
                 let t = crate::make_topic::<msg::Twist>(&node, ns, &options.cmd_vel, &rqos)?;
-                Some(
-                    node.create_publisher(&t, Some(rqos))
-                        .map_err(dds(format!("writer of `{}`", options.cmd_vel)))?,
-                )
+                twist = Some(
+                    node.create_publisher(&t, Some(rqos.clone()))
+                        .map_err(dds(what))?,
+                );
             }
-            None => None,
-        };
+        }
         let mut grippers = Vec::new();
-        for (gi, name) in &joints.grippers {
+        for (gi, name, fingers) in &joints.grippers {
             let topic = Ros2Options::gripper_topic(name);
             let t =
                 crate::make_topic::<msg::Float64MultiArray>(&node, ns, &topic, &reliable_qos())?;
             let p = node
                 .create_publisher(&t, Some(reliable_qos()))
                 .map_err(dds(format!("writer of `{topic}`")))?;
-            grippers.push((cell.grippers[*gi].name.clone(), p));
+            grippers.push((cell.grippers[*gi].name.clone(), p, fingers.len()));
         }
         let n = joints.names.len();
+        let cruise = match options.command {
+            CommandMode::Trajectory { horizon, .. } => horizon as f64 * options.dt(),
+            CommandMode::Velocity { .. } => options.dt(),
+        };
         let mut robot = Ros2Robot {
             grippers,
-            limiter: Limiter::new(joints.limits.clone()),
+            limiter: Limiter::new(joints.limits.clone(), cruise),
             index: Vec::new(),
             layout: Vec::new(),
-            position: vec![f64::NAN; n],
+            position: vec![f64::NAN; n + joints.fingers.len()],
             stamp: f64::NEG_INFINITY,
             arrived: Instant::now(),
             base: None,
+            odometry_arrived: Instant::now(),
+            sent: None,
+            stopped: false,
             cameras: sensors.cameras.iter().map(|c| c.name.clone()).collect(),
             links: cell.model.links().iter().map(|l| l.name.clone()).collect(),
             poses: Vec::new(),
@@ -303,6 +337,7 @@ impl Ros2Robot {
             trajectory,
             velocity,
             twist,
+            twist_stamped,
             _node: node,
         };
         robot.wait_for_state()?;
@@ -336,7 +371,12 @@ impl Ros2Robot {
             if joints && base && self.stamp.is_finite() {
                 self.arrived = Instant::now();
                 self.next = Instant::now();
-                return Ok(());
+                return self.check_rate();
+            }
+            if strata_core::exec::stop_requested() {
+                return Err(Ros2Error::Connect(
+                    "interrupted while waiting for the robot".into(),
+                ));
             }
             if Instant::now() >= until {
                 let topic = crate::dds_topic(&self.options.namespace, &self.options.joint_states)
@@ -363,33 +403,180 @@ impl Ros2Robot {
         }
     }
 
+    /// The joint states come often enough for the watchdog: timed over 10 of them, their
+    /// period must be at most half the deadline, or every run would stop at once.
+    fn check_rate(&mut self) -> Result<(), Ros2Error> {
+        let (first, start) = (self.stats.states, Instant::now());
+        let deadline = self.options.deadline * self.options.dt();
+        let until = start + Duration::from_secs_f64((20.0 * deadline).max(0.5));
+        while self.stats.states < first + 10 && Instant::now() < until {
+            let _ = self.drain();
+            std::thread::sleep(Duration::from_micros(200));
+        }
+        let got = self.stats.states - first;
+        let period = start.elapsed().as_secs_f64() / got.max(1) as f64;
+        if got < 10 || period > deadline / 2.0 {
+            return Err(Ros2Error::Connect(format!(
+                "the joint states come every {:.1} ms, and the watchdog stops the robot after {:.1} ms without one ({} periods at {} Hz): publish them faster (the joint_state_broadcaster at the controller manager's rate), or raise `deadline`",
+                period * 1e3,
+                deadline * 1e3,
+                self.options.deadline,
+                self.options.rate
+            )));
+        }
+        self.arrived = Instant::now();
+        self.next = Instant::now();
+        Ok(())
+    }
+
+    /// Whether the robot is where the plan starts (`q0`, the cell's layout) to
+    /// `start_tolerance` on every joint and base coordinate it drives; if not, why. On the
+    /// simulator a run starts there by construction; a robot starts where it is, and the
+    /// way from there to the plan was not planned.
+    pub fn check_start(&mut self, q0: &DVector<f64>) -> Result<(), Ros2Error> {
+        let _ = self.drain();
+        let tol = self.options.start_tolerance;
+        let mut off = Vec::new();
+        for (k, &qi) in self.joints.q.iter().enumerate() {
+            let d = self.position[k] - q0.get(qi).copied().unwrap_or(f64::NAN);
+            if d.is_nan() || d.abs() > tol {
+                off.push(format!("{} by {d:+.4}", self.joints.names[k]));
+            }
+        }
+        if let (Some((qb, _)), Some(b)) = (self.joints.base, self.base) {
+            for (d, axis) in ["x", "y", "θ"].iter().enumerate() {
+                let e = b[d] - q0.get(qb + d).copied().unwrap_or(f64::NAN);
+                if e.is_nan() || e.abs() > tol {
+                    off.push(format!("base {axis} by {e:+.4}"));
+                }
+            }
+        }
+        if off.is_empty() {
+            return Ok(());
+        }
+        Err(Ros2Error::Connect(format!(
+            "the robot is not where the plan starts (to {tol}): {}; bring it there first (a plan from where it is: `cell.problem` from its configuration)",
+            off.join(", ")
+        )))
+    }
+
+    /// Bring the robot to the plan's start `q0` when it is off by at most `reach` (rad or
+    /// m) and the straight way there is free of collision on the cell's model: driven
+    /// there slowly (a gain of 2/s, the limits held), until within half the start
+    /// tolerance. How far off it was, if it moved; an error if it is farther, the way is
+    /// not free, or it does not get there in 30 s.
+    pub fn go_to_start(
+        &mut self,
+        cell: &Cell,
+        q0: &DVector<f64>,
+        reach: f64,
+    ) -> Result<Option<f64>, Ros2Error> {
+        let mut q = q0.clone();
+        let off = |robot: &mut Ros2Robot,
+                   q: &mut DVector<f64>|
+         -> Result<(f64, DVector<f64>), Ros2Error> {
+            q.copy_from(q0);
+            robot
+                .read(q)
+                .map_err(|e| Ros2Error::Connect(e.to_string()))?;
+            let d = cell.space.difference(q, q0);
+            let mut worst: f64 = 0.0;
+            for &vi in robot.joints.v.iter().chain(
+                robot
+                    .joints
+                    .base
+                    .iter()
+                    .flat_map(|(_, vb)| [*vb, vb + 1, vb + 2])
+                    .collect::<Vec<_>>()
+                    .iter(),
+            ) {
+                worst = worst.max(d[vi].abs());
+            }
+            Ok((worst, d))
+        };
+        let (first, _) = off(self, &mut q)?;
+        let tol = self.options.start_tolerance;
+        if first <= tol {
+            return Ok(None);
+        }
+        if first > reach {
+            return self.check_start(q0).map(|_| None);
+        }
+        use strata_core::collision::PathCheck;
+        let mut data = strata_core::collision::CollisionData::new(&cell.model);
+        if !cell
+            .checker
+            .validate_path(&cell.model, &cell.space, &mut data, &q, q0)
+            .is_free()
+        {
+            return Err(Ros2Error::Connect(format!(
+                "the robot is {first:.4} from the plan's start and the straight way there is not free of collision: bring it there first"
+            )));
+        }
+        let until = Instant::now() + Duration::from_secs(30);
+        let mut v = DVector::zeros(cell.model.nv());
+        loop {
+            let (worst, d) = off(self, &mut q)?;
+            if worst <= tol / 2.0 {
+                break;
+            }
+            if Instant::now() > until || strata_core::exec::stop_requested() {
+                self.stop();
+                return Err(Ros2Error::Connect(format!(
+                    "the robot did not reach the plan's start ({worst:.4} off after 30 s)"
+                )));
+            }
+            v.fill(0.0);
+            for &vi in self.joints.v.clone().iter().chain(
+                self.joints
+                    .base
+                    .iter()
+                    .flat_map(|(_, vb)| [*vb, vb + 1, vb + 2])
+                    .collect::<Vec<_>>()
+                    .iter(),
+            ) {
+                v[vi] = 2.0 * d[vi];
+            }
+            self.command(&v)
+                .map_err(|e| Ros2Error::Connect(e.to_string()))?;
+            self.step().map_err(|e| Ros2Error::Connect(e.to_string()))?;
+        }
+        self.stop();
+        // The next run's periods start afresh.
+        self.stats.periods = 0;
+        Ok(Some(first))
+    }
+
     /// Take every message that has arrived; the joints a state lacked, if it lacked some.
     fn drain(&mut self) -> Result<(), Vec<String>> {
         let mut lacking = Vec::new();
         while let Ok(Some((s, _))) = self.states.take() {
             if s.name != self.layout {
                 // A new name layout (the first state, or a driver that reorders).
-                self.index = s
-                    .name
-                    .iter()
-                    .map(|n| self.joints.names.iter().position(|m| m == n))
-                    .collect();
-                self.layout = s.name.clone();
-            }
-            let covered = self
-                .joints
-                .names
-                .iter()
-                .enumerate()
-                .all(|(k, _)| self.index.contains(&Some(k)));
-            if !covered {
-                lacking = self
+                let all: Vec<&String> = self
                     .joints
                     .names
                     .iter()
-                    .enumerate()
-                    .filter(|(k, _)| !self.index.contains(&Some(*k)))
-                    .map(|(_, n)| n.clone())
+                    .chain(self.joints.fingers.iter().map(|(n, _, _)| n))
+                    .collect();
+                self.index = s
+                    .name
+                    .iter()
+                    .map(|n| all.iter().position(|m| *m == n))
+                    .collect();
+                self.layout = s.name.clone();
+            }
+            let wanted = self.position.len();
+            if (0..wanted).any(|k| !self.index.contains(&Some(k))) {
+                let all: Vec<&String> = self
+                    .joints
+                    .names
+                    .iter()
+                    .chain(self.joints.fingers.iter().map(|(n, _, _)| n))
+                    .collect();
+                lacking = (0..wanted)
+                    .filter(|k| !self.index.contains(&Some(*k)))
+                    .map(|k| all[k].clone())
                     .collect();
                 continue;
             }
@@ -410,8 +597,17 @@ impl Ros2Robot {
         if let Some(o) = &self.odometry {
             while let Ok(Some((m, _))) = o.take() {
                 if let Some(p) = m.pose.pose.isometry() {
-                    let yaw = p.rotation.euler_angles().2;
+                    let mut yaw = p.rotation.euler_angles().2;
+                    // The heading unwrapped: odometry's is in (−π, π], the planar joint's
+                    // is not wrapped.
+                    if let Some([_, _, before]) = self.base {
+                        let turn = (yaw - before + std::f64::consts::PI)
+                            .rem_euclid(std::f64::consts::TAU)
+                            - std::f64::consts::PI;
+                        yaw = before + turn;
+                    }
                     self.base = Some([p.translation.x, p.translation.y, yaw]);
+                    self.odometry_arrived = Instant::now();
                 }
             }
         }
@@ -445,44 +641,57 @@ impl Ros2Robot {
         }
     }
 
+    /// Send the command: the limited velocity from the measured state, or (`hold`) a
+    /// stop that brakes from where the last command has the robot heading.
     fn publish(&mut self, hold: bool) -> Result<(), BackendError> {
         let dt = self.options.dt();
         let n = self.joints.names.len();
         let send =
             |e: String| BackendError::Rejected(format!("the command could not be sent: {e}"));
-        if let Some(p) = &self.trajectory {
-            let CommandMode::Trajectory { horizon, .. } = self.options.command else {
-                return Ok(());
+        if let (Some(p), CommandMode::Trajectory { horizon, .. }) =
+            (&self.trajectory, &self.options.command)
+        {
+            let (from, speed, cruise) = if hold && self.stopped {
+                // Told to stop already: the braking it was sent ends at rest.
+                (Vec::new(), Vec::new(), 0)
+            } else if hold {
+                match &self.sent {
+                    // Still cruising on the last command: brake from there, at that speed,
+                    // never back to a stale reading.
+                    Some((at, q0, v)) if at.elapsed().as_secs_f64() < *horizon as f64 * dt => {
+                        let tau = at.elapsed().as_secs_f64();
+                        let here = (0..n).map(|i| q0[i] + v[i] * tau).collect();
+                        (here, v.clone(), 0)
+                    }
+                    // Braking already, or never sent: it ends at rest on its own.
+                    Some(_) => (Vec::new(), Vec::new(), 0),
+                    None => (self.q.iter().copied().collect(), vec![0.0; n], 0),
+                }
+            } else {
+                let v: Vec<f64> = (0..n).map(|i| self.q_vel(i)).collect();
+                (self.q.iter().copied().collect(), v, *horizon)
             };
-            let mut points = Vec::with_capacity(horizon);
-            let steps = if hold { 1 } else { horizon };
-            for k in 1..=steps {
-                let t = k as f64 * dt;
-                let last = k == steps;
-                let v: Vec<f64> = (0..n)
-                    .map(|i| if hold { 0.0 } else { self.q_vel(i) })
+            if n > 0 && !from.is_empty() {
+                let points = braking_trajectory(&from, &speed, &self.joints.limits, dt, cruise)
+                    .into_iter()
+                    .map(|(t, positions, velocities)| JointTrajectoryPoint {
+                        positions,
+                        velocities,
+                        accelerations: Vec::new(),
+                        effort: Vec::new(),
+                        time_from_start: msg::Time::from_secs(t),
+                    })
                     .collect();
-                points.push(JointTrajectoryPoint {
-                    positions: (0..n)
-                        .map(|i| {
-                            let l = &self.joints.limits[i];
-                            (self.q[i] + v[i] * t).clamp(l.lower, l.upper)
-                        })
-                        .collect(),
-                    // At rest at the horizon's end: a robot that hears nothing more stops there.
-                    velocities: if last { vec![0.0; n] } else { v },
-                    accelerations: Vec::new(),
-                    effort: Vec::new(),
-                    time_from_start: msg::Time::from_secs(t),
-                });
+                p.publish(JointTrajectory {
+                    header: msg::Header::default(),
+                    joint_names: self.joints.names.clone(),
+                    points,
+                })
+                .map_err(|e| send(format!("{e:?}")))?;
             }
-            p.publish(JointTrajectory {
-                header: msg::Header::default(),
-                joint_names: self.joints.names.clone(),
-                points,
-            })
-            .map_err(|e| send(format!("{e:?}")))?;
+            self.sent = (!hold).then(|| (Instant::now(), from, speed));
         }
+        self.stopped = hold;
         if let Some(p) = &self.velocity {
             let data = (0..n)
                 .map(|i| if hold { 0.0 } else { self.q_vel(i) })
@@ -493,20 +702,32 @@ impl Ros2Robot {
             })
             .map_err(|e| send(format!("{e:?}")))?;
         }
-        if let (Some(p), Some((_, vb)), Some([_, _, yaw])) =
-            (&self.twist, self.joints.base, self.base)
-        {
-            let (vx, vy, w) = if hold {
+        if let (Some((_, vb)), Some([_, _, yaw])) = (self.joints.base, self.base) {
+            let (mut vx, mut vy, mut w) = if hold {
                 (0.0, 0.0, 0.0)
             } else {
                 (self.v[vb], self.v[vb + 1], self.v[vb + 2])
             };
+            // Into the base's speed and turn rate, scaled as a whole.
+            let s = [
+                1.0,
+                self.options.base_speed / vx.hypot(vy),
+                self.options.base_turn / w.abs(),
+            ]
+            .into_iter()
+            .filter(|x| x.is_finite())
+            .fold(f64::INFINITY, f64::min);
+            if !(vx.is_finite() && vy.is_finite() && w.is_finite()) {
+                (vx, vy, w) = (0.0, 0.0, 0.0);
+            } else if s < 1.0 {
+                (vx, vy, w) = (vx * s, vy * s, w * s);
+            }
             // The planar joint moves in the odometry frame; the base takes its own.
-            let (c, s) = (yaw.cos(), yaw.sin());
-            p.publish(msg::Twist {
+            let (c, sn) = (yaw.cos(), yaw.sin());
+            let twist = msg::Twist {
                 linear: msg::Vector3 {
-                    x: c * vx + s * vy,
-                    y: -s * vx + c * vy,
+                    x: c * vx + sn * vy,
+                    y: -sn * vx + c * vy,
                     z: 0.0,
                 },
                 angular: msg::Vector3 {
@@ -514,8 +735,18 @@ impl Ros2Robot {
                     y: 0.0,
                     z: w,
                 },
-            })
-            .map_err(|e| send(format!("{e:?}")))?;
+            };
+            if let Some(p) = &self.twist {
+                p.publish(twist).map_err(|e| send(format!("{e:?}")))?;
+            }
+            if let Some(p) = &self.twist_stamped {
+                let header = msg::Header {
+                    stamp: msg::Time::from_secs(ros_now()),
+                    frame_id: "base_link".into(),
+                };
+                p.publish(msg::TwistStamped { header, twist })
+                    .map_err(|e| send(format!("{e:?}")))?;
+            }
         }
         Ok(())
     }
@@ -534,9 +765,25 @@ impl Robot for Ros2Robot {
         if self.arrived.elapsed().as_secs_f64() > deadline {
             return Err(BackendError::LinkLost { last: self.stamp });
         }
+        // A base driven on a pose nobody updates is driven blind.
+        if self.joints.base.is_some()
+            && self.odometry_arrived.elapsed().as_secs_f64() > 10.0 * deadline
+        {
+            return Err(BackendError::Fault(format!(
+                "no odometry on `{}` for {:.0} ms",
+                self.options.odometry,
+                self.odometry_arrived.elapsed().as_secs_f64() * 1e3
+            )));
+        }
+        let n = self.joints.q.len();
         for (k, &qi) in self.joints.q.iter().enumerate() {
             if qi < q.len() {
                 q[qi] = self.position[k];
+            }
+        }
+        for (k, (_, qi, _)) in self.joints.fingers.iter().enumerate() {
+            if *qi < q.len() {
+                q[*qi] = self.position[n + k];
             }
         }
         if let (Some((qb, _)), Some([x, y, yaw])) = (self.joints.base, self.base) {
@@ -595,9 +842,11 @@ impl Robot for Ros2Robot {
     }
 
     fn grip(&mut self, command: &GripCommand) -> Result<(), BackendError> {
-        // Finger joints of the model move with the joint command (the executor waits for
-        // their readings); the gripper's own controller is told to open or close.
-        let Some((_, p)) = self.grippers.iter().find(|(n, _)| *n == command.gripper) else {
+        // The gripper's own controller is told to open or close, a value per finger joint
+        // of the model (one when it models none); the executor waits for the fingers'
+        // readings.
+        let Some((_, p, fingers)) = self.grippers.iter().find(|(n, _, _)| *n == command.gripper)
+        else {
             return Err(BackendError::Gripper {
                 gripper: command.gripper.clone(),
                 action: if command.close { "close" } else { "open" },
@@ -611,7 +860,7 @@ impl Robot for Ros2Robot {
         };
         p.publish(msg::Float64MultiArray {
             layout: msg::MultiArrayLayout::default(),
-            data: vec![value],
+            data: vec![value; (*fingers).max(1)],
         })
         .map_err(|e| BackendError::Gripper {
             gripper: command.gripper.clone(),

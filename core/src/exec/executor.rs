@@ -984,16 +984,27 @@ impl<'a> Executor<'a> {
         // The segment's report keeps the errors of its last tick evaluated.
         self.readings = stack.readings;
         // End of the segment: its time elapsed and, with camera tasks, converged.
-        if tp >= seg.end() - 1e-12 {
-            if !self.run.camera_tasks || !ctrl.converge {
-                // A gripper closes on an object once the robot is there: a robot over a
-                // link lags its commands, and what it closes on at an offset it carries
-                // at that offset. Waited for at most the settle time.
-                let waited = t - self.run.start - (seg.end() - seg.start());
-                if waited >= options.settle || !self.closes_on_object() || self.arrived() {
-                    return self.end("time");
-                }
+        let mut waiting = false;
+        if tp >= seg.end() - 1e-12 && (!self.run.camera_tasks || !ctrl.converge) {
+            // A gripper closes on an object, or lets one go, once the robot is there: a
+            // robot over a link lags its commands, and what it closes on at an offset it
+            // carries at that offset, what it lets go of early is put down off its place.
+            // Waited for at most the settle time, and said when it runs out.
+            let waited = t - self.run.start - (seg.end() - seg.start());
+            if !(self.closes_on_object() || self.releases_next()) || self.arrived() {
+                return self.end("time");
             }
+            if waited >= options.settle {
+                self.pending.push(format!(
+                    "the robot did not reach the grasp within the settle time ({:.1} s): the gripper closes or opens {:.2} mrad (or mm) off it",
+                    options.settle,
+                    self.arrival_error() * 1e3
+                ));
+                return self.end("time");
+            }
+            waiting = true;
+        }
+        if tp >= seg.end() - 1e-12 && !waiting {
             if converged {
                 let since = *self.run.below_since.get_or_insert(t);
                 if t - since >= options.dwell - 1e-12 {
@@ -1147,13 +1158,44 @@ impl<'a> Executor<'a> {
         })
     }
 
+    /// Whether the next segment starts by opening a gripper on an object.
+    fn releases_next(&self) -> bool {
+        let Some(next) = self.controllers.get(self.segment + 1) else {
+            return false;
+        };
+        let (Some(from), Some(to)) = (
+            self.graph.states.get(next.states.0),
+            self.graph.states.get(next.states.1),
+        ) else {
+            return false;
+        };
+        let after = to.grasps();
+        from.grasps().iter().any(|g| {
+            !after.contains(g)
+                && self.graph.handles.get(g.handle).is_some_and(|h| !h.fixed)
+                && self
+                    .handle_object
+                    .get(g.handle)
+                    .copied()
+                    .flatten()
+                    .is_some()
+        })
+    }
+
     /// Whether the robots are where the plan has them now, to [`ARRIVAL_TOLERANCE`] on
     /// every actuated coordinate.
     fn arrived(&self) -> bool {
+        self.arrival_error() <= ARRIVAL_TOLERANCE
+    }
+
+    /// The largest distance of an actuated coordinate from the plan's now (rad or m).
+    fn arrival_error(&self) -> f64 {
         let d = self.cell.space.difference(&self.q, &self.q_ref);
         d.iter()
             .zip(&self.actuated)
-            .all(|(e, &a)| !a || e.abs() <= ARRIVAL_TOLERANCE)
+            .filter(|(_, &a)| a)
+            .map(|(e, _)| e.abs())
+            .fold(0.0, f64::max)
     }
 
     fn gripper_event(&mut self, close: bool) {

@@ -41,6 +41,25 @@ use crate::plan::Plan;
 use crate::record::Recorder;
 use crate::vision::Sensors;
 
+/// The configuration coordinates (indices in `q`) of the fingers of the gripper on
+/// `link`: the robot's end-effector joints that move a part of the gripper.
+pub fn gripper_fingers(cell: &Cell, link: usize) -> Vec<usize> {
+    fingers::of_gripper(cell, link)
+}
+
+/// The fingers of the gripper on `link` closed on the object on `object_link` from `q`:
+/// each moved toward its closed value together, stopped as one would touch the object
+/// (what the executor's reference does; a simulator of a robot's gripper does the same).
+/// `(coordinate in q, value)`.
+pub fn close_fingers(
+    cell: &Cell,
+    link: usize,
+    object_link: usize,
+    q: &nalgebra::DVector<f64>,
+) -> Vec<(usize, f64)> {
+    fingers::closed_on(cell, &fingers::of_gripper(cell, link), object_link, q)
+}
+
 /// Set by [`request_stop`]: every run in the process stops at its next tick.
 static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 

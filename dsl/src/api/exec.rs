@@ -909,7 +909,16 @@ fn run(
             Box::new(Simulator::new(cell, sensors.clone(), faults, &q0, dt).map_err(script_error)?)
         }
         Target::Ros2(o) => {
-            Box::new(strata_ros2::Ros2Robot::connect(cell, &sensors, o).map_err(script_error)?)
+            let mut robot =
+                strata_ros2::Ros2Robot::connect(cell, &sensors, o).map_err(script_error)?;
+            // A robot a little off the plan's start (the last run's end) is brought there
+            // first, on a straight way checked free; farther off, the run is refused.
+            if let Some(off) = robot.go_to_start(cell, &q0, 0.2).map_err(script_error)? {
+                println!(
+                    "ros2: the robot was {off:.4} from the plan's start: brought there on a straight way free of collision"
+                );
+            }
+            Box::new(robot)
         }
     };
     // Recordings asked by the script (inside its folders), or by `strata run --record` /
@@ -1058,8 +1067,8 @@ fn serve(
         })
         .map_err(script_error)?;
     println!(
-        "sim-node: served {:.3} s ({} periods, {} late), {} commands",
-        report.time, report.periods, report.late, report.commands
+        "sim-node: served {:.3} s ({} periods, {} late), {} commands: {} trajectories, {} velocity commands",
+        report.time, report.periods, report.late, report.commands, report.trajectories, report.velocities
     );
     for (name, pose) in &report.objects {
         let t = pose.translation.vector;

@@ -44,6 +44,10 @@ pub(crate) fn ros2(m: &Map) -> Fallible<Ros2Ref> {
             "connect_timeout",
             "gripper_open",
             "gripper_closed",
+            "base_speed",
+            "base_turn",
+            "stamped_cmd_vel",
+            "start_tolerance",
         ],
     )?;
     let d = Ros2Options::default();
@@ -53,7 +57,7 @@ pub(crate) fn ros2(m: &Map) -> Fallible<Ros2Ref> {
         None => d.domain,
     };
     let horizon = match m.get("horizon") {
-        Some(v) => whole(v, "ros2 option `horizon`", range(1.0, 1000.0))? as usize,
+        Some(v) => whole(v, "ros2 option `horizon`", range(2.0, 1000.0))? as usize,
         None => 5,
     };
     let controller = text(m, "controller")?;
@@ -83,14 +87,17 @@ pub(crate) fn ros2(m: &Map) -> Fallible<Ros2Ref> {
         Some(v) if v.is_unit() => None,
         Some(_) => text(m, "poses")?,
     };
-    let reliable_state = match m.get("reliable_state") {
-        None => d.reliable_state,
-        Some(v) => v.as_bool().map_err(|t| {
-            script_error(format!(
-                "ros2 option `reliable_state`: expected true or false, got {t}"
-            ))
-        })?,
+    let flag = |key: &str, default: bool| -> Fallible<bool> {
+        match m.get(key) {
+            None => Ok(default),
+            Some(v) => v.as_bool().map_err(|t| {
+                script_error(format!(
+                    "ros2 option `{key}`: expected true or false, got {t}"
+                ))
+            }),
+        }
     };
+    let reliable_state = flag("reliable_state", d.reliable_state)?;
     let o = Ros2Options {
         domain,
         namespace: text(m, "namespace")?.unwrap_or(d.namespace.clone()),
@@ -107,6 +114,10 @@ pub(crate) fn ros2(m: &Map) -> Fallible<Ros2Ref> {
         connect_timeout: opt_num(m, "connect_timeout", d.connect_timeout)?,
         gripper_open: opt_num(m, "gripper_open", d.gripper_open)?,
         gripper_closed: opt_num(m, "gripper_closed", d.gripper_closed)?,
+        base_speed: opt_num(m, "base_speed", d.base_speed)?,
+        base_turn: opt_num(m, "base_turn", d.base_turn)?,
+        stamped_cmd_vel: flag("stamped_cmd_vel", d.stamped_cmd_vel)?,
+        start_tolerance: opt_num(m, "start_tolerance", d.start_tolerance)?,
     };
     o.validate().map_err(script_error)?;
     Ok(Ros2Ref(o))
@@ -131,7 +142,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
     reg.section("On a real robot (ROS 2)");
     reg.doc(
         "ros2(options: map) -> Ros2",
-        "A robot driven by ros2_control over ROS 2, for `cell.execute(plan, rules, ros2(...))` in place of `sim(...)`; no ROS installation is needed. Options: `domain` (the DDS domain, 0 to 232, default 0), `namespace` (`\"/tiago\"`), `robot` (which of the cell's robots; default the only one), `rate` (control rate, Hz, default 500), `command` (`\"trajectory\"`, the default: a short `trajectory_msgs/JointTrajectory` to a joint_trajectory_controller, so that the robot stops at its end if Strata dies; or `\"velocity\"`: `std_msgs/Float64MultiArray` to a JointGroupVelocityController, which keeps the last velocity: see the book's \"On a real robot\"), `controller` (its name; default `joint_trajectory_controller` or `velocity_controller`), `horizon` (periods each trajectory reaches, 1 to 1000, default 5), `joint_states`, `odometry`, `cmd_vel` (topics relative to the namespace; defaults `joint_states`, `odom`, `cmd_vel`), `poses` (the `tf2_msgs/TFMessage` topic of `camera → body` transforms, default `tf`; `()` for none), `deadline` (periods without a joint state before the robot is stopped, default 3), `reliable_state` (read the joint states reliably; default best effort, which matches either publisher), `acceleration` (the joints' acceleration limit, rad/s², default 10: URDF has none), `connect_timeout` (s to wait for the first joint state, default 10), `gripper_open`, `gripper_closed` (what a gripper's controller is sent, as `std_msgs/Float64MultiArray` on `<gripper>_controller/commands`, to open and close it; default 0 and 1).",
+        "A robot driven by ros2_control over ROS 2, for `cell.execute(plan, rules, ros2(...))` in place of `sim(...)`; no ROS installation is needed. Options: `domain` (the DDS domain, 0 to 232, default 0), `namespace` (`\"/tiago\"`), `robot` (which of the cell's robots; default the only one), `rate` (control rate, Hz, default 500), `command` (`\"trajectory\"`, the default: a short `trajectory_msgs/JointTrajectory` to a joint_trajectory_controller, so that the robot stops at its end if Strata dies; or `\"velocity\"`: `std_msgs/Float64MultiArray` to a JointGroupVelocityController, which keeps the last velocity: see the book's \"On a real robot\"), `controller` (its name; default `joint_trajectory_controller` or `velocity_controller`), `horizon` (periods each trajectory holds the commanded velocity before braking to rest at the acceleration limits, 2 to 1000, default 5), `joint_states`, `odometry`, `cmd_vel` (topics relative to the namespace; defaults `joint_states`, `odom`, `cmd_vel`), `poses` (the `tf2_msgs/TFMessage` topic of `camera → body` transforms, default `tf`; `()` for none), `deadline` (periods without a joint state before the robot is stopped, default 3), `reliable_state` (read the joint states reliably; default best effort, which matches either publisher), `acceleration` (the joints' acceleration limit, rad/s², default 10: URDF has none), `connect_timeout` (s to wait for the first joint state, default 10), `gripper_open`, `gripper_closed` (what a gripper's controller is sent, as `std_msgs/Float64MultiArray` on `<gripper>_controller/commands`, one value per finger joint the model has of it (one if none), to open and close it; default 0 and 1), `base_speed` (m/s, default 1.5), `base_turn` (rad/s, default 2: a mobile base's velocity is scaled into them; set them to the base's, and plan within them), `stamped_cmd_vel` (send the base's velocity as `geometry_msgs/TwistStamped`, as diff_drive_controller takes it; default true, false for `Twist`), `start_tolerance` (rad or m, default 0.01: a run refuses to start unless the robot is that close to the plan's start on every joint).",
     )
     .register_fn("ros2", |m: Map| ros2(&m));
     reg.doc(
