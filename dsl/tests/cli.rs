@@ -626,7 +626,7 @@ fn the_books_command_table_matches_the_help() {
         .collect();
     assert_eq!(
         commands,
-        ["run", "check", "repl", "inspect", "bench", "sweep", "doc"]
+        ["run", "sim-node", "check", "repl", "inspect", "bench", "sweep", "doc"]
     );
     for c in commands {
         let row = book

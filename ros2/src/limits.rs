@@ -313,7 +313,7 @@ mod tests {
 
     /// By hand: 0.02 rad from its upper limit with 2 rad/s² to stop after a period's
     /// cruise of 2 ms, a joint may head there at the v of v·0.002 + v²/(2·2) = 0.02,
-    /// 2(−0.002 + √(0.002² + 0.02)) = 0.278869 rad/s, and away from it at full speed.
+    /// 2(−0.002 + √(0.002² + 0.02)) = 0.278871 rad/s, and away from it at full speed.
     #[test]
     fn a_limit_ahead_caps_the_speed_to_the_braking_distance() {
         let l = vec![JointLimits {
@@ -329,7 +329,7 @@ mod tests {
         let r = lim.limit(&q, &mut v, 0.002);
         let want = 2.0 * (-0.002 + (0.002f64.powi(2) + 0.02).sqrt());
         assert!(
-            (v[0] - want).abs() < 1e-12 && (want - 0.278869).abs() < 1e-6,
+            (v[0] - want).abs() < 1e-12 && (want - 0.278871).abs() < 1e-6,
             "{}",
             v[0]
         );
