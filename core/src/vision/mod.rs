@@ -20,6 +20,7 @@ mod noise;
 mod pnp;
 mod sensors;
 mod tag;
+pub mod tracking;
 
 pub use bundle::{estimate_body_pose, BundleEstimate, BundleTag};
 pub use camera::{
