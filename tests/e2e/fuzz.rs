@@ -1464,7 +1464,9 @@ fn fuzz_script_calls_over_every_signature() {
                     let mut v = v.into_array().unwrap_or_default();
                     let text = v.pop().map(|t| t.to_string()).unwrap_or_default();
                     let value = v.pop().unwrap_or_default();
-                    if all_fit && (dynamic_nan(&value) || has_nan(&text)) {
+                    // `fmt` prints what it is given: a NaN in (a missing figure) is `NaN`
+                    // out, by design; every other function must not make one.
+                    if all_fit && c.name != "fmt" && (dynamic_nan(&value) || has_nan(&text)) {
                         report.fail(
                             "script",
                             i,
