@@ -312,9 +312,13 @@ fn a_robot_on_cyclone_dds_is_driven() {
     if !namespaces() {
         return;
     }
-    let cyclone = Command::new("python3")
-        .args(["-c", "import cyclonedds"])
-        .status();
+    let cyclone = {
+        // Loading Python and the DDS library is not done while another test's robot runs.
+        let _one = ONE.lock().unwrap_or_else(|e| e.into_inner());
+        Command::new("python3")
+            .args(["-c", "import cyclonedds"])
+            .status()
+    };
     if !cyclone.is_ok_and(|s| s.success()) {
         eprintln!("skipped: no Cyclone DDS for Python (`pip install cyclonedds==11.0.1`, the README's install step)");
         return;

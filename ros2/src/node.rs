@@ -251,12 +251,7 @@ impl SimNode {
             handles,
             dt: sim.dt(),
             sim,
-            names: joints
-                .names
-                .iter()
-                .chain(joints.fingers.iter().map(|(n, _, _)| n))
-                .cloned()
-                .collect(),
+            names: joints.state_names(),
             joints,
             options: options.clone(),
             estimator: Estimator::new(&cell.model, sensors)?,

@@ -33,6 +33,20 @@ pub(crate) struct Joints {
 }
 
 impl Joints {
+    /// The names a joint state must carry: the driven joints, then the fingers.
+    pub(crate) fn state_names(&self) -> Vec<String> {
+        let fingers = self.fingers.iter().map(|(n, _, _)| n);
+        self.names.iter().chain(fingers).cloned().collect()
+    }
+
+    /// The velocity coordinates the robot is driven on: its joints, then its base's.
+    pub(crate) fn driven(&self) -> Vec<usize> {
+        let base = self.base.iter().flat_map(|&(_, vb)| [vb, vb + 1, vb + 2]);
+        self.v.iter().copied().chain(base).collect()
+    }
+}
+
+impl Joints {
     /// The joints of robot `robot` (the only one when `None`) of `cell`.
     pub(crate) fn of(
         cell: &Cell,
@@ -163,9 +177,15 @@ pub struct RobotStats {
 pub struct Ros2Robot {
     options: Ros2Options,
     joints: Joints,
-    /// Per name of the last state's layout, its joint in `joints`.
+    /// Per name of the last state's layout, its place in `names`; whether that layout
+    /// has every one of them.
     index: Vec<Option<usize>>,
     layout: Vec<String>,
+    covered: bool,
+    /// What a state must carry ([`Joints::state_names`]), and the velocity coordinates
+    /// driven ([`Joints::driven`]).
+    names: Vec<String>,
+    driven: Vec<usize>,
     states: Subscription<JointState>,
     odometry: Option<Subscription<Odometry>>,
     tf: Option<Subscription<TfMessage>>,
@@ -312,6 +332,9 @@ impl Ros2Robot {
             limiter: Limiter::new(joints.limits.clone(), cruise),
             index: Vec::new(),
             layout: Vec::new(),
+            covered: false,
+            names: joints.state_names(),
+            driven: joints.driven(),
             position: vec![f64::NAN; n + joints.fingers.len()],
             stamp: f64::NEG_INFINITY,
             arrived: Instant::now(),
@@ -480,18 +503,11 @@ impl Ros2Robot {
                 .read(q)
                 .map_err(|e| Ros2Error::Connect(e.to_string()))?;
             let d = cell.space.difference(q, q0);
-            let mut worst: f64 = 0.0;
-            for &vi in robot.joints.v.iter().chain(
-                robot
-                    .joints
-                    .base
-                    .iter()
-                    .flat_map(|(_, vb)| [*vb, vb + 1, vb + 2])
-                    .collect::<Vec<_>>()
-                    .iter(),
-            ) {
-                worst = worst.max(d[vi].abs());
-            }
+            let worst = robot
+                .driven
+                .iter()
+                .map(|&vi| d[vi].abs())
+                .fold(0.0, f64::max);
             Ok((worst, d))
         };
         let (first, _) = off(self, &mut q)?;
@@ -527,14 +543,7 @@ impl Ros2Robot {
                 )));
             }
             v.fill(0.0);
-            for &vi in self.joints.v.clone().iter().chain(
-                self.joints
-                    .base
-                    .iter()
-                    .flat_map(|(_, vb)| [*vb, vb + 1, vb + 2])
-                    .collect::<Vec<_>>()
-                    .iter(),
-            ) {
+            for &vi in &self.driven {
                 v[vi] = 2.0 * d[vi];
             }
             self.command(&v)
@@ -552,31 +561,20 @@ impl Ros2Robot {
         let mut lacking = Vec::new();
         while let Ok(Some((s, _))) = self.states.take() {
             if s.name != self.layout {
-                // A new name layout (the first state, or a driver that reorders).
-                let all: Vec<&String> = self
-                    .joints
-                    .names
-                    .iter()
-                    .chain(self.joints.fingers.iter().map(|(n, _, _)| n))
-                    .collect();
+                // A new name layout (the first state, or a driver that reorders): mapped
+                // once, not per state.
                 self.index = s
                     .name
                     .iter()
-                    .map(|n| all.iter().position(|m| *m == n))
+                    .map(|n| self.names.iter().position(|m| m == n))
                     .collect();
+                self.covered = (0..self.names.len()).all(|k| self.index.contains(&Some(k)));
                 self.layout = s.name.clone();
             }
-            let wanted = self.position.len();
-            if (0..wanted).any(|k| !self.index.contains(&Some(k))) {
-                let all: Vec<&String> = self
-                    .joints
-                    .names
-                    .iter()
-                    .chain(self.joints.fingers.iter().map(|(n, _, _)| n))
-                    .collect();
-                lacking = (0..wanted)
+            if !self.covered {
+                lacking = (0..self.names.len())
                     .filter(|k| !self.index.contains(&Some(*k)))
-                    .map(|k| all[k].clone())
+                    .map(|k| self.names[k].clone())
                     .collect();
                 continue;
             }

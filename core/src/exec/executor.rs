@@ -1131,57 +1131,6 @@ impl<'a> Executor<'a> {
         self.stop_short("not converged");
     }
 
-    /// Close the grippers whose grasps the segment's end state holds and its start state
-    /// does not (at the end of an approach), or open those it lets go (at the start of a
-    /// retreat), into `self.grip`. By the states' grasps, not their kinds: on a handover
-    /// or with a second object, one gripper keeps holding while another approaches or
-    /// retreats, and must not be touched. Grasps of fixed handles close nothing.
-    /// Whether the segment ends by closing a gripper on an object.
-    fn closes_on_object(&self) -> bool {
-        let ctrl = &self.controllers[self.segment];
-        let (Some(from), Some(to)) = (
-            self.graph.states.get(ctrl.states.0),
-            self.graph.states.get(ctrl.states.1),
-        ) else {
-            return false;
-        };
-        let before = from.grasps();
-        to.grasps().iter().any(|g| {
-            !before.contains(g)
-                && self.graph.handles.get(g.handle).is_some_and(|h| !h.fixed)
-                && self
-                    .handle_object
-                    .get(g.handle)
-                    .copied()
-                    .flatten()
-                    .is_some()
-        })
-    }
-
-    /// Whether the next segment starts by opening a gripper on an object.
-    fn releases_next(&self) -> bool {
-        let Some(next) = self.controllers.get(self.segment + 1) else {
-            return false;
-        };
-        let (Some(from), Some(to)) = (
-            self.graph.states.get(next.states.0),
-            self.graph.states.get(next.states.1),
-        ) else {
-            return false;
-        };
-        let after = to.grasps();
-        from.grasps().iter().any(|g| {
-            !after.contains(g)
-                && self.graph.handles.get(g.handle).is_some_and(|h| !h.fixed)
-                && self
-                    .handle_object
-                    .get(g.handle)
-                    .copied()
-                    .flatten()
-                    .is_some()
-        })
-    }
-
     /// Whether the robots are where the plan has them now, to [`ARRIVAL_TOLERANCE`] on
     /// every actuated coordinate.
     fn arrived(&self) -> bool {
@@ -1198,6 +1147,45 @@ impl<'a> Executor<'a> {
             .fold(0.0, f64::max)
     }
 
+    /// Whether the segment ends by closing a gripper on an object.
+    fn closes_on_object(&self) -> bool {
+        let (from, to) = self.controllers[self.segment].states;
+        self.gains_object_grasp(from, to)
+    }
+
+    /// Whether the next segment starts by opening a gripper on an object: its end lacks a
+    /// grasp of one its start has.
+    fn releases_next(&self) -> bool {
+        self.controllers
+            .get(self.segment + 1)
+            .is_some_and(|next| self.gains_object_grasp(next.states.1, next.states.0))
+    }
+
+    /// Whether state `to` has a grasp of an object (not a fixed handle) that state `from`
+    /// has not.
+    fn gains_object_grasp(&self, from: usize, to: usize) -> bool {
+        let (Some(from), Some(to)) = (self.graph.states.get(from), self.graph.states.get(to))
+        else {
+            return false;
+        };
+        let before = from.grasps();
+        to.grasps().iter().any(|g| {
+            !before.contains(g)
+                && self.graph.handles.get(g.handle).is_some_and(|h| !h.fixed)
+                && self
+                    .handle_object
+                    .get(g.handle)
+                    .copied()
+                    .flatten()
+                    .is_some()
+        })
+    }
+
+    /// Close the grippers whose grasps the segment's end state holds and its start state
+    /// does not (at the end of an approach), or open those it lets go (at the start of a
+    /// retreat), into `self.grip`. By the states' grasps, not their kinds: on a handover
+    /// or with a second object, one gripper keeps holding while another approaches or
+    /// retreats, and must not be touched. Grasps of fixed handles close nothing.
     fn gripper_event(&mut self, close: bool) {
         self.grip.clear();
         self.grip_texts.clear();
