@@ -213,6 +213,47 @@ pub fn fit_rigid(
     )
 }
 
+/// A sinusoid `x(t) = c + A cos(ω (t − delay))` fitted to samples.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sinusoid {
+    /// Its amplitude A (≥ 0).
+    pub amplitude: f64,
+    /// Its delay (s): the phase lag over ω, in `(−π/ω, π/ω]`.
+    pub delay: f64,
+    /// Its offset c.
+    pub offset: f64,
+}
+
+/// The least-squares fit of `a cos ωt + b sin ωt + c` to samples `(t, x)`, as an amplitude,
+/// a delay and an offset; `None` with fewer than three samples or when they do not fix
+/// the three coefficients (all at one phase).
+pub fn fit_sinusoid(samples: &[(f64, f64)], omega: f64) -> Option<Sinusoid> {
+    if samples.len() < 3 || !(omega.is_finite() && omega > 0.0) {
+        return None;
+    }
+    let mut m = Matrix3::zeros();
+    let mut r = Vector3::zeros();
+    for &(t, x) in samples {
+        let phi = Vector3::new((omega * t).cos(), (omega * t).sin(), 1.0);
+        m += phi * phi.transpose();
+        r += phi * x;
+    }
+    // Relative to the scale of the normal matrix: samples at one phase make it rank one.
+    let det = m.determinant().abs();
+    if det.is_nan() || det <= 1e-9 * m.norm().powi(3) {
+        return None;
+    }
+    let c = m.try_inverse().map(|inv| inv * r)?;
+    if !c.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    Some(Sinusoid {
+        amplitude: c.x.hypot(c.y),
+        delay: c.y.atan2(c.x) / omega,
+        offset: c.z,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -225,6 +266,22 @@ mod tests {
 
     fn max_abs_diff(a: &Isometry3<f64>, b: &Isometry3<f64>) -> f64 {
         (a.to_homogeneous() - b.to_homogeneous()).abs().max()
+    }
+
+    /// A sampled `2 + 0.7 cos(1.3 (t − 0.4))` is fitted back exactly; a single phase is
+    /// refused.
+    #[test]
+    fn a_sinusoid_is_fitted_back() {
+        let s: Vec<(f64, f64)> = (0..200)
+            .map(|k| {
+                let t = k as f64 * 0.05;
+                (t, 2.0 + 0.7 * (1.3 * (t - 0.4)).cos())
+            })
+            .collect();
+        let f = fit_sinusoid(&s, 1.3).unwrap();
+        assert!((f.amplitude - 0.7).abs() < 1e-12 && (f.delay - 0.4).abs() < 1e-12);
+        assert!((f.offset - 2.0).abs() < 1e-12);
+        assert!(fit_sinusoid(&[(0.0, 1.0); 5], 1.0).is_none());
     }
 
     #[test]

@@ -11,13 +11,16 @@
 //! Every function here is pure over fixed-size nalgebra types: nothing allocates, and
 //! everything random takes the caller's RNG so simulations replay exactly.
 
+pub mod blobs;
 mod bundle;
 mod camera;
 pub mod csm;
 mod cue;
 mod estimator;
+pub mod ga;
 mod noise;
 mod pnp;
+pub mod render;
 mod sensors;
 mod tag;
 pub mod tracking;

@@ -43,20 +43,72 @@ pub struct MarkerModel {
     pub samples: Vec<Sample>,
     /// How many of them are inside.
     inside: usize,
+    /// The rings facing the camera, when sampled so ([`Sampling::facing`]): per sample of a
+    /// sphere, its offset in radii in the plane square to the camera's ray and whether it
+    /// is inside.
+    facing: Option<Vec<(f64, f64, bool)>>,
 }
 
-/// Rings of the samples (fractions of the radius) inside a sphere's silhouette...
-pub const INNER_RINGS: [f64; 3] = [0.35, 0.7, 0.95];
-/// ... and in the band outside it.
-pub const OUTER_RINGS: [f64; 2] = [1.15, 1.5];
-/// Points per ring.
-pub const RING_POINTS: usize = 8;
+/// Where a sphere's samples are: rings (fractions of the radius) inside its silhouette
+/// and in the band outside it, each of `points` points in the marker's xy plane, plus
+/// the centre.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sampling {
+    /// Rings inside (< 1).
+    pub inner: Vec<f64>,
+    /// Rings outside (> 1).
+    pub outer: Vec<f64>,
+    /// Points per ring.
+    pub points: usize,
+    /// Whether the rings face each camera (in the plane square to its ray to the sphere's
+    /// centre) rather than lie in the marker's xy plane. A sphere's silhouette is the same
+    /// from every side, so rings that turn with the marker are wrong when it turns: a
+    /// tilted and nearer model then matches the target, and the tracker drifts there.
+    pub facing: bool,
+}
+
+impl Sampling {
+    /// The synthetic protocol's sampling: rings at 0.35/0.7/0.95 R inside and 1.15/1.5 R
+    /// outside, 8 points each (25 and 16 a sphere).
+    pub fn protocol() -> Sampling {
+        Sampling {
+            inner: vec![0.35, 0.7, 0.95],
+            outer: vec![1.15, 1.5],
+            points: 8,
+            facing: false,
+        }
+    }
+
+    /// The tracker's sampling: rings facing the camera, denser, and close to the rim on
+    /// both sides (0.97 R and 1.03 R), where a pose error of a millimetre moves samples
+    /// across the silhouette.
+    /// The protocol's rings leave 5 % of the radius on each side unseen: a disc 20 mm
+    /// deeper shrinks by less than that, so depth and tilt drifted on its plateaus.
+    pub fn tracking() -> Sampling {
+        Sampling {
+            inner: vec![0.3, 0.6, 0.8, 0.9, 0.97],
+            outer: vec![1.03, 1.1, 1.25, 1.5],
+            points: 16,
+            facing: true,
+        }
+    }
+}
+
+impl Default for Sampling {
+    fn default() -> Self {
+        Sampling::tracking()
+    }
+}
 
 impl MarkerModel {
-    /// A marker of spheres, each sampled by its centre and rings of [`RING_POINTS`] in the
-    /// marker's xy plane: [`INNER_RINGS`] inside, [`OUTER_RINGS`] outside (25 and 16 a
-    /// sphere).
+    /// A marker of spheres sampled as the synthetic protocol does ([`Sampling::protocol`]).
     pub fn spheres(parts: Vec<MarkerSphere>) -> MarkerModel {
+        MarkerModel::spheres_sampled(parts, &Sampling::protocol())
+    }
+
+    /// A marker of spheres, each sampled by its centre and `sampling`'s rings in the
+    /// marker's xy plane.
+    pub fn spheres_sampled(parts: Vec<MarkerSphere>, sampling: &Sampling) -> MarkerModel {
         let mut samples = Vec::new();
         for (k, s) in parts.iter().enumerate() {
             samples.push(Sample {
@@ -64,10 +116,10 @@ impl MarkerModel {
                 point: s.centre,
                 inside: true,
             });
-            for (rings, inside) in [(&INNER_RINGS[..], true), (&OUTER_RINGS[..], false)] {
+            for (rings, inside) in [(&sampling.inner, true), (&sampling.outer, false)] {
                 for &rho in rings {
-                    for i in 0..RING_POINTS {
-                        let th = std::f64::consts::TAU * i as f64 / RING_POINTS as f64;
+                    for i in 0..sampling.points {
+                        let th = std::f64::consts::TAU * i as f64 / sampling.points as f64;
                         samples.push(Sample {
                             part: k,
                             point: s.centre
@@ -79,10 +131,23 @@ impl MarkerModel {
             }
         }
         let inside = samples.iter().filter(|s| s.inside).count();
+        let facing = sampling.facing.then(|| {
+            let mut pattern = vec![(0.0, 0.0, true)];
+            for (rings, inside) in [(&sampling.inner, true), (&sampling.outer, false)] {
+                for &rho in rings {
+                    for i in 0..sampling.points {
+                        let th = std::f64::consts::TAU * i as f64 / sampling.points as f64;
+                        pattern.push((rho * th.cos(), rho * th.sin(), inside));
+                    }
+                }
+            }
+            pattern
+        });
         MarkerModel {
             parts,
             samples,
             inside,
+            facing,
         }
     }
 }
@@ -91,6 +156,62 @@ impl MarkerModel {
 pub trait EvidenceMap {
     /// The evidence of `colour` at pixel `(u, v)` (0 off the image).
     fn evidence(&self, colour: usize, u: i64, v: i64) -> f64;
+}
+
+/// The idealised evidence of the synthetic protocol: a pixel has a sphere's colour when
+/// its centre is inside the sphere's projected disc (centre projected, radius `f r / Z`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct DiscMap {
+    /// Per colour, the disc `(u, v, radius)` in pixels (`None`: behind the camera).
+    pub discs: Vec<Option<(f64, f64, f64)>>,
+    /// Image size (px).
+    pub size: (u32, u32),
+}
+
+impl DiscMap {
+    /// The discs of `model` at world pose `pose`, seen by a camera at `camera` with `lens`;
+    /// a part's colour is its index in the map.
+    pub fn of(
+        model: &MarkerModel,
+        pose: &Isometry3<f64>,
+        camera: &Isometry3<f64>,
+        lens: &Pinhole,
+    ) -> DiscMap {
+        let mut discs = vec![None; model.parts.iter().map(|p| p.colour + 1).max().unwrap_or(0)];
+        for s in &model.parts {
+            let c = camera.inverse() * (pose * Point3::from(s.centre));
+            if c.z > 0.0 {
+                discs[s.colour] = Some((
+                    lens.fx * c.x / c.z + lens.cx,
+                    lens.fy * c.y / c.z + lens.cy,
+                    lens.fx * s.radius / c.z,
+                ));
+            }
+        }
+        DiscMap {
+            discs,
+            size: (lens.width, lens.height),
+        }
+    }
+}
+
+impl EvidenceMap for DiscMap {
+    fn evidence(&self, colour: usize, u: i64, v: i64) -> f64 {
+        if u < 0 || v < 0 || u >= self.size.0 as i64 || v >= self.size.1 as i64 {
+            return 0.0;
+        }
+        match self.discs.get(colour) {
+            Some(Some((du, dv, r))) => {
+                let (x, y) = (u as f64 - du, v as f64 - dv);
+                if x * x + y * y <= r * r {
+                    1.0
+                } else {
+                    0.0
+                }
+            }
+            _ => 0.0,
+        }
+    }
 }
 
 /// One camera's view for the fitness: where it is (world pose of the camera frame, at
@@ -115,6 +236,10 @@ pub fn fitness(model: &MarkerModel, pose: &Isometry3<f64>, views: &[View<'_>]) -
     let mut total = 0.0;
     for view in views {
         let to_camera = view.pose.inverse() * pose;
+        if let Some(pattern) = &model.facing {
+            total += facing_score(model, pattern, &to_camera, view) / model.inside as f64;
+            continue;
+        }
         let mut sum = 0.0;
         for s in &model.samples {
             let p = to_camera * Point3::from(s.point);
@@ -136,33 +261,52 @@ pub fn fitness(model: &MarkerModel, pose: &Isometry3<f64>, views: &[View<'_>]) -
     total / views.len() as f64
 }
 
+/// The score of rings facing the camera (before the division by the samples inside).
+fn facing_score(
+    model: &MarkerModel,
+    pattern: &[(f64, f64, bool)],
+    to_camera: &Isometry3<f64>,
+    view: &View<'_>,
+) -> f64 {
+    let l = &view.lens;
+    let mut sum = 0.0;
+    for part in &model.parts {
+        let c = to_camera * Point3::from(part.centre);
+        let n = c.coords.norm();
+        if !(c.z > part.radius && n > 0.0) {
+            continue;
+        }
+        let ray = c.coords / n;
+        // Two axes square to the ray: a from the camera's y (never near the ray in front
+        // of the camera... unless looking straight up its y, then from x).
+        let seed = if ray.y.abs() < 0.9 {
+            Vector3::y()
+        } else {
+            Vector3::x()
+        };
+        let a = ray.cross(&seed).normalize() * part.radius;
+        let b = ray.cross(&a);
+        for &(x, y, inside) in pattern {
+            let p = c.coords + a * x + b * y;
+            if p.z <= 0.0 {
+                continue;
+            }
+            let u = (l.fx * p.x / p.z + l.cx).round_ties_even();
+            let v = (l.fy * p.y / p.z + l.cy).round_ties_even();
+            if !(u.is_finite() && v.is_finite()) {
+                continue;
+            }
+            let e = view.map.evidence(part.colour, u as i64, v as i64);
+            sum += if inside { e } else { -e };
+        }
+    }
+    sum
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use nalgebra::{Quaternion, Translation3, UnitQuaternion};
-
-    /// The "rendered" evidence of the synthetic protocol: a pixel has a sphere's colour
-    /// when its centre is inside the sphere's projected disc (centre projected, radius
-    /// f r / Z).
-    struct Discs {
-        discs: Vec<(f64, f64, f64)>,
-        lens: Pinhole,
-    }
-
-    impl EvidenceMap for Discs {
-        fn evidence(&self, colour: usize, u: i64, v: i64) -> f64 {
-            if u < 0 || v < 0 || u >= self.lens.width as i64 || v >= self.lens.height as i64 {
-                return 0.0;
-            }
-            let (du, dv, r) = self.discs[colour];
-            let (x, y) = (u as f64 - du, v as f64 - dv);
-            if x * x + y * y <= r * r {
-                1.0
-            } else {
-                0.0
-            }
-        }
-    }
 
     fn marker() -> MarkerModel {
         let s = |x: f64, y: f64, r: f64, colour| MarkerSphere {
@@ -188,23 +332,11 @@ mod tests {
             width: 640,
             height: 480,
         };
-        let maps: Vec<(Isometry3<f64>, Discs)> = [-0.05, 0.05]
+        let maps: Vec<(Isometry3<f64>, DiscMap)> = [-0.05, 0.05]
             .iter()
             .map(|&x| {
                 let cam = Isometry3::translation(x, 0.0, 0.0);
-                let discs = model
-                    .parts
-                    .iter()
-                    .map(|s| {
-                        let c = cam.inverse() * (truth * Point3::from(s.centre));
-                        (
-                            lens.fx * c.x / c.z + lens.cx,
-                            lens.fy * c.y / c.z + lens.cy,
-                            lens.fx * s.radius / c.z,
-                        )
-                    })
-                    .collect();
-                (cam, Discs { discs, lens })
+                (cam, DiscMap::of(model, truth, &cam, &lens))
             })
             .collect();
         let views: Vec<View<'_>> = maps
