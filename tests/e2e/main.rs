@@ -27,6 +27,7 @@ mod tick;
 mod timing;
 mod two_boxes;
 mod urdf;
+mod vergence;
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;

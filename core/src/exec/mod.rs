@@ -21,6 +21,7 @@ mod replan;
 pub mod rules;
 pub mod sim;
 mod sink;
+pub mod vergence;
 
 pub use backend::{Backend, BackendError, Cameras, GripCommand, GroundTruth, Robot, TagUnseen};
 pub use executor::{Executor, Observation, Sink, Step, TickRecord};

@@ -68,6 +68,13 @@ pub struct TrackerOptions {
     /// estimated from the best individuals (a constant-velocity prediction), so a
     /// generation corrects only what the target's speed changed.
     pub predict: bool,
+    /// How many of the best individuals the estimate averages (1: the best alone).
+    /// Neighbouring poses of equal fitness (a plateau of the weakly seen tilt and depth)
+    /// take turns at the top from frame to frame; their mean does not jump.
+    pub average: usize,
+    /// The best fitness under which the target counts as lost: the next generation's
+    /// steps then reach across the whole position range, and the prediction stops.
+    pub lost: f64,
     /// The RNG seed.
     pub seed: u64,
 }
@@ -86,6 +93,8 @@ impl Default for TrackerOptions {
             steps: (0.0005, 0.05),
             step_length: 0.5,
             predict: true,
+            average: 6,
+            lost: 0.3,
             seed: 1,
         }
     }
@@ -121,7 +130,11 @@ impl TrackerOptions {
                 self.population, self.elites
             ));
         }
-        for (name, v) in [("mutation", self.mutation), ("local", self.local)] {
+        for (name, v) in [
+            ("mutation", self.mutation),
+            ("local", self.local),
+            ("lost", self.lost),
+        ] {
             if !(0.0..=1.0).contains(&v) {
                 return bad(format!("{name} must be in [0, 1], got {v}"));
             }
@@ -136,6 +149,12 @@ impl TrackerOptions {
             if !(v.is_finite() && v > 0.0) {
                 return bad(format!("{name} must be positive, got {v}"));
             }
+        }
+        if self.average == 0 || self.average > self.population {
+            return bad(format!(
+                "average must be in 1..={}, got {}",
+                self.population, self.average
+            ));
         }
         if self.rotation_range > 1.0 {
             return bad(format!(
@@ -185,6 +204,8 @@ pub struct PoseTracker {
     /// The last best genome and the smoothed velocity (range units a frame).
     last_best: Option<[f64; 6]>,
     velocity: [f64; 6],
+    /// Whether the last frame's best fitness was under [`TrackerOptions::lost`].
+    lost: bool,
 }
 
 impl PoseTracker {
@@ -226,6 +247,7 @@ impl PoseTracker {
             frames: 0,
             last_best: None,
             velocity: [0.0; 6],
+            lost: false,
         };
         let n = t.options.population;
         let start: [f64; 6] = std::array::from_fn(|i| (g[i] - centre[i]) / half[i]);
@@ -265,16 +287,88 @@ impl PoseTracker {
             .sort_by(|&a, &b| scores[b].total_cmp(&scores[a]).then(a.cmp(&b)));
         let best = self.order[0];
         let estimate = Estimate {
-            pose: pose_of(&self.centre, &self.half, &self.genomes[best]),
+            pose: self.mean_pose(),
             fitness: self.scores[best],
         };
         let b = self.genomes[best];
+        self.lost = estimate.fitness < self.options.lost;
         self.breed();
         if self.options.predict {
             self.predict(&b);
         }
+        if self.lost {
+            self.immigrants(views, &b);
+        }
         self.frames += 1;
         estimate
+    }
+
+    /// While lost, a fifth of the next generation (its last individuals) is replaced by
+    /// immigrants seeded from the images: pixels of the largest part's colour picked at
+    /// random in the first view, each taken along its ray to the first depth where the
+    /// second view has the colour too, the part's centre put there at the best's
+    /// orientation. Clutter of that colour seeds some too; the fitness sorts them out. A
+    /// search that only widens around a lock on clutter almost never finds the target
+    /// again: it can be anywhere in the images.
+    fn immigrants(&mut self, views: &[View<'_>], best: &[f64; 6]) {
+        let (Some(a), Some(b)) = (views.first(), views.get(1)) else {
+            return;
+        };
+        let Some(part) = self
+            .model
+            .parts
+            .iter()
+            .max_by(|x, y| x.radius.total_cmp(&y.radius))
+            .copied()
+        else {
+            return;
+        };
+        let n = self.genomes.len();
+        let wanted = (n / 5).max(1);
+        let pose = pose_of(&self.centre, &self.half, best);
+        let (la, lb) = (a.lens, b.lens);
+        let mut placed = 0;
+        for _ in 0..4000 {
+            if placed == wanted {
+                break;
+            }
+            let u = self.rng.random_range(0..la.width) as i64;
+            let v = self.rng.random_range(0..la.height) as i64;
+            if a.map.evidence(part.colour, u, v) <= 0.0 {
+                continue;
+            }
+            let dir = a.pose.rotation
+                * nalgebra::Vector3::new(
+                    (u as f64 - la.cx) / la.fx,
+                    (v as f64 - la.cy) / la.fy,
+                    1.0,
+                );
+            let origin = a.pose.translation.vector;
+            // Depths (along the optical axis) from 5 cm to 3 m, 2 mm apart.
+            let mut z = 0.05;
+            while z < 3.0 {
+                let p = nalgebra::Point3::from(origin + dir * z);
+                if let Some(px) = super::camera::project_world(&b.pose, &lb, &p) {
+                    let (ub, vb) = (px.x.round() as i64, px.y.round() as i64);
+                    if b.map.evidence(part.colour, ub, vb) > 0.0 {
+                        let centre = p.coords - pose.rotation * part.centre;
+                        let slot = n - 1 - placed;
+                        let mut g = genes_of(&pose);
+                        g[..3].copy_from_slice(centre.as_slice());
+                        let x: [f64; 6] =
+                            std::array::from_fn(|i| (g[i] - self.centre[i]) / self.half[i]);
+                        self.genomes[slot] = x;
+                        if self.options.encoding == Encoding::Binary {
+                            self.codes[slot] = self.encode(&x);
+                            self.genomes[slot] = self.decode(&self.codes[slot]);
+                        }
+                        placed += 1;
+                        break;
+                    }
+                }
+                z += 0.002;
+            }
+        }
     }
 
     /// The best individual of the last frame (the guess before the first).
@@ -356,6 +450,12 @@ impl PoseTracker {
     /// the best from the last frame, smoothed (half of it new each frame) and capped at a
     /// tenth of the range a frame, so one wrong best does not fling the population.
     fn predict(&mut self, best: &[f64; 6]) {
+        if self.lost {
+            // What the best does while the target is not seen says nothing of its speed.
+            self.velocity = [0.0; 6];
+            self.last_best = None;
+            return;
+        }
         if let Some(last) = self.last_best {
             for g in 0..6 {
                 let d = (best[g] - last[g]).clamp(-0.1, 0.1);
@@ -390,6 +490,31 @@ impl PoseTracker {
         }
     }
 
+    /// The mean pose of the best [`TrackerOptions::average`] individuals (quaternions on
+    /// the best one's side).
+    fn mean_pose(&self) -> Isometry3<f64> {
+        let k = self.options.average.min(self.order.len());
+        let first = pose_of(&self.centre, &self.half, &self.genomes[self.order[0]]);
+        if k <= 1 {
+            return first;
+        }
+        let q0 = *first.rotation.quaternion();
+        let (mut t, mut q) = (
+            nalgebra::Vector3::zeros(),
+            Quaternion::new(0.0, 0.0, 0.0, 0.0),
+        );
+        for &i in &self.order[..k] {
+            let p = pose_of(&self.centre, &self.half, &self.genomes[i]);
+            t += p.translation.vector;
+            let qi = *p.rotation.quaternion();
+            q += if qi.dot(&q0) < 0.0 { -qi } else { qi };
+        }
+        Isometry3::from_parts(
+            Translation3::from(t / k as f64),
+            UnitQuaternion::from_quaternion(q),
+        )
+    }
+
     /// A 2-way tournament among the better `half`.
     fn tournament(&mut self, half: usize) -> usize {
         let a = self.order[self.rng.random_range(0..half)];
@@ -403,14 +528,31 @@ impl PoseTracker {
 
     /// A step of gene `g` (in range units): log-uniform between the smallest and largest.
     fn step_scale(&mut self, g: usize) -> f64 {
-        let (lo, hi) = self.options.steps;
+        let (lo, hi) = self.step_range();
         let s = lo * (hi / lo).powf(self.rng.random::<f64>());
-        let s = if g < 3 {
-            s
+        self.gene_step(g, s)
+    }
+
+    /// Position step `s` for gene `g`, in range units: ε steps are `s` over the step
+    /// length, and never longer than the largest step makes them (a search for a lost
+    /// target widens in position; its orientation changed no faster than before).
+    fn gene_step(&self, g: usize, s: f64) -> f64 {
+        if g < 3 {
+            s / self.half[g]
         } else {
-            s / self.options.step_length
-        };
-        s / self.half[g]
+            s.min(self.options.steps.1) / self.options.step_length / self.half[g]
+        }
+    }
+
+    /// The smallest and largest step: while lost, the largest is the whole position
+    /// range, so that the generation searches where the target may have gone.
+    fn step_range(&self) -> (f64, f64) {
+        let (lo, hi) = self.options.steps;
+        if self.lost {
+            (lo, hi.max(self.options.position_range))
+        } else {
+            (lo, hi)
+        }
     }
 
     /// A Gaussian step at one scale of the mixture (the same for all, so a step is either
@@ -419,18 +561,14 @@ impl PoseTracker {
     /// step in all six at once keeps falling off.
     fn local_step(&mut self, x: &mut [f64; 6]) {
         let u: f64 = self.rng.random();
-        let (lo, hi) = self.options.steps;
+        let (lo, hi) = self.step_range();
         let s = lo * (hi / lo).powf(u);
         let forced = self.rng.random_range(0..6usize);
         for (g, v) in x.iter_mut().enumerate() {
             if g != forced && self.rng.random_bool(0.5) {
                 continue;
             }
-            let sg = if g < 3 {
-                s
-            } else {
-                s / self.options.step_length
-            } / self.half[g];
+            let sg = self.gene_step(g, s);
             *v += sg * normal(&mut self.rng);
         }
         if self.options.encoding == Encoding::Real {

@@ -146,9 +146,17 @@ fn block_colour(backdrop: &Backdrop, i: i64, j: i64) -> Rgb {
     }
 }
 
+/// `⌊x⌋` without the library call `f64::floor` is on a baseline x86-64 (no SSE 4.1):
+/// the renderer takes two a pixel. Exact for |x| < 2⁶³.
+#[inline]
+fn floor(x: f64) -> i64 {
+    let t = x as i64;
+    t - ((x < t as f64) as i64)
+}
+
 /// A noise table: Gaussian samples read at random offsets, so per-pixel noise costs a
 /// hash and a lookup (it is the renderer's hot loop).
-const NOISE_TABLE: usize = 4096;
+const NOISE_TABLE: usize = 4096; // a power of two: the index wraps by a mask
 
 /// The rasteriser: a lens, the backdrop, and its noise table.
 #[derive(Debug, Clone)]
@@ -212,23 +220,46 @@ impl Renderer {
         let dv = r.column(1) / l.fy;
         let d0 = r.column(2) - du * l.cx - dv * l.cy;
         let width = l.width as usize;
+        let block = |row: &Vector3<f64>, u: usize| -> Option<(i64, i64)> {
+            let d = row + du * u as f64;
+            let t = hz / d.z;
+            if t.is_nan() || t <= 0.0 {
+                return None;
+            }
+            Some((
+                floor((o.x + t * d.x) * inv_block),
+                floor((o.y + t * d.y) * inv_block),
+            ))
+        };
         let mut last = (i64::MIN, i64::MIN, [0u8; 3]);
-        for v in 0..l.height as usize {
-            let row = d0 + dv * v as f64;
-            let out = &mut image.pixels[v * width..(v + 1) * width];
-            for (u, px) in out.iter_mut().enumerate() {
-                let d = row + du * u as f64;
-                let t = hz / d.z;
-                if t.is_nan() || t <= 0.0 {
-                    *px = [0; 3];
-                    continue;
-                }
-                let i = ((o.x + t * d.x) * inv_block).floor() as i64;
-                let j = ((o.y + t * d.y) * inv_block).floor() as i64;
+        let mut colour = |b: Option<(i64, i64)>| match b {
+            None => [0; 3],
+            Some((i, j)) => {
                 if (i, j) != (last.0, last.1) {
                     last = (i, j, block_colour(&self.backdrop, i, j));
                 }
-                *px = last.2;
+                last.2
+            }
+        };
+        // A row of pixels images a line of the plane, along which the block indices are
+        // monotone: a span whose ends are in one block is all in it.
+        const SPAN: usize = 8;
+        for v in 0..l.height as usize {
+            let row = d0 + dv * v as f64;
+            let out = &mut image.pixels[v * width..(v + 1) * width];
+            let mut u = 0;
+            while u < width {
+                let end = (u + SPAN).min(width) - 1;
+                let (a, b) = (block(&row, u), block(&row, end));
+                if a.is_some() && a == b {
+                    let c = colour(a);
+                    out[u..=end].fill(c);
+                } else {
+                    for (k, px) in out[u..=end].iter_mut().enumerate() {
+                        *px = colour(block(&row, u + k));
+                    }
+                }
+                u = end + 1;
             }
         }
     }
@@ -293,11 +324,11 @@ impl Renderer {
         let mut s = mix(self.backdrop.seed ^ frame.wrapping_mul(0x2545_f491_4f6c_dd1d));
         for chunk in image.pixels.chunks_mut(64) {
             s = mix(s);
-            let mut k = (s as usize) % NOISE_TABLE;
+            let mut k = s as usize & (NOISE_TABLE - 1);
             let step = 1 + ((s >> 32) as usize % 61) * 2;
             for px in chunk {
                 for c in px.iter_mut() {
-                    k = (k + step) % NOISE_TABLE;
+                    k = (k + step) & (NOISE_TABLE - 1);
                     *c = (*c as i16 + self.noise[k]).clamp(0, 255) as u8;
                 }
             }
@@ -336,30 +367,59 @@ impl ColourClass {
         if s < self.brightness {
             return false;
         }
+        // |(r, g)/s − chroma| ≤ tolerance, times s.
         let s = s as f64;
         let (r, g) = (
-            px[0] as f64 / s - self.chroma[0],
-            px[1] as f64 / s - self.chroma[1],
+            px[0] as f64 - self.chroma[0] * s,
+            px[1] as f64 - self.chroma[1] * s,
         );
-        r * r + g * g <= self.tolerance * self.tolerance
+        r * r + g * g <= self.tolerance * self.tolerance * s * s
     }
 }
 
 /// An image read as evidence of the marker's colours: 1 where a pixel has the colour, else
-/// 0 (off the image too).
+/// 0 (off the image too). A pixel is classified for a colour once, when first looked at
+/// for it: a generation looks at the same pixels many times, and at most of them for one
+/// colour only.
 pub struct ColourMap<'a> {
-    /// The image.
-    pub image: &'a Image,
-    /// The colours, by index.
-    pub classes: &'a [ColourClass],
+    image: &'a Image,
+    classes: &'a [ColourClass],
+    /// Per pixel: bit k set once classified for class k, bit 4 + k if it has it.
+    cache: Vec<std::cell::Cell<u8>>,
+}
+
+impl<'a> ColourMap<'a> {
+    /// The evidence of `classes` (the first 4) in `image`.
+    pub fn new(image: &'a Image, classes: &'a [ColourClass]) -> ColourMap<'a> {
+        ColourMap {
+            image,
+            classes: &classes[..classes.len().min(4)],
+            cache: vec![std::cell::Cell::new(0); image.pixels.len()],
+        }
+    }
 }
 
 impl super::tracking::EvidenceMap for ColourMap<'_> {
     #[inline]
     fn evidence(&self, colour: usize, u: i64, v: i64) -> f64 {
-        match (self.image.get(u, v), self.classes.get(colour)) {
-            (Some(px), Some(c)) if c.has(px) => 1.0,
-            _ => 0.0,
+        let (w, h) = (self.image.width as i64, self.image.height as i64);
+        if u < 0 || v < 0 || u >= w || v >= h || colour >= self.classes.len() {
+            return 0.0;
+        }
+        let i = (v * w + u) as usize;
+        let cell = &self.cache[i];
+        let mut bits = cell.get();
+        if bits & (1 << colour) == 0 {
+            bits |= 1 << colour;
+            if self.classes[colour].has(self.image.pixels[i]) {
+                bits |= 0x10 << colour;
+            }
+            cell.set(bits);
+        }
+        if bits & (0x10 << colour) != 0 {
+            1.0
+        } else {
+            0.0
         }
     }
 }
@@ -405,10 +465,7 @@ mod tests {
         r.render(&camera, &[ball], 0, &mut image);
         let radius = 600.0 * 0.02 / (0.545f64.powi(2) - 0.02f64.powi(2)).sqrt();
         let classes = [ColourClass::of(red)];
-        let map = ColourMap {
-            image: &image,
-            classes: &classes,
-        };
+        let map = ColourMap::new(&image, &classes);
         let mut inside = 0;
         for v in 200..280i64 {
             for u in 280..360i64 {

@@ -246,8 +246,8 @@ pub fn fitness(model: &MarkerModel, pose: &Isometry3<f64>, views: &[View<'_>]) -
             if p.z <= 0.0 {
                 continue;
             }
-            let u = (view.lens.fx * p.x / p.z + view.lens.cx).round_ties_even();
-            let v = (view.lens.fy * p.y / p.z + view.lens.cy).round_ties_even();
+            let u = rint(view.lens.fx * p.x / p.z + view.lens.cx);
+            let v = rint(view.lens.fy * p.y / p.z + view.lens.cy);
             if !(u.is_finite() && v.is_finite()) {
                 continue;
             }
@@ -259,6 +259,19 @@ pub fn fitness(model: &MarkerModel, pose: &Isometry3<f64>, views: &[View<'_>]) -
         total += sum / model.inside as f64;
     }
     total / views.len() as f64
+}
+
+/// The nearest whole number, ties to even, for |x| < 2⁵¹ (beyond, `x` itself; a pixel
+/// that far is off every image): adding and taking away 1.5·2⁵² rounds in the FPU's mode,
+/// where `f64::round_ties_even` is a library call on a baseline x86-64.
+#[inline]
+fn rint(x: f64) -> f64 {
+    const MAGIC: f64 = 6_755_399_441_055_744.0;
+    if x.abs() < 2_251_799_813_685_248.0 {
+        (x + MAGIC) - MAGIC
+    } else {
+        x
+    }
 }
 
 /// The score of rings facing the camera (before the division by the samples inside).
@@ -291,8 +304,8 @@ fn facing_score(
             if p.z <= 0.0 {
                 continue;
             }
-            let u = (l.fx * p.x / p.z + l.cx).round_ties_even();
-            let v = (l.fy * p.y / p.z + l.cy).round_ties_even();
+            let u = rint(l.fx * p.x / p.z + l.cx);
+            let v = rint(l.fy * p.y / p.z + l.cy);
             if !(u.is_finite() && v.is_finite()) {
                 continue;
             }
@@ -394,6 +407,28 @@ mod tests {
     }
 
     /// A sample behind a camera counts nothing, and no view scores nothing.
+    /// `rint` rounds to nearest, ties to even, as `round_ties_even` does.
+    #[test]
+    fn rint_is_round_ties_even() {
+        for x in [
+            0.5,
+            1.5,
+            2.5,
+            -0.5,
+            -1.5,
+            319.49999,
+            319.5,
+            320.5,
+            -2.7,
+            1e10 + 0.5,
+            1e17,
+            f64::NAN,
+        ] {
+            let (a, b) = (rint(x), x.round_ties_even());
+            assert!(a == b || (a.is_nan() && b.is_nan()), "{x}: {a} {b}");
+        }
+    }
+
     #[test]
     fn behind_the_camera_and_no_view_score_nothing() {
         let model = marker();

@@ -12,6 +12,7 @@ mod ros2;
 mod sensors;
 mod stacks;
 mod values;
+mod vergence;
 
 pub use cell::{CellRef, ObjectRef, RobotRef};
 pub use exec::{RulesRef, RunRef, NO_RERUN, SIM_NODE_SERVED};
@@ -164,5 +165,6 @@ pub fn register(engine: &mut Engine, shared: Rc<RefCell<Shared>>) -> Vec<FnDoc> 
     gaiting::register(&mut reg);
     csm::register(&mut reg);
     ros2::register(&mut reg);
+    vergence::register(&mut reg);
     docs
 }
