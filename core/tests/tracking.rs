@@ -194,22 +194,27 @@ fn clutter() -> Backdrop {
 
 const ALWAYS: (f64, f64) = (-1.0, -1.0);
 
+/// A GA of `options` over 20 s of the sideways motion at `omega`, on cluttered images.
+fn on_clutter(options: TrackerOptions, omega: f64) -> Run {
+    let truth = sideways(omega);
+    let mut t = PoseTracker::new(marker(), options, &truth(0.0)).unwrap();
+    run(
+        &mut t,
+        &mut Eyes::rendered(clutter()),
+        &truth,
+        omega,
+        20.0,
+        ALWAYS,
+    )
+}
+
 /// Lock held over 20 s at every ω on rendered images over clutter (a tenth of the blocks
 /// saturated, the markers' hues among them) with pixel noise: the figures of the book's
 /// table, with a margin. Depth and tilt are the worst tracked, as the landscape said.
 #[test]
 fn real_genes_hold_lock_on_cluttered_images_at_every_omega() {
     for omega in [0.314, 0.628, 1.256] {
-        let truth = sideways(omega);
-        let mut t = PoseTracker::new(marker(), TrackerOptions::default(), &truth(0.0)).unwrap();
-        let r = run(
-            &mut t,
-            &mut Eyes::rendered(clutter()),
-            &truth,
-            omega,
-            20.0,
-            ALWAYS,
-        );
+        let r = on_clutter(TrackerOptions::default(), omega);
         println!(
             "ω {omega}: RMS x {:.2} y {:.2} z {:.2} mm, rotation {:.1}°, worst {:.1} mm, gain {:.3}, delay {:.3} s, F {:.2}",
             r.rms[0], r.rms[1], r.rms[2], r.rotation_deg, r.worst, r.gain, r.delay, r.fitness
@@ -441,4 +446,49 @@ fn after_the_target_is_hidden_the_ga_finds_it_again_and_the_fit_does_not() {
     );
     println!("reacquired after {g:.2} s (GA) and {l:.2} s (least squares)");
     assert!(g < 2.0 && l > g + 0.5, "{ga:?} {ls:?}");
+}
+
+/// The original operator set (60 individuals, 12 elites, 12-bit genes with single-point
+/// crossover and bit flips, no local share, no prediction), its range centred on the
+/// motion, loses the target at ω = 1.256 (x RMS 72 mm, worst 261 mm); these operators
+/// hold it (3 mm, worst 31 mm). Without the local share they hold it badly (11 mm, worst
+/// 67 mm): the figures of the book's table.
+#[test]
+fn the_original_operators_lose_lock_where_these_hold() {
+    let d = TrackerOptions::default();
+    let omega = 1.256;
+    let runs: Vec<Run> = [
+        TrackerOptions {
+            population: 60,
+            elites: 12,
+            local: 0.0,
+            predict: false,
+            average: 1,
+            centre: Some([0.0, 0.0, 0.545]),
+            ..TrackerOptions::with_encoding(Encoding::Binary)
+        },
+        TrackerOptions {
+            local: 0.0,
+            ..d.clone()
+        },
+        d,
+    ]
+    .into_iter()
+    .map(|o| on_clutter(o, omega))
+    .collect();
+    assert!(
+        runs[0].worst > 200.0 && runs[0].rms[0] > 50.0,
+        "{:?}",
+        runs[0]
+    );
+    assert!(
+        runs[1].worst > 50.0 && runs[1].rms[0] > 8.0,
+        "{:?}",
+        runs[1]
+    );
+    assert!(
+        runs[2].worst < 35.0 && runs[2].rms[0] < 3.5,
+        "{:?}",
+        runs[2]
+    );
 }

@@ -2,10 +2,10 @@
 //! marker moving sideways as 150 cos(ωt) mm, its pose tracked by the 1-step GA in rendered
 //! images; with the cameras verging and with them fixed.
 
-use nalgebra::{DVector, Isometry3, Matrix3, Rotation3, UnitQuaternion, Vector3};
+use nalgebra::{DVector, Isometry3, Matrix3, Rotation3, UnitQuaternion};
 use std::path::Path;
 use strata_core::cell::{Base, Cell, CellBuilder};
-use strata_core::exec::vergence::{servo, VergenceOptions, VergenceReport};
+use strata_core::exec::vergence::{servo, VergenceOptions};
 use strata_core::model::urdf::UrdfOptions;
 
 fn cell() -> Cell {

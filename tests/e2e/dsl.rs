@@ -185,6 +185,7 @@ fn check_reports_every_problem_with_its_place() {
         "finger_gaiting.rhai",
         "csm_approach.rhai",
         "pick_and_place_csm.rhai",
+        "eye_vergence.rhai",
     ] {
         let src = std::fs::read_to_string(file(&format!("scripts/{script}"))).unwrap();
         assert!(

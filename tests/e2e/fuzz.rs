@@ -829,6 +829,14 @@ hc.csm_camera("ceiling", #{ width: 1280, height: 1024, fx: 2500.0, distance: 1.5
 let csm_samples = hc.csm_samples("hp", [q_hand], sim(#{ rate: 100.0 }));
 let csm_fit = csm_cam.estimate([#{ point: [0.0, 0.0, 0.0], pixel: [1.0, 2.0] }, #{ point: [1.0, 0.0, 0.0], pixel: [3.0, 2.5] }, #{ point: [0.0, 1.0, 0.0], pixel: [1.2, 4.0] }, #{ point: [0.0, 0.0, 1.0], pixel: [0.5, 2.0] }, #{ point: [1.0, 1.0, 1.0], pixel: [2.5, 4.5] }]);
 let csm_run = hc.csm_approach(hand, "hp", q_hand, sim(#{ rate: 100.0 }), #{ samples: 2, frames: 1, stops: [0.02, 0.0], start_gap: 0.05, speed: 0.2 });
+// Eye-vergence: the Panda with its stereo head, the marker moving, a short run.
+let vc = cell("vergence");
+let vp = vc.robot("vp", "robots/panda_stereo.urdf");
+let vq = vp.config([0.0, -0.3, 0.0, -2.0, 0.0, 1.7, 0.785, 0.0, 0.0, 0.0, 0.0]);
+let vmarker = marker();
+vmarker.moves(|t| at(0.45, 0.1 * cos(t), 0.0));
+let vtracker = pose_tracker(#{ population: 20, elites: 2, average: 2 });
+let vrun = vc.eye_vergence(vp, vmarker, vtracker, #{ start: vq, relation: at(0.0, 0.0, 0.595).rpy(PI, 0.0, PI / 2), duration: 0.3 });
 "#;
 
 /// A type the generator knows how to make values of.
@@ -850,8 +858,8 @@ enum Ty {
 /// multicast on the machine's network; those calls are left out, and `ros2(...)` itself,
 /// which only checks its options, is fuzzed.
 const TYPED: &[(&str, &[&str])] = &[
-    ("Cell", &["cell", "empty", "mob", "hc"]),
-    ("Robot", &["ur5", "mm"]),
+    ("Cell", &["cell", "empty", "mob", "hc", "vc"]),
+    ("Robot", &["ur5", "mm", "vp"]),
     ("Object", &["cube"]),
     ("Obstacle", &["table", "wall"]),
     ("Gripper", &["gripper"]),
@@ -872,6 +880,7 @@ const TYPED: &[(&str, &[&str])] = &[
             "q_mob",
             "run.final_q",
             "q_hand",
+            "vq",
         ],
     ),
     ("Pose", &["pose", "far", "tiny", "identity()"]),
@@ -890,6 +899,9 @@ const TYPED: &[(&str, &[&str])] = &[
     ("CsmCamera", &["csm_cam"]),
     ("ViewEstimate", &["csm_fit"]),
     ("Approach", &["csm_run"]),
+    ("Marker", &["vmarker"]),
+    ("PoseTracker", &["vtracker"]),
+    ("VergenceRun", &["vrun"]),
 ];
 
 const NUMBERS: &[&str] = &[
@@ -1308,11 +1320,13 @@ fn call_text(c: &Callee) -> String {
     }
 }
 
-/// Options given to the solver are given a short timeout, whatever else they say, so that
-/// no case plans for long.
+/// Options given to the solver are given a short timeout, and those of an eye-vergence
+/// experiment a short duration, whatever else they say, so that no case runs for long.
 fn bounded(c: &Callee, k: usize, expr: String) -> String {
     if matches!(c.name.as_str(), "solve" | "try_solve") && k == 1 {
         format!("{{ let m = {expr}; if type_of(m) == \"map\" {{ m.timeout = 0.25; }} m }}")
+    } else if c.name == "eye_vergence" && k == 4 {
+        format!("{{ let m = {expr}; if type_of(m) == \"map\" {{ m.duration = 0.2; }} m }}")
     } else {
         expr
     }

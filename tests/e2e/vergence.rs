@@ -18,7 +18,8 @@ fn session() -> Session {
 #[test]
 fn the_gazing_point_of_verging_eyes_leads_the_hand_and_fixed_cameras() {
     let mut s = session();
-    s.run_file(&crate::file("scripts/eye_vergence.rhai"))
+    let _ = s
+        .run_file(&crate::file("scripts/eye_vergence.rhai"))
         .unwrap_or_else(|d| panic!("{}", d.render("")));
     let get = |s: &mut Session, k: usize, key: &str| {
         s.eval("r", &format!("results[{k}].{key}"))
@@ -70,7 +71,7 @@ let q = panda.config([0.0, -0.3, 0.0, -2.0, 0.0, 1.7, 0.785, 0.0, 0.0, 0.0, 0.0]
 let rel = at(0.0, 0.0, 0.595).rpy(PI, 0.0, PI / 2);
 let m = marker();
 "#;
-    s.eval("setup", setup).unwrap();
+    let _ = s.eval("setup", setup).unwrap();
     for (src, says) in [
         ("pose_tracker(#{ population: 2 })", "population"),
         ("pose_tracker(#{ genes: \"gray\" })", "genes"),

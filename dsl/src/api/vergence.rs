@@ -354,7 +354,6 @@ fn eye_vergence(
         }
     };
     let run = servo(&c, &q0, &options, &mut target);
-    drop(target);
     match (run, failure) {
         (Ok(r), _) => Ok(VergenceRunRef(Rc::new(r))),
         (Err(_), Some(f)) => Err(script_error(format!("eye_vergence: {f}"))),
