@@ -45,18 +45,22 @@ pub struct Marker {
 
 impl Marker {
     /// The marker of the experiments: a red sphere of 20 mm at the origin, a green one of
-    /// 15 mm 60 mm along x and a blue one of 15 mm 60 mm along y.
+    /// 15 mm 60 mm along x, and a blue one of 15 mm 50 mm along y and raised 40 mm along
+    /// z, towards the cameras. Three spheres in one plane facing the cameras show a tilt
+    /// only by the depths it changes (a pixel of disparity is 5 mm at 545 mm): the
+    /// tracker's tilt wandered by tens of degrees, and the hand that follows it with it.
+    /// Raised, the blue sphere moves across the images when the marker tilts.
     pub fn three_spheres() -> Marker {
-        let s = |x: f64, y: f64, r: f64, colour| MarkerSphere {
-            centre: Vector3::new(x, y, 0.0),
+        let s = |x: f64, y: f64, z: f64, r: f64, colour| MarkerSphere {
+            centre: Vector3::new(x, y, z),
             radius: r,
             colour,
         };
         Marker {
             spheres: vec![
-                s(0.0, 0.0, 0.020, 0),
-                s(0.060, 0.0, 0.015, 1),
-                s(0.0, 0.060, 0.015, 2),
+                s(0.0, 0.0, 0.0, 0.020, 0),
+                s(0.060, 0.0, 0.0, 0.015, 1),
+                s(0.0, 0.050, 0.040, 0.015, 2),
             ],
             colours: vec![[220, 40, 40], [40, 200, 40], [40, 70, 230]],
         }
@@ -338,9 +342,12 @@ impl VergenceRun {
         let target = fit(&|s| Some(axis.dot(&s.target.translation.vector)), "target")?;
         let hand = fit(&|s| Some(axis.dot(&s.hand)), "end effector")?;
         let gaze = fit(&|s| s.gaze.map(|g| axis.dot(&g)), "gazing point")?;
+        // A delay is a phase over ω: the difference of two is taken back into a period
+        // centred on zero.
+        let period = std::f64::consts::TAU / omega;
         let response = |s: crate::math::Sinusoid| Response {
             gain_db: 20.0 * (s.amplitude / target.amplitude).log10(),
-            delay: s.delay - target.delay,
+            delay: (s.delay - target.delay + 0.5 * period).rem_euclid(period) - 0.5 * period,
         };
         let n = kept.len().max(1) as f64;
         let (mut p2, mut r2, mut worst) = (0.0, 0.0, 0.0f64);

@@ -389,7 +389,7 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         .register_type_with_name::<TrackerRef>("PoseTracker")
         .register_type_with_name::<VergenceRunRef>("VergenceRun");
     reg.section("Pose tracking and eye-vergence");
-    reg.doc("marker() -> Marker", "The marker of the eye-vergence experiments: a red sphere of 20 mm radius at its origin, a green one of 15 mm 60 mm along its x, a blue one of 15 mm 60 mm along its y.")
+    reg.doc("marker() -> Marker", "The marker of the eye-vergence experiments: a red sphere of 20 mm radius at its origin, a green one of 15 mm 60 mm along its x, a blue one of 15 mm 50 mm along its y and raised 40 mm along its z (towards the cameras, so that a tilt moves it across the images).")
         .register_fn("marker", || MarkerRef { marker: Rc::new(Marker::three_spheres()), path: None });
     reg.doc("marker(spheres: array) -> Marker", "A marker of coloured spheres: each `#{ at: [x, y, z] (m, in the marker's frame, default the origin), radius (m), colour: [r, g, b] (0–255) }`. Spheres of one colour are one part for the tracker's colour maps.")
         .register_fn("marker", |a: Array| marker_of(&a));
