@@ -12,7 +12,7 @@ use std::time::Instant;
 use strata_core::exec::vergence::Marker;
 use strata_core::vision::ga::{PoseTracker, TrackerOptions};
 use strata_core::vision::render::{Backdrop, ColourClass, ColourMap, Image, Renderer};
-use strata_core::vision::tracking::{EvidenceMap, MarkerModel, Sampling, View};
+use strata_core::vision::tracking::{views, MarkerModel, Sampling};
 use strata_core::vision::Pinhole;
 
 const LENS: Pinhole = Pinhole {
@@ -54,21 +54,13 @@ fn tracking(cr: &mut Criterion) {
         renderer.render(c, &balls, 0, image);
     }
     let maps = [0, 1].map(|i| ColourMap::new(&images[i], &classes));
-    let views: Vec<View<'_>> = cams
-        .iter()
-        .zip(&maps)
-        .map(|(c, m)| View {
-            pose: *c,
-            lens: LENS,
-            map: m as &dyn EvidenceMap,
-        })
-        .collect();
+    let seen = views(&cams, LENS, &maps);
     let mut tracker = PoseTracker::new(model.clone(), TrackerOptions::default(), &pose).unwrap();
     for _ in 0..30 {
-        tracker.step(&views);
+        tracker.step(&seen);
     }
     cr.bench_function("tracking/ga_generation_100_stereo", |b| {
-        b.iter(|| tracker.step(black_box(&views)))
+        b.iter(|| tracker.step(black_box(&seen)))
     });
 
     // The figures, on one core: rendering and tracking 300 frames of the ω = 1.256 swing.
@@ -84,17 +76,9 @@ fn tracking(cr: &mut Criterion) {
         }
         render += t0.elapsed().as_secs_f64();
         let maps = [0, 1].map(|i| ColourMap::new(&images[i], &classes));
-        let views: Vec<View<'_>> = cams
-            .iter()
-            .zip(&maps)
-            .map(|(c, m)| View {
-                pose: *c,
-                lens: LENS,
-                map: m as &dyn EvidenceMap,
-            })
-            .collect();
+        let seen = views(&cams, LENS, &maps);
         let t1 = Instant::now();
-        let e = t.step(&views);
+        let e = t.step(&seen);
         track += t1.elapsed().as_secs_f64();
         if k >= 150 {
             err = err.max((e.pose.translation.vector - p.translation.vector).norm());

@@ -8,9 +8,7 @@ use strata_core::math::fit_sinusoid;
 use strata_core::vision::blobs::LeastSquaresTracker;
 use strata_core::vision::ga::{Encoding, Estimate, PoseTracker, TrackerOptions};
 use strata_core::vision::render::{Backdrop, Ball, ColourClass, ColourMap, Image, Renderer, Rgb};
-use strata_core::vision::tracking::{
-    DiscMap, EvidenceMap, MarkerModel, MarkerSphere, Sampling, View,
-};
+use strata_core::vision::tracking::{views, DiscMap, MarkerModel, MarkerSphere, Sampling, View};
 use strata_core::vision::Pinhole;
 
 const LENS: Pinhole = Pinhole {
@@ -111,16 +109,8 @@ fn run(
         let est = match eyes {
             Eyes::Discs => {
                 let maps = cams.map(|c| DiscMap::of(&model, &pose, &c, &LENS));
-                let views: Vec<View<'_>> = cams
-                    .iter()
-                    .zip(&maps)
-                    .map(|(c, m)| View {
-                        pose: *c,
-                        lens: LENS,
-                        map: m as &dyn EvidenceMap,
-                    })
-                    .collect();
-                tracker.frame(&views)
+                let seen = views(&cams, LENS, &maps);
+                tracker.frame(&seen)
             }
             Eyes::Rendered(r, images) => {
                 let shown = !(hidden.0..hidden.1).contains(&t);
@@ -138,16 +128,8 @@ fn run(
                     r.render(c, &balls, k as u64, image);
                 }
                 let maps = [0, 1].map(|i| ColourMap::new(&images[i], &classes));
-                let views: Vec<View<'_>> = cams
-                    .iter()
-                    .zip(&maps)
-                    .map(|(c, m)| View {
-                        pose: *c,
-                        lens: LENS,
-                        map: m as &dyn EvidenceMap,
-                    })
-                    .collect();
-                tracker.frame(&views)
+                let seen = views(&cams, LENS, &maps);
+                tracker.frame(&seen)
             }
         };
         let error = (est.pose.translation.vector - pose.translation.vector).norm();
@@ -346,16 +328,8 @@ fn the_tracker_replays_per_seed_and_checks_its_options() {
             .map(|k| {
                 let pose = truth(k as f64 / 30.0);
                 let maps = cams.map(|c| DiscMap::of(&model, &pose, &c, &LENS));
-                let views: Vec<View<'_>> = cams
-                    .iter()
-                    .zip(&maps)
-                    .map(|(c, m)| View {
-                        pose: *c,
-                        lens: LENS,
-                        map: m as &dyn EvidenceMap,
-                    })
-                    .collect();
-                t.step(&views).pose
+                let seen = views(&cams, LENS, &maps);
+                t.step(&seen).pose
             })
             .collect::<Vec<_>>()
     };

@@ -29,7 +29,7 @@ use crate::model::{forward_kinematics, frame_jacobian, Anchor, Data, ReferenceFr
 use crate::vision::blobs::nearest_point;
 use crate::vision::ga::{Estimate, PoseTracker, TrackerOptions};
 use crate::vision::render::{Backdrop, Ball, ColourClass, ColourMap, Image, Renderer, Rgb};
-use crate::vision::tracking::{EvidenceMap, MarkerModel, MarkerSphere, Sampling, View};
+use crate::vision::tracking::{views, MarkerModel, MarkerSphere, Sampling};
 use crate::vision::Pinhole;
 use crate::{Error, Result};
 use nalgebra::{DMatrix, DVector, Isometry3, Point3, Vector3};
@@ -644,16 +644,8 @@ pub fn servo(
             }
             frame += 1;
             let maps = [0, 1].map(|i| ColourMap::new(&images[i], &classes));
-            let views: Vec<View<'_>> = poses
-                .iter()
-                .zip(&maps)
-                .map(|(pose, map)| View {
-                    pose: *pose,
-                    lens: options.lens,
-                    map: map as &dyn EvidenceMap,
-                })
-                .collect();
-            let estimate = tracker.step(&views);
+            let seen = views(&poses, options.lens, &maps);
+            let estimate = tracker.step(&seen);
             // The hand follows the estimate smoothed: the relation's lever arm (the hand
             // ~0.6 m from the marker) turns every degree of orientation noise into 10 mm
             // of hand motion.

@@ -225,6 +225,23 @@ pub struct View<'a> {
     pub map: &'a dyn EvidenceMap,
 }
 
+/// The views of cameras at world poses `poses`, all with `lens`, each reading its map.
+pub fn views<'a, M: EvidenceMap>(
+    poses: &[Isometry3<f64>],
+    lens: Pinhole,
+    maps: &'a [M],
+) -> Vec<View<'a>> {
+    poses
+        .iter()
+        .zip(maps)
+        .map(|(pose, map)| View {
+            pose: *pose,
+            lens,
+            map,
+        })
+        .collect()
+}
+
 /// The fitness of marker pose `pose` (world frame) in the views: per view, the evidence
 /// under the inside samples less that under the outside ones, over the number inside;
 /// the mean over the views. A sample behind a camera counts nothing. Pixels are the
