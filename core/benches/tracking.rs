@@ -5,7 +5,7 @@
 //!
 //! cargo bench -p strata-core --bench tracking
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use std::hint::black_box;
 use std::time::Instant;
@@ -61,6 +61,29 @@ fn tracking(cr: &mut Criterion) {
     }
     cr.bench_function("tracking/ga_generation_100_stereo", |b| {
         b.iter(|| tracker.step(black_box(&seen)))
+    });
+
+    // A generation on a fresh pair, as in a run: each frame rendered (untimed) as the
+    // target swings on, its colour maps made and read for the first time (timed).
+    let mut t = PoseTracker::new(model.clone(), TrackerOptions::default(), &truth(0.0)).unwrap();
+    let mut k = 0u64;
+    cr.bench_function("tracking/ga_generation_100_stereo_fresh", |b| {
+        b.iter_batched_ref(
+            || {
+                let balls = marker.balls(&truth(k as f64 / 30.0));
+                let mut pair = [Image::new(1, 1), Image::new(1, 1)];
+                for (c, image) in cams.iter().zip(pair.iter_mut()) {
+                    renderer.render(c, &balls, k, image);
+                }
+                k += 1;
+                pair
+            },
+            |pair| {
+                let maps = [0, 1].map(|i| ColourMap::new(&pair[i], &classes));
+                t.step(&views(&cams, LENS, &maps))
+            },
+            BatchSize::PerIteration,
+        )
     });
 
     // The figures, on one core: rendering and tracking 300 frames of the ω = 1.256 swing.

@@ -364,38 +364,34 @@ impl ColourClass {
     #[inline]
     pub fn has(&self, px: Rgb) -> bool {
         let s = px[0] as u16 + px[1] as u16 + px[2] as u16;
-        if s < self.brightness {
-            return false;
-        }
+        // No early return for dark pixels: a branch on the pixel would make each sample's
+        // load wait on the last one's outcome.
+        let bright = s >= self.brightness;
         // |(r, g)/s − chroma| ≤ tolerance, times s.
         let s = s as f64;
         let (r, g) = (
             px[0] as f64 - self.chroma[0] * s,
             px[1] as f64 - self.chroma[1] * s,
         );
-        r * r + g * g <= self.tolerance * self.tolerance * s * s
+        bright & (r * r + g * g <= self.tolerance * self.tolerance * s * s)
     }
 }
 
 /// An image read as evidence of the marker's colours: 1 where a pixel has the colour, else
-/// 0 (off the image too). A pixel is classified for a colour once, when first looked at
-/// for it: a generation looks at the same pixels many times, and at most of them for one
-/// colour only.
+/// 0 (off the image too). A pixel is classified each time it is looked at, without a
+/// branch: with no cache to consult, the samples' loads of pixels do not wait on each
+/// other, and an image fresh from the camera (out of the processor's caches) costs little
+/// more than one read before.
+#[derive(Debug, Clone, Copy)]
 pub struct ColourMap<'a> {
     image: &'a Image,
     classes: &'a [ColourClass],
-    /// Per pixel: bit k set once classified for class k, bit 4 + k if it has it.
-    cache: Vec<std::cell::Cell<u8>>,
 }
 
 impl<'a> ColourMap<'a> {
-    /// The evidence of `classes` (the first 4) in `image`.
+    /// The evidence of `classes` in `image`.
     pub fn new(image: &'a Image, classes: &'a [ColourClass]) -> ColourMap<'a> {
-        ColourMap {
-            image,
-            classes: &classes[..classes.len().min(4)],
-            cache: vec![std::cell::Cell::new(0); image.pixels.len()],
-        }
+        ColourMap { image, classes }
     }
 }
 
@@ -406,21 +402,27 @@ impl super::tracking::EvidenceMap for ColourMap<'_> {
         if u < 0 || v < 0 || u >= w || v >= h || colour >= self.classes.len() {
             return 0.0;
         }
-        let i = (v * w + u) as usize;
-        let cell = &self.cache[i];
-        let mut bits = cell.get();
-        if bits & (1 << colour) == 0 {
-            bits |= 1 << colour;
-            if self.classes[colour].has(self.image.pixels[i]) {
-                bits |= 0x10 << colour;
-            }
-            cell.set(bits);
-        }
-        if bits & (0x10 << colour) != 0 {
+        if self.classes[colour].has(self.image.pixels[(v * w + u) as usize]) {
             1.0
         } else {
             0.0
         }
+    }
+
+    fn score(&self, colour: usize, pixels: &[(i64, i64, bool)]) -> f64 {
+        let Some(class) = self.classes.get(colour) else {
+            return 0.0;
+        };
+        let (w, h) = (self.image.width as i64, self.image.height as i64);
+        let mut sum = 0i64;
+        for &(u, v, inside) in pixels {
+            if u < 0 || v < 0 || u >= w || v >= h {
+                continue;
+            }
+            let has = class.has(self.image.pixels[(v * w + u) as usize]);
+            sum += has as i64 * (2 * inside as i64 - 1);
+        }
+        sum as f64
     }
 }
 
@@ -521,6 +523,57 @@ mod tests {
 
     /// The table is fixed in the world: a point of it keeps its block's colour when the
     /// camera moves, and the block pattern has the stated share of distractors.
+    /// A map's batched score is the sum of its evidence, in less out, off the image and
+    /// an unknown colour included.
+    #[test]
+    fn the_batched_score_is_the_sum_of_the_evidence() {
+        let renderer = Renderer::new(lens(), Backdrop::default()).unwrap();
+        let down = nalgebra::UnitQuaternion::from_axis_angle(
+            &nalgebra::Vector3::x_axis(),
+            std::f64::consts::PI,
+        );
+        let cam = Isometry3::from_parts(nalgebra::Translation3::new(0.0, 0.0, 0.545), down);
+        let ball = Ball {
+            centre: nalgebra::Point3::new(0.0, 0.0, 0.02),
+            radius: 0.02,
+            colour: [220, 30, 30],
+        };
+        let mut image = Image::new(1, 1);
+        renderer.render(&cam, &[ball], 0, &mut image);
+        let classes = [
+            ColourClass::of([220, 30, 30]),
+            ColourClass::of([30, 200, 40]),
+        ];
+        let map = ColourMap::new(&image, &classes);
+        let pixels: Vec<(i64, i64, bool)> = (0..3000)
+            .map(|k| {
+                let u = 250 + (k * 37) % 150 - 20;
+                let v = 170 + (k * 53) % 140 - 10;
+                (if k % 97 == 0 { -3 } else { u }, v, k % 3 != 0)
+            })
+            .collect();
+        for colour in 0..3 {
+            let by_one: f64 = pixels
+                .iter()
+                .map(|&(u, v, inside)| {
+                    let e = map.evidence(colour, u, v);
+                    if inside {
+                        e
+                    } else {
+                        -e
+                    }
+                })
+                .sum();
+            assert_eq!(map.score(colour, &pixels), by_one);
+            if colour == 0 {
+                assert!(
+                    by_one.abs() > 30.0,
+                    "the ball is among the pixels: {by_one}"
+                );
+            }
+        }
+    }
+
     #[test]
     fn the_clutter_is_fixed_in_the_world() {
         let backdrop = Backdrop {

@@ -156,6 +156,23 @@ impl MarkerModel {
 pub trait EvidenceMap {
     /// The evidence of `colour` at pixel `(u, v)` (0 off the image).
     fn evidence(&self, colour: usize, u: i64, v: i64) -> f64;
+
+    /// The evidence of `colour` summed over `pixels`, those marked `true` (inside)
+    /// counted in and the others out: what the fitness asks of a part's samples at once,
+    /// so that a map answers in one call rather than one per sample.
+    fn score(&self, colour: usize, pixels: &[(i64, i64, bool)]) -> f64 {
+        pixels
+            .iter()
+            .map(|&(u, v, inside)| {
+                let e = self.evidence(colour, u, v);
+                if inside {
+                    e
+                } else {
+                    -e
+                }
+            })
+            .sum()
+    }
 }
 
 /// The idealised evidence of the synthetic protocol: a pixel has a sphere's colour when
@@ -291,6 +308,18 @@ fn rint(x: f64) -> f64 {
     }
 }
 
+/// The pixel `x` rounds to (as [`rint`]), if it is in `0..size`: the low bits of the
+/// rounding's sum are the integer, in two's complement, so no conversion is needed.
+#[inline]
+fn pixel(x: f64, size: u32) -> Option<i64> {
+    const MAGIC: f64 = 6_755_399_441_055_744.0;
+    if !(x.abs() < 2_147_483_648.0) {
+        return None;
+    }
+    let i = (x + MAGIC).to_bits() as u32;
+    (i < size).then_some(i as i64)
+}
+
 /// The score of rings facing the camera (before the division by the samples inside).
 fn facing_score(
     model: &MarkerModel,
@@ -300,6 +329,7 @@ fn facing_score(
 ) -> f64 {
     let l = &view.lens;
     let mut sum = 0.0;
+    let mut pixels = [(0i64, 0i64, false); BATCH];
     for part in &model.parts {
         let c = to_camera * Point3::from(part.centre);
         let n = c.coords.norm();
@@ -316,22 +346,39 @@ fn facing_score(
         };
         let a = ray.cross(&seed).normalize() * part.radius;
         let b = ray.cross(&a);
-        for &(x, y, inside) in pattern {
-            let p = c.coords + a * x + b * y;
-            if p.z <= 0.0 {
-                continue;
+        // The ring plane's (x, y) to pixels is a homography: its rows, the lens folded in,
+        // so that a sample costs one division.
+        let hz = [c.z, a.z, b.z];
+        let hu = [c.x, a.x, b.x].map(|k| k * l.fx);
+        let hv = [c.y, a.y, b.y].map(|k| k * l.fy);
+        let hu: [f64; 3] = std::array::from_fn(|k| hu[k] + l.cx * hz[k]);
+        let hv: [f64; 3] = std::array::from_fn(|k| hv[k] + l.cy * hz[k]);
+        for chunk in pattern.chunks(BATCH) {
+            let mut n = 0;
+            for &(x, y, inside) in chunk {
+                let z = hz[0] + hz[1] * x + hz[2] * y;
+                if z <= 0.0 {
+                    continue;
+                }
+                let w = 1.0 / z;
+                // Off the image a sample has no evidence: skipped here.
+                let (Some(u), Some(v)) = (
+                    pixel((hu[0] + hu[1] * x + hu[2] * y) * w, l.width),
+                    pixel((hv[0] + hv[1] * x + hv[2] * y) * w, l.height),
+                ) else {
+                    continue;
+                };
+                pixels[n] = (u, v, inside);
+                n += 1;
             }
-            let u = rint(l.fx * p.x / p.z + l.cx);
-            let v = rint(l.fy * p.y / p.z + l.cy);
-            if !(u.is_finite() && v.is_finite()) {
-                continue;
-            }
-            let e = view.map.evidence(part.colour, u as i64, v as i64);
-            sum += if inside { e } else { -e };
+            sum += view.map.score(part.colour, &pixels[..n]);
         }
     }
     sum
 }
+
+/// Samples handed to a map at once.
+const BATCH: usize = 160;
 
 #[cfg(test)]
 mod tests {
@@ -423,7 +470,6 @@ mod tests {
         }
     }
 
-    /// A sample behind a camera counts nothing, and no view scores nothing.
     /// `rint` rounds to nearest, ties to even, as `round_ties_even` does.
     #[test]
     fn rint_is_round_ties_even() {
@@ -446,6 +492,36 @@ mod tests {
         }
     }
 
+    /// `pixel` is `round_ties_even` kept within the image, NaN and the infinities off it.
+    #[test]
+    fn pixel_is_the_rounding_inside_the_image() {
+        let reference = |x: f64, size: u32| {
+            let r = x.round_ties_even();
+            (r >= 0.0 && r < size as f64).then_some(r as i64)
+        };
+        let mut xs = vec![
+            -0.5,
+            -0.50001,
+            0.5,
+            1.5,
+            638.5,
+            639.49,
+            639.5,
+            640.0,
+            -3.0,
+            -1e12,
+            3e9,
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        xs.extend((0..2000).map(|k| -20.0 + k as f64 * 0.3371));
+        for x in xs {
+            assert_eq!(pixel(x, 640), reference(x, 640), "{x}");
+        }
+    }
+
+    /// A sample behind a camera counts nothing, and no view scores nothing.
     #[test]
     fn behind_the_camera_and_no_view_score_nothing() {
         let model = marker();
