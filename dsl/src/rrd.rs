@@ -123,42 +123,7 @@ pub fn write(
     let model = &cell.model;
     let mut data = Data::new(model);
 
-    // The scene: which link is what, and its shapes, once.
-    let object_links: Vec<usize> = cell.objects.iter().map(|o| o.link).collect();
-    // Robot links are named `robot/link` in the cell.
-    let robot_links: Vec<String> = cell
-        .robots
-        .iter()
-        .flat_map(|r| r.links.iter().map(move |l| format!("{}/{l}", r.name)))
-        .collect();
-    let moving: Vec<bool> = (0..model.links().len())
-        .map(|l| model.link_moves(l))
-        .collect();
-    rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())
-        .map_err(r)?;
-    for (l, link) in model.links().iter().enumerate() {
-        let colour = if object_links.contains(&l) {
-            OBJECT
-        } else if robot_links.contains(&link.name) {
-            ROBOT
-        } else {
-            ENVIRONMENT
-        };
-        for (k, g) in model.geometries.iter().filter(|g| g.link == l).enumerate() {
-            let path = entity(&["world", &link.name, &k.to_string()]);
-            rec.log_static(path.clone(), &transform(&g.origin))
-                .map_err(r)?;
-            log_shape(&rec, path, g, colour).map_err(r)?;
-        }
-    }
-    // Links that never move: their pose once, at the start.
-    forward_kinematics(model, &mut data, &plan.at(cell, 0.0));
-    for (l, link) in model.links().iter().enumerate() {
-        if !moving[l] {
-            rec.log_static(entity(&["world", &link.name]), &transform(data.pose(l)))
-                .map_err(r)?;
-        }
-    }
+    let moving = log_scene(&rec, cell, &plan.at(cell, 0.0), &mut data).map_err(r)?;
 
     // The planned gripper paths.
     let tool_points = |data: &Data| -> Vec<[f32; 3]> {
@@ -199,14 +164,7 @@ pub fn write(
                 }
                 next_frame = s.t + 1.0 / SCENE_RATE;
                 q.copy_from_slice(&s.position);
-                forward_kinematics(model, &mut data, &q);
-                rec.set_duration_secs("time", s.t);
-                for (l, link) in model.links().iter().enumerate() {
-                    if moving[l] {
-                        rec.log(entity(&["world", &link.name]), &transform(data.pose(l)))
-                            .map_err(r)?;
-                    }
-                }
+                log_links(&rec, model, &mut data, &moving, s.t, &q).map_err(r)?;
                 for (g, p) in tool_points(&data).into_iter().enumerate() {
                     executed[g].push(p);
                 }
@@ -279,6 +237,309 @@ pub fn write(
         error_samples,
         bytes,
     })
+}
+
+/// The scene, once: every link's collision shapes (static, coloured robot / object /
+/// environment) and the poses of the links that never move (at `q`). Returns which links
+/// move.
+fn log_scene(
+    rec: &RecordingStream,
+    cell: &Cell,
+    q: &DVector<f64>,
+    data: &mut Data,
+) -> rerun::RecordingStreamResult<Vec<bool>> {
+    let model = &cell.model;
+    let object_links: Vec<usize> = cell.objects.iter().map(|o| o.link).collect();
+    // Robot links are named `robot/link` in the cell.
+    let robot_links: Vec<String> = cell
+        .robots
+        .iter()
+        .flat_map(|r| r.links.iter().map(move |l| format!("{}/{l}", r.name)))
+        .collect();
+    let moving: Vec<bool> = (0..model.links().len())
+        .map(|l| model.link_moves(l))
+        .collect();
+    rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
+    for (l, link) in model.links().iter().enumerate() {
+        let colour = if object_links.contains(&l) {
+            OBJECT
+        } else if robot_links.contains(&link.name) {
+            ROBOT
+        } else {
+            ENVIRONMENT
+        };
+        for (k, g) in model.geometries.iter().filter(|g| g.link == l).enumerate() {
+            let path = entity(&["world", &link.name, &k.to_string()]);
+            rec.log_static(path.clone(), &transform(&g.origin))?;
+            log_shape(rec, path, g, colour)?;
+        }
+    }
+    forward_kinematics(model, data, q);
+    for (l, link) in model.links().iter().enumerate() {
+        if !moving[l] {
+            rec.log_static(entity(&["world", &link.name]), &transform(data.pose(l)))?;
+        }
+    }
+    Ok(moving)
+}
+
+/// The moving links' poses at `q`, at run time `t`.
+fn log_links(
+    rec: &RecordingStream,
+    model: &strata_core::model::Model,
+    data: &mut Data,
+    moving: &[bool],
+    t: f64,
+    q: &DVector<f64>,
+) -> rerun::RecordingStreamResult<()> {
+    forward_kinematics(model, data, q);
+    rec.set_duration_secs("time", t);
+    for (l, link) in model.links().iter().enumerate() {
+        if moving[l] {
+            rec.log(entity(&["world", &link.name]), &transform(data.pose(l)))?;
+        }
+    }
+    Ok(())
+}
+
+#[derive(Deserialize)]
+struct PictureMsg {
+    frame_id: String,
+    data: String,
+}
+
+#[derive(Deserialize)]
+struct Point2Msg {
+    x: f64,
+    y: f64,
+}
+
+#[derive(Deserialize)]
+struct ColourMsg {
+    r: f64,
+    g: f64,
+    b: f64,
+    a: f64,
+}
+
+#[derive(Deserialize)]
+struct CircleMsg {
+    position: Point2Msg,
+    diameter: f64,
+    outline_color: ColourMsg,
+}
+
+#[derive(Deserialize)]
+struct AnnotationsMsg {
+    circles: Vec<CircleMsg>,
+}
+
+#[derive(Deserialize)]
+struct CalibrationMsg {
+    frame_id: String,
+    width: u32,
+    height: u32,
+    #[serde(rename = "K")]
+    k: [f64; 9],
+}
+
+#[derive(Deserialize)]
+struct VergenceMsg {
+    t: f64,
+    target: Option<[f64; 3]>,
+    estimate: [f64; 3],
+    fitness: f64,
+    hand: [f64; 3],
+    gaze: Option<[f64; 3]>,
+    position_error: Option<f64>,
+    orientation_error: Option<f64>,
+}
+
+/// Write `out` from the MCAP recording `mcap` of an eye-vergence run in `cell` (see the
+/// book's "Pose tracking and eye-vergence"). On the `time` timeline:
+///
+/// - `world/<link>`: the robot, as in [`write`];
+/// - `world/<camera>/image`: each camera's pinhole (so the picture stands in the 3D view
+///   at the camera) and its pictures, with `model`, the estimated spheres' outlines in
+///   their colours, and `truth`, the true ones in white;
+/// - `plots/x`, `plots/y`, `plots/z`: the target's, the estimate's, the end effector's
+///   and the gazing point's positions along each world axis (m): the frequency
+///   response's signals, one plot per axis;
+/// - `tracker/position_error` (m), `tracker/orientation_error` (rad), `tracker/fitness`.
+pub fn write_vergence(cell: &Cell, mcap: &Path, out: &Path) -> strata_core::Result<RrdSummary> {
+    use strata_core::record::vergence::VergenceFrame;
+    let bytes = std::fs::read(mcap).map_err(|e| fail(mcap, format!("cannot read: {e}")))?;
+    let stream =
+        mcap::MessageStream::new(&bytes).map_err(|e| fail(mcap, format!("not MCAP: {e}")))?;
+    let rec = rerun::RecordingStreamBuilder::new("strata")
+        .save(out)
+        .map_err(|e| fail(out, format!("cannot create: {e}")))?;
+    let r = |e: rerun::RecordingStreamError| fail(out, e);
+    let model = &cell.model;
+    let mut data = Data::new(model);
+    let moving = log_scene(&rec, cell, &cell.default_q, &mut data).map_err(r)?;
+    let (mut frames, mut error_samples) = (0, 0);
+    let mut q = DVector::zeros(model.nq());
+    // Per camera topic, its frame, once its first picture or calibration is read.
+    let mut frame_of: BTreeMap<String, String> = BTreeMap::new();
+    let mut calibrated: Vec<String> = Vec::new();
+    let mut now = 0.0;
+    let base = |topic: &str| topic.rsplit_once('/').map(|(b, _)| b.to_string());
+    for m in stream {
+        let m = m.map_err(|e| fail(mcap, format!("damaged: {e}")))?;
+        let json = |what: &str| fail(mcap, format!("a {what} message that is not valid"));
+        let topic = m.channel.topic.as_str();
+        if topic == JointState::TOPIC {
+            let s: JointStateMsg =
+                serde_json::from_slice(&m.data).map_err(|_| json("joint state"))?;
+            if s.position.len() != model.nq() {
+                continue;
+            }
+            q.copy_from_slice(&s.position);
+            log_links(&rec, model, &mut data, &moving, s.t, &q).map_err(r)?;
+            frames += 1;
+        } else if topic == VergenceFrame::TOPIC {
+            let v: VergenceMsg = serde_json::from_slice(&m.data).map_err(|_| json("vergence"))?;
+            now = v.t;
+            rec.set_duration_secs("time", v.t);
+            for (k, axis) in ["x", "y", "z"].iter().enumerate() {
+                for (name, p) in [
+                    ("target", v.target),
+                    ("estimate", Some(v.estimate)),
+                    ("hand", Some(v.hand)),
+                    ("gaze", v.gaze),
+                ] {
+                    if let Some(p) = p {
+                        rec.log(
+                            entity(&["plots", axis, name]),
+                            &rerun::Scalars::single(p[k]),
+                        )
+                        .map_err(r)?;
+                        error_samples += 1;
+                    }
+                }
+            }
+            for (name, x) in [
+                ("position_error", v.position_error),
+                ("orientation_error", v.orientation_error),
+                ("fitness", Some(v.fitness)),
+            ] {
+                if let Some(x) = x {
+                    rec.log(entity(&["tracker", name]), &rerun::Scalars::single(x))
+                        .map_err(r)?;
+                }
+            }
+        } else if topic.starts_with("/stereo/") && topic.ends_with("/calibration") {
+            let c: CalibrationMsg =
+                serde_json::from_slice(&m.data).map_err(|_| json("camera calibration"))?;
+            if !calibrated.contains(&c.frame_id) {
+                // The annotations' coordinates: a pixel's centre at half-integers.
+                let pinhole = rerun::Pinhole::from_focal_length_and_resolution(
+                    [c.k[0] as f32, c.k[4] as f32],
+                    [c.width as f32, c.height as f32],
+                )
+                .with_principal_point([c.k[2] as f32 + 0.5, c.k[5] as f32 + 0.5]);
+                rec.log_static(entity(&["world", &c.frame_id, "image"]), &pinhole)
+                    .map_err(r)?;
+                calibrated.push(c.frame_id.clone());
+            }
+            if let Some(b) = base(topic) {
+                frame_of.insert(b, c.frame_id);
+            }
+        } else if topic.starts_with("/stereo/") && topic.ends_with("/image") {
+            let p: PictureMsg = serde_json::from_slice(&m.data).map_err(|_| json("picture"))?;
+            let jpeg = base64_decode(&p.data).ok_or_else(|| json("picture (its base64)"))?;
+            // A picture belongs to the frame whose signals were written just before it.
+            rec.set_duration_secs("time", now);
+            rec.log(
+                entity(&["world", &p.frame_id, "image"]),
+                &rerun::EncodedImage::from_file_contents(jpeg),
+            )
+            .map_err(r)?;
+            if let Some(b) = base(topic) {
+                frame_of.insert(b, p.frame_id);
+            }
+        } else if topic.starts_with("/stereo/") && topic.ends_with("/annotations") {
+            let a: AnnotationsMsg =
+                serde_json::from_slice(&m.data).map_err(|_| json("image annotations"))?;
+            let Some(frame) = base(topic).and_then(|b| frame_of.get(&b).cloned()) else {
+                continue;
+            };
+            rec.set_duration_secs("time", now);
+            let n = a.circles.len();
+            let (truth, model_circles) = a.circles.split_at(n / 2);
+            for (name, circles) in [("truth", truth), ("model", model_circles)] {
+                let strips: Vec<Vec<[f32; 2]>> = circles
+                    .iter()
+                    .map(|c| {
+                        let rad = 0.5 * c.diameter;
+                        (0..=32)
+                            .map(|k| {
+                                let a = std::f64::consts::TAU * k as f64 / 32.0;
+                                [
+                                    (c.position.x + rad * a.cos()) as f32,
+                                    (c.position.y + rad * a.sin()) as f32,
+                                ]
+                            })
+                            .collect()
+                    })
+                    .collect();
+                let colours: Vec<rerun::Color> = circles
+                    .iter()
+                    .map(|c| {
+                        let u = |x: f64| (x.clamp(0.0, 1.0) * 255.0).round() as u8;
+                        let o = &c.outline_color;
+                        rerun::Color::from_unmultiplied_rgba(u(o.r), u(o.g), u(o.b), u(o.a))
+                    })
+                    .collect();
+                rec.log(
+                    entity(&["world", &frame, "image", name]),
+                    &rerun::LineStrips2D::new(strips).with_colors(colours),
+                )
+                .map_err(r)?;
+            }
+        }
+    }
+    rec.flush_blocking()
+        .map_err(|e| fail(out, format!("cannot finish: {e}")))?;
+    drop(rec);
+    let bytes = std::fs::metadata(out)
+        .map_err(|e| fail(out, format!("not written: {e}")))?
+        .len();
+    Ok(RrdSummary {
+        path: out.to_path_buf(),
+        frames,
+        error_samples,
+        bytes,
+    })
+}
+
+/// RFC 4648 base64 (with padding), `None` on a character outside it.
+fn base64_decode(s: &str) -> Option<Vec<u8>> {
+    let value = |c: u8| -> Option<u32> {
+        Some(match c {
+            b'A'..=b'Z' => c - b'A',
+            b'a'..=b'z' => c - b'a' + 26,
+            b'0'..=b'9' => c - b'0' + 52,
+            b'+' => 62,
+            b'/' => 63,
+            _ => return None,
+        } as u32)
+    };
+    let mut out = Vec::with_capacity(s.len() / 4 * 3);
+    for chunk in s.as_bytes().chunks(4) {
+        let n = chunk.iter().filter(|&&c| c != b'=').count();
+        if n < 2 {
+            return None;
+        }
+        let mut acc = 0u32;
+        for (i, &c) in chunk.iter().enumerate() {
+            let v = if c == b'=' { 0 } else { value(c)? };
+            acc |= v << (18 - 6 * i);
+        }
+        out.extend_from_slice(&acc.to_be_bytes()[1..n]);
+    }
+    Some(out)
 }
 
 fn log_shape(

@@ -95,3 +95,154 @@ let m = marker();
         .unwrap();
     assert_eq!(frames, 31);
 }
+
+/// A recorded run, as Foxglove reads it: every frame on `/vergence` (31 in 1 s at 30
+/// fps) and the scene; pictures at the image rate (every third frame at 10 Hz: 11) that
+/// an independent JPEG decoder reads as 640×480, and over each the estimated spheres'
+/// circles on pixels of their colours (the overlay is where the marker is in the
+/// picture). The Python reader counts what the Rust one does.
+#[test]
+fn a_recorded_run_has_the_pictures_with_the_tracked_model_over_them() {
+    use std::collections::BTreeMap;
+    let dir = std::env::temp_dir().join(format!("strata-vergence-rec-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("run.mcap");
+    let mut s = Session::new(SessionOptions {
+        capture_output: true,
+        paths: vec![dir.clone()],
+        ..Default::default()
+    });
+    let src = format!(
+        r#"
+let cell = cell("v");
+let panda = cell.robot("panda", "robots/panda_stereo.urdf");
+let q = panda.config([0.0, -0.3, 0.0, -2.0, 0.0, 1.7, 0.785, 0.0, 0.0, 0.0, 0.0]);
+let rel = at(0.0, 0.0, 0.595).rpy(PI, 0.0, PI / 2);
+let m = marker();
+m.moves(|t| at(0.45, 0.15 * cos(1.256 * t), 0.0));
+let run = cell.eye_vergence(panda, m, pose_tracker(), #{{ start: q, relation: rel, duration: 1.0, record: "{}", image_rate: 10.0 }});
+run.record
+"#,
+        path.display()
+    );
+    let got = s.eval("rec", &src).unwrap().into_string().unwrap();
+    assert_eq!(got, path.display().to_string());
+    let bytes = std::fs::read(&path).unwrap();
+    let mut counts = BTreeMap::<String, usize>::new();
+    let mut schemas = BTreeMap::<String, String>::new();
+    let mut pictures = Vec::new();
+    let mut circles = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let topic = m.channel.topic.clone();
+        *counts.entry(topic.clone()).or_default() += 1;
+        schemas.insert(
+            topic.clone(),
+            m.channel.schema.as_ref().unwrap().name.clone(),
+        );
+        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        if topic == "/stereo/left/image" {
+            assert_eq!(v["format"], "jpeg");
+            assert_eq!(v["frame_id"], "panda/left_camera");
+            pictures.push(base64_decode(v["data"].as_str().unwrap()));
+        }
+        if topic == "/stereo/left/annotations" {
+            circles.push(v["circles"].as_array().unwrap().clone());
+        }
+    }
+    assert_eq!(counts["/vergence"], 31);
+    assert_eq!(counts["/joint_state"], 31);
+    assert_eq!(counts["/tf"], 31);
+    assert_eq!(counts["/scene/shapes"], 1);
+    for side in ["left", "right"] {
+        assert_eq!(counts[&format!("/stereo/{side}/image")], 11);
+        assert_eq!(counts[&format!("/stereo/{side}/annotations")], 11);
+        assert_eq!(counts[&format!("/stereo/{side}/calibration")], 11);
+    }
+    assert_eq!(schemas["/stereo/left/image"], "foxglove.CompressedImage");
+    assert_eq!(
+        schemas["/stereo/left/annotations"],
+        "foxglove.ImageAnnotations"
+    );
+    assert_eq!(
+        schemas["/stereo/left/calibration"],
+        "foxglove.CameraCalibration"
+    );
+    assert_eq!(schemas["/vergence"], "strata.VergenceFrame");
+    // The marker's colours, as the scene renders them (see `marker()`).
+    let colours = [[220u8, 40, 40], [40, 200, 40], [40, 70, 230]];
+    for (jpeg, circles) in pictures.iter().zip(&circles) {
+        let mut d = zune_jpeg::JpegDecoder::new(std::io::Cursor::new(jpeg.clone()));
+        let rgb = d.decode().unwrap();
+        assert_eq!(d.dimensions(), Some((640, 480)));
+        // Three spheres estimated, three true (white); the estimate's circles come last.
+        assert_eq!(circles.len(), 6);
+        for (k, c) in circles[3..].iter().enumerate() {
+            let (x, y) = (
+                c["position"]["x"].as_f64().unwrap(),
+                c["position"]["y"].as_f64().unwrap(),
+            );
+            let (u, v) = ((x - 0.5).round() as usize, (y - 0.5).round() as usize);
+            let p = &rgb[3 * (v * 640 + u)..][..3];
+            // The pixel under the circle's centre is nearer its sphere's colour than the
+            // other two's (shading darkens; chromaticity stays).
+            let chroma = |c: &[u8]| {
+                let s = (c[0] as f64 + c[1] as f64 + c[2] as f64).max(1.0);
+                [c[0] as f64 / s, c[1] as f64 / s]
+            };
+            let d2 = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2);
+            let here = chroma(p);
+            let nearest = (0..3)
+                .min_by(|&i, &j| {
+                    d2(here, chroma(&colours[i])).total_cmp(&d2(here, chroma(&colours[j])))
+                })
+                .unwrap();
+            assert_eq!(nearest, k, "circle {k} at ({x:.1}, {y:.1}) is on {p:?}");
+            assert!(c["diameter"].as_f64().unwrap() > 30.0);
+        }
+    }
+    // The Python reader (when installed) counts the same messages per topic.
+    let probe = std::process::Command::new("python3")
+        .args(["-c", "import mcap.reader, zstandard"])
+        .output();
+    if probe.is_ok_and(|o| o.status.success()) {
+        let out = std::process::Command::new("python3")
+            .arg(crate::file("tests/e2e/read_mcap.py"))
+            .arg(&path)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let py: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let py_counts: BTreeMap<String, usize> =
+            serde_json::from_value(py["counts"].clone()).unwrap();
+        assert_eq!(py_counts, counts);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// RFC 4648 base64, the reader's own.
+fn base64_decode(s: &str) -> Vec<u8> {
+    let value = |c: u8| match c {
+        b'A'..=b'Z' => c - b'A',
+        b'a'..=b'z' => c - b'a' + 26,
+        b'0'..=b'9' => c - b'0' + 52,
+        b'+' => 62,
+        b'/' => 63,
+        _ => panic!("not base64: {c}"),
+    };
+    let mut out = Vec::new();
+    for chunk in s.as_bytes().chunks(4) {
+        let n = chunk.iter().filter(|&&c| c != b'=').count();
+        let mut acc = 0u32;
+        for (i, &c) in chunk.iter().enumerate() {
+            let v = if c == b'=' { 0 } else { value(c) as u32 };
+            acc |= v << (18 - 6 * i);
+        }
+        out.extend_from_slice(&acc.to_be_bytes()[1..n]);
+    }
+    out
+}

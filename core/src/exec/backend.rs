@@ -6,8 +6,9 @@
 //! driver the second.
 
 use crate::model::Model;
+use crate::vision::render::Image;
 use crate::vision::{CueDetection, Sighting, TagCorners};
-use nalgebra::DVector;
+use nalgebra::{DVector, Isometry3};
 
 /// What can go wrong with a robot link.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -156,6 +157,24 @@ pub trait Cameras {
     fn observe_poses(&mut self, out: &mut Vec<Sighting>) {
         let _ = out;
     }
+    /// Append the pictures exposed since the last call, in the order of their exposures
+    /// (a camera that streams images, for the engine's own trackers to read). A camera
+    /// that reports detections has none.
+    fn images(&mut self, out: &mut Vec<CameraImage>) {
+        let _ = out;
+    }
+}
+
+/// A picture, as a camera driver delivers it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraImage {
+    /// The link of the camera's optical frame (z out of the lens), by index in the cell's
+    /// model.
+    pub link: usize,
+    /// Time of the exposure (s, the robot's clock).
+    pub exposure: f64,
+    /// The pixels.
+    pub image: Image,
 }
 
 /// What only a simulator knows.
@@ -165,6 +184,11 @@ pub trait GroundTruth {
     /// Why camera `camera` does not see the body of `link`, per tag on it or on a link
     /// bolted to it.
     fn unseen(&mut self, camera: usize, link: usize) -> Vec<TagUnseen>;
+    /// The real pose of the moving target it scripts outside the cell's model (the
+    /// marker an eye-vergence run tracks), if it has one.
+    fn target(&self) -> Option<Isometry3<f64>> {
+        None
+    }
 }
 
 /// Everything a run executes on: a robot, and the cameras and ground truth it may have.

@@ -23,7 +23,9 @@ pub mod sim;
 mod sink;
 pub mod vergence;
 
-pub use backend::{Backend, BackendError, Cameras, GripCommand, GroundTruth, Robot, TagUnseen};
+pub use backend::{
+    Backend, BackendError, CameraImage, Cameras, GripCommand, GroundTruth, Robot, TagUnseen,
+};
 pub use executor::{Executor, Observation, Sink, Step, TickRecord};
 pub use gaiting::{run_gait, GaitRun, GaitRunOptions, GaitSample, Hand, HandFinger};
 pub use relocalise::{relocalise, Relocalisation};

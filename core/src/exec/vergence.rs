@@ -21,11 +21,13 @@
 //! a shorter one, which is what makes the eyes worth having. The gazing point is where
 //! the two optical axes meet (in least squares).
 
+use super::{Backend, BackendError, CameraImage, Cameras, GripCommand, GroundTruth, Robot};
 use crate::cell::Cell;
 use crate::control::task::{Measure, Task, TaskKind, Value};
 use crate::control::{solve_nullspace, Damping, Level};
 use crate::math::{fit_sinusoid, quaternion_error_world};
 use crate::model::{forward_kinematics, frame_jacobian, Anchor, Data, ReferenceFrame};
+pub use crate::record::vergence::{VergenceRecordOptions, VergenceRecording};
 use crate::vision::blobs::nearest_point;
 use crate::vision::ga::{Estimate, PoseTracker, TrackerOptions};
 use crate::vision::render::{Backdrop, Ball, ColourClass, ColourMap, Image, Renderer, Rgb};
@@ -243,8 +245,8 @@ impl VergenceOptions {
 pub struct VergenceSample {
     /// Time of the exposure (s).
     pub time: f64,
-    /// The target's true pose.
-    pub target: Isometry3<f64>,
+    /// The target's true pose (from a backend with ground truth).
+    pub target: Option<Isometry3<f64>>,
     /// The tracker's estimate and its fitness.
     pub estimate: Estimate,
     /// Where the hand puts the target: the hand's pose times the desired relation (the
@@ -299,15 +301,15 @@ impl VergenceRun {
         if n < 2.0 {
             return Err(Error::Invalid("eye-vergence: fewer than two frames".into()));
         }
-        let mean = self
-            .samples
+        let targets = self.targets()?;
+        let mean = targets
             .iter()
-            .map(|s| s.target.translation.vector)
+            .map(|t| t.translation.vector)
             .sum::<Vector3<f64>>()
             / n;
         let mut c = nalgebra::Matrix3::zeros();
-        for s in &self.samples {
-            let d = s.target.translation.vector - mean;
+        for t in &targets {
+            let d = t.translation.vector - mean;
             c += d * d.transpose();
         }
         let eig = c.symmetric_eigen();
@@ -320,17 +322,40 @@ impl VergenceRun {
         Ok(eig.eigenvectors.column(k).into_owned())
     }
 
+    /// The target's true pose at every frame, or an error when the backend had no ground
+    /// truth (a real robot: its responses are measured against the estimate instead,
+    /// which this report does not do).
+    pub fn targets(&self) -> Result<Vec<Isometry3<f64>>> {
+        self.samples
+            .iter()
+            .map(|s| {
+                s.target.ok_or_else(|| {
+                    Error::Invalid(format!(
+                        "eye-vergence report: no ground truth of the target at t = {:.3} s (the run was not on a simulator)",
+                        s.time
+                    ))
+                })
+            })
+            .collect()
+    }
+
     /// The frequency responses along `axis` at `omega` (rad/s) and the tracker's errors,
     /// from the frames after `settle` seconds.
     pub fn report(&self, axis: &Vector3<f64>, omega: f64, settle: f64) -> Result<VergenceReport> {
         let axis = axis
             .try_normalize(1e-12)
             .ok_or_else(|| Error::Invalid("eye-vergence report: the axis is zero".into()))?;
-        let kept: Vec<&VergenceSample> = self.samples.iter().filter(|s| s.time >= settle).collect();
-        let fit = |f: &dyn Fn(&VergenceSample) -> Option<f64>, what: &str| {
+        let truth = self.targets()?;
+        let kept: Vec<(&VergenceSample, Isometry3<f64>)> = self
+            .samples
+            .iter()
+            .zip(truth)
+            .filter(|(s, _)| s.time >= settle)
+            .collect();
+        let fit = |f: &dyn Fn(&VergenceSample, &Isometry3<f64>) -> Option<f64>, what: &str| {
             let xs: Vec<(f64, f64)> = kept
                 .iter()
-                .filter_map(|s| f(s).map(|x| (s.time, x)))
+                .filter_map(|(s, t)| f(s, t).map(|x| (s.time, x)))
                 .collect();
             fit_sinusoid(&xs, omega).ok_or_else(|| {
                 Error::Invalid(format!(
@@ -339,9 +364,9 @@ impl VergenceRun {
                 ))
             })
         };
-        let target = fit(&|s| Some(axis.dot(&s.target.translation.vector)), "target")?;
-        let hand = fit(&|s| Some(axis.dot(&s.hand)), "end effector")?;
-        let gaze = fit(&|s| s.gaze.map(|g| axis.dot(&g)), "gazing point")?;
+        let target = fit(&|_, t| Some(axis.dot(&t.translation.vector)), "target")?;
+        let hand = fit(&|s, _| Some(axis.dot(&s.hand)), "end effector")?;
+        let gaze = fit(&|s, _| s.gaze.map(|g| axis.dot(&g)), "gazing point")?;
         // A delay is a phase over ω: the difference of two is taken back into a period
         // centred on zero.
         let period = std::f64::consts::TAU / omega;
@@ -351,9 +376,9 @@ impl VergenceRun {
         };
         let n = kept.len().max(1) as f64;
         let (mut p2, mut r2, mut worst) = (0.0, 0.0, 0.0f64);
-        for s in &kept {
-            let d = (s.estimate.pose.translation.vector - s.target.translation.vector).norm();
-            let a = s.estimate.pose.rotation.angle_to(&s.target.rotation);
+        for (s, t) in &kept {
+            let d = (s.estimate.pose.translation.vector - t.translation.vector).norm();
+            let a = s.estimate.pose.rotation.angle_to(&t.rotation);
             p2 += d * d;
             r2 += a * a;
             worst = worst.max(d);
@@ -548,45 +573,18 @@ fn reach(
     )))
 }
 
-/// Runs the experiment: the hand first brought from `q0` to the desired relation with
-/// the target's start pose and the camera joints converged on it, the target at
-/// `target(t)`, the tracker starting at the target's start pose. `q0`'s arm joints are the
-/// posture the redundancy is resolved towards.
-pub fn servo(
+/// Where the experiment starts: `q0` with the hand moved to the desired relation with the
+/// target at `start` and the camera joints converged on it.
+pub fn start_configuration(
     cell: &Cell,
     q0: &DVector<f64>,
     options: &VergenceOptions,
-    target: &mut dyn FnMut(f64) -> Result<Isometry3<f64>>,
-) -> Result<VergenceRun> {
+    start: &Isometry3<f64>,
+) -> Result<DVector<f64>> {
     options.check()?;
-    if q0.len() != cell.model.nq() {
-        return Err(Error::Dimension {
-            what: "eye-vergence start configuration".into(),
-            expected: cell.model.nq(),
-            got: q0.len(),
-        });
-    }
-    if cell.model.link_moves(0) {
-        return Err(Error::Invalid(
-            "eye-vergence: the cell's root link moves".into(),
-        ));
-    }
     let rig = rig(cell, options)?;
     let model = &cell.model;
     let mut data = Data::new(model);
-    let renderer = Renderer::new(options.lens, options.backdrop.clone())?;
-    let marker =
-        MarkerModel::spheres_sampled(options.marker.spheres.clone(), &Sampling::tracking());
-    let classes: Vec<ColourClass> = options
-        .marker
-        .colours
-        .iter()
-        .map(|&c| ColourClass::of(c))
-        .collect();
-    let start = checked(target(0.0)?, 0.0)?;
-    let mut tracker = PoseTracker::new(marker.clone(), options.tracker.clone(), &start)?;
-
-    let dt = 1.0 / options.rate;
     let mut q = q0.clone();
     reach(
         cell,
@@ -615,35 +613,349 @@ pub fn servo(
             break;
         }
     }
-    let q_posture: Vec<f64> = rig.arm.iter().map(|&(qi, _)| q0[qi]).collect();
-    let lower = model.lower_limits();
-    let upper = model.upper_limits();
-    let vmax = model.velocity_limits();
+    Ok(q)
+}
+
+/// The experiment's simulator, a [`Backend`]: the robot's joints follow their velocity
+/// commands through first-order lags (the arm's [`VergenceOptions::lag`], the cameras'
+/// [`VergenceOptions::eye_lag`]) within their limits, and at every frame both cameras
+/// take a picture of the marker at `target(t)` over the cluttered table, rendered at
+/// their poses at the exposure. What the controller gets is the joint readings and the
+/// pictures; the target's pose is its ground truth.
+pub struct StereoSim<'a> {
+    model: crate::model::Model,
+    data: Data,
+    q: DVector<f64>,
+    /// Per joint (q index, v index, lag factor per period).
+    joints: Vec<(usize, usize, f64)>,
+    command: DVector<f64>,
+    velocity: DVector<f64>,
+    lower: DVector<f64>,
+    upper: DVector<f64>,
+    vmax: DVector<f64>,
+    dt: f64,
+    tick: u64,
+    frame: u64,
+    frame_every: f64,
+    cameras: [usize; 2],
+    renderer: Renderer,
+    marker: Marker,
+    target: &'a mut dyn FnMut(f64) -> Result<Isometry3<f64>>,
+    truth: Isometry3<f64>,
+    pending: Vec<CameraImage>,
+    failure: Option<Error>,
+}
+
+impl<'a> StereoSim<'a> {
+    /// The simulator at `q` (the cell's layout), the target on `target`; the first
+    /// frame is exposed at once.
+    pub fn new(
+        cell: &Cell,
+        q: &DVector<f64>,
+        options: &VergenceOptions,
+        target: &'a mut dyn FnMut(f64) -> Result<Isometry3<f64>>,
+    ) -> Result<StereoSim<'a>> {
+        options.check()?;
+        cell.model.check_configuration(q)?;
+        let rig = rig(cell, options)?;
+        let dt = 1.0 / options.rate;
+        let factor = |lag: f64| dt / (lag + dt);
+        let joints = rig
+            .arm
+            .iter()
+            .map(|&(qi, vi)| (qi, vi, factor(options.lag)))
+            .chain(
+                rig.eyes
+                    .iter()
+                    .map(|&(qi, vi)| (qi, vi, factor(options.eye_lag))),
+            )
+            .collect();
+        let truth = checked(target(0.0)?, 0.0)?;
+        let model = cell.model.clone();
+        let mut sim = StereoSim {
+            data: Data::new(&model),
+            q: q.clone(),
+            joints,
+            command: DVector::zeros(model.nv()),
+            velocity: DVector::zeros(model.nv()),
+            lower: model.lower_limits(),
+            upper: model.upper_limits(),
+            vmax: model.velocity_limits(),
+            dt,
+            tick: 0,
+            frame: 0,
+            frame_every: options.rate / options.fps,
+            cameras: rig.cameras,
+            renderer: Renderer::new(options.lens, options.backdrop.clone())?,
+            marker: options.marker.clone(),
+            target,
+            truth,
+            pending: Vec::new(),
+            failure: None,
+            model,
+        };
+        sim.expose();
+        Ok(sim)
+    }
+
+    /// Why the target's path failed, if it did (the step that called it said only that
+    /// it failed).
+    pub fn failure(&mut self) -> Option<Error> {
+        self.failure.take()
+    }
+
+    fn time(&self) -> f64 {
+        self.tick as f64 * self.dt
+    }
+
+    /// Frame k is exposed at the first tick at or after k/fps (to a rounding).
+    fn expose(&mut self) {
+        if (self.tick as f64) < self.frame as f64 * self.frame_every - 1e-9 {
+            return;
+        }
+        let t = self.time();
+        forward_kinematics(&self.model, &mut self.data, &self.q);
+        let balls = self.marker.balls(&self.truth);
+        for &link in &self.cameras {
+            let mut image = Image::new(1, 1);
+            self.renderer
+                .render(&self.data.link_poses[link], &balls, self.frame, &mut image);
+            self.pending.push(CameraImage {
+                link,
+                exposure: t,
+                image,
+            });
+        }
+        self.frame += 1;
+    }
+}
+
+impl Robot for StereoSim<'_> {
+    fn read(&mut self, q: &mut DVector<f64>) -> std::result::Result<f64, BackendError> {
+        if q.len() != self.q.len() {
+            return Err(BackendError::Rejected(format!(
+                "a state of {} coordinates read into {}",
+                self.q.len(),
+                q.len()
+            )));
+        }
+        q.copy_from(&self.q);
+        Ok(self.time())
+    }
+
+    fn command(&mut self, velocity: &DVector<f64>) -> std::result::Result<(), BackendError> {
+        if velocity.len() != self.command.len() || velocity.iter().any(|v| !v.is_finite()) {
+            return Err(BackendError::Rejected(
+                "velocity command of the wrong size or not finite".into(),
+            ));
+        }
+        self.command.copy_from(velocity);
+        Ok(())
+    }
+
+    fn grip(&mut self, command: &GripCommand) -> std::result::Result<(), BackendError> {
+        Err(BackendError::Gripper {
+            gripper: command.gripper.clone(),
+            action: if command.close { "close" } else { "open" },
+            reason: "the eye-vergence simulator has no grippers".into(),
+        })
+    }
+
+    fn stop(&mut self) {
+        self.command.fill(0.0);
+    }
+
+    fn step(&mut self) -> std::result::Result<(), BackendError> {
+        let dt = self.dt;
+        for &(qi, vi, a) in &self.joints {
+            let cmd = self.command[vi].clamp(-self.vmax[vi], self.vmax[vi]);
+            self.velocity[vi] += a * (cmd - self.velocity[vi]);
+            self.q[qi] =
+                (self.q[qi] + self.velocity[vi] * dt).clamp(self.lower[qi], self.upper[qi]);
+        }
+        self.tick += 1;
+        let t = self.time();
+        match (self.target)(t).and_then(|p| checked(p, t)) {
+            Ok(p) => self.truth = p,
+            Err(e) => {
+                let message = e.to_string();
+                self.failure = Some(e);
+                return Err(BackendError::Fault(format!(
+                    "the target's path failed: {message}"
+                )));
+            }
+        }
+        self.expose();
+        Ok(())
+    }
+
+    fn dt(&self) -> f64 {
+        self.dt
+    }
+}
+
+impl Cameras for StereoSim<'_> {
+    fn observe(&mut self, _out: &mut Vec<crate::vision::TagCorners>) {}
+
+    fn images(&mut self, out: &mut Vec<CameraImage>) {
+        out.append(&mut self.pending);
+    }
+}
+
+impl GroundTruth for StereoSim<'_> {
+    fn truth(&self) -> (&crate::model::Model, DVector<f64>) {
+        (&self.model, self.q.clone())
+    }
+
+    fn unseen(&mut self, _camera: usize, _link: usize) -> Vec<super::TagUnseen> {
+        Vec::new()
+    }
+
+    fn target(&self) -> Option<Isometry3<f64>> {
+        Some(self.truth)
+    }
+}
+
+impl Backend for StereoSim<'_> {
+    fn cameras(&mut self) -> Option<&mut dyn Cameras> {
+        Some(self)
+    }
+
+    fn ground_truth(&mut self) -> Option<&mut dyn GroundTruth> {
+        Some(self)
+    }
+}
+
+/// Runs the experiment on its simulator ([`StereoSim`]): the hand first brought from
+/// `q0` to the desired relation with the target's start pose and the camera joints
+/// converged on it ([`start_configuration`]), the target at `target(t)`, the tracker
+/// starting at the target's start pose. `q0`'s arm joints are the posture the
+/// redundancy is resolved towards.
+pub fn servo(
+    cell: &Cell,
+    q0: &DVector<f64>,
+    options: &VergenceOptions,
+    target: &mut dyn FnMut(f64) -> Result<Isometry3<f64>>,
+) -> Result<VergenceRun> {
+    servo_recorded(cell, q0, options, target, None)
+}
+
+/// As [`servo`], recording the run (images, the tracked model over them, the plots) when
+/// `recording` is given.
+pub fn servo_recorded(
+    cell: &Cell,
+    q0: &DVector<f64>,
+    options: &VergenceOptions,
+    target: &mut dyn FnMut(f64) -> Result<Isometry3<f64>>,
+    recording: Option<&mut VergenceRecording>,
+) -> Result<VergenceRun> {
+    options.check()?;
+    if q0.len() != cell.model.nq() {
+        return Err(Error::Dimension {
+            what: "eye-vergence start configuration".into(),
+            expected: cell.model.nq(),
+            got: q0.len(),
+        });
+    }
+    let start = checked(target(0.0)?, 0.0)?;
+    let q_start = start_configuration(cell, q0, options, &start)?;
+    let mut sim = StereoSim::new(cell, &q_start, options, target)?;
+    let run = run(cell, q0, options, &start, &mut sim, recording);
+    match sim.failure() {
+        Some(e) => Err(e),
+        None => run,
+    }
+}
+
+/// Runs the servo on `backend`, which reads the joints and streams both cameras'
+/// pictures (a [`StereoSim`], or a robot with its camera driver): every stereo pair, one
+/// tracker generation (the tracker starting at `guess`); every period, the hand's and the
+/// eyes' commands. `q_posture`'s arm joints are the posture the redundancy is resolved
+/// towards. A backend with ground truth gives the target's true pose to each frame.
+pub fn run(
+    cell: &Cell,
+    q_posture: &DVector<f64>,
+    options: &VergenceOptions,
+    guess: &Isometry3<f64>,
+    backend: &mut dyn Backend,
+    mut recording: Option<&mut VergenceRecording>,
+) -> Result<VergenceRun> {
+    options.check()?;
+    if cell.model.link_moves(0) {
+        return Err(Error::Invalid(
+            "eye-vergence: the cell's root link moves".into(),
+        ));
+    }
+    if q_posture.len() != cell.model.nq() {
+        return Err(Error::Dimension {
+            what: "eye-vergence posture".into(),
+            expected: cell.model.nq(),
+            got: q_posture.len(),
+        });
+    }
+    let link = |e: BackendError| Error::Invalid(format!("eye-vergence: {e}"));
+    let rig = rig(cell, options)?;
+    let model = &cell.model;
+    let mut data = Data::new(model);
+    let marker =
+        MarkerModel::spheres_sampled(options.marker.spheres.clone(), &Sampling::tracking());
+    let classes: Vec<ColourClass> = options
+        .marker
+        .colours
+        .iter()
+        .map(|&c| ColourClass::of(c))
+        .collect();
+    let mut tracker = PoseTracker::new(marker.clone(), options.tracker.clone(), guess)?;
+
+    let dt = backend.dt();
+    let mut q = q_posture.clone();
+    backend.read(&mut q).map_err(link)?;
+    let mut q_last = q.clone();
+    let q_posture: Vec<f64> = rig.arm.iter().map(|&(qi, _)| q_posture[qi]).collect();
 
     let mut arm_v: DVector<f64> = DVector::zeros(rig.arm.len());
-    let mut eye_v: DVector<f64> = DVector::zeros(rig.eyes.len());
-    let mut images = [Image::new(1, 1), Image::new(1, 1)];
+    let mut command = DVector::zeros(model.nv());
+    let mut arrived: Vec<CameraImage> = Vec::new();
+    let mut pair: [Option<CameraImage>; 2] = [None, None];
     let mut samples = Vec::new();
     let [kpp, kvp, kpo, kvo] = options.hand_gains;
     let mut desired_v = (Vector3::zeros(), Vector3::zeros());
     let mut smoothed: Option<Isometry3<f64>> = None;
-    let mut estimate_point = start.translation.vector;
-    let steps = (options.duration * options.rate).round() as usize;
-    let frame_every = options.rate / options.fps;
-    let mut frame = 0u64;
+    let mut estimate_point = guess.translation.vector;
+    let steps = (options.duration / dt).round() as usize;
     for step in 0..=steps {
-        let t = step as f64 * dt;
-        forward_kinematics(model, &mut data, &q);
-        // Frame k is exposed at the first tick at or after k/fps (to a rounding).
-        if step as f64 >= frame as f64 * frame_every - 1e-9 {
-            let truth = checked(target(t)?, t)?;
-            let balls = options.marker.balls(&truth);
-            let poses = rig.cameras.map(|c| data.link_poses[c]);
-            for (pose, image) in poses.iter().zip(images.iter_mut()) {
-                renderer.render(pose, &balls, frame, image);
+        backend.read(&mut q).map_err(link)?;
+        // The joints' velocities, from the readings.
+        if step > 0 {
+            for (k, &(qi, _)) in rig.arm.iter().enumerate() {
+                arm_v[k] = (q[qi] - q_last[qi]) / dt;
             }
-            frame += 1;
-            let maps = [0, 1].map(|i| ColourMap::new(&images[i], &classes));
+        }
+        q_last.copy_from(&q);
+        forward_kinematics(model, &mut data, &q);
+        if let Some(cameras) = backend.cameras() {
+            cameras.images(&mut arrived);
+        }
+        for image in arrived.drain(..) {
+            if let Some(k) = rig.cameras.iter().position(|&c| c == image.link) {
+                pair[k] = Some(image);
+            }
+        }
+        // A pair is two pictures exposed within half a frame of each other.
+        let ready = match &pair {
+            [Some(a), Some(b)] => (a.exposure - b.exposure).abs() < 0.5 / options.fps,
+            _ => false,
+        };
+        if ready {
+            let [Some(left), Some(right)] = std::mem::take(&mut pair) else {
+                unreachable!("both pictures are there")
+            };
+            let exposure = left.exposure.max(right.exposure);
+            let poses = rig.cameras.map(|c| data.link_poses[c]);
+            let maps = [
+                ColourMap::new(&left.image, &classes),
+                ColourMap::new(&right.image, &classes),
+            ];
             let seen = views(&poses, options.lens, &maps);
             let estimate = tracker.step(&seen);
             // The hand follows the estimate smoothed: the relation's lever arm (the hand
@@ -674,14 +986,18 @@ pub fn servo(
             smoothed = Some(smooth);
             estimate_point = estimate.pose.translation.vector;
             let hand = data.link_poses[rig.hand] * options.relation;
-            samples.push(VergenceSample {
-                time: t,
-                target: truth,
+            let sample = VergenceSample {
+                time: exposure,
+                target: backend.ground_truth().and_then(|g| g.target()),
                 estimate,
                 hand: hand.translation.vector,
                 gaze: gazing_point(&data, &rig),
                 eyes: [0, 1, 2].map(|k| q[rig.eyes[k].0]),
-            });
+            };
+            if let Some(r) = recording.as_deref_mut() {
+                r.frame(cell, &q, &sample, [&left, &right], &poses, options)?;
+            }
+            samples.push(sample);
         }
         if step == steps {
             break;
@@ -692,7 +1008,7 @@ pub fn servo(
         // orientation turns the hand about the marker rather than throwing it sideways by
         // the relation's lever arm (the two agree once the hand has turned).
         let pose_e = data.link_poses[rig.hand];
-        let marker = smoothed.unwrap_or(start);
+        let marker = smoothed.unwrap_or(*guess);
         let hand_d = Isometry3::from_parts(
             nalgebra::Translation3::from(
                 marker.translation.vector - pose_e.rotation * options.relation.translation.vector,
@@ -749,25 +1065,24 @@ pub fn servo(
         } else {
             DVector::zeros(rig.eyes.len())
         };
-        // The joints follow their commands through their lags, within their limits.
-        let a_arm = dt / (options.lag + dt);
-        let a_eye = dt / (options.eye_lag + dt);
-        for (k, &(qi, vi)) in rig.arm.iter().enumerate() {
-            let cmd = arm_cmd[k].clamp(-vmax[vi], vmax[vi]);
-            arm_v[k] += a_arm * (cmd - arm_v[k]);
-            q[qi] = (q[qi] + arm_v[k] * dt).clamp(lower[qi], upper[qi]);
+        command.fill(0.0);
+        for (k, &(_, vi)) in rig.arm.iter().enumerate() {
+            command[vi] = arm_cmd[k];
         }
-        for (k, &(qi, vi)) in rig.eyes.iter().enumerate() {
-            let cmd = eye_cmd[k].clamp(-vmax[vi], vmax[vi]);
-            eye_v[k] += a_eye * (cmd - eye_v[k]);
-            q[qi] = (q[qi] + eye_v[k] * dt).clamp(lower[qi], upper[qi]);
+        for (k, &(_, vi)) in rig.eyes.iter().enumerate() {
+            command[vi] = eye_cmd[k];
         }
-        if !q.iter().all(|x| x.is_finite()) {
+        if !command.iter().all(|x| x.is_finite()) {
+            backend.stop();
             return Err(Error::Invalid(format!(
-                "eye-vergence: the configuration diverged at t = {t:.3} s"
+                "eye-vergence: the commands diverged at t = {:.3} s",
+                step as f64 * dt
             )));
         }
+        backend.command(&command).map_err(link)?;
+        backend.step().map_err(link)?;
     }
+    backend.stop();
     Ok(VergenceRun {
         samples,
         vergence: options.vergence,

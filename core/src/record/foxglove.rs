@@ -600,6 +600,222 @@ impl SceneUpdate<'_> {
     }
 }
 
+/// `foxglove.CompressedImage`: a picture in a compressed format (here JPEG), `data`
+/// base64 in JSON as the schema's `contentEncoding` says.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct CompressedImage<'a> {
+    /// Exposure.
+    pub timestamp: Time,
+    /// The camera's optical frame (z out of the lens, x right, y down).
+    pub frame_id: &'a str,
+    /// The compressed picture, base64.
+    pub data: &'a str,
+    /// `jpeg`, `png`, ...
+    pub format: &'a str,
+}
+
+impl CompressedImage<'_> {
+    /// The schema's name.
+    pub const SCHEMA_NAME: &'static str = "foxglove.CompressedImage";
+    /// The JSON schema.
+    pub fn schema() -> Value {
+        top(
+            Self::SCHEMA_NAME,
+            "A compressed image",
+            json!({
+                "timestamp": time("Timestamp of image"),
+                "frame_id": string("Frame of reference for the image. The origin of the frame is the optical center of the camera. +x points to the right in the image, +y points down, and +z points into the plane of the image."),
+                "data": json!({ "type": "string", "contentEncoding": "base64", "description": "Compressed image data" }),
+                "format": string("Image format"),
+            }),
+        )
+    }
+}
+
+/// `foxglove.Point2`: a point in an image (px, from the top left pixel's corner).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Point2 {
+    /// x (right).
+    pub x: f64,
+    /// y (down).
+    pub y: f64,
+}
+
+/// `foxglove.CircleAnnotation`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct CircleAnnotation {
+    /// Time of the image it belongs to.
+    pub timestamp: Time,
+    /// Centre (px).
+    pub position: Point2,
+    /// Diameter (px).
+    pub diameter: f64,
+    /// Line thickness (px).
+    pub thickness: f64,
+    /// Fill.
+    pub fill_color: Color,
+    /// Outline.
+    pub outline_color: Color,
+}
+
+/// `foxglove.TextAnnotation`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TextAnnotation {
+    /// Time of the image it belongs to.
+    pub timestamp: Time,
+    /// Bottom-left origin of the text (px).
+    pub position: Point2,
+    /// The text.
+    pub text: String,
+    /// Font size (px).
+    pub font_size: f64,
+    /// Text colour.
+    pub text_color: Color,
+    /// Background colour.
+    pub background_color: Color,
+}
+
+/// `foxglove.ImageAnnotations`: circles and texts over an image (no point lists here).
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct ImageAnnotations<'a> {
+    /// Circles.
+    pub circles: &'a [CircleAnnotation],
+    /// Point lists (none).
+    pub points: Empty,
+    /// Texts.
+    pub texts: &'a [TextAnnotation],
+}
+
+impl ImageAnnotations<'_> {
+    /// The schema's name.
+    pub const SCHEMA_NAME: &'static str = "foxglove.ImageAnnotations";
+    /// The JSON schema.
+    pub fn schema() -> Value {
+        let point2 = || {
+            object(
+                "foxglove.Point2",
+                "A point representing a position in 2D space",
+                json!({ "x": number("x coordinate position"), "y": number("y coordinate position") }),
+            )
+        };
+        let circle = object(
+            "foxglove.CircleAnnotation",
+            "A circle annotation on a 2D image",
+            json!({
+                "timestamp": time("Timestamp of circle"),
+                "position": point2(),
+                "diameter": number("Circle diameter in pixels"),
+                "thickness": number("Line thickness in pixels"),
+                "fill_color": color("Fill color"),
+                "outline_color": color("Outline color"),
+            }),
+        );
+        let points = object(
+            "foxglove.PointsAnnotation",
+            "An array of points on a 2D image",
+            json!({
+                "timestamp": time("Timestamp of annotation"),
+                "type": enumeration("foxglove.PointsAnnotationType", "Type of points annotation to draw", &["UNKNOWN", "POINTS", "LINE_LOOP", "LINE_STRIP", "LINE_LIST"]),
+                "points": array(point2(), "Points in 2D image coordinates (pixels)."),
+                "outline_color": color("Outline color"),
+                "outline_colors": array(color("Color"), "Per-point colors, if `type` is `POINTS`, or per-segment stroke colors, if `type` is `LINE_LIST`, `LINE_STRIP` or `LINE_LOOP`."),
+                "fill_color": color("Fill color"),
+                "thickness": number("Stroke thickness in pixels"),
+            }),
+        );
+        let text = object(
+            "foxglove.TextAnnotation",
+            "A text label on a 2D image",
+            json!({
+                "timestamp": time("Timestamp of annotation"),
+                "position": point2(),
+                "text": string("Text to display"),
+                "font_size": number("Font size in pixels"),
+                "text_color": color("Text color"),
+                "background_color": color("Background fill color"),
+            }),
+        );
+        top(
+            Self::SCHEMA_NAME,
+            "Array of annotations for a 2D image",
+            json!({
+                "circles": array(circle, "Circle annotations"),
+                "points": array(points, "Points annotations"),
+                "texts": array(text, "Text annotations"),
+            }),
+        )
+    }
+}
+
+/// `foxglove.CameraCalibration`: a pinhole without distortion.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct CameraCalibration<'a> {
+    /// When.
+    pub timestamp: Time,
+    /// The camera's optical frame.
+    pub frame_id: &'a str,
+    /// Image width (px).
+    pub width: u32,
+    /// Image height (px).
+    pub height: u32,
+    /// Distortion model (`plumb_bob`, its coefficients all zero).
+    pub distortion_model: &'a str,
+    /// Distortion coefficients.
+    #[serde(rename = "D")]
+    pub d: [f64; 5],
+    /// Intrinsic matrix, row-major.
+    #[serde(rename = "K")]
+    pub k: [f64; 9],
+    /// Rectification matrix (identity).
+    #[serde(rename = "R")]
+    pub r: [f64; 9],
+    /// Projection matrix, row-major.
+    #[serde(rename = "P")]
+    pub p: [f64; 12],
+}
+
+impl<'a> CameraCalibration<'a> {
+    /// The schema's name.
+    pub const SCHEMA_NAME: &'static str = "foxglove.CameraCalibration";
+
+    /// The calibration of `lens` at `frame_id`.
+    pub fn of(timestamp: Time, frame_id: &'a str, lens: &crate::vision::Pinhole) -> Self {
+        let (fx, fy, cx, cy) = (lens.fx, lens.fy, lens.cx, lens.cy);
+        CameraCalibration {
+            timestamp,
+            frame_id,
+            width: lens.width,
+            height: lens.height,
+            distortion_model: "plumb_bob",
+            d: [0.0; 5],
+            k: [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
+            r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+            p: [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+        }
+    }
+
+    /// The JSON schema.
+    pub fn schema() -> Value {
+        let numbers = |n: usize, d: &str| json!({ "type": "array", "items": { "type": "number" }, "minItems": n, "maxItems": n, "description": d });
+        let integer = |d: &str| json!({ "type": "integer", "minimum": 0, "description": d });
+        top(
+            Self::SCHEMA_NAME,
+            "Camera calibration parameters",
+            json!({
+                "timestamp": time("Timestamp of calibration data"),
+                "frame_id": string("Frame of reference for the camera. The origin of the frame is the optical center of the camera. +x points to the right in the image, +y points down, and +z points into the plane of the image."),
+                "width": integer("Image width"),
+                "height": integer("Image height"),
+                "distortion_model": string("Name of distortion model"),
+                "D": json!({ "type": "array", "items": { "type": "number" }, "description": "Distortion parameters" }),
+                "K": numbers(9, "Intrinsic camera matrix (3x3 row-major matrix)"),
+                "R": numbers(9, "Rectification matrix (stereo cameras only, 3x3 row-major matrix)"),
+                "P": numbers(12, "Projection/camera matrix (3x4 row-major matrix)"),
+            }),
+        )
+    }
+}
+
 /// A string message as ROS's `std_msgs/String`, the schema Foxglove's URDF layer takes a
 /// robot description from (`{ "data": "<robot ...>" }`).
 #[derive(Debug, Clone, Copy, Serialize)]

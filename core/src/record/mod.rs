@@ -31,6 +31,7 @@
 pub mod foxglove;
 pub mod messages;
 pub mod scene;
+pub mod vergence;
 
 pub use messages::{
     CameraMeasurement, Command, Event, EventLevel, ExecutorChannels, JointState, SegmentEvent,

@@ -439,91 +439,7 @@ impl<'a> SceneChannels<'a> {
 
     /// Every link's collision shapes, one entity per link locked to its frame.
     fn shapes(&self, stamp: Time) -> Vec<SceneEntity> {
-        let model = &self.cell.model;
-        let object_links: Vec<usize> = self.cell.objects.iter().map(|o| o.link).collect();
-        let robot_links: Vec<String> = self
-            .cell
-            .robots
-            .iter()
-            .flat_map(|r| r.links.iter().map(move |l| format!("{}/{l}", r.name)))
-            .collect();
-        let mut entities = Vec::new();
-        for (l, link) in model.links().iter().enumerate() {
-            let (kind, color) = if object_links.contains(&l) {
-                ("object", OBJECT)
-            } else if robot_links.contains(&link.name) {
-                ("robot", ROBOT)
-            } else {
-                ("environment", ENVIRONMENT)
-            };
-            let mut e = SceneEntity::new(stamp, &link.name, &link.name, true);
-            e.metadata.push(super::foxglove::KeyValuePair {
-                key: "kind".into(),
-                value: kind.into(),
-            });
-            for g in model.geometries.iter().filter(|g| g.link == l) {
-                let pose = Pose::from(&g.origin);
-                match &g.spec {
-                    ShapeSpec::Box { size } => e.cubes.push(CubePrimitive {
-                        pose,
-                        size: Vector3 {
-                            x: size[0],
-                            y: size[1],
-                            z: size[2],
-                        },
-                        color,
-                    }),
-                    ShapeSpec::Sphere { radius } => e.spheres.push(SpherePrimitive {
-                        pose,
-                        size: Vector3 {
-                            x: 2.0 * radius,
-                            y: 2.0 * radius,
-                            z: 2.0 * radius,
-                        },
-                        color,
-                    }),
-                    ShapeSpec::Cylinder { radius, length } => e.cylinders.push(CylinderPrimitive {
-                        pose,
-                        size: Vector3 {
-                            x: 2.0 * radius,
-                            y: 2.0 * radius,
-                            z: *length,
-                        },
-                        bottom_scale: 1.0,
-                        top_scale: 1.0,
-                        color,
-                    }),
-                    // The convex hull, which is what collisions are checked against.
-                    ShapeSpec::Mesh { .. } => {
-                        if let Some(mesh) = g.hull_triangles() {
-                            e.triangles.push(TriangleListPrimitive {
-                                pose,
-                                points: mesh
-                                    .vertices
-                                    .iter()
-                                    .map(|p| Vector3 {
-                                        x: p[0],
-                                        y: p[1],
-                                        z: p[2],
-                                    })
-                                    .collect(),
-                                color,
-                                colors: Vec::new(),
-                                indices: mesh.triangles.iter().flatten().copied().collect(),
-                            })
-                        }
-                    }
-                }
-            }
-            let empty = e.cubes.is_empty()
-                && e.spheres.is_empty()
-                && e.cylinders.is_empty()
-                && e.triangles.is_empty();
-            if !empty {
-                entities.push(e);
-            }
-        }
-        entities
+        shape_entities(self.cell, stamp)
     }
 
     /// The planned path of each gripper frame, sampled at [`PLAN_RATE`].
@@ -607,4 +523,93 @@ fn strip(points: Vec<Vector3>, color: Color) -> LinePrimitive {
         colors: Vec::new(),
         indices: Vec::new(),
     }
+}
+
+/// Every link of `cell` with its collision shapes, one entity per link locked to its
+/// frame: robots grey, objects orange, the environment brown.
+pub(crate) fn shape_entities(cell: &Cell, stamp: Time) -> Vec<SceneEntity> {
+    let model = &cell.model;
+    let object_links: Vec<usize> = cell.objects.iter().map(|o| o.link).collect();
+    let robot_links: Vec<String> = cell
+        .robots
+        .iter()
+        .flat_map(|r| r.links.iter().map(move |l| format!("{}/{l}", r.name)))
+        .collect();
+    let mut entities = Vec::new();
+    for (l, link) in model.links().iter().enumerate() {
+        let (kind, color) = if object_links.contains(&l) {
+            ("object", OBJECT)
+        } else if robot_links.contains(&link.name) {
+            ("robot", ROBOT)
+        } else {
+            ("environment", ENVIRONMENT)
+        };
+        let mut e = SceneEntity::new(stamp, &link.name, &link.name, true);
+        e.metadata.push(super::foxglove::KeyValuePair {
+            key: "kind".into(),
+            value: kind.into(),
+        });
+        for g in model.geometries.iter().filter(|g| g.link == l) {
+            let pose = Pose::from(&g.origin);
+            match &g.spec {
+                ShapeSpec::Box { size } => e.cubes.push(CubePrimitive {
+                    pose,
+                    size: Vector3 {
+                        x: size[0],
+                        y: size[1],
+                        z: size[2],
+                    },
+                    color,
+                }),
+                ShapeSpec::Sphere { radius } => e.spheres.push(SpherePrimitive {
+                    pose,
+                    size: Vector3 {
+                        x: 2.0 * radius,
+                        y: 2.0 * radius,
+                        z: 2.0 * radius,
+                    },
+                    color,
+                }),
+                ShapeSpec::Cylinder { radius, length } => e.cylinders.push(CylinderPrimitive {
+                    pose,
+                    size: Vector3 {
+                        x: 2.0 * radius,
+                        y: 2.0 * radius,
+                        z: *length,
+                    },
+                    bottom_scale: 1.0,
+                    top_scale: 1.0,
+                    color,
+                }),
+                // The convex hull, which is what collisions are checked against.
+                ShapeSpec::Mesh { .. } => {
+                    if let Some(mesh) = g.hull_triangles() {
+                        e.triangles.push(TriangleListPrimitive {
+                            pose,
+                            points: mesh
+                                .vertices
+                                .iter()
+                                .map(|p| Vector3 {
+                                    x: p[0],
+                                    y: p[1],
+                                    z: p[2],
+                                })
+                                .collect(),
+                            color,
+                            colors: Vec::new(),
+                            indices: mesh.triangles.iter().flatten().copied().collect(),
+                        })
+                    }
+                }
+            }
+        }
+        let empty = e.cubes.is_empty()
+            && e.spheres.is_empty()
+            && e.cylinders.is_empty()
+            && e.triangles.is_empty();
+        if !empty {
+            entities.push(e);
+        }
+    }
+    entities
 }

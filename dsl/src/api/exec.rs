@@ -8,6 +8,7 @@ use super::{number, numbers, script_error, whole, Fallible};
 use crate::docs::Registry;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rhai::{Array, Dynamic, FnPtr, Map, NativeCallContext};
+use std::cell::RefCell;
 use std::rc::Rc;
 use strata_core::cell::Cell;
 use strata_core::exec::{
@@ -665,7 +666,7 @@ fn prepare_run(
 }
 
 /// Files a run records to, as the script names them (inside its folders).
-struct RecordFiles {
+pub(super) struct RecordFiles {
     mcap: Option<String>,
     rrd: Option<String>,
 }
@@ -710,6 +711,75 @@ fn exec_options(m: &Map) -> Fallible<(ExecOptions, RecordFiles)> {
             )))
         }
     };
+    let record = record_files(m)?;
+    let options = ExecOptions {
+        threshold: opt_num(m, "threshold", d.threshold)?,
+        dwell: opt_num(m, "dwell", d.dwell)?,
+        settle: opt_num(m, "settle", d.settle)?,
+        watchdog: opt_num(m, "watchdog", d.watchdog)?,
+        stale: opt_num(m, "stale", d.stale)?,
+        solver,
+        on_failure,
+        ..d
+    };
+    // Finite and bounded, so that a run ends: checked before anything runs.
+    options.validate().map_err(script_error)?;
+    Ok((options, record))
+}
+
+/// Where a run records: the MCAP file asked by the script (inside its folders) or by
+/// `strata run --record` for every run, numbered from the second on (`run.mcap`,
+/// `run-2.mcap`, ...); the same of the Rerun file; and, for a Rerun file without an MCAP
+/// one, the scratch MCAP it is written from (in the first place, removed when dropped).
+pub(super) fn recording_paths(
+    shared: &Rc<RefCell<super::Shared>>,
+    record: &RecordFiles,
+) -> Fallible<(
+    Option<std::path::PathBuf>,
+    Option<std::path::PathBuf>,
+    Option<Scratch>,
+)> {
+    let numbered = strata_core::record::numbered_path;
+    let (path, rrd) = {
+        let mut sh = shared.borrow_mut();
+        // Each kind from the script's option, else from the command line's for every run.
+        let cli_mcap = record.mcap.is_none() && sh.record.is_some();
+        let cli_rrd = record.rrd.is_none() && sh.rerun.is_some();
+        if cli_mcap || cli_rrd {
+            sh.runs += 1;
+        }
+        let run = sh.runs;
+        let mcap = match &record.mcap {
+            Some(file) => Some(sh.files.writable(file).map_err(script_error)?),
+            None => sh.record.as_deref().map(|p| numbered(p, run)),
+        };
+        let rrd = match &record.rrd {
+            Some(file) => Some(sh.files.writable(file).map_err(script_error)?),
+            None => sh.rerun.as_deref().map(|p| numbered(p, run)),
+        };
+        (mcap, rrd)
+    };
+    // A Rerun recording is written from the MCAP one: without one asked for, a scratch
+    // file beside the `.rrd` (named so as not to meet a user's file), removed when the run
+    // ends however it ends.
+    let scratch = (path.is_none() && rrd.is_some())
+        .then(|| {
+            rrd.as_ref().map(|r| {
+                std::path::PathBuf::from(format!(
+                    "{}.{}.scratch.mcap",
+                    r.display(),
+                    std::process::id()
+                ))
+            })
+        })
+        .flatten()
+        .map(Scratch);
+    let path = path.or_else(|| scratch.as_ref().map(|s| s.0.clone()));
+    Ok((path, rrd, scratch))
+}
+
+/// The files a run's options `record` and `rerun` name.
+pub(super) fn record_files(m: &Map) -> Fallible<RecordFiles> {
     let file = |key: &str| -> Fallible<Option<String>> {
         m.get(key)
             .map(|v| {
@@ -726,26 +796,21 @@ fn exec_options(m: &Map) -> Fallible<(ExecOptions, RecordFiles)> {
     if record.rrd.is_some() && !cfg!(feature = "rerun") {
         return Err(script_error(NO_RERUN));
     }
-    let options = ExecOptions {
-        threshold: opt_num(m, "threshold", d.threshold)?,
-        dwell: opt_num(m, "dwell", d.dwell)?,
-        settle: opt_num(m, "settle", d.settle)?,
-        watchdog: opt_num(m, "watchdog", d.watchdog)?,
-        stale: opt_num(m, "stale", d.stale)?,
-        solver,
-        on_failure,
-        ..d
-    };
-    // Finite and bounded, so that a run ends: checked before anything runs.
-    options.validate().map_err(script_error)?;
-    Ok((options, record))
+    Ok(record)
 }
 
 /// Why a build without the `rerun` feature cannot write `.rrd` files.
 pub const NO_RERUN: &str = "this build of strata has no Rerun writer (build it with `cargo build --release --features rerun`); record to MCAP with `record` / `--record` and open that in Foxglove or any MCAP reader";
 
 /// A scratch recording, removed when dropped (the run ended, or failed half-way).
-struct Scratch(std::path::PathBuf);
+pub(super) struct Scratch(std::path::PathBuf);
+
+impl Scratch {
+    /// The scratch file.
+    pub(super) fn path(&self) -> &std::path::PathBuf {
+        &self.0
+    }
+}
 
 impl Drop for Scratch {
     fn drop(&mut self) {
@@ -921,45 +986,8 @@ fn run(
             Box::new(robot)
         }
     };
-    // Recordings asked by the script (inside its folders), or by `strata run --record` /
-    // `--rerun` for every run, numbered from the second on (`run.mcap`, `run-2.mcap`, ...).
-    let numbered = strata_core::record::numbered_path;
     let shared = p.shared.clone();
-    let (path, rrd) = {
-        let mut sh = shared.borrow_mut();
-        // Each kind from the script's option, else from the command line's for every run.
-        let cli_mcap = record.mcap.is_none() && sh.record.is_some();
-        let cli_rrd = record.rrd.is_none() && sh.rerun.is_some();
-        if cli_mcap || cli_rrd {
-            sh.runs += 1;
-        }
-        let run = sh.runs;
-        let mcap = match &record.mcap {
-            Some(file) => Some(sh.files.writable(file).map_err(script_error)?),
-            None => sh.record.as_deref().map(|p| numbered(p, run)),
-        };
-        let rrd = match &record.rrd {
-            Some(file) => Some(sh.files.writable(file).map_err(script_error)?),
-            None => sh.rerun.as_deref().map(|p| numbered(p, run)),
-        };
-        (mcap, rrd)
-    };
-    // A Rerun recording is written from the MCAP one: without one asked for, a scratch
-    // file beside the `.rrd` (named so as not to meet a user's file), removed when the run
-    // ends however it ends.
-    let scratch = (path.is_none() && rrd.is_some())
-        .then(|| {
-            rrd.as_ref().map(|r| {
-                std::path::PathBuf::from(format!(
-                    "{}.{}.scratch.mcap",
-                    r.display(),
-                    std::process::id()
-                ))
-            })
-        })
-        .flatten()
-        .map(Scratch);
-    let path = path.or_else(|| scratch.as_ref().map(|s| s.0.clone()));
+    let (path, rrd, scratch) = recording_paths(&shared, &record)?;
     let mut recorder = match &path {
         Some(p) => Some(strata_core::record::Recorder::create(p).map_err(script_error)?),
         None => None,

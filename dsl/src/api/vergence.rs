@@ -3,6 +3,7 @@
 //! with a stereo head on the simulator.
 
 use super::cell::{CellRef, RobotRef};
+use super::exec::{record_files, recording_paths};
 use super::plan::{check_keys, opt_num};
 use super::values::{vec3, Config, Pose};
 use super::{numbers, script_error, whole, Fallible};
@@ -10,7 +11,10 @@ use crate::docs::Registry;
 use rhai::{Array, Dynamic, FnPtr, Map, NativeCallContext};
 use std::rc::Rc;
 use strata_core::bounds::{Range, SEED};
-use strata_core::exec::vergence::{servo, Marker, VergenceOptions, VergenceReport, VergenceRun};
+use strata_core::exec::vergence::{
+    servo_recorded, Marker, VergenceOptions, VergenceRecordOptions, VergenceRecording,
+    VergenceReport, VergenceRun,
+};
 use strata_core::vision::ga::{Encoding, TrackerOptions};
 use strata_core::vision::tracking::MarkerSphere;
 
@@ -27,7 +31,12 @@ pub struct TrackerRef(TrackerOptions);
 
 /// An experiment's frames.
 #[derive(Clone)]
-pub struct VergenceRunRef(Rc<VergenceRun>);
+pub struct VergenceRunRef {
+    run: Rc<VergenceRun>,
+    /// The MCAP and Rerun recordings written, if any.
+    record: Option<String>,
+    rerun: Option<String>,
+}
 
 fn colour(d: &Dynamic, what: &str) -> Fallible<[u8; 3]> {
     let a = d
@@ -189,7 +198,11 @@ fn tracker(m: &Map) -> Fallible<TrackerRef> {
     Ok(TrackerRef(o))
 }
 
-const VERGENCE_KEYS: [&str; 18] = [
+const VERGENCE_KEYS: [&str; 22] = [
+    "record",
+    "rerun",
+    "image_rate",
+    "quality",
     "vergence",
     "start",
     "relation",
@@ -353,12 +366,79 @@ fn eye_vergence(
             }
         }
     };
-    let run = servo(&c, &q0, &options, &mut target);
-    match (run, failure) {
-        (Ok(r), _) => Ok(VergenceRunRef(Rc::new(r))),
-        (Err(_), Some(f)) => Err(script_error(format!("eye_vergence: {f}"))),
-        (Err(e), None) => Err(script_error(format!("eye_vergence: {e}"))),
+    let shared = cell.0.borrow().shared.clone();
+    let files = record_files(m)?;
+    let image_rate = opt_num(m, "image_rate", VergenceRecordOptions::default().image_rate)?;
+    let quality = match m.get("quality") {
+        None => VergenceRecordOptions::default().quality,
+        Some(v) => whole(v, "eye_vergence `quality`", Range::closed(1.0, 100.0, ""))? as u8,
+    };
+    let record_options = VergenceRecordOptions {
+        image_rate,
+        quality,
+    };
+    record_options.check().map_err(script_error)?;
+    let (path, rrd, scratch) = recording_paths(&shared, &files)?;
+    let mut recording = match &path {
+        Some(p) => Some(
+            VergenceRecording::create(
+                p,
+                &c,
+                [
+                    &format!("{}/{}", options.robot, options.cameras[0]),
+                    &format!("{}/{}", options.robot, options.cameras[1]),
+                ],
+                &record_options,
+            )
+            .map_err(script_error)?,
+        ),
+        None => None,
+    };
+    let run = servo_recorded(&c, &q0, &options, &mut target, recording.as_mut());
+    let run = match (run, failure) {
+        (Ok(r), _) => r,
+        (Err(_), Some(f)) => return Err(script_error(format!("eye_vergence: {f}"))),
+        (Err(e), None) => return Err(script_error(format!("eye_vergence: {e}"))),
+    };
+    if let Some(r) = recording {
+        r.finish().map_err(script_error)?;
     }
+    let rerun = match (&rrd, &path) {
+        (Some(out), Some(mcap)) => {
+            write_rrd_vergence(&c, mcap, out)?;
+            Some(out.display().to_string())
+        }
+        _ => None,
+    };
+    let record = path
+        .filter(|p| Some(p) != scratch.as_ref().map(|s| s.path()))
+        .map(|p| p.display().to_string());
+    Ok(VergenceRunRef {
+        run: Rc::new(run),
+        record,
+        rerun,
+    })
+}
+
+#[cfg(feature = "rerun")]
+fn write_rrd_vergence(
+    cell: &strata_core::cell::Cell,
+    mcap: &std::path::Path,
+    out: &std::path::Path,
+) -> Fallible<()> {
+    strata_core::fs::clear_for_writing(out).map_err(script_error)?;
+    crate::rrd::write_vergence(cell, mcap, out)
+        .map(|_| ())
+        .map_err(script_error)
+}
+
+#[cfg(not(feature = "rerun"))]
+fn write_rrd_vergence(
+    _: &strata_core::cell::Cell,
+    _: &std::path::Path,
+    _: &std::path::Path,
+) -> Fallible<()> {
+    Err(script_error(super::exec::NO_RERUN))
 }
 
 fn report_map(r: &VergenceReport) -> Map {
@@ -378,8 +458,8 @@ fn report_map(r: &VergenceReport) -> Map {
 }
 
 fn report(run: &VergenceRunRef, omega: f64, settle: f64) -> Fallible<Map> {
-    let axis = run.0.motion_axis().map_err(script_error)?;
-    let r = run.0.report(&axis, omega, settle).map_err(script_error)?;
+    let axis = run.run.motion_axis().map_err(script_error)?;
+    let r = run.run.report(&axis, omega, settle).map_err(script_error)?;
     Ok(report_map(&r))
 }
 
@@ -410,10 +490,26 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         .register_get("population", |t: &mut TrackerRef| t.0.population as i64);
     reg.doc("cell.eye_vergence(robot: Robot, marker: Marker, tracker: PoseTracker, options: map) -> VergenceRun", "Servo `robot`'s hand to the moving `marker` on the simulator: every frame the cameras' images are rendered at their poses at the exposure and the tracker runs one generation on them; the hand follows the estimate at the desired relation (PD on the position and quaternion errors, the arm's redundancy to a posture task) through a first-order lag per joint; with `vergence` the camera joints keep the estimated target centred in both images at their own gain. Options: `vergence` (true), `start` (Config: the posture, and the seed of the hand's placement at the relation; default the cell's), `relation` (Pose: the marker in the desired hand frame, default 595 mm along its z), `duration` (60 s), `rate` (250 Hz), `fps` (30), `lag` (0.15 s), `eye_lag` (0.01 s), `hand_gains` ([K_Pp, K_Vp, K_Po, K_Vo], default [2, 0.3, 4, 0.3]), `eye_gain` (20/s), `posture_gain` (1/s), `smoothing` ([0.1, 1.0] s: the estimate's position and orientation filters for the hand), `hand` (\"stereo_head\"), `cameras` ([\"left_camera\", \"right_camera\"]), `eye_joints` ([\"stereo_tilt\", \"left_pan\", \"right_pan\"]), `noise` (6 grey levels), `distractors` (0.1: share of saturated clutter blocks), `seed` (1: the clutter and noise).")
         .register_fn("eye_vergence", |ctx: NativeCallContext, c: &mut CellRef, r: RobotRef, m: MarkerRef, t: TrackerRef, o: Map| eye_vergence(&ctx, c, &r, &m, &t, &o));
+    reg.doc(
+        "vergence_run.record: string",
+        "The MCAP file it was recorded to (\"\" if none).",
+    )
+    .register_get("record", |r: &mut VergenceRunRef| {
+        r.record.clone().unwrap_or_default()
+    });
+    reg.doc(
+        "vergence_run.rerun: string",
+        "The Rerun file it was recorded to (\"\" if none).",
+    )
+    .register_get("rerun", |r: &mut VergenceRunRef| {
+        r.rerun.clone().unwrap_or_default()
+    });
     reg.doc("vergence_run.frames: int", "Its frames.")
-        .register_get("frames", |r: &mut VergenceRunRef| r.0.samples.len() as i64);
+        .register_get("frames", |r: &mut VergenceRunRef| {
+            r.run.samples.len() as i64
+        });
     reg.doc("vergence_run.vergence: bool", "Whether the cameras verged.")
-        .register_get("vergence", |r: &mut VergenceRunRef| r.0.vergence);
+        .register_get("vergence", |r: &mut VergenceRunRef| r.run.vergence);
     reg.doc("vergence_run.report(omega: float) -> map", "The frequency response at `omega` (rad/s) along the target's motion, from 5 s on: `#{ amplitude (m), hand_gain_db, hand_delay (s), gaze_gain_db, gaze_delay (s), position_rms (m), orientation_rms (rad), worst (m) }`: the end effector's and the gazing point's gain 20 log10(B/A) and delay behind the target, and the tracker's errors.")
         .register_fn("report", |r: &mut VergenceRunRef, omega: f64| report(r, omega, 5.0));
     reg.doc(
@@ -429,7 +525,8 @@ pub(super) fn register(reg: &mut Registry<'_>) {
         "The tracker's best fitness at each frame.",
     )
     .register_get("fitness", |r: &mut VergenceRunRef| -> Array {
-        r.0.samples
+        r.run
+            .samples
             .iter()
             .map(|s| Dynamic::from_float(s.estimate.fitness))
             .collect()
