@@ -367,7 +367,7 @@ struct VergenceMsg {
 ///   response's signals, one plot per axis;
 /// - `tracker/position_error` (m), `tracker/orientation_error` (rad), `tracker/fitness`.
 pub fn write_vergence(cell: &Cell, mcap: &Path, out: &Path) -> strata_core::Result<RrdSummary> {
-    use strata_core::record::vergence::VergenceFrame;
+    use strata_core::exec::vergence::VergenceFrame;
     let bytes = std::fs::read(mcap).map_err(|e| fail(mcap, format!("cannot read: {e}")))?;
     let stream =
         mcap::MessageStream::new(&bytes).map_err(|e| fail(mcap, format!("not MCAP: {e}")))?;

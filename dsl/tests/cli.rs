@@ -881,3 +881,64 @@ fn a_sweep_plans_again_every_hand_back() {
         "{out}"
     );
 }
+
+/// An eye-vergence run to Rerun, read back with Rerun's own decoder: a picture of each
+/// camera at the image rate under its pinhole, the estimated and the true spheres'
+/// outlines over each, the frequency response's signals every frame, the robot moving.
+#[cfg(feature = "rerun")]
+#[test]
+fn eye_vergence_records_pictures_and_plots_to_rerun() {
+    let dir = std::env::temp_dir().join(format!("strata-cli-verge-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (script, rrd) = (dir.join("verge.rhai"), dir.join("verge.rrd"));
+    let urdf = root().join("robots/panda_stereo.urdf");
+    std::fs::write(
+        &script,
+        format!(
+            r#"
+let cell = cell("v");
+let panda = cell.robot("panda", "{}");
+let q = panda.config([0.0, -0.3, 0.0, -2.0, 0.0, 1.7, 0.785, 0.0, 0.0, 0.0, 0.0]);
+let m = marker();
+m.moves(|t| at(0.45, 0.15 * cos(1.256 * t), 0.0));
+let run = cell.eye_vergence(panda, m, pose_tracker(), #{{ start: q, relation: at(0.0, 0.0, 0.595).rpy(PI, 0.0, PI / 2), duration: 1.0, image_rate: 10.0 }});
+print(run.rerun);
+"#,
+            urdf.display()
+        ),
+    )
+    .unwrap();
+    let (ok, out, err) = strata(&[
+        "run",
+        script.to_str().unwrap(),
+        "--path",
+        root().join("robots").to_str().unwrap(),
+        "--rerun",
+        rrd.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.contains("verge.rrd"), "{out}");
+    let rows = strata_dsl::rrd::read_rows(&rrd).unwrap();
+    for side in ["left", "right"] {
+        let image = format!("/world/panda/{side}_camera/image");
+        // The pinhole (static) and 11 pictures: every third frame of 31.
+        assert_eq!(rows.get(&image), Some(&12), "{rows:?}");
+        for overlay in ["model", "truth"] {
+            assert_eq!(
+                rows.get(&format!("{image}/{overlay}")),
+                Some(&11),
+                "{rows:?}"
+            );
+        }
+    }
+    for signal in ["target", "estimate", "hand", "gaze"] {
+        assert_eq!(
+            rows.get(&format!("/plots/y/{signal}")),
+            Some(&31),
+            "{rows:?}"
+        );
+    }
+    assert_eq!(rows.get("/tracker/position_error"), Some(&31), "{rows:?}");
+    assert_eq!(rows.get("/world/panda/panda_link7"), Some(&31), "{rows:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -31,7 +31,6 @@
 pub mod foxglove;
 pub mod messages;
 pub mod scene;
-pub mod vergence;
 
 pub use messages::{
     CameraMeasurement, Command, Event, EventLevel, ExecutorChannels, JointState, SegmentEvent,

@@ -22,17 +22,16 @@ use nalgebra::{DVector, Isometry3, Point3};
 use serde::Serialize;
 use serde_json::json;
 
-use super::foxglove::{
+use super::{VergenceOptions, VergenceSample};
+use crate::cell::Cell;
+use crate::exec::CameraImage;
+use crate::model::{forward_kinematics, Data};
+use crate::record::foxglove::{
     CameraCalibration, CircleAnnotation, Color, CompressedImage, Empty, FrameTransform,
     FrameTransforms, ImageAnnotations, Point2, Pose, SceneEntity, SceneUpdate, SpherePrimitive,
     TextAnnotation, Time, Vector3,
 };
-use super::messages::JointState;
-use super::{ChannelId, RecordSummary, Recorder};
-use crate::cell::Cell;
-use crate::exec::vergence::{VergenceOptions, VergenceSample};
-use crate::exec::CameraImage;
-use crate::model::{forward_kinematics, Data};
+use crate::record::{ChannelId, JointState, RecordSummary, Recorder};
 use crate::vision::render::Image;
 use crate::vision::Pinhole;
 use crate::{Error, Result};
@@ -188,13 +187,13 @@ impl VergenceRecording {
             &JointState::schema(),
         )?;
         let tf = rec.channel(
-            super::scene::topic::TF,
+            crate::record::scene::topic::TF,
             FrameTransforms::SCHEMA_NAME,
             &FrameTransforms::schema(),
         )?;
         let scene = SceneUpdate::schema();
         let shapes = rec.channel(
-            super::scene::topic::SHAPES,
+            crate::record::scene::topic::SHAPES,
             SceneUpdate::SCHEMA_NAME,
             &scene,
         )?;
@@ -228,7 +227,7 @@ impl VergenceRecording {
         }
         let model = &cell.model;
         let at = rec.log_time(0.0);
-        let entities = super::scene::shape_entities(cell, Time::from_ns(at));
+        let entities = crate::record::scene::shape_entities(cell, Time::from_ns(at));
         rec.write(
             shapes,
             at,

@@ -21,13 +21,16 @@
 //! a shorter one, which is what makes the eyes worth having. The gazing point is where
 //! the two optical axes meet (in least squares).
 
+pub mod record;
+
+pub use record::{VergenceFrame, VergenceRecordOptions, VergenceRecording};
+
 use super::{Backend, BackendError, CameraImage, Cameras, GripCommand, GroundTruth, Robot};
 use crate::cell::Cell;
 use crate::control::task::{Measure, Task, TaskKind, Value};
 use crate::control::{solve_nullspace, Damping, Level};
 use crate::math::{fit_sinusoid, quaternion_error_world};
 use crate::model::{forward_kinematics, frame_jacobian, Anchor, Data, ReferenceFrame};
-pub use crate::record::vergence::{VergenceRecordOptions, VergenceRecording};
 use crate::vision::blobs::nearest_point;
 use crate::vision::ga::{Estimate, PoseTracker, TrackerOptions};
 use crate::vision::render::{Backdrop, Ball, ColourClass, ColourMap, Image, Renderer, Rgb};
