@@ -920,7 +920,8 @@ print(run.rerun);
     assert!(out.contains("verge.rrd"), "{out}");
     let rows = strata_dsl::rrd::read_rows(&rrd).unwrap();
     for side in ["left", "right"] {
-        let image = format!("/world/panda/{side}_camera/image");
+        // The link `panda/left_camera` is one part of the path: its slash escaped.
+        let image = format!("/world/panda\\/{side}_camera/image");
         // The pinhole (static) and 11 pictures: every third frame of 31.
         assert_eq!(rows.get(&image), Some(&12), "{rows:?}");
         for overlay in ["model", "truth"] {
@@ -939,6 +940,10 @@ print(run.rerun);
         );
     }
     assert_eq!(rows.get("/tracker/position_error"), Some(&31), "{rows:?}");
-    assert_eq!(rows.get("/world/panda/panda_link7"), Some(&31), "{rows:?}");
+    assert_eq!(
+        rows.get("/world/panda\\/panda_link7"),
+        Some(&31),
+        "{rows:?}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -158,12 +158,20 @@ fn floor(x: f64) -> i64 {
 /// hash and a lookup (it is the renderer's hot loop).
 const NOISE_TABLE: usize = 4096; // a power of two: the index wraps by a mask
 
+/// Strides through the noise table: 1, 3, ..., 121 (odd, so each visits all of it).
+const STRIDES: usize = 61;
+/// Channel bytes (64 pixels) that take the noise from one offset and stride.
+const NOISE_RUN: usize = 192;
+
 /// The rasteriser: a lens, the backdrop, and its noise table.
 #[derive(Debug, Clone)]
 pub struct Renderer {
     lens: Pinhole,
     backdrop: Backdrop,
-    noise: Vec<i16>,
+    /// Per stride `2j + 1`, the table read along it (`noise[(2j + 1) m]` at `m`), the
+    /// first [`NOISE_RUN`] again at its end: a run of samples along a stride is a slice,
+    /// so adding it to a run of bytes is one vectorised pass.
+    strided: Vec<i16>,
 }
 
 impl Renderer {
@@ -181,10 +189,16 @@ impl Renderer {
             let g = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
             noise.push((g * backdrop.noise).round().clamp(-128.0, 127.0) as i16);
         }
+        let len = NOISE_TABLE + NOISE_RUN;
+        let mut strided = Vec::with_capacity(STRIDES * len);
+        for j in 0..STRIDES {
+            let step = 1 + 2 * j;
+            strided.extend((0..len).map(|m| noise[(step * m) & (NOISE_TABLE - 1)]));
+        }
         Ok(Renderer {
             lens,
             backdrop,
-            noise,
+            strided,
         })
     }
 
@@ -319,21 +333,33 @@ impl Renderer {
         }
     }
 
-    /// Noise from the table, a fresh offset every 64 pixels.
+    /// Noise from the table, a fresh offset and stride every 64 pixels: the channel bytes
+    /// of a run take the samples at `k + step`, `k + 2 step`, ... (mod the table), which
+    /// are consecutive in the table read along the stride, from `k / step + 1` on.
     fn add_noise(&self, frame: u64, image: &mut Image) {
         let mut s = mix(self.backdrop.seed ^ frame.wrapping_mul(0x2545_f491_4f6c_dd1d));
-        for chunk in image.pixels.chunks_mut(64) {
+        let len = NOISE_TABLE + NOISE_RUN;
+        for chunk in image.pixels.as_flattened_mut().chunks_mut(NOISE_RUN) {
             s = mix(s);
-            let mut k = s as usize & (NOISE_TABLE - 1);
-            let step = 1 + ((s >> 32) as usize % 61) * 2;
-            for px in chunk {
-                for c in px.iter_mut() {
-                    k = (k + step) & (NOISE_TABLE - 1);
-                    *c = (*c as i16 + self.noise[k]).clamp(0, 255) as u8;
-                }
+            let k = s as usize & (NOISE_TABLE - 1);
+            let j = (s >> 32) as usize % STRIDES;
+            let m = (inverse_mod_table(1 + 2 * j) * k + 1) & (NOISE_TABLE - 1);
+            let run = &self.strided[j * len + m..][..chunk.len()];
+            for (c, n) in chunk.iter_mut().zip(run) {
+                *c = (*c as i16 + n).clamp(0, 255) as u8;
             }
         }
     }
+}
+
+/// The inverse of odd `step` modulo the table's size (a power of two), by Newton's
+/// iteration on the integers: each step doubles the bits that are right.
+fn inverse_mod_table(step: usize) -> usize {
+    let mut x = step;
+    for _ in 0..5 {
+        x = x.wrapping_mul(2usize.wrapping_sub(step.wrapping_mul(x)));
+    }
+    x & (NOISE_TABLE - 1)
 }
 
 /// A colour the tracker looks for: a pixel has it when its chromaticity
@@ -572,6 +598,43 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// The noise added run by run along the strided tables is, byte for byte, the table
+    /// read with a stride per 64 pixels; and every stride's inverse is one.
+    #[test]
+    fn strided_noise_is_the_stride_walk() {
+        for step in (1..=121).step_by(2) {
+            assert_eq!(
+                (inverse_mod_table(step) * step) & (NOISE_TABLE - 1),
+                1,
+                "{step}"
+            );
+        }
+        let backdrop = Backdrop::default();
+        let r = Renderer::new(lens(), backdrop.clone()).unwrap();
+        let noise = &r.strided[..NOISE_TABLE];
+        let mut image = Image::new(640, 480);
+        for (i, px) in image.pixels.iter_mut().enumerate() {
+            *px = [(i % 251) as u8, (i % 253) as u8, (i % 7 * 40) as u8];
+        }
+        let mut walked = image.clone();
+        let frame = 17;
+        r.add_noise(frame, &mut image);
+        // The walk as it was first written.
+        let mut s = mix(backdrop.seed ^ frame.wrapping_mul(0x2545_f491_4f6c_dd1d));
+        for chunk in walked.pixels.chunks_mut(64) {
+            s = mix(s);
+            let mut k = s as usize & (NOISE_TABLE - 1);
+            let step = 1 + ((s >> 32) as usize % 61) * 2;
+            for px in chunk {
+                for c in px.iter_mut() {
+                    k = (k + step) & (NOISE_TABLE - 1);
+                    *c = (*c as i16 + noise[k]).clamp(0, 255) as u8;
+                }
+            }
+        }
+        assert!(image == walked);
     }
 
     #[test]
