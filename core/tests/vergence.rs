@@ -117,3 +117,97 @@ fn bad_experiments_are_refused() {
     });
     assert!(e.unwrap_err().to_string().contains("not finite"));
 }
+
+/// A marker of other solids than spheres: a red sphere, a green box and a blue cylinder
+/// (a 24-face prism) raised towards the cameras, rendered as they are and tracked by the
+/// rings of their silhouettes. At ω = 1.256 over cluttered images for 20 s, the verging
+/// eyes' gazing point follows the target within 0.5 dB and 0.15 s, and the tracker keeps
+/// lock: its worst position error after the first 5 s under 50 mm (measured 26 mm; RMS
+/// 9.6 mm and 5.3°; the gazing point −0.05 dB and 75 ms, the hand −1.4 dB and 0.58 s).
+#[test]
+fn a_marker_of_a_box_a_cylinder_and_a_sphere_is_tracked_and_followed() {
+    use strata_core::exec::vergence::Marker;
+    use strata_core::vision::tracking::{MarkerSolid, MarkerSphere};
+    let cell = cell();
+    let marker = Marker {
+        spheres: vec![MarkerSphere {
+            centre: nalgebra::Vector3::zeros(),
+            radius: 0.02,
+            colour: 0,
+        }],
+        solids: vec![
+            MarkerSolid::cuboid(
+                [0.03, 0.03, 0.02],
+                &Isometry3::translation(0.06, 0.0, 0.0),
+                1,
+            )
+            .unwrap(),
+            MarkerSolid::cylinder(0.015, 0.03, 24, &Isometry3::translation(0.0, 0.05, 0.04), 2)
+                .unwrap(),
+        ],
+        colours: vec![[220, 40, 40], [40, 200, 40], [40, 70, 230]],
+    };
+    let omega = 1.256;
+    let options = VergenceOptions {
+        duration: 20.0,
+        relation: relation(),
+        marker,
+        ..VergenceOptions::default()
+    };
+    let run = servo(&cell, &ready(&cell), &options, &mut |t| {
+        Ok(Isometry3::translation(0.45, 0.15 * (omega * t).cos(), 0.0))
+    })
+    .unwrap();
+    let axis = run.motion_axis().unwrap();
+    let r = run.report(&axis, omega, 5.0).unwrap();
+    println!("{r:?}");
+    assert!(r.worst < 0.050, "{r:?}");
+    assert!(
+        r.gaze.gain_db.abs() < 0.5 && r.gaze.delay.abs() < 0.15,
+        "{r:?}"
+    );
+    // The hand lags behind the eyes, as with spheres.
+    assert!(r.hand.delay > 3.0 * r.gaze.delay, "{r:?}");
+}
+
+/// A marker of a link's collision shapes: the rigid body of the Panda's hand (the hand
+/// bolted to the flange and the last link) has a cylinder on the last link (r 40 mm,
+/// 187 mm long, 13.5 mm up) and a box on the hand (60 × 200 × 58 mm, 29 mm up): they
+/// become a prism and a box, in the hand's frame, where forward kinematics puts the
+/// shapes.
+#[test]
+fn a_marker_of_a_link_is_its_bodys_shapes() {
+    use strata_core::exec::vergence::Marker;
+    use strata_core::model::{forward_kinematics, Data};
+    let cell = cell();
+    let model = &cell.model;
+    let hand = model.link_id("panda/panda_hand").unwrap();
+    let link7 = model.link_id("panda/panda_link7").unwrap();
+    let m = Marker::of_link(&cell, hand, [200, 200, 40]).unwrap();
+    assert!(m.spheres.is_empty() && m.solids.len() == 2, "{m:?}");
+    let mut data = Data::new(model);
+    forward_kinematics(model, &mut data, &cell.default_q);
+    let world = |v: &nalgebra::Vector3<f64>| data.link_poses[hand] * nalgebra::Point3::from(*v);
+    let (prism, cuboid) = if m.solids[0].vertices.len() == 8 {
+        (&m.solids[1], &m.solids[0])
+    } else {
+        (&m.solids[0], &m.solids[1])
+    };
+    assert_eq!(prism.vertices.len(), 48);
+    for v in &prism.vertices {
+        let p = data.link_poses[link7].inverse() * world(v);
+        assert!((p.x.hypot(p.y) - 0.04).abs() < 1e-9, "{p}");
+        assert!(((p.z - 0.0135).abs() - 0.187 / 2.0).abs() < 1e-9, "{p}");
+    }
+    for v in &cuboid.vertices {
+        let p = data.link_poses[hand].inverse() * world(v);
+        let d = [
+            p.x.abs() - 0.03,
+            p.y.abs() - 0.1,
+            (p.z - 0.029).abs() - 0.029,
+        ];
+        assert!(d.iter().all(|x| x.abs() < 1e-9), "{p}");
+    }
+    let none = Marker::of_link(&cell, 0, [1, 2, 3]);
+    assert!(none.unwrap_err().to_string().contains("no collision shape"));
+}

@@ -326,12 +326,21 @@ struct ColourMsg {
 struct CircleMsg {
     position: Point2Msg,
     diameter: f64,
+    thickness: f64,
+    outline_color: ColourMsg,
+}
+
+#[derive(Deserialize)]
+struct OutlineMsg {
+    points: Vec<Point2Msg>,
+    thickness: f64,
     outline_color: ColourMsg,
 }
 
 #[derive(Deserialize)]
 struct AnnotationsMsg {
     circles: Vec<CircleMsg>,
+    points: Vec<OutlineMsg>,
 }
 
 #[derive(Deserialize)]
@@ -466,13 +475,17 @@ pub fn write_vergence(cell: &Cell, mcap: &Path, out: &Path) -> strata_core::Resu
                 continue;
             };
             rec.set_duration_secs("time", now);
-            let n = a.circles.len();
-            let (truth, model_circles) = a.circles.split_at(n / 2);
-            for (name, circles) in [("truth", truth), ("model", model_circles)] {
-                let strips: Vec<Vec<[f32; 2]>> = circles
-                    .iter()
-                    .map(|c| {
-                        let rad = 0.5 * c.diameter;
+            // The estimate's outlines are drawn 2 px thick, the truth's 1 px.
+            for (name, estimate) in [("truth", false), ("model", true)] {
+                let mut strips: Vec<Vec<[f32; 2]>> = Vec::new();
+                let mut colours: Vec<rerun::Color> = Vec::new();
+                let colour = |o: &ColourMsg| {
+                    let u = |x: f64| (x.clamp(0.0, 1.0) * 255.0).round() as u8;
+                    rerun::Color::from_unmultiplied_rgba(u(o.r), u(o.g), u(o.b), u(o.a))
+                };
+                for c in a.circles.iter().filter(|c| (c.thickness > 1.5) == estimate) {
+                    let rad = 0.5 * c.diameter;
+                    strips.push(
                         (0..=32)
                             .map(|k| {
                                 let a = std::f64::consts::TAU * k as f64 / 32.0;
@@ -481,17 +494,19 @@ pub fn write_vergence(cell: &Cell, mcap: &Path, out: &Path) -> strata_core::Resu
                                     (c.position.y + rad * a.sin()) as f32,
                                 ]
                             })
-                            .collect()
-                    })
-                    .collect();
-                let colours: Vec<rerun::Color> = circles
-                    .iter()
-                    .map(|c| {
-                        let u = |x: f64| (x.clamp(0.0, 1.0) * 255.0).round() as u8;
-                        let o = &c.outline_color;
-                        rerun::Color::from_unmultiplied_rgba(u(o.r), u(o.g), u(o.b), u(o.a))
-                    })
-                    .collect();
+                            .collect(),
+                    );
+                    colours.push(colour(&c.outline_color));
+                }
+                for o in a.points.iter().filter(|o| (o.thickness > 1.5) == estimate) {
+                    let mut strip: Vec<[f32; 2]> =
+                        o.points.iter().map(|p| [p.x as f32, p.y as f32]).collect();
+                    if let Some(&first) = strip.first() {
+                        strip.push(first);
+                    }
+                    strips.push(strip);
+                    colours.push(colour(&o.outline_color));
+                }
                 rec.log(
                     entity(&["world", &frame, "image", name]),
                     &rerun::LineStrips2D::new(strips).with_colors(colours),

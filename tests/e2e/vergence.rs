@@ -81,6 +81,11 @@ let m = marker();
         ("pose_tracker(#{ nope: 1 })", "nope"),
         ("marker([#{ radius: -1.0, colour: [1, 2, 3] }])", "radius"),
         ("marker([#{ radius: 0.02, colour: [1, 2] }])", "colour"),
+        ("marker([#{ box: [0.03, -0.01, 0.02], colour: [1, 2, 3] }])", "size must be positive"),
+        ("marker([#{ radius: 0.02, box: [0.03, 0.01, 0.02], colour: [1, 2, 3] }])", "one shape a part"),
+        ("marker([#{ colour: [1, 2, 3] }])", "give its shape"),
+        ("marker([#{ cylinder: [0.02], colour: [1, 2, 3] }])", "[radius, length]"),
+        ("marker([#{ hull: [[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.1, 0.0], [0.1, 0.1, 0.0]], colour: [1, 2, 3] }])", "flat"),
         ("cell.eye_vergence(panda, m, pose_tracker(), #{ start: q, relation: rel, duration: 1.0 })", "does not move"),
         ("m.moves(|t| 3); cell.eye_vergence(panda, m, pose_tracker(), #{ start: q, relation: rel, duration: 1.0 })", "must return a pose"),
         ("m.moves(|t| at(0.45, 0.0, 0.0)); cell.eye_vergence(panda, m, pose_tracker(), #{ start: q, relation: rel, fps: 0.0 })", "fps"),
@@ -94,6 +99,26 @@ let m = marker();
         .as_int()
         .unwrap();
     assert_eq!(frames, 31);
+    // A marker of other solids: a box, a cylinder turned on its side, a hull.
+    let solids = s
+        .eval(
+            "solids",
+            "marker([#{ radius: 0.02, colour: [220, 40, 40] }, #{ box: [0.03, 0.03, 0.02], at: [0.06, 0.0, 0.0], colour: [40, 200, 40] }, #{ cylinder: [0.015, 0.03], at: [0.0, 0.05, 0.04], rpy: [1.5708, 0.0, 0.0], colour: [40, 70, 230] }, #{ hull: [[0.0, 0.0, 0.0], [0.02, 0.0, 0.0], [0.0, 0.02, 0.0], [0.0, 0.0, 0.02]], at: [-0.05, 0.0, 0.0], colour: [40, 70, 230] }]).solids",
+        )
+        .unwrap()
+        .as_int()
+        .unwrap();
+    assert_eq!(solids, 3);
+    // A marker of an object's collision shapes.
+    let of_object = s
+        .eval(
+            "object",
+            "let mc = cell(\"m\"); let part = mc.object(\"part\", box(0.04, 0.03, 0.02), at(0.45, 0.0, 0.0)); let ball = mc.object(\"ball\", sphere(0.02), at(0.3, 0.0, 0.0)); [marker(part, [220, 40, 40]).solids, marker(ball, [40, 200, 40]).spheres]",
+        )
+        .unwrap()
+        .into_typed_array::<i64>()
+        .unwrap();
+    assert_eq!(of_object, [1, 1]);
 }
 
 /// A recorded run, as Foxglove reads it: every frame on `/vergence` (31 in 1 s at 30

@@ -675,13 +675,33 @@ pub struct TextAnnotation {
     pub background_color: Color,
 }
 
-/// `foxglove.ImageAnnotations`: circles and texts over an image (no point lists here).
+/// `foxglove.PointsAnnotation`: a closed outline (`type` 2, `LINE_LOOP`) or points.
+#[derive(Debug, Clone, Serialize)]
+pub struct PointsAnnotation {
+    /// Time of the image it belongs to.
+    pub timestamp: Time,
+    /// 1 `POINTS`, 2 `LINE_LOOP`, 3 `LINE_STRIP`, 4 `LINE_LIST`.
+    #[serde(rename = "type")]
+    pub kind: u8,
+    /// The points (px).
+    pub points: Vec<Point2>,
+    /// Outline colour.
+    pub outline_color: Color,
+    /// Per-point colours (none).
+    pub outline_colors: Empty,
+    /// Fill colour.
+    pub fill_color: Color,
+    /// Line thickness (px).
+    pub thickness: f64,
+}
+
+/// `foxglove.ImageAnnotations`: circles, outlines and texts over an image.
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct ImageAnnotations<'a> {
     /// Circles.
     pub circles: &'a [CircleAnnotation],
-    /// Point lists (none).
-    pub points: Empty,
+    /// Outlines.
+    pub points: &'a [PointsAnnotation],
     /// Texts.
     pub texts: &'a [TextAnnotation],
 }

@@ -56,6 +56,18 @@ pub struct Ball {
     pub colour: Rgb,
 }
 
+/// A coloured convex solid to render: the half-spaces `n · x ≤ h` of its faces and its
+/// vertices (world frame).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Solid {
+    /// Its faces (`n` outward, unit).
+    pub planes: Vec<(Vector3<f64>, f64)>,
+    /// Its vertices.
+    pub vertices: Vec<Point3<f64>>,
+    /// Its albedo.
+    pub colour: Rgb,
+}
+
 /// What the scene is made of besides the balls.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Backdrop {
@@ -210,14 +222,129 @@ impl Renderer {
     /// Renders what the camera at world pose `camera` sees of `balls` over the backdrop,
     /// into `image` (resized if it must be); `frame` picks the noise of this exposure.
     pub fn render(&self, camera: &Isometry3<f64>, balls: &[Ball], frame: u64, image: &mut Image) {
+        self.render_scene(camera, balls, &[], frame, image);
+    }
+
+    /// As [`Renderer::render`], with convex solids too: balls and solids far to near (they
+    /// do not interpenetrate).
+    pub fn render_scene(
+        &self,
+        camera: &Isometry3<f64>,
+        balls: &[Ball],
+        solids: &[Solid],
+        frame: u64,
+        image: &mut Image,
+    ) {
         let (w, h) = (self.lens.width, self.lens.height);
         if image.width != w || image.height != h {
             *image = Image::new(w, h);
         }
         self.table(camera, image);
-        self.balls(camera, balls, image);
+        if solids.is_empty() {
+            self.balls(camera, balls, image);
+        } else {
+            let to_cam = camera.inverse();
+            let far = |p: &Point3<f64>| (to_cam * p).coords.norm();
+            let mut order: Vec<(f64, Option<&Ball>, Option<&Solid>)> = balls
+                .iter()
+                .map(|b| (far(&b.centre), Some(b), None))
+                .chain(solids.iter().map(|s| {
+                    let c = s.vertices.iter().map(|v| v.coords).sum::<Vector3<f64>>()
+                        / s.vertices.len().max(1) as f64;
+                    (far(&Point3::from(c)), None, Some(s))
+                }))
+                .collect();
+            order.sort_by(|a, b| b.0.total_cmp(&a.0));
+            for (_, ball, solid) in order {
+                if let Some(b) = ball {
+                    self.balls(camera, std::slice::from_ref(b), image);
+                }
+                if let Some(s) = solid {
+                    self.solid(camera, s, image);
+                }
+            }
+        }
         if self.backdrop.noise > 0.0 {
             self.add_noise(frame, image);
+        }
+    }
+
+    /// A convex solid over the pixels of its vertices' bounding box: a pixel whose ray
+    /// enters it (clipped by every face, Cyrus–Beck) takes the colour shaded by the face
+    /// it enters through. Not drawn when a vertex is behind the camera.
+    fn solid(&self, camera: &Isometry3<f64>, solid: &Solid, image: &mut Image) {
+        let l = &self.lens;
+        let to_cam = camera.inverse();
+        let light = (to_cam.rotation * self.backdrop.light).normalize();
+        let (mut u0, mut v0, mut u1, mut v1) = (
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        );
+        for v in &solid.vertices {
+            let c = to_cam * v;
+            if c.z <= 1e-6 {
+                return;
+            }
+            let (pu, pv) = (l.fx * c.x / c.z + l.cx, l.fy * c.y / c.z + l.cy);
+            u0 = u0.min(pu);
+            v0 = v0.min(pv);
+            u1 = u1.max(pu);
+            v1 = v1.max(pv);
+        }
+        let u0 = (u0 - 1.0).floor().max(0.0);
+        let v0 = (v0 - 1.0).floor().max(0.0);
+        let u1 = (u1 + 1.0).ceil().min(l.width as f64 - 1.0);
+        let v1 = (v1 + 1.0).ceil().min(l.height as f64 - 1.0);
+        if !(u1 >= u0 && v1 >= v0) {
+            return;
+        }
+        // The faces in the camera's frame: n_c · x ≤ h_c.
+        let planes: Vec<(Vector3<f64>, f64)> = solid
+            .planes
+            .iter()
+            .map(|(n, h)| (to_cam.rotation * n, h - n.dot(&camera.translation.vector)))
+            .collect();
+        for v in v0 as usize..=v1 as usize {
+            let y = (v as f64 - l.cy) / l.fy;
+            for u in u0 as usize..=u1 as usize {
+                let d = Vector3::new((u as f64 - l.cx) / l.fx, y, 1.0);
+                let (mut enter, mut exit) = (0.0f64, f64::INFINITY);
+                let mut face = None;
+                let mut hit = true;
+                for (k, (n, h)) in planes.iter().enumerate() {
+                    let nd = n.dot(&d);
+                    if nd.abs() < 1e-15 {
+                        if *h < 0.0 {
+                            hit = false;
+                            break;
+                        }
+                        continue;
+                    }
+                    let t = h / nd;
+                    if nd < 0.0 {
+                        if t > enter {
+                            enter = t;
+                            face = Some(k);
+                        }
+                    } else if t < exit {
+                        exit = t;
+                    }
+                    if enter > exit {
+                        hit = false;
+                        break;
+                    }
+                }
+                let Some(k) = face.filter(|_| hit) else {
+                    continue;
+                };
+                let shade = 0.35 + 0.65 * planes[k].0.dot(&light).max(0.0);
+                let px = &mut image.pixels[v * l.width as usize + u];
+                for (c, albedo) in px.iter_mut().zip(solid.colour) {
+                    *c = (albedo as f64 * shade).round().min(255.0) as u8;
+                }
+            }
         }
     }
 

@@ -9,6 +9,7 @@
 //! when the cameras do (they are projected through their poses at the exposure).
 
 use super::camera::Pinhole;
+use crate::{Error, Result};
 use nalgebra::{Isometry3, Point3, Vector3};
 
 /// A coloured sphere of a marker, in the marker's frame.
@@ -20,6 +21,137 @@ pub struct MarkerSphere {
     pub radius: f64,
     /// Its colour: the evidence map it is matched against.
     pub colour: usize,
+}
+
+/// A coloured convex solid of a marker (a box, a cylinder as a prism, a mesh's hull), in
+/// the marker's frame: its vertices and the planes of its faces.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MarkerSolid {
+    /// The vertices of its convex hull (m).
+    pub vertices: Vec<Vector3<f64>>,
+    /// Its faces as half-spaces `n · x ≤ h` (`n` outward, unit).
+    pub planes: Vec<(Vector3<f64>, f64)>,
+    /// Its colour: the evidence map it is matched against.
+    pub colour: usize,
+}
+
+/// Vertices a solid may have: its silhouette is the hull of their projections, taken
+/// per pose and camera without allocating.
+pub const SOLID_VERTICES: usize = 64;
+
+impl MarkerSolid {
+    /// The convex hull of `points` (at most [`SOLID_VERTICES`] of them on it), or why not:
+    /// fewer than four points off one plane, or a point that is not finite.
+    pub fn hull(points: &[Vector3<f64>], colour: usize) -> Result<MarkerSolid> {
+        if points.iter().any(|p| !p.iter().all(|x| x.is_finite())) {
+            return Err(Error::Invalid(
+                "marker solid: a vertex is not finite".into(),
+            ));
+        }
+        let pts: Vec<parry3d_f64::math::Vector> = points
+            .iter()
+            .map(|p| parry3d_f64::math::Vector::new(p.x, p.y, p.z))
+            .collect();
+        let hull =
+            parry3d_f64::shape::ConvexPolyhedron::from_convex_hull(&pts).ok_or_else(|| {
+                Error::Invalid(
+                    "marker solid: flat or fewer than 4 distinct points, no convex hull".into(),
+                )
+            })?;
+        let (vertices, triangles) = hull.to_trimesh();
+        let vertices: Vec<Vector3<f64>> = vertices
+            .iter()
+            .map(|p| Vector3::new(p.x, p.y, p.z))
+            .collect();
+        if vertices.len() > SOLID_VERTICES {
+            return Err(Error::Invalid(format!(
+                "marker solid: {} vertices on its hull, at most {SOLID_VERTICES}",
+                vertices.len()
+            )));
+        }
+        let centre = vertices.iter().sum::<Vector3<f64>>() / vertices.len() as f64;
+        // Its volume, as tetrahedra from the centre: zero when flat (the hull of points
+        // in a plane is still a hull, of two sides).
+        let volume: f64 = triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|i| vertices[i as usize] - centre);
+                a.dot(&b.cross(&c)).abs() / 6.0
+            })
+            .sum();
+        let size = vertices
+            .iter()
+            .map(|v| (v - centre).norm())
+            .fold(0.0, f64::max);
+        if !(volume > 1e-6 * size.powi(3)) {
+            return Err(Error::Invalid(
+                "marker solid: flat or fewer than 4 distinct points, no convex hull".into(),
+            ));
+        }
+        let mut planes = Vec::with_capacity(triangles.len());
+        for t in &triangles {
+            let [a, b, c] = t.map(|i| vertices[i as usize]);
+            let Some(mut n) = (b - a).cross(&(c - a)).try_normalize(1e-15) else {
+                continue;
+            };
+            if n.dot(&(centre - a)) > 0.0 {
+                n = -n;
+            }
+            planes.push((n, n.dot(&a)));
+        }
+        Ok(MarkerSolid {
+            vertices,
+            planes,
+            colour,
+        })
+    }
+
+    /// A box of `size` (m) at `pose` in the marker's frame.
+    pub fn cuboid(size: [f64; 3], pose: &Isometry3<f64>, colour: usize) -> Result<MarkerSolid> {
+        if !size.iter().all(|s| s.is_finite() && *s > 0.0) {
+            return Err(Error::Invalid(format!(
+                "marker box: its size must be positive, got {size:?}"
+            )));
+        }
+        let h = size.map(|s| s / 2.0);
+        let corners: Vec<Vector3<f64>> = (0..8)
+            .map(|k| {
+                let sign = |bit: usize| if k >> bit & 1 == 1 { 1.0 } else { -1.0 };
+                (pose * Point3::new(sign(0) * h[0], sign(1) * h[1], sign(2) * h[2])).coords
+            })
+            .collect();
+        MarkerSolid::hull(&corners, colour)
+    }
+
+    /// A cylinder of `radius` and `length` (m) along its z at `pose`, as a prism of
+    /// `sides` faces (its silhouette then within `1 − cos(π/sides)` of the radius).
+    pub fn cylinder(
+        radius: f64,
+        length: f64,
+        sides: usize,
+        pose: &Isometry3<f64>,
+        colour: usize,
+    ) -> Result<MarkerSolid> {
+        if !(radius.is_finite() && radius > 0.0 && length.is_finite() && length > 0.0) {
+            return Err(Error::Invalid(format!(
+                "marker cylinder: radius and length must be positive, got {radius} and {length}"
+            )));
+        }
+        let sides = sides.clamp(3, SOLID_VERTICES / 2);
+        let mut points = Vec::with_capacity(2 * sides);
+        for z in [-length / 2.0, length / 2.0] {
+            for k in 0..sides {
+                let th = std::f64::consts::TAU * k as f64 / sides as f64;
+                points.push((pose * Point3::new(radius * th.cos(), radius * th.sin(), z)).coords);
+            }
+        }
+        MarkerSolid::hull(&points, colour)
+    }
+
+    /// Its centre: the mean of its vertices.
+    pub fn centre(&self) -> Vector3<f64> {
+        self.vertices.iter().sum::<Vector3<f64>>() / self.vertices.len().max(1) as f64
+    }
 }
 
 /// A model sample point: its part, where it is in the marker's frame, and whether it lies
@@ -39,6 +171,13 @@ pub struct Sample {
 pub struct MarkerModel {
     /// The parts.
     pub parts: Vec<MarkerSphere>,
+    /// The solids: each scored by rings of its silhouette, the hull of its vertices'
+    /// projections scaled about its centroid (fractions as a sphere's rings are of the
+    /// radius).
+    pub solids: Vec<MarkerSolid>,
+    /// The rings of a solid's silhouette: (scale, inside), each of `ring_points` points.
+    rings: Vec<(f64, bool)>,
+    ring_points: usize,
     /// The sample points.
     pub samples: Vec<Sample>,
     /// How many of them are inside.
@@ -143,12 +282,29 @@ impl MarkerModel {
             }
             pattern
         });
+        let rings = sampling
+            .inner
+            .iter()
+            .map(|&r| (r, true))
+            .chain(sampling.outer.iter().map(|&r| (r, false)))
+            .collect();
         MarkerModel {
             parts,
+            solids: Vec::new(),
+            rings,
+            ring_points: sampling.points,
             samples,
             inside,
             facing,
         }
+    }
+
+    /// The same model with `solids` too, sampled with the same rings.
+    pub fn with_solids(mut self, solids: Vec<MarkerSolid>) -> MarkerModel {
+        let per = 1 + self.ring_points * self.rings.iter().filter(|r| r.1).count();
+        self.inside += per * solids.len();
+        self.solids = solids;
+        self
     }
 }
 
@@ -270,11 +426,17 @@ pub fn fitness(model: &MarkerModel, pose: &Isometry3<f64>, views: &[View<'_>]) -
     let mut total = 0.0;
     for view in views {
         let to_camera = view.pose.inverse() * pose;
+        let solids: f64 = model
+            .solids
+            .iter()
+            .map(|solid| solid_score(model, solid, &to_camera, view))
+            .sum();
         if let Some(pattern) = &model.facing {
-            total += facing_score(model, pattern, &to_camera, view) / model.inside as f64;
+            total +=
+                (facing_score(model, pattern, &to_camera, view) + solids) / model.inside as f64;
             continue;
         }
-        let mut sum = 0.0;
+        let mut sum = solids;
         for s in &model.samples {
             let p = to_camera * Point3::from(s.point);
             if p.z <= 0.0 {
@@ -375,6 +537,150 @@ fn facing_score(
         }
     }
     sum
+}
+
+/// The score of a solid in a view (before the division by the samples inside): the
+/// centroid of its silhouette and rings of points spaced evenly along the silhouette's
+/// perimeter, scaled about the centroid. Nothing when a vertex is behind the camera.
+fn solid_score(
+    model: &MarkerModel,
+    solid: &MarkerSolid,
+    to_camera: &Isometry3<f64>,
+    view: &View<'_>,
+) -> f64 {
+    let l = &view.lens;
+    let mut projected = [(0.0f64, 0.0f64); SOLID_VERTICES];
+    let n = solid.vertices.len().min(SOLID_VERTICES);
+    for (p, v) in projected.iter_mut().zip(&solid.vertices[..n]) {
+        let c = to_camera * Point3::from(*v);
+        if !(c.z > 1e-6) {
+            return 0.0;
+        }
+        *p = (l.fx * c.x / c.z + l.cx, l.fy * c.y / c.z + l.cy);
+    }
+    let mut hull = [(0.0f64, 0.0f64); SOLID_VERTICES + 1];
+    let h = convex_hull_2d(&mut projected[..n], &mut hull);
+    if h < 3 {
+        return 0.0;
+    }
+    let hull = &hull[..h];
+    // The area centroid, and the perimeter.
+    let (mut area, mut cx, mut cy, mut perimeter) = (0.0, 0.0, 0.0, 0.0);
+    for i in 0..h {
+        let (a, b) = (hull[i], hull[(i + 1) % h]);
+        let cross = a.0 * b.1 - b.0 * a.1;
+        area += cross;
+        cx += (a.0 + b.0) * cross;
+        cy += (a.1 + b.1) * cross;
+        perimeter += ((b.0 - a.0).powi(2) + (b.1 - a.1).powi(2)).sqrt();
+    }
+    if !(area.abs() > 1e-9 && perimeter.is_finite()) {
+        return 0.0;
+    }
+    let (cx, cy) = (cx / (3.0 * area), cy / (3.0 * area));
+    let points = model.ring_points.max(1);
+    let mut boundary = [(0.0f64, 0.0f64); 64];
+    let points = points.min(boundary.len());
+    // Walk the perimeter, a point every perimeter / points.
+    let (mut edge, mut walked) = (0, 0.0);
+    for (k, out) in boundary[..points].iter_mut().enumerate() {
+        let at = perimeter * k as f64 / points as f64;
+        loop {
+            let (a, b) = (hull[edge], hull[(edge + 1) % h]);
+            let len = ((b.0 - a.0).powi(2) + (b.1 - a.1).powi(2)).sqrt();
+            if at <= walked + len || edge + 1 == h {
+                let f = if len > 0.0 {
+                    ((at - walked) / len).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                *out = (a.0 + f * (b.0 - a.0), a.1 + f * (b.1 - a.1));
+                break;
+            }
+            walked += len;
+            edge += 1;
+        }
+    }
+    let mut pixels = [(0i64, 0i64, false); BATCH];
+    let mut sum = 0.0;
+    let mut n = 0;
+    let push =
+        |x: f64, y: f64, inside: bool, n: &mut usize, pixels: &mut [(i64, i64, bool); BATCH]| {
+            if let (Some(u), Some(v)) = (pixel(x, l.width), pixel(y, l.height)) {
+                pixels[*n] = (u, v, inside);
+                *n += 1;
+            }
+        };
+    push(cx, cy, true, &mut n, &mut pixels);
+    for &(scale, inside) in &model.rings {
+        if n + points > BATCH {
+            sum += view.map.score(solid.colour, &pixels[..n]);
+            n = 0;
+        }
+        for &(bx, by) in &boundary[..points] {
+            push(
+                cx + scale * (bx - cx),
+                cy + scale * (by - cy),
+                inside,
+                &mut n,
+                &mut pixels,
+            );
+        }
+    }
+    sum + view.map.score(solid.colour, &pixels[..n])
+}
+
+/// The silhouette of `solid` seen by a camera of `lens` (the solid's pose in the camera's
+/// frame `to_camera`): the convex hull of its vertices' projections, counter-clockwise in
+/// the image (px), or `None` when a vertex is behind the camera.
+pub fn silhouette(
+    solid: &MarkerSolid,
+    to_camera: &Isometry3<f64>,
+    lens: &Pinhole,
+) -> Option<Vec<(f64, f64)>> {
+    let mut projected = Vec::with_capacity(solid.vertices.len());
+    for v in &solid.vertices {
+        let c = to_camera * Point3::from(*v);
+        if !(c.z > 1e-6) {
+            return None;
+        }
+        projected.push((lens.fx * c.x / c.z + lens.cx, lens.fy * c.y / c.z + lens.cy));
+    }
+    let mut hull = vec![(0.0, 0.0); projected.len() + 1];
+    let n = convex_hull_2d(&mut projected, &mut hull);
+    hull.truncate(n);
+    Some(hull)
+}
+
+/// The convex hull of `points` (sorted here) into `out`, counter-clockwise in the image's
+/// axes, by Andrew's monotone chain; returns its number of vertices.
+fn convex_hull_2d(points: &mut [(f64, f64)], out: &mut [(f64, f64)]) -> usize {
+    points.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    let n = points.len();
+    if n < 3 {
+        out[..n].copy_from_slice(points);
+        return n;
+    }
+    let cross = |o: (f64, f64), a: (f64, f64), b: (f64, f64)| {
+        (a.0 - o.0) * (b.1 - o.1) - (a.1 - o.1) * (b.0 - o.0)
+    };
+    let mut k = 0;
+    for &p in points.iter() {
+        while k >= 2 && cross(out[k - 2], out[k - 1], p) <= 0.0 {
+            k -= 1;
+        }
+        out[k] = p;
+        k += 1;
+    }
+    let lower = k + 1;
+    for &p in points.iter().rev().skip(1) {
+        while k >= lower && cross(out[k - 2], out[k - 1], p) <= 0.0 {
+            k -= 1;
+        }
+        out[k] = p;
+        k += 1;
+    }
+    k - 1
 }
 
 /// Samples handed to a map at once.
@@ -531,5 +837,141 @@ mod tests {
             0.0
         );
         assert_eq!(fitness(&model, &truth, &[]), 0.0);
+    }
+}
+
+#[cfg(test)]
+mod solid_tests {
+    use super::*;
+    use crate::vision::render::{Backdrop, ColourClass, ColourMap, Image, Renderer, Solid};
+    use nalgebra::{Translation3, UnitQuaternion};
+
+    const LENS: Pinhole = Pinhole {
+        fx: 600.0,
+        fy: 600.0,
+        cx: 320.0,
+        cy: 240.0,
+        width: 640,
+        height: 480,
+    };
+
+    /// A box and a cylinder rendered on a clean table (no clutter, no noise) from a camera
+    /// 545 mm above: the model at the true pose scores nearly 1 (a few rim samples fall
+    /// on the other side of a pixel's rounding), and 5 mm across, 20 mm deeper or a turn
+    /// of 0.2 rad score less, each by a margin; the 2D hull of a box's eight corners seen
+    /// square on is its top face's rectangle.
+    #[test]
+    fn a_box_and_a_cylinder_score_one_where_they_are() {
+        let red = [220u8, 40, 40];
+        let green = [40u8, 200, 40];
+        let solids = vec![
+            MarkerSolid::cuboid([0.04, 0.03, 0.02], &Isometry3::identity(), 0).unwrap(),
+            MarkerSolid::cylinder(0.015, 0.03, 24, &Isometry3::translation(0.06, 0.0, 0.0), 1)
+                .unwrap(),
+        ];
+        assert_eq!(solids[0].vertices.len(), 8);
+        assert_eq!(solids[1].vertices.len(), 48);
+        let model = MarkerModel::spheres_sampled(Vec::new(), &Sampling::tracking())
+            .with_solids(solids.clone());
+        let down = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+        let camera = Isometry3::from_parts(Translation3::new(0.0, 0.0, 0.545), down);
+        let truth = Isometry3::from_parts(
+            Translation3::new(0.01, 0.02, 0.0),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, 0.3),
+        );
+        let colours = [red, green];
+        let to_render: Vec<Solid> = solids
+            .iter()
+            .map(|s| Solid {
+                planes: s
+                    .planes
+                    .iter()
+                    .map(|(n, h)| {
+                        let n = truth.rotation * n;
+                        (n, h + n.dot(&truth.translation.vector))
+                    })
+                    .collect(),
+                vertices: s
+                    .vertices
+                    .iter()
+                    .map(|v| truth * Point3::from(*v))
+                    .collect(),
+                colour: colours[s.colour],
+            })
+            .collect();
+        let backdrop = Backdrop {
+            height: -0.01,
+            distractors: 0.0,
+            noise: 0.0,
+            ..Backdrop::default()
+        };
+        let renderer = Renderer::new(LENS, backdrop).unwrap();
+        let mut image = Image::new(1, 1);
+        renderer.render_scene(&camera, &[], &to_render, 0, &mut image);
+        let classes = [ColourClass::of(red), ColourClass::of(green)];
+        let map = ColourMap::new(&image, &classes);
+        let views = [View {
+            pose: camera,
+            lens: LENS,
+            map: &map,
+        }];
+        let f = |p: &Isometry3<f64>| fitness(&model, p, &views);
+        let at_truth = f(&truth);
+        assert!(at_truth > 0.97, "{at_truth}");
+        let across = f(&(Isometry3::translation(0.005, 0.0, 0.0) * truth));
+        let deeper = f(&(Isometry3::translation(0.0, 0.0, -0.02) * truth));
+        let turned = f(&(truth * Isometry3::rotation(Vector3::z() * 0.2)));
+        for (what, x) in [("across", across), ("deeper", deeper), ("turned", turned)] {
+            assert!(x < at_truth - 0.1, "{what}: {x} against {at_truth}");
+        }
+        // Seen square on from 0.545 m, the box's top face (z = +10 mm, 535 mm away) is
+        // its silhouette: 0.04 × 600 / 0.535 by 0.03 × 600 / 0.535 px.
+        let mut projected: Vec<(f64, f64)> = solids[0]
+            .vertices
+            .iter()
+            .map(|v| {
+                let c = camera.inverse() * Point3::from(*v);
+                (LENS.fx * c.x / c.z + LENS.cx, LENS.fy * c.y / c.z + LENS.cy)
+            })
+            .collect();
+        let mut hull = [(0.0, 0.0); SOLID_VERTICES + 1];
+        let n = convex_hull_2d(&mut projected, &mut hull);
+        assert_eq!(n, 4);
+        let xs: Vec<f64> = hull[..4].iter().map(|p| p.0).collect();
+        let ys: Vec<f64> = hull[..4].iter().map(|p| p.1).collect();
+        let span = |v: &[f64]| {
+            v.iter().cloned().fold(f64::MIN, f64::max) - v.iter().cloned().fold(f64::MAX, f64::min)
+        };
+        assert!((span(&xs) - 0.04 * 600.0 / 0.535).abs() < 1e-9);
+        assert!((span(&ys) - 0.03 * 600.0 / 0.535).abs() < 1e-9);
+    }
+
+    /// Bad solids are refused, naming what is wrong.
+    #[test]
+    fn bad_solids_are_refused() {
+        let flat: Vec<Vector3<f64>> = (0..5)
+            .map(|k| Vector3::new(k as f64, (k * k) as f64, 0.0))
+            .collect();
+        assert!(MarkerSolid::hull(&flat, 0)
+            .unwrap_err()
+            .to_string()
+            .contains("flat"));
+        let nan = [Vector3::new(f64::NAN, 0.0, 0.0); 4];
+        assert!(MarkerSolid::hull(&nan, 0)
+            .unwrap_err()
+            .to_string()
+            .contains("finite"));
+        assert!(MarkerSolid::cuboid([0.1, -0.1, 0.1], &Isometry3::identity(), 0).is_err());
+        assert!(MarkerSolid::cylinder(0.0, 0.1, 24, &Isometry3::identity(), 0).is_err());
+        let many: Vec<Vector3<f64>> = (0..200)
+            .map(|k| {
+                let (a, b) = (k as f64 * 0.7, k as f64 * 1.3);
+                Vector3::new(a.cos() * b.sin(), a.sin() * b.sin(), b.cos())
+            })
+            .collect();
+        assert!(MarkerSolid::hull(&many, 0)
+            .unwrap_err()
+            .to_string()
+            .contains("at most"));
     }
 }

@@ -2,7 +2,7 @@
 //! moves, the 1-step GA pose tracker's settings, and the servoing experiment of a hand
 //! with a stereo head on the simulator.
 
-use super::cell::{CellRef, RobotRef};
+use super::cell::{CellRef, ObjectRef, RobotRef};
 use super::exec::{record_files, recording_paths};
 use super::plan::{check_keys, opt_num};
 use super::values::{vec3, Config, Pose};
@@ -16,7 +16,7 @@ use strata_core::exec::vergence::{
     VergenceReport, VergenceRun,
 };
 use strata_core::vision::ga::{Encoding, TrackerOptions};
-use strata_core::vision::tracking::MarkerSphere;
+use strata_core::vision::tracking::{MarkerSolid, MarkerSphere};
 
 /// A marker and, once given, how it moves.
 #[derive(Clone)]
@@ -51,30 +51,41 @@ fn colour(d: &Dynamic, what: &str) -> Fallible<[u8; 3]> {
     Ok([v[0] as u8, v[1] as u8, v[2] as u8])
 }
 
-fn marker_of(spheres: &Array) -> Fallible<MarkerRef> {
+fn marker_of(parts: &Array) -> Fallible<MarkerRef> {
     let mut m = Marker {
         spheres: Vec::new(),
+        solids: Vec::new(),
         colours: Vec::new(),
     };
-    for (k, d) in spheres.iter().enumerate() {
-        let what = format!("marker: sphere {k}");
-        let s = d
-            .read_lock::<Map>()
-            .ok_or_else(|| script_error(format!("{what}: expected #{{ at, radius, colour }}")))?;
-        check_keys(&s, "marker sphere", &["at", "radius", "colour"])?;
-        let at = match s.get("at") {
-            Some(a) => {
-                let arr = a
-                    .read_lock::<Array>()
-                    .ok_or_else(|| script_error(format!("{what} `at`: expected [x, y, z]")))?;
-                vec3(&arr, &format!("{what} `at`"))?
+    for (k, d) in parts.iter().enumerate() {
+        let what = format!("marker: part {k}");
+        let s = d.read_lock::<Map>().ok_or_else(|| {
+            script_error(format!(
+                "{what}: expected #{{ at, radius, colour }} (or `box`, `cylinder`, `hull` for `radius`)"
+            ))
+        })?;
+        check_keys(
+            &s,
+            "marker part",
+            &["at", "rpy", "radius", "box", "cylinder", "hull", "colour"],
+        )?;
+        let triple = |key: &str| -> Fallible<Option<nalgebra::Vector3<f64>>> {
+            match s.get(key) {
+                Some(a) => {
+                    let arr = a.read_lock::<Array>().ok_or_else(|| {
+                        script_error(format!("{what} `{key}`: expected [x, y, z]"))
+                    })?;
+                    Ok(Some(vec3(&arr, &format!("{what} `{key}`"))?))
+                }
+                None => Ok(None),
             }
-            None => nalgebra::Vector3::zeros(),
         };
-        let radius = s
-            .get("radius")
-            .ok_or_else(|| script_error(format!("{what}: `radius` (m) is missing")))
-            .and_then(|r| super::number(r, &format!("{what} `radius`")))?;
+        let at = triple("at")?.unwrap_or_else(nalgebra::Vector3::zeros);
+        let rpy = triple("rpy")?.unwrap_or_else(nalgebra::Vector3::zeros);
+        let pose = nalgebra::Isometry3::from_parts(
+            nalgebra::Translation3::from(at),
+            nalgebra::UnitQuaternion::from_euler_angles(rpy.x, rpy.y, rpy.z),
+        );
         let c = colour(
             s.get("colour")
                 .ok_or_else(|| script_error(format!("{what}: `colour` is missing")))?,
@@ -84,15 +95,90 @@ fn marker_of(spheres: &Array) -> Fallible<MarkerRef> {
             m.colours.push(c);
             m.colours.len() - 1
         });
-        m.spheres.push(MarkerSphere {
-            centre: at,
-            radius,
-            colour: index,
-        });
+        let shapes = ["radius", "box", "cylinder", "hull"];
+        let given: Vec<&str> = shapes
+            .iter()
+            .copied()
+            .filter(|k| s.contains_key(*k))
+            .collect();
+        let solid = |r: strata_core::Result<MarkerSolid>| {
+            r.map_err(|e| script_error(format!("{what}: {e}")))
+        };
+        match given.as_slice() {
+            ["radius"] => {
+                let radius = super::number(&s["radius"], &format!("{what} `radius`"))?;
+                m.spheres.push(MarkerSphere {
+                    centre: at,
+                    radius,
+                    colour: index,
+                });
+            }
+            ["box"] => {
+                let size = triple("box")?.unwrap_or_default();
+                m.solids.push(solid(MarkerSolid::cuboid(
+                    [size.x, size.y, size.z],
+                    &pose,
+                    index,
+                ))?);
+            }
+            ["cylinder"] => {
+                let a = s["cylinder"].read_lock::<Array>().ok_or_else(|| {
+                    script_error(format!("{what} `cylinder`: expected [radius, length]"))
+                })?;
+                let v = numbers(&a, &format!("{what} `cylinder`"))?;
+                let [radius, length] = v[..] else {
+                    return Err(script_error(format!(
+                        "{what} `cylinder`: expected [radius, length], got {v:?}"
+                    )));
+                };
+                m.solids
+                    .push(solid(MarkerSolid::cylinder(radius, length, 24, &pose, index))?);
+            }
+            ["hull"] => {
+                let a = s["hull"].read_lock::<Array>().ok_or_else(|| {
+                    script_error(format!("{what} `hull`: expected [[x, y, z], ...]"))
+                })?;
+                let mut points = Vec::with_capacity(a.len());
+                for (i, p) in a.iter().enumerate() {
+                    let arr = p.read_lock::<Array>().ok_or_else(|| {
+                        script_error(format!("{what} `hull` point {i}: expected [x, y, z]"))
+                    })?;
+                    points.push(pose * nalgebra::Point3::from(vec3(&arr, &format!("{what} `hull` point {i}"))?));
+                }
+                let points: Vec<nalgebra::Vector3<f64>> = points.iter().map(|p| p.coords).collect();
+                m.solids.push(solid(MarkerSolid::hull(&points, index))?);
+            }
+            [] => {
+                return Err(script_error(format!(
+                    "{what}: give its shape: `radius` (a sphere), `box: [x, y, z]`, `cylinder: [radius, length]` or `hull: [[x, y, z], ...]`"
+                )))
+            }
+            more => {
+                return Err(script_error(format!(
+                    "{what}: one shape a part, got {}",
+                    more.join(" and ")
+                )))
+            }
+        }
     }
     m.check().map_err(script_error)?;
     Ok(MarkerRef {
         marker: Rc::new(m),
+        path: None,
+    })
+}
+
+fn marker_of_object(object: &ObjectRef, c: &Array) -> Fallible<MarkerRef> {
+    let cell = object.cell.cell()?;
+    let info = cell
+        .objects
+        .iter()
+        .find(|o| o.name == object.name)
+        .ok_or_else(|| script_error(format!("marker: no object `{}` in the cell", object.name)))?;
+    let colour = colour(&Dynamic::from_array(c.clone()), "marker `colour`")?;
+    let marker = Marker::of_link(&cell, info.link, colour).map_err(script_error)?;
+    Ok(MarkerRef {
+        marker: Rc::new(marker),
         path: None,
     })
 }
@@ -471,14 +557,18 @@ pub(super) fn register(reg: &mut Registry<'_>) {
     reg.section("Pose tracking and eye-vergence");
     reg.doc("marker() -> Marker", "The marker of the eye-vergence experiments: a red sphere of 20 mm radius at its origin, a green one of 15 mm 60 mm along its x, a blue one of 15 mm 50 mm along its y and raised 40 mm along its z (towards the cameras, so that a tilt moves it across the images).")
         .register_fn("marker", || MarkerRef { marker: Rc::new(Marker::three_spheres()), path: None });
-    reg.doc("marker(spheres: array) -> Marker", "A marker of coloured spheres: each `#{ at: [x, y, z] (m, in the marker's frame, default the origin), radius (m), colour: [r, g, b] (0–255) }`. Spheres of one colour are one part for the tracker's colour maps.")
+    reg.doc("marker(parts: array) -> Marker", "A marker of coloured solids, each `#{ at: [x, y, z] (m, in the marker's frame, default the origin), colour: [r, g, b] (0–255) }` with its shape: `radius` (m: a sphere), `box: [x, y, z]` (its size, m), `cylinder: [radius, length]` (m, along its z; a prism of 24 faces), or `hull: [[x, y, z], ...]` (the convex hull of the points: a mesh's, at most 64 vertices on it); boxes, cylinders and hulls turned by `rpy: [roll, pitch, yaw]` (rad) about `at`. Parts of one colour share the tracker's colour map.")
         .register_fn("marker", |a: Array| marker_of(&a));
+    reg.doc("marker(object: Object, colour: array) -> Marker", "The marker of an object's collision shapes (and those of the links fixed to its own), all of `colour` ([r, g, b]), in the object's frame: its boxes, cylinders and meshes (their convex hulls) as solids, its spheres as spheres.")
+        .register_fn("marker", |o: ObjectRef, c: Array| marker_of_object(&o, &c));
     reg.doc("marker.moves(path: closure)", "How the marker moves: `path` is called with the time (s) and returns its world pose, e.g. `|t| at(0.45, 0.15 * cos(0.628 * t), 0.0)`.")
         .register_fn("moves", |m: &mut MarkerRef, f: FnPtr| {
             m.path = Some(f);
         });
     reg.doc("marker.spheres: int", "Its spheres.")
         .register_get("spheres", |m: &mut MarkerRef| m.marker.spheres.len() as i64);
+    reg.doc("marker.solids: int", "Its boxes, cylinders and hulls.")
+        .register_get("solids", |m: &mut MarkerRef| m.marker.solids.len() as i64);
     reg.doc("pose_tracker(options: map) -> PoseTracker", "The 1-step GA pose tracker's settings (the book's \"Pose tracking and eye-vergence\"): `population` (100), `elites` (6), `genes` (\"real\", or \"binary\": 12 bits a gene), `mutation` (0.3: real, the chance a crossed child's gene steps; binary 0.005: per-bit flips), `local` (0.8: share bred from the elites by local steps), `position_range` (0.25 m), `rotation_range` (0.5, of ε), `centre` ([x, y, z]: of the position range, default the first guess), `steps` ([0.0005, 0.05] m: the smallest and largest step), `step_length` (0.5 m: a position step over it is the ε step), `predict` (true: the population moved by the estimated velocity), `average` (6: best individuals averaged into the estimate), `lost` (0.3: the best fitness under which the target counts as lost: the search widens, the prediction stops and immigrants are seeded from pixels of the marker's colour), `seed` (1).")
         .register_fn("pose_tracker", |m: Map| tracker(&m));
     reg.doc(

@@ -33,8 +33,8 @@ use crate::math::{fit_sinusoid, quaternion_error_world};
 use crate::model::{forward_kinematics, frame_jacobian, Anchor, Data, ReferenceFrame};
 use crate::vision::blobs::nearest_point;
 use crate::vision::ga::{Estimate, PoseTracker, TrackerOptions};
-use crate::vision::render::{Backdrop, Ball, ColourClass, ColourMap, Image, Renderer, Rgb};
-use crate::vision::tracking::{views, MarkerModel, MarkerSphere, Sampling};
+use crate::vision::render::{Backdrop, Ball, ColourClass, ColourMap, Image, Renderer, Rgb, Solid};
+use crate::vision::tracking::{views, MarkerModel, MarkerSolid, MarkerSphere, Sampling};
 use crate::vision::Pinhole;
 use crate::{Error, Result};
 use nalgebra::{DMatrix, DVector, Isometry3, Point3, Vector3};
@@ -44,6 +44,8 @@ use nalgebra::{DMatrix, DVector, Isometry3, Point3, Vector3};
 pub struct Marker {
     /// The spheres (centre in the marker's frame, radius, colour index).
     pub spheres: Vec<MarkerSphere>,
+    /// The convex solids (boxes, cylinders as prisms, hulls), in the marker's frame.
+    pub solids: Vec<MarkerSolid>,
     /// The albedo of each colour index.
     pub colours: Vec<Rgb>,
 }
@@ -67,6 +69,7 @@ impl Marker {
                 s(0.060, 0.0, 0.0, 0.015, 1),
                 s(0.0, 0.050, 0.040, 0.015, 2),
             ],
+            solids: Vec::new(),
             colours: vec![[220, 40, 40], [40, 200, 40], [40, 70, 230]],
         }
     }
@@ -74,8 +77,17 @@ impl Marker {
     /// Fails on no sphere, a radius that is not positive, a centre that is not finite, or
     /// a colour index without a colour.
     pub fn check(&self) -> Result<()> {
-        if self.spheres.is_empty() {
-            return Err(Error::Invalid("marker: no sphere".into()));
+        if self.spheres.is_empty() && self.solids.is_empty() {
+            return Err(Error::Invalid("marker: no sphere and no solid".into()));
+        }
+        for (k, s) in self.solids.iter().enumerate() {
+            if s.colour >= self.colours.len() {
+                return Err(Error::Invalid(format!(
+                    "marker: solid {k} has colour {} of {}",
+                    s.colour,
+                    self.colours.len()
+                )));
+            }
         }
         for (k, s) in self.spheres.iter().enumerate() {
             if !(s.radius.is_finite() && s.radius > 0.0 && s.centre.iter().all(|x| x.is_finite())) {
@@ -92,6 +104,90 @@ impl Marker {
             }
         }
         Ok(())
+    }
+
+    /// The marker of the collision shapes of `link` of `cell` and of the links fixed to
+    /// it (its rigid body), all of `colour`, in the link's frame: boxes, cylinders (as prisms of 24
+    /// faces) and meshes (their convex hulls) as solids, spheres as spheres.
+    pub fn of_link(cell: &Cell, link: usize, colour: Rgb) -> Result<Marker> {
+        let model = &cell.model;
+        let name = model
+            .links()
+            .get(link)
+            .map(|l| l.name.clone())
+            .ok_or_else(|| Error::Invalid(format!("marker: no link {link} in the cell")))?;
+        let mut m = Marker {
+            spheres: Vec::new(),
+            solids: Vec::new(),
+            colours: vec![colour],
+        };
+        // The rigid body `link` is part of, in `link`'s frame.
+        let (body, at) = model.rigid_root(link);
+        for g in &model.geometries {
+            let (root, offset) = model.rigid_root(g.link);
+            if root != body {
+                continue;
+            }
+            let pose = at.inverse() * offset * g.origin;
+            let named =
+                |e: Error| Error::Invalid(format!("marker of `{name}`, shape `{}`: {e}", g.name));
+            match &g.spec {
+                crate::model::ShapeSpec::Box { size } => m
+                    .solids
+                    .push(MarkerSolid::cuboid(*size, &pose, 0).map_err(named)?),
+                crate::model::ShapeSpec::Cylinder { radius, length } => m
+                    .solids
+                    .push(MarkerSolid::cylinder(*radius, *length, 24, &pose, 0).map_err(named)?),
+                crate::model::ShapeSpec::Sphere { radius } => m.spheres.push(MarkerSphere {
+                    centre: pose.translation.vector,
+                    radius: *radius,
+                    colour: 0,
+                }),
+                crate::model::ShapeSpec::Mesh { .. } => {
+                    let mesh = g.hull_triangles().ok_or_else(|| {
+                        named(Error::Invalid("the mesh has no convex hull".into()))
+                    })?;
+                    let points: Vec<Vector3<f64>> = mesh
+                        .vertices
+                        .iter()
+                        .map(|v| (pose * Point3::new(v[0], v[1], v[2])).coords)
+                        .collect();
+                    m.solids.push(MarkerSolid::hull(&points, 0).map_err(named)?);
+                }
+            }
+        }
+        if m.spheres.is_empty() && m.solids.is_empty() {
+            return Err(Error::Invalid(format!(
+                "marker: `{name}` has no collision shape to make a marker of"
+            )));
+        }
+        m.check()?;
+        Ok(m)
+    }
+
+    /// The solids at marker pose `pose`, to render.
+    pub fn solids(&self, pose: &Isometry3<f64>) -> Vec<Solid> {
+        self.solids
+            .iter()
+            .map(|s| Solid {
+                planes: s
+                    .planes
+                    .iter()
+                    .map(|(n, h)| {
+                        let n = pose.rotation * n;
+                        (n, h + n.dot(&pose.translation.vector))
+                    })
+                    .collect(),
+                vertices: s.vertices.iter().map(|v| pose * Point3::from(*v)).collect(),
+                colour: self.colours[s.colour],
+            })
+            .collect()
+    }
+
+    /// The model the tracker scores: the spheres and the solids, sampled by `sampling`.
+    pub fn model(&self, sampling: &Sampling) -> MarkerModel {
+        MarkerModel::spheres_sampled(self.spheres.clone(), sampling)
+            .with_solids(self.solids.clone())
     }
 
     /// The balls at marker pose `pose`.
@@ -719,10 +815,16 @@ impl<'a> StereoSim<'a> {
         let t = self.time();
         forward_kinematics(&self.model, &mut self.data, &self.q);
         let balls = self.marker.balls(&self.truth);
+        let solids = self.marker.solids(&self.truth);
         for &link in &self.cameras {
             let mut image = Image::new(1, 1);
-            self.renderer
-                .render(&self.data.link_poses[link], &balls, self.frame, &mut image);
+            self.renderer.render_scene(
+                &self.data.link_poses[link],
+                &balls,
+                &solids,
+                self.frame,
+                &mut image,
+            );
             self.pending.push(CameraImage {
                 link,
                 exposure: t,
@@ -900,8 +1002,7 @@ pub fn run(
     let rig = rig(cell, options)?;
     let model = &cell.model;
     let mut data = Data::new(model);
-    let marker =
-        MarkerModel::spheres_sampled(options.marker.spheres.clone(), &Sampling::tracking());
+    let marker = options.marker.model(&Sampling::tracking());
     let classes: Vec<ColourClass> = options
         .marker
         .colours

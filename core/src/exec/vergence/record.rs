@@ -28,11 +28,12 @@ use crate::exec::CameraImage;
 use crate::model::{forward_kinematics, Data};
 use crate::record::foxglove::{
     CameraCalibration, CircleAnnotation, Color, CompressedImage, Empty, FrameTransform,
-    FrameTransforms, ImageAnnotations, Point2, Pose, SceneEntity, SceneUpdate, SpherePrimitive,
-    TextAnnotation, Time, Vector3,
+    FrameTransforms, ImageAnnotations, Point2, PointsAnnotation, Pose, SceneEntity, SceneUpdate,
+    SpherePrimitive, TextAnnotation, Time, Vector3,
 };
 use crate::record::{ChannelId, JointState, RecordSummary, Recorder};
 use crate::vision::render::Image;
+use crate::vision::tracking::silhouette;
 use crate::vision::Pinhole;
 use crate::{Error, Result};
 
@@ -366,13 +367,14 @@ impl VergenceRecording {
                 at,
                 &CameraCalibration::of(stamp, frame_id, &options.lens),
             )?;
-            let (circles, texts) = overlay(sample, &poses[k], &options.lens, options, stamp);
+            let (circles, outlines, texts) =
+                overlay(sample, &poses[k], &options.lens, options, stamp);
             self.rec.write(
                 self.annotations[k],
                 at,
                 &ImageAnnotations {
                     circles: &circles,
-                    points: Empty,
+                    points: &outlines,
                     texts: &texts,
                 },
             )?;
@@ -416,14 +418,18 @@ pub fn image_circle(lens: &Pinhole, centre: &Point3<f64>, radius: f64) -> Option
 }
 
 /// The annotations of one picture: each sphere where the estimate puts it (outlined in its
-/// colour) and where it is (white), and the fitness.
+/// colour) and where it is (white), each solid's silhouette likewise, and the fitness.
 fn overlay(
     sample: &VergenceSample,
     camera: &Isometry3<f64>,
     lens: &Pinhole,
     options: &VergenceOptions,
     stamp: Time,
-) -> (Vec<CircleAnnotation>, Vec<TextAnnotation>) {
+) -> (
+    Vec<CircleAnnotation>,
+    Vec<PointsAnnotation>,
+    Vec<TextAnnotation>,
+) {
     let marker = &options.marker;
     let clear = Color {
         r: 0.0,
@@ -454,6 +460,34 @@ fn overlay(
             }
         }
     }
+    let mut outlines = Vec::new();
+    for (pose, estimate) in [(sample.target, false), (Some(sample.estimate.pose), true)] {
+        let Some(pose) = pose else { continue };
+        let to_camera = camera.inverse() * pose;
+        for s in &marker.solids {
+            if let Some(hull) = silhouette(s, &to_camera, lens) {
+                outlines.push(PointsAnnotation {
+                    timestamp: stamp,
+                    kind: 2,
+                    points: hull
+                        .iter()
+                        .map(|&(x, y)| Point2 {
+                            x: x + 0.5,
+                            y: y + 0.5,
+                        })
+                        .collect(),
+                    outline_color: if estimate {
+                        colour(marker.colours[s.colour], 1.0)
+                    } else {
+                        white
+                    },
+                    outline_colors: Empty,
+                    fill_color: clear,
+                    thickness: if estimate { 2.0 } else { 1.0 },
+                });
+            }
+        }
+    }
     let texts = vec![TextAnnotation {
         timestamp: stamp,
         position: Point2 { x: 8.0, y: 24.0 },
@@ -479,7 +513,7 @@ fn overlay(
             a: 0.6,
         },
     }];
-    (circles, texts)
+    (circles, outlines, texts)
 }
 
 /// `image` as a baseline JPEG of `quality` appended to `out`.
