@@ -304,7 +304,8 @@ impl PoseTracker {
     }
 
     /// While lost, a fifth of the next generation (its last individuals) is replaced by
-    /// immigrants seeded from the images: pixels of the largest part's colour picked at
+    /// immigrants seeded from the images: pixels of the largest sphere's colour (of a
+    /// marker of solids only, the largest solid's) picked at
     /// random in the first view, each taken along its ray to the first depth where the
     /// second view has the colour too, the part's centre put there at the best's
     /// orientation. Clutter of that colour seeds some too; the fitness sorts them out. A
@@ -314,12 +315,33 @@ impl PoseTracker {
         let (Some(a), Some(b)) = (views.first(), views.get(1)) else {
             return;
         };
+        // The biggest sphere; a marker of solids only, its biggest solid.
+        let biggest_solid = || {
+            self.model
+                .solids
+                .iter()
+                .map(|s| {
+                    let c = s.centre();
+                    let r = s
+                        .vertices
+                        .iter()
+                        .map(|v| (v - c).norm())
+                        .fold(0.0, f64::max);
+                    super::tracking::MarkerSphere {
+                        centre: c,
+                        radius: r,
+                        colour: s.colour,
+                    }
+                })
+                .max_by(|x, y| x.radius.total_cmp(&y.radius))
+        };
         let Some(part) = self
             .model
             .parts
             .iter()
             .max_by(|x, y| x.radius.total_cmp(&y.radius))
             .copied()
+            .or_else(biggest_solid)
         else {
             return;
         };

@@ -83,7 +83,7 @@ impl MarkerSolid {
             .iter()
             .map(|v| (v - centre).norm())
             .fold(0.0, f64::max);
-        if !(volume > 1e-6 * size.powi(3)) {
+        if volume.is_nan() || volume <= 1e-6 * size.powi(3) {
             return Err(Error::Invalid(
                 "marker solid: flat or fewer than 4 distinct points, no convex hull".into(),
             ));
@@ -475,7 +475,7 @@ fn rint(x: f64) -> f64 {
 #[inline]
 fn pixel(x: f64, size: u32) -> Option<i64> {
     const MAGIC: f64 = 6_755_399_441_055_744.0;
-    if !(x.abs() < 2_147_483_648.0) {
+    if x.is_nan() || x.abs() >= 2_147_483_648.0 {
         return None;
     }
     let i = (x + MAGIC).to_bits() as u32;
@@ -553,7 +553,7 @@ fn solid_score(
     let n = solid.vertices.len().min(SOLID_VERTICES);
     for (p, v) in projected.iter_mut().zip(&solid.vertices[..n]) {
         let c = to_camera * Point3::from(*v);
-        if !(c.z > 1e-6) {
+        if c.z.is_nan() || c.z <= 1e-6 {
             return 0.0;
         }
         *p = (l.fx * c.x / c.z + l.cx, l.fy * c.y / c.z + l.cy);
@@ -641,7 +641,7 @@ pub fn silhouette(
     let mut projected = Vec::with_capacity(solid.vertices.len());
     for v in &solid.vertices {
         let c = to_camera * Point3::from(*v);
-        if !(c.z > 1e-6) {
+        if c.z.is_nan() || c.z <= 1e-6 {
             return None;
         }
         projected.push((lens.fx * c.x / c.z + lens.cx, lens.fy * c.y / c.z + lens.cy));
