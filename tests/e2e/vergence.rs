@@ -246,6 +246,27 @@ run.record
             serde_json::from_value(py["counts"].clone()).unwrap();
         assert_eq!(py_counts, counts);
     }
+    // A run that fails half-way still leaves a whole file: its frames up to the failure.
+    let broken = dir.join("broken.mcap");
+    let src = format!(
+        r#"
+let m2 = marker();
+m2.moves(|t| if t < 0.5 {{ at(0.45, 0.1, 0.0) }} else {{ 3 }});
+cell.eye_vergence(panda, m2, pose_tracker(), #{{ start: q, relation: rel, duration: 1.0, record: "{}" }})
+"#,
+        broken.display()
+    );
+    let e = s.eval("broken", &src).unwrap_err().to_string();
+    assert!(e.contains("must return a pose"), "{e}");
+    let bytes = std::fs::read(&broken).unwrap();
+    let mut frames = 0;
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        if m.unwrap().channel.topic == "/vergence" {
+            frames += 1;
+        }
+    }
+    // Frames at 0, 1/30, ..., up to the tick before 0.5 s.
+    assert_eq!(frames, 15);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

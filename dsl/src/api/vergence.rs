@@ -481,13 +481,16 @@ fn eye_vergence(
         None => None,
     };
     let run = servo_recorded(&c, &q0, &options, &mut target, recording.as_mut());
+    // The recording is closed however the run ended: what it holds up to a failure is
+    // what shows why.
+    let finished = recording.map(|r| r.finish());
     let run = match (run, failure) {
         (Ok(r), _) => r,
         (Err(_), Some(f)) => return Err(script_error(format!("eye_vergence: {f}"))),
         (Err(e), None) => return Err(script_error(format!("eye_vergence: {e}"))),
     };
-    if let Some(r) = recording {
-        r.finish().map_err(script_error)?;
+    if let Some(f) = finished {
+        f.map_err(script_error)?;
     }
     let rerun = match (&rrd, &path) {
         (Some(out), Some(mcap)) => {
