@@ -246,6 +246,20 @@ run.record
             serde_json::from_value(py["counts"].clone()).unwrap();
         assert_eq!(py_counts, counts);
     }
+    // At the frame rate, every frame's pictures (exposures fall a control period after
+    // their frames' times: the image grid does not skip them).
+    let every = dir.join("every.mcap");
+    let src = format!(
+        "cell.eye_vergence(panda, m, pose_tracker(), #{{ start: q, relation: rel, duration: 1.0, record: \"{}\", image_rate: 30.0 }}).frames",
+        every.display()
+    );
+    assert_eq!(s.eval("every", &src).unwrap().as_int().unwrap(), 31);
+    let bytes = std::fs::read(&every).unwrap();
+    let left = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .filter(|m| m.as_ref().unwrap().channel.topic == "/stereo/left/image")
+        .count();
+    assert_eq!(left, 31);
     // A run that fails half-way still leaves a whole file: its frames up to the failure.
     let broken = dir.join("broken.mcap");
     let src = format!(

@@ -41,7 +41,8 @@ use crate::{Error, Result};
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct VergenceRecordOptions {
     /// Pictures per second of each camera (at most the frame rate; the plots and the
-    /// scene have every frame). A JPEG of the 640×480 scene is some 60 KB.
+    /// scene have every frame). A JPEG of the 640×480 scene is some 50 KB (48 KB
+    /// measured, at quality 80).
     pub image_rate: f64,
     /// JPEG quality, 1–100.
     pub quality: u8,
@@ -346,7 +347,11 @@ impl VergenceRecording {
         if t + 1e-9 < self.next_image {
             return Ok(());
         }
-        self.next_image = t + 1.0 / self.options.image_rate;
+        // On a grid of the period: an exposure falls up to a control period after its
+        // frame's time, and a next due one period after this exposure would skip frames
+        // at an image rate equal to the frame rate.
+        let period = 1.0 / self.options.image_rate;
+        self.next_image = ((t + 1e-9) / period).floor() * period + period;
         for k in 0..2 {
             let frame_id = &links[pictures[k].link].name;
             self.jpeg.clear();
