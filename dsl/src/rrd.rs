@@ -225,6 +225,16 @@ pub fn write(
             }
         }
     }
+    close(rec, out, frames, error_samples)
+}
+
+/// Flushes `rec` to `out` and says what it holds.
+fn close(
+    rec: RecordingStream,
+    out: &Path,
+    frames: usize,
+    error_samples: usize,
+) -> strata_core::Result<RrdSummary> {
     rec.flush_blocking()
         .map_err(|e| fail(out, format!("cannot finish: {e}")))?;
     drop(rec);
@@ -515,18 +525,7 @@ pub fn write_vergence(cell: &Cell, mcap: &Path, out: &Path) -> strata_core::Resu
             }
         }
     }
-    rec.flush_blocking()
-        .map_err(|e| fail(out, format!("cannot finish: {e}")))?;
-    drop(rec);
-    let bytes = std::fs::metadata(out)
-        .map_err(|e| fail(out, format!("not written: {e}")))?
-        .len();
-    Ok(RrdSummary {
-        path: out.to_path_buf(),
-        frames,
-        error_samples,
-        bytes,
-    })
+    close(rec, out, frames, error_samples)
 }
 
 /// RFC 4648 base64 (with padding), `None` on a character outside it.

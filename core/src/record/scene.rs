@@ -211,15 +211,7 @@ impl<'a> SceneChannels<'a> {
                 }
             }
         }
-        let parents = model
-            .links()
-            .iter()
-            .map(|l| {
-                l.parent_joint
-                    .and_then(|j| model.joints().get(j))
-                    .map(|j| j.parent)
-            })
-            .collect();
+        let parents = link_parents(model);
         let cameras = sensors
             .cameras
             .iter()
@@ -523,6 +515,19 @@ fn strip(points: Vec<Vector3>, color: Color) -> LinePrimitive {
         colors: Vec::new(),
         indices: Vec::new(),
     }
+}
+
+/// The parent link of each link of `model` (`None`: the root), as the TF tree has them.
+pub(crate) fn link_parents(model: &Model) -> Vec<Option<usize>> {
+    model
+        .links()
+        .iter()
+        .map(|l| {
+            l.parent_joint
+                .and_then(|j| model.joints().get(j))
+                .map(|j| j.parent)
+        })
+        .collect()
 }
 
 /// Every link of `cell` with its collision shapes, one entity per link locked to its

@@ -148,6 +148,30 @@ impl MarkerSolid {
         MarkerSolid::hull(&points, colour)
     }
 
+    /// The solid at marker pose `pose` (world frame), to render in `colour`.
+    pub fn placed(
+        &self,
+        pose: &Isometry3<f64>,
+        colour: super::render::Rgb,
+    ) -> super::render::Solid {
+        super::render::Solid {
+            planes: self
+                .planes
+                .iter()
+                .map(|(n, h)| {
+                    let n = pose.rotation * n;
+                    (n, h + n.dot(&pose.translation.vector))
+                })
+                .collect(),
+            vertices: self
+                .vertices
+                .iter()
+                .map(|v| pose * Point3::from(*v))
+                .collect(),
+            colour,
+        }
+    }
+
     /// Its centre: the mean of its vertices.
     pub fn centre(&self) -> Vector3<f64> {
         self.vertices.iter().sum::<Vector3<f64>>() / self.vertices.len().max(1) as f64
@@ -882,22 +906,7 @@ mod solid_tests {
         let colours = [red, green];
         let to_render: Vec<Solid> = solids
             .iter()
-            .map(|s| Solid {
-                planes: s
-                    .planes
-                    .iter()
-                    .map(|(n, h)| {
-                        let n = truth.rotation * n;
-                        (n, h + n.dot(&truth.translation.vector))
-                    })
-                    .collect(),
-                vertices: s
-                    .vertices
-                    .iter()
-                    .map(|v| truth * Point3::from(*v))
-                    .collect(),
-                colour: colours[s.colour],
-            })
+            .map(|s| s.placed(&truth, colours[s.colour]))
             .collect();
         let backdrop = Backdrop {
             height: -0.01,

@@ -169,18 +169,7 @@ impl Marker {
     pub fn solids(&self, pose: &Isometry3<f64>) -> Vec<Solid> {
         self.solids
             .iter()
-            .map(|s| Solid {
-                planes: s
-                    .planes
-                    .iter()
-                    .map(|(n, h)| {
-                        let n = pose.rotation * n;
-                        (n, h + n.dot(&pose.translation.vector))
-                    })
-                    .collect(),
-                vertices: s.vertices.iter().map(|v| pose * Point3::from(*v)).collect(),
-                colour: self.colours[s.colour],
-            })
+            .map(|s| s.placed(pose, self.colours[s.colour]))
             .collect()
     }
 

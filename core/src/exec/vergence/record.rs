@@ -238,15 +238,7 @@ impl VergenceRecording {
                 entities: &entities,
             },
         )?;
-        let parents = model
-            .links()
-            .iter()
-            .map(|l| {
-                l.parent_joint
-                    .and_then(|j| model.joints().get(j))
-                    .map(|j| j.parent)
-            })
-            .collect();
+        let parents = crate::record::scene::link_parents(model);
         let pair = |v: Vec<ChannelId>| [v[0], v[1]];
         Ok(VergenceRecording {
             rec,
